@@ -1,0 +1,5 @@
+"""Benchmarks behind `riskmap bench NAME`: each module has `configure(parser)` and `run(args)`.
+
+They time real workloads and write JSON (speed and quality together, with the machine and thread
+count); the figures quoted in the README come from `benchmarks/*.json`, written by these modules.
+"""
