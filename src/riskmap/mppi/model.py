@@ -1,0 +1,184 @@
+"""Kinematic bicycle model with setpoint dynamics (the paper's appendix equation).
+
+State x = [x, y, yaw, v, delta] ([m, m, rad, m/s, rad]), control u = [v_target, delta_target]
+([m/s, rad]):
+
+    x' = v cos(yaw),  y' = v sin(yaw),  yaw' = v tan(delta) / L,
+    v' = K_v (v_target - v),  delta' = clip(K_delta (delta_target - delta), +-steer_rate_limit).
+
+Integration: explicit midpoint (RK2) over a step dt with the control held constant, as the authors'
+code does. Controls are clipped to their limits before they reach the model. For z = K dt < 2 the
+RK2 response of a first-order setpoint is monotone (its amplification 1 - z + z^2 / 2 lies in
+(0, 1), and the rate clip only slows it), so speed and steer never overshoot their targets and the
+steer state never leaves the steer limit: the authors' "beyond the limit delta' may only point
+inward" rule holds without a branch. The state itself is never clamped; an initial steer outside
+the limit relaxes back. A rollout returns the T states after x0.
+
+Two implementations, tested against each other and against hand-integrated motion:
+- ``step`` / ``rollout`` in torch (any device), the reference and the torch backend's model;
+- ``rk2_step`` for the fused numba kernel. It carries (cos yaw, sin yaw) and advances them by
+  exact rotation with polynomial sin/cos of the small per-step yaw increment (and tan(delta) as a
+  ratio of the same polynomials), so the hot loop calls no transcendental function and vectorizes.
+  The polynomials (Taylor to degree 13/14) are exact to float64 rounding for |angle| <= 0.6 rad
+  and to 1e-12 at 1 rad; initial steer beyond ``STEER_STATE_LIMIT_RAD`` is refused for that reason.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import torch
+
+from riskmap.mppi.config import BicycleConfig
+
+STATE_DIM = 5
+CONTROL_DIM = 2
+X, Y, YAW, V, DELTA = range(STATE_DIM)
+
+# Offsets into the flat parameter array of the numba kernel (see ``kernel_params``).
+P_DT, P_HALF_DT, P_INV_L, P_KV, P_KD, P_RATE, P_VMIN, P_VMAX, P_DMAX = range(9)
+P_SIN = 9  # 7 coefficients of sin(a) / a in a^2
+P_COS = 16  # 8 coefficients of cos(a) in a^2
+NUM_PARAMS = 24
+_SIN_COEFFS = [(-1.0) ** n / math.factorial(2 * n + 1) for n in range(7)]
+_COS_COEFFS = [(-1.0) ** n / math.factorial(2 * n) for n in range(8)]
+
+
+def kernel_params(model: BicycleConfig, dt: float, dtype: type[np.floating]) -> np.ndarray:
+    """The model's scalars and polynomial coefficients as one flat array of the solve's dtype."""
+    params = np.zeros(NUM_PARAMS, dtype=dtype)
+    params[P_DT], params[P_HALF_DT] = dt, dt / 2.0
+    params[P_INV_L] = 1.0 / model.wheelbase
+    params[P_KV], params[P_KD], params[P_RATE] = model.k_v, model.k_delta, model.steer_rate_limit
+    params[P_VMIN], params[P_VMAX], params[P_DMAX] = model.v_min, model.v_max, model.steer_limit
+    params[P_SIN : P_SIN + 7] = _SIN_COEFFS
+    params[P_COS : P_COS + 8] = _COS_COEFFS
+    return params
+
+
+@numba.njit(inline="always")
+def _sincos(a, p):  # type: ignore[no-untyped-def]
+    """(sin a, cos a) by Taylor polynomials (degree 13 / 14) in Horner form.
+
+    Written out (no loop) so the SIMD loop over samples around it stays the innermost loop.
+    """
+    a2 = a * a
+    sin_over_a = p[P_SIN] + a2 * (p[P_SIN + 1] + a2 * (p[P_SIN + 2] + a2 * (p[P_SIN + 3] + a2 * (
+        p[P_SIN + 4] + a2 * (p[P_SIN + 5] + a2 * p[P_SIN + 6])))))  # fmt: skip
+    cos_a = p[P_COS] + a2 * (p[P_COS + 1] + a2 * (p[P_COS + 2] + a2 * (p[P_COS + 3] + a2 * (
+        p[P_COS + 4] + a2 * (p[P_COS + 5] + a2 * (p[P_COS + 6] + a2 * p[P_COS + 7]))))))  # fmt: skip
+    return a * sin_over_a, cos_a
+
+
+@numba.njit(inline="always")
+def _rates(v, delta, v_target, delta_target, p):  # type: ignore[no-untyped-def]
+    """(yaw', v', delta') of the setpoint bicycle."""
+    sin_d, cos_d = _sincos(delta, p)
+    yaw_rate = v * sin_d / cos_d * p[P_INV_L]
+    v_rate = p[P_KV] * (v_target - v)
+    delta_rate = min(max(p[P_KD] * (delta_target - delta), -p[P_RATE]), p[P_RATE])
+    return yaw_rate, v_rate, delta_rate
+
+
+@numba.njit(inline="always")
+def rk2_step(x, y, yaw, cos_yaw, sin_yaw, v, delta, v_target, delta_target, p):  # type: ignore[no-untyped-def]
+    """One midpoint step of dt = p[P_DT]; returns (x, y, yaw, cos_yaw, sin_yaw, v, delta)."""
+    half = p[P_HALF_DT]
+    w1, dv1, dd1 = _rates(v, delta, v_target, delta_target, p)
+    s_half, c_half = _sincos(w1 * half, p)
+    cos_mid = cos_yaw * c_half - sin_yaw * s_half
+    sin_mid = sin_yaw * c_half + cos_yaw * s_half
+    v_mid = v + half * dv1
+    w2, dv2, dd2 = _rates(v_mid, delta + half * dd1, v_target, delta_target, p)
+    h = p[P_DT]
+    s_step, c_step = _sincos(w2 * h, p)
+    return (
+        x + h * v_mid * cos_mid,
+        y + h * v_mid * sin_mid,
+        yaw + h * w2,
+        cos_yaw * c_step - sin_yaw * s_step,
+        sin_yaw * c_step + cos_yaw * s_step,
+        v + h * dv2,
+        delta + h * dd2,
+    )
+
+
+@numba.njit(cache=True, error_model="numpy")
+def rollout_kernel(x0, controls, p, out):  # type: ignore[no-untyped-def]
+    """Roll out x0 [B, 5] under controls [B, T, 2] (clipped to limits) into out [B, T, 5]."""
+    for b in range(x0.shape[0]):
+        x, y, yaw, v, d = x0[b, 0], x0[b, 1], x0[b, 2], x0[b, 3], x0[b, 4]
+        c, s = np.cos(yaw), np.sin(yaw)
+        for t in range(controls.shape[1]):
+            vt = min(max(controls[b, t, 0], p[P_VMIN]), p[P_VMAX])
+            dtg = min(max(controls[b, t, 1], -p[P_DMAX]), p[P_DMAX])
+            x, y, yaw, c, s, v, d = rk2_step(x, y, yaw, c, s, v, d, vt, dtg, p)
+            out[b, t, 0], out[b, t, 1], out[b, t, 2], out[b, t, 3], out[b, t, 4] = x, y, yaw, v, d
+
+
+def clip_controls(controls: torch.Tensor, model: BicycleConfig) -> torch.Tensor:
+    """Controls [..., 2] clipped to [u_min, u_max]."""
+    lo = torch.tensor(model.u_min, dtype=controls.dtype, device=controls.device)
+    hi = torch.tensor(model.u_max, dtype=controls.dtype, device=controls.device)
+    return torch.clamp(controls, lo, hi)
+
+
+def step(state: torch.Tensor, control: torch.Tensor, dt: float, model: BicycleConfig) -> torch.Tensor:
+    """One midpoint step. state: [..., 5], control: [..., 2] (already within limits) -> [..., 5]."""
+    x, y, yaw, v, delta = state.unbind(-1)
+    v_target, delta_target = control.unbind(-1)
+    return torch.stack(
+        step_components(x, y, yaw, v, delta, v_target, delta_target, dt, model), dim=-1
+    )
+
+
+def step_components(
+    x: torch.Tensor,
+    y: torch.Tensor,
+    yaw: torch.Tensor,
+    v: torch.Tensor,
+    delta: torch.Tensor,
+    v_target: torch.Tensor,
+    delta_target: torch.Tensor,
+    dt: float,
+    model: BicycleConfig,
+) -> tuple[torch.Tensor, ...]:
+    """``step`` on unstacked components of equal shape [...]; returns (x, y, yaw, v, delta)."""
+    rate = model.steer_rate_limit
+
+    def rates(v_: torch.Tensor, d_: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        yaw_rate = v_ * torch.tan(d_) / model.wheelbase
+        v_rate = model.k_v * (v_target - v_)
+        delta_rate = torch.clamp(model.k_delta * (delta_target - d_), -rate, rate)
+        return yaw_rate, v_rate, delta_rate
+
+    half = dt / 2.0
+    w1, dv1, dd1 = rates(v, delta)
+    yaw_mid = yaw + half * w1
+    v_mid = v + half * dv1
+    w2, dv2, dd2 = rates(v_mid, delta + half * dd1)
+    return (
+        x + dt * v_mid * torch.cos(yaw_mid),
+        y + dt * v_mid * torch.sin(yaw_mid),
+        yaw + dt * w2,
+        v + dt * dv2,
+        delta + dt * dd2,
+    )
+
+
+def rollout(
+    x0: torch.Tensor, controls: torch.Tensor, dt: float, model: BicycleConfig
+) -> torch.Tensor:
+    """States after each control. x0: [..., 5], controls: [..., T, 2] -> [..., T, 5].
+
+    Controls are clipped to the model's limits first.
+    """
+    controls = clip_controls(controls, model)
+    state = x0
+    states = []
+    for t in range(controls.shape[-2]):
+        state = step(state, controls[..., t, :], dt, model)
+        states.append(state)
+    return torch.stack(states, dim=-2)

@@ -1,0 +1,338 @@
+"""Batched MPPI: B independent goal-reaching problems on costmaps, solved in one call.
+
+``MPPI(config, backend="numba" | "torch", device=None, seed=0).solve(x0, goal, costmap, grid)``.
+Inputs may be NumPy arrays or torch tensors; the solution comes back in the library of ``x0``.
+Both backends run the same algorithm on the same counter-based noise, so given the same seed they
+give the same solution (to floating-point rounding; tested in float64):
+
+1. Nominal controls: a warm start shifted by one step, else hold [clip(v0), clip(delta0)].
+2. Each iteration: K noisy control sequences around the nominal (``noise.py``), rolled out through
+   the bicycle model (``model.py``), scored by eq. 4 (``cost.py``), weighted by a softmin at a fixed
+   or ESS-targeted temperature (``weights.py``); the nominal becomes the weighted mean.
+3. The solution holds the final nominal controls and their rollout, the last iteration's samples,
+   costs and weights (what IRL state visitation needs), the lowest-cost sample, ESS and lambda.
+
+Each solve draws fresh noise: the instance counts its solves, and the noise of solve n is a
+function of (seed, n). ``solve(..., seed=s)`` uses (s, 0) instead, so a seed reproduces a solve.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import torch
+
+from riskmap.grid import GridSpec
+from riskmap.mppi import kernel
+from riskmap.mppi.config import STEER_STATE_LIMIT_RAD, MPPIConfig
+from riskmap.mppi.cost import default_out_of_map_cost, trajectory_cost
+from riskmap.mppi.model import (
+    CONTROL_DIM,
+    DELTA,
+    STATE_DIM,
+    V,
+    kernel_params,
+    rollout,
+    rollout_kernel,
+)
+from riskmap.mppi.noise import noise_coefficients, sample_controls
+from riskmap.mppi.random import NORMAL_TABLE, iteration_keys
+from riskmap.mppi.weights import effective_sample_size, softmin_weights, temperature_for_ess
+
+Array = Any
+"""np.ndarray or torch.Tensor, matching the library of the solve's ``x0``."""
+Backend = Literal["numba", "torch"]
+
+
+@dataclass(frozen=True)
+class MPPISolution:
+    """The result of one batched solve (arrays in the library of the inputs)."""
+
+    controls: Array
+    """[B, T, 2] nominal controls (v_target [m/s], delta_target [rad]) after the last update."""
+    trajectory: Array
+    """[B, T, 5] rollout of ``controls`` from x0 (the plan)."""
+    samples: Array
+    """[B, K, T, 5] sampled trajectories of the last iteration (may be a strided view)."""
+    sample_controls: Array
+    """[B, K, T, 2] their controls (may be a strided view)."""
+    costs: Array
+    """[B, K] their costs (eq. 4)."""
+    weights: Array
+    """[B, K] their normalized weights (each row sums to 1)."""
+    best_trajectory: Array
+    """[B, T, 5] the lowest-cost sample of the last iteration."""
+    best_cost: Array
+    """[B] its cost."""
+    ess: Array
+    """[B] effective sample size 1 / sum(w^2) of the last weights, in [1, K]."""
+    temperature: Array
+    """[B] lambda of the last weights."""
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.controls.shape[0])
+
+    def shifted_controls(self) -> Array:
+        """Nominal controls advanced one step (the last repeated), for a warm start."""
+        if isinstance(self.controls, torch.Tensor):
+            return torch.cat([self.controls[:, 1:], self.controls[:, -1:]], dim=1)
+        return np.concatenate([self.controls[:, 1:], self.controls[:, -1:]], axis=1)
+
+
+class MPPI:
+    """A batched MPPI solver; holds only its settled configuration and a solve counter."""
+
+    def __init__(
+        self,
+        config: MPPIConfig,
+        backend: Backend = "numba",
+        device: str | torch.device | None = None,
+        seed: int = 0,
+    ) -> None:
+        if backend not in ("numba", "torch"):
+            raise ValueError(f"backend must be 'numba' or 'torch', got {backend!r}")
+        if backend == "numba" and device is not None and torch.device(device).type != "cpu":
+            raise ValueError(f"the numba backend runs on the CPU only, got device={device!r}")
+        self.config = config
+        self.backend: Backend = backend
+        self.device = torch.device(device if device is not None else "cpu")
+        self.seed = int(seed)
+        self._solves = 0
+        self._torch_dtype = torch.float32 if config.dtype == "float32" else torch.float64
+        np_dtype = np.float32 if config.dtype == "float32" else np.float64
+        self._np_dtype = np_dtype
+        self._params = kernel_params(config.model, config.dt, np_dtype)
+        self._noise = noise_coefficients(config.noise, config.horizon).astype(np_dtype)
+        self._target_ess_samples = (
+            config.target_ess * config.num_samples if config.target_ess is not None else 0.0
+        )
+
+    def solve(
+        self,
+        x0: Array,
+        goal: Array,
+        costmap: Array,
+        grid: GridSpec,
+        warm_start: MPPISolution | None = None,
+        seed: int | None = None,
+    ) -> MPPISolution:
+        """Solve B problems. x0: [B, 5] states; goal: [B, 2] [m]; costmap: [B, nx, ny] on grid.
+
+        warm_start: a previous solution of the same B problems (its controls are shifted one
+        step). seed: if given, the noise of this solve depends on it alone.
+        """
+        as_numpy = not isinstance(x0, torch.Tensor)
+        x0_t, goal_t, costmap_t = _validated(x0, goal, costmap, grid, self._torch_dtype)
+        u_init = self._initial_controls(x0_t, warm_start)
+        if seed is None:
+            keys = iteration_keys(self.seed, self._solves, self.config.iterations)
+            self._solves += 1
+        else:
+            keys = iteration_keys(int(seed), 0, self.config.iterations)
+        if self.config.out_of_map_cost is None:
+            out_of_map = default_out_of_map_cost(costmap_t)
+        else:
+            out_of_map = torch.full((x0_t.shape[0],), self.config.out_of_map_cost)
+        run = self._solve_numba if self.backend == "numba" else self._solve_torch
+        solution = run(x0_t, goal_t, costmap_t, grid, u_init, keys, out_of_map.to(x0_t.dtype))
+        return _to_numpy(solution) if as_numpy else solution
+
+    def _initial_controls(self, x0: torch.Tensor, warm_start: MPPISolution | None) -> torch.Tensor:
+        B, T = x0.shape[0], self.config.horizon
+        if warm_start is not None:
+            shifted = torch.as_tensor(warm_start.shifted_controls())
+            if tuple(shifted.shape) != (B, T, CONTROL_DIM):
+                raise ValueError(
+                    f"warm_start has controls of shape {tuple(shifted.shape)}; expected "
+                    f"[B, T, 2] = {(B, T, CONTROL_DIM)} for this solve"
+                )
+            return shifted.to(dtype=x0.dtype, device=x0.device)
+        model = self.config.model
+        hold = torch.stack(
+            [
+                x0[:, V].clamp(model.v_min, model.v_max),
+                x0[:, DELTA].clamp(-model.steer_limit, model.steer_limit),
+            ],
+            dim=-1,
+        )  # [B, 2]
+        return hold[:, None, :].expand(B, T, CONTROL_DIM).contiguous()
+
+    def _solve_numba(
+        self,
+        x0: torch.Tensor,
+        goal: torch.Tensor,
+        costmap: torch.Tensor,
+        grid: GridSpec,
+        u_init: torch.Tensor,
+        keys: np.ndarray,
+        out_of_map: torch.Tensor,
+    ) -> MPPISolution:
+        cfg, dtype = self.config, self._np_dtype
+        B, K, T = x0.shape[0], cfg.num_samples, cfg.horizon
+        x0_np = np.ascontiguousarray(x0.cpu().numpy(), dtype=dtype)
+        goal_np = np.ascontiguousarray(goal.cpu().numpy(), dtype=dtype)
+        costmap_np = np.ascontiguousarray(costmap.cpu().numpy(), dtype=dtype).reshape(B, -1)
+        u_nom = np.array(u_init.cpu().numpy(), dtype=dtype, order="C")
+        u_samples = np.empty((B, T, CONTROL_DIM, K), dtype=dtype)
+        states = np.empty((B, T, STATE_DIM, K), dtype=dtype)
+        costs = np.empty((B, K), dtype=dtype)
+        weights = np.empty((B, K), dtype=dtype)
+        lambdas = np.empty(B, dtype=dtype)
+        ess = np.empty(B, dtype=dtype)
+        kernel.solve_kernel(
+            x0_np,
+            goal_np,
+            costmap_np,
+            np.array(grid.params, dtype=dtype),
+            np.ascontiguousarray(out_of_map.cpu().numpy(), dtype=dtype),
+            self._params,
+            self._noise,
+            keys,
+            NORMAL_TABLE,
+            dtype(cfg.goal_weight),
+            dtype(cfg.temperature),
+            float(self._target_ess_samples),
+            u_nom,
+            u_samples,
+            states,
+            costs,
+            weights,
+            lambdas,
+            ess,
+        )
+        trajectory = np.empty((B, T, STATE_DIM), dtype=dtype)
+        rollout_kernel(x0_np, u_nom, self._params, trajectory)
+        samples = states.transpose(0, 3, 1, 2)  # [B, T, 5, K] -> [B, K, T, 5]
+        best = np.argmin(costs, axis=1)
+        rows = np.arange(B)
+        return _to_torch(
+            MPPISolution(
+                controls=u_nom,
+                trajectory=trajectory,
+                samples=samples,
+                sample_controls=u_samples.transpose(0, 3, 1, 2),
+                costs=costs,
+                weights=weights,
+                best_trajectory=np.ascontiguousarray(samples[rows, best]),
+                best_cost=costs[rows, best],
+                ess=ess,
+                temperature=lambdas,
+            )
+        )
+
+    def _solve_torch(
+        self,
+        x0: torch.Tensor,
+        goal: torch.Tensor,
+        costmap: torch.Tensor,
+        grid: GridSpec,
+        u_init: torch.Tensor,
+        keys: np.ndarray,
+        out_of_map: torch.Tensor,
+    ) -> MPPISolution:
+        cfg, device, dtype = self.config, self.device, self._torch_dtype
+        x0, goal, costmap = (a.to(device=device, dtype=dtype) for a in (x0, goal, costmap))
+        u_nom = u_init.to(device=device, dtype=dtype)
+        out_of_map = out_of_map.to(device=device, dtype=dtype)
+        coefficients = torch.as_tensor(self._noise, device=device)
+        u_min = torch.tensor(cfg.model.u_min, dtype=dtype, device=device)
+        u_max = torch.tensor(cfg.model.u_max, dtype=dtype, device=device)
+        table = torch.as_tensor(NORMAL_TABLE, device=device)
+        B, K = x0.shape[0], cfg.num_samples
+        x0_samples = x0[:, None, :].expand(B, K, STATE_DIM)
+        for key in keys.tolist():
+            controls = sample_controls(u_nom, coefficients, u_min, u_max, key, K, table)
+            states = rollout(x0_samples, controls, cfg.dt, cfg.model)  # [B, K, T, 5]
+            costs = trajectory_cost(states, goal, costmap, grid, cfg.goal_weight, out_of_map)
+            if cfg.target_ess is None:
+                lambdas = torch.full((B,), cfg.temperature, dtype=dtype, device=device)
+            else:
+                lambdas = temperature_for_ess(costs, self._target_ess_samples, cfg.temperature)
+            weights = softmin_weights(costs, lambdas)
+            u_nom = torch.einsum("bk,bktu->btu", weights, controls)
+        best = costs.argmin(dim=1)
+        rows = torch.arange(B, device=device)
+        return MPPISolution(
+            controls=u_nom,
+            trajectory=rollout(x0, u_nom, cfg.dt, cfg.model),
+            samples=states,
+            sample_controls=controls,
+            costs=costs,
+            weights=weights,
+            best_trajectory=states[rows, best],
+            best_cost=costs[rows, best],
+            ess=effective_sample_size(weights),
+            temperature=lambdas,
+        )
+
+
+def _validated(
+    x0: Array, goal: Array, costmap: Array, grid: GridSpec, dtype: torch.dtype
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Check shapes, dtypes and finiteness; return float tensors of ``dtype`` (on x0's device)."""
+    if not isinstance(grid, GridSpec):
+        raise ValueError(f"grid must be a riskmap.GridSpec, got {type(grid).__name__}")
+    x0_t = _float_tensor(x0, "x0")
+    if x0_t.ndim != 2 or x0_t.shape[1] != STATE_DIM:
+        raise ValueError(
+            f"x0 must have shape [B, 5] ([x, y, yaw, v, delta]), got {tuple(x0_t.shape)}"
+        )
+    B = x0_t.shape[0]
+    if B < 1:
+        raise ValueError("x0 holds no problem: B must be >= 1")
+    goal_t = _float_tensor(goal, "goal")
+    if tuple(goal_t.shape) != (B, 2):
+        raise ValueError(f"goal must have shape [B, 2] = {(B, 2)}, got {tuple(goal_t.shape)}")
+    costmap_t = _float_tensor(costmap, "costmap")
+    if tuple(costmap_t.shape) != (B, *grid.shape):
+        raise ValueError(
+            f"costmap must have shape [B, nx, ny] = {(B, *grid.shape)} (B from x0, (nx, ny) from "
+            f"the grid), got {tuple(costmap_t.shape)}"
+        )
+    for name, tensor in (("x0", x0_t), ("goal", goal_t), ("costmap", costmap_t)):
+        bad = ~torch.isfinite(tensor)
+        if bool(bad.any()):
+            where = tuple(int(i) for i in torch.nonzero(bad)[0])
+            raise ValueError(
+                f"{name} must be finite; it holds {int(bad.sum())} NaN/inf value(s), the first "
+                f"at index {where}"
+            )
+    steer = x0_t[:, DELTA].abs().max()
+    if float(steer) > STEER_STATE_LIMIT_RAD:
+        raise ValueError(
+            f"x0 steer (column 4) must lie within +-{STEER_STATE_LIMIT_RAD} rad, got |delta| = "
+            f"{float(steer):.3g}"
+        )
+    device = x0_t.device
+    return (
+        x0_t.to(dtype),
+        goal_t.to(device=device, dtype=dtype),
+        costmap_t.to(device=device, dtype=dtype),
+    )
+
+
+def _float_tensor(value: Array, name: str) -> torch.Tensor:
+    if isinstance(value, torch.Tensor):
+        tensor = value
+    elif isinstance(value, np.ndarray):
+        tensor = torch.from_numpy(np.ascontiguousarray(value)) if value.dtype.kind == "f" else None
+        if tensor is None:
+            raise ValueError(f"{name} must hold floating-point numbers, got dtype {value.dtype}")
+    else:
+        raise ValueError(f"{name} must be a NumPy array or torch tensor, got {type(value).__name__}")
+    if not tensor.is_floating_point():
+        raise ValueError(f"{name} must hold floating-point numbers, got dtype {tensor.dtype}")
+    return tensor
+
+
+def _to_torch(solution: MPPISolution) -> MPPISolution:
+    fields = {name: torch.from_numpy(np.asarray(value)) for name, value in vars(solution).items()}
+    return MPPISolution(**fields)
+
+
+def _to_numpy(solution: MPPISolution) -> MPPISolution:
+    fields = {name: value.detach().cpu().numpy() for name, value in vars(solution).items()}
+    return MPPISolution(**fields)
