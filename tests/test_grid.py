@@ -63,7 +63,9 @@ def test_torch_matches_numpy(grid: GridSpec) -> None:
     got = grid.world_to_cell(torch.from_numpy(xy))
     assert isinstance(got, torch.Tensor) and got.dtype == torch.int64
     np.testing.assert_array_equal(got.numpy(), grid.world_to_cell(xy))
-    np.testing.assert_array_equal(grid.flat_index(torch.from_numpy(xy)).numpy(), grid.flat_index(xy))
+    np.testing.assert_array_equal(
+        grid.flat_index(torch.from_numpy(xy)).numpy(), grid.flat_index(xy)
+    )
 
 
 def test_centered_grid() -> None:

@@ -11,6 +11,10 @@ import riskmap
 
 BENCHMARKS = {
     "mppi": ("riskmap.bench.mppi", "time MPPI solves (irl and mpc presets) against pytorch-mppi"),
+    "mapping": (
+        "riskmap.bench.mapping",
+        "time one 160 x 160 x 12 lidar feature map from 300k and 1.2M points",
+    ),
 }
 """Benchmark name -> (module with configure(parser) and run(args) -> int, help line)."""
 

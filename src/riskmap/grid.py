@@ -46,7 +46,8 @@ class GridSpec:
         if not (math.isfinite(resolution) and resolution > 0):
             raise ValueError(f"resolution must be a finite number > 0 [m/cell], got {resolution}")
         shape = tuple(int(v) for v in self.shape)
-        if len(shape) != 2 or min(shape) < 1 or any(s != v for s, v in zip(shape, self.shape)):
+        whole = all(s == v for s, v in zip(shape, self.shape, strict=True))
+        if len(shape) != 2 or min(shape) < 1 or not whole:
             raise ValueError(f"shape must be two integers >= 1 (nx, ny), got {self.shape!r}")
         object.__setattr__(self, "origin", origin)
         object.__setattr__(self, "resolution", resolution)

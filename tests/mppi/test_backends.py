@@ -15,7 +15,9 @@ def test_backends_agree_given_the_same_seed(grid, noise_kind, target_ess) -> Non
         dtype="float64", target_ess=target_ess, noise=NoiseConfig(kind=noise_kind)
     )
     B = 3
-    x0 = np.array([[0.0, 0.0, 0.0, 5.0, 0.0], [-5.0, 3.0, 1.0, 3.0, 0.2], [2.0, -8.0, -2.5, 8.0, -0.4]])
+    x0 = np.array(
+        [[0.0, 0.0, 0.0, 5.0, 0.0], [-5.0, 3.0, 1.0, 3.0, 0.2], [2.0, -8.0, -2.5, 8.0, -0.4]]
+    )
     goal = np.array([[15.0, 5.0], [-15.0, 10.0], [0.0, -18.0]])
     costmap = random_costmap(grid, B, seed=1)
     a = MPPI(config, backend="numba").solve(x0, goal, costmap, grid, seed=7)

@@ -36,7 +36,9 @@ class BicycleConfig:
 
     def __post_init__(self) -> None:
         _require_positive(self, "wheelbase", "k_v", "k_delta", "steer_limit", "steer_rate_limit")
-        if not (math.isfinite(self.v_min) and math.isfinite(self.v_max) and self.v_min < self.v_max):
+        if not (
+            math.isfinite(self.v_min) and math.isfinite(self.v_max) and self.v_min < self.v_max
+        ):
             raise ValueError(
                 f"v_min < v_max required (finite, m/s), got v_min={self.v_min}, v_max={self.v_max}"
             )
@@ -149,12 +151,12 @@ class MPPIConfig:
 
     @classmethod
     def irl(cls) -> MPPIConfig:
-        """The inner solve of IRL training (paper: K 2048, T 75, 10 iterations, dt 0.1, kappa 20)."""
+        """The inner solve of IRL (paper: K 2048, T 75, 10 iterations, dt 0.1, kappa 20)."""
         return cls()
 
     @classmethod
     def mpc(cls) -> MPPIConfig:
-        """On-board MPC (paper: K 512, T 60, 1 warm-started iteration, dt 0.15, v 1.5-3.5, kappa 10)."""
+        """On-board MPC (paper: K 512, T 60, 1 iteration, dt 0.15, v 1.5-3.5 m/s, kappa 10)."""
         return cls(
             num_samples=512,
             horizon=60,

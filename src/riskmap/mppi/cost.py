@@ -28,7 +28,7 @@ def trajectory_cost(
 
     goal: [B, 2] [m]; costmap: [B, nx, ny] on ``grid``; out_of_map: [B] cost of an off-map step.
     """
-    B, K, T, _ = states.shape
+    B, K = states.shape[:2]
     ij = grid.world_to_cell(states[..., :2])  # [B, K, T, 2]
     inside = grid.cell_in_bounds(ij)  # [B, K, T]
     nx, ny = grid.shape

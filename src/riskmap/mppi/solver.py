@@ -315,17 +315,15 @@ def _validated(
 
 
 def _float_tensor(value: Array, name: str) -> torch.Tensor:
-    if isinstance(value, torch.Tensor):
-        tensor = value
-    elif isinstance(value, np.ndarray):
-        tensor = torch.from_numpy(np.ascontiguousarray(value)) if value.dtype.kind == "f" else None
-        if tensor is None:
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind != "f":
             raise ValueError(f"{name} must hold floating-point numbers, got dtype {value.dtype}")
-    else:
+        return torch.from_numpy(np.ascontiguousarray(value))
+    if not isinstance(value, torch.Tensor):
         raise ValueError(f"{name} must be a NumPy array or torch tensor, got {type(value).__name__}")
-    if not tensor.is_floating_point():
-        raise ValueError(f"{name} must hold floating-point numbers, got dtype {tensor.dtype}")
-    return tensor
+    if not value.is_floating_point():
+        raise ValueError(f"{name} must hold floating-point numbers, got dtype {value.dtype}")
+    return value
 
 
 def _to_torch(solution: MPPISolution) -> MPPISolution:

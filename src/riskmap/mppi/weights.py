@@ -29,9 +29,7 @@ def effective_sample_size(weights: torch.Tensor) -> torch.Tensor:
     return 1.0 / (weights * weights).sum(dim=1)
 
 
-def temperature_for_ess(
-    costs: torch.Tensor, target_ess: float, fallback: float
-) -> torch.Tensor:
+def temperature_for_ess(costs: torch.Tensor, target_ess: float, fallback: float) -> torch.Tensor:
     """lambda [B] at which the softmin weights of costs [B, K] have ESS ``target_ess`` samples.
 
     Problems whose samples all cost the same get ``fallback`` (any lambda gives ESS = K).

@@ -1,0 +1,31 @@
+# The two commands of the README. Each creates .venv on first use and installs pinned versions.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,bench]'
+	touch $(STAMP)
+
+demo: $(STAMP)  ## the main job (until the full pipeline lands: the MPPI benchmark table)
+	$(BIN)/riskmap bench mppi
+
+test: $(STAMP) lint  ## lint, format check, type check, then the tests
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests
+	$(BIN)/ruff format --check src tests
+	$(BIN)/mypy
+
+bench: $(STAMP)  ## every benchmark, JSON into benchmarks/
+	$(BIN)/riskmap bench mppi
+	$(BIN)/riskmap bench mapping
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,319 @@
+"""`riskmap bench mppi`: ms per MPPI solve, with solution quality, against pytorch-mppi.
+
+The problem is the paper's inner IRL solve: a 160 x 160 costmap at 0.5 m centred on the vehicle
+(a seeded smooth random field in [0, 1] plus solid blobs of cost 10), the vehicle at the centre at
+5 m/s, goals 30-40 m away in B directions. Timed, each after warm-up solves (which also compile):
+
+- riskmap, numba backend: the irl preset at B = 1 and B = 16, the mpc preset at B = 1 warm-started;
+- riskmap, torch backend: the irl preset at B = 1 (informative: the backend for GPUs);
+- pytorch-mppi (PyPI; the `bench` extra), the irl problem at B = 1 with the same model (riskmap's
+  torch ``step``), costmap lookup, goal cost, K, T, iterations, sigma and lambda = 20.
+
+Quality per entry: distance from the plan's final position to the goal [m], mean and min sample
+cost of the last iteration, ESS. Medians with min and max; thread counts are set and recorded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable
+from typing import Any
+
+TARGET_IRL_MS = 5.0
+"""Target [ms] per irl solve at B = 1, and per problem at B = 16."""
+TARGET_MPC_MS = 1.0
+"""Target [ms] per mpc solve."""
+TARGET_SPEEDUP = 30.0
+"""Target speed-up of the irl solve over pytorch-mppi in the same run."""
+SEED = 0
+BLOB_COST = 10.0
+"""Cost of the solid blobs in the benchmark costmap."""
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="benchmarks/mppi.json", help="JSON result path")
+    parser.add_argument("--repeats", type=int, default=20, help="timed irl B=1 solves")
+    parser.add_argument("--threads", type=int, default=2, help="numba and torch threads")
+    parser.add_argument(
+        "--skip-pytorch-mppi", action="store_true", help="do not time the pytorch-mppi baseline"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    import numba
+    import torch
+
+    numba.set_num_threads(args.threads)
+    torch.set_num_threads(args.threads)
+    repeats = max(int(args.repeats), 1)
+    results = {
+        "numba_irl_b1": _bench_riskmap("irl", "numba", 1, repeats),
+        "numba_irl_b16": _bench_riskmap("irl", "numba", 16, max(repeats // 4, 2)),
+        "numba_mpc_b1": _bench_riskmap("mpc", "numba", 1, repeats * 5),
+        "torch_irl_b1": _bench_riskmap("irl", "torch", 1, max(repeats // 5, 2)),
+    }
+    if not args.skip_pytorch_mppi:
+        results["pytorch_mppi_irl_b1"] = _bench_pytorch_mppi(max(repeats // 4, 2))
+    report = _report(results, args.threads)
+    _print_table(report)
+    _write_json_atomic(args.out, report)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def benchmark_problem(B: int) -> dict[str, Any]:
+    """The seeded benchmark problem: x0 [B, 5], goal [B, 2], costmap [B, 160, 160], grid."""
+    import numpy as np
+    from scipy.ndimage import gaussian_filter
+
+    from riskmap.grid import GridSpec
+
+    grid = GridSpec.centered(center=(0.0, 0.0), size_m=(80.0, 80.0), resolution=0.5)
+    rng = np.random.default_rng(SEED)
+    field = gaussian_filter(rng.normal(size=grid.shape), sigma=6.0)
+    field = (field - field.min()) / (field.max() - field.min())
+    centres = grid.cell_centers()
+    blobs = rng.uniform([-35.0, -35.0, 1.0], [35.0, 35.0, 4.0], size=(25, 3))
+    for x, y, r in blobs:
+        if np.hypot(x, y) > 6.0:  # keep the start clear
+            field[np.hypot(centres[..., 0] - x, centres[..., 1] - y) < r] = BLOB_COST
+    bearing = np.linspace(0.0, 2.0 * np.pi, B, endpoint=False) + 0.3
+    distance = rng.uniform(30.0, 40.0, B)
+    x0 = np.tile([0.0, 0.0, 0.0, 5.0, 0.0], (B, 1))
+    x0[:, 2] = bearing
+    goal = np.column_stack([distance * np.cos(bearing), distance * np.sin(bearing)])
+    return {"x0": x0, "goal": goal, "costmap": np.repeat(field[None], B, axis=0), "grid": grid}
+
+
+def _bench_riskmap(preset: str, backend: str, B: int, repeats: int) -> dict[str, Any]:
+    from riskmap.mppi import MPPI, MPPIConfig
+
+    config = MPPIConfig.irl() if preset == "irl" else MPPIConfig.mpc()
+    problem = benchmark_problem(B)
+    solver = MPPI(config, backend=backend, seed=SEED)  # type: ignore[arg-type]
+    state: dict[str, Any] = {"solution": None}
+
+    def solve() -> Any:
+        warm = state["solution"] if preset == "mpc" else None
+        state["solution"] = solver.solve(**problem, warm_start=warm)
+        return state["solution"]
+
+    times = _time(solve, repeats, warmup=3)
+    entry = _summary(times, B)
+    entry.update(_quality(state["solution"], problem["goal"]))
+    entry.update(
+        {
+            "preset": preset,
+            "backend": backend,
+            "B": B,
+            "K": config.num_samples,
+            "T": config.horizon,
+            "iterations": config.iterations,
+        }
+    )
+    return entry
+
+
+def _bench_pytorch_mppi(repeats: int) -> dict[str, Any]:
+    import torch
+    from pytorch_mppi import MPPI as PYTORCH_MPPI
+
+    from riskmap.mppi import MPPIConfig
+    from riskmap.mppi.model import step
+
+    config = MPPIConfig.irl()
+    problem = benchmark_problem(1)
+    grid = problem["grid"]
+    costmap = torch.from_numpy(problem["costmap"][0]).float()
+    goal = torch.from_numpy(problem["goal"][0]).float()
+    x0 = torch.from_numpy(problem["x0"][0]).float()
+    nx, ny = grid.shape
+
+    def dynamics(state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return step(state, action, config.dt, config.model)
+
+    def running_cost(state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        ij = grid.world_to_cell(state[:, :2])
+        inside = grid.cell_in_bounds(ij)
+        cell = costmap[ij[:, 0].clamp(0, nx - 1), ij[:, 1].clamp(0, ny - 1)]
+        return torch.where(inside, cell, costmap.max())
+
+    def terminal_cost(states: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return config.goal_weight * torch.linalg.vector_norm(states[..., -1, :2] - goal, dim=-1)
+
+    sigma = torch.tensor(config.noise.sigma)
+    state: dict[str, Any] = {}
+
+    def solve() -> Any:
+        torch.manual_seed(SEED)
+        hold = torch.tensor([x0[3].item(), 0.0])
+        controller = PYTORCH_MPPI(
+            dynamics,
+            running_cost,
+            5,
+            torch.diag(sigma**2),
+            num_samples=config.num_samples,
+            horizon=config.horizon,
+            lambda_=config.temperature,
+            terminal_state_cost=terminal_cost,
+            u_min=torch.tensor(config.model.u_min),
+            u_max=torch.tensor(config.model.u_max),
+            U_init=hold.repeat(config.horizon, 1),
+            u_init=hold,
+        )
+        for _ in range(config.iterations):
+            controller.command(x0, shift_nominal_trajectory=False)
+        state["controller"] = controller
+        return controller
+
+    times = _time(solve, repeats, warmup=1)
+    controller = state["controller"]
+    plan = torch.stack(_rollout_list(x0, controller.U, config, step))
+    entry = _summary(times, 1)
+    entry.update(
+        {
+            "final_distance_m": float(torch.linalg.vector_norm(plan[-1, :2] - goal)),
+            "mean_cost": float(controller.cost_total.mean()),
+            "min_cost": float(controller.cost_total.min()),
+            "ess": float(1.0 / (controller.omega**2).sum()),
+            "preset": "irl",
+            "backend": "pytorch-mppi 0.9.1",
+            "B": 1,
+            "K": config.num_samples,
+            "T": config.horizon,
+            "iterations": config.iterations,
+        }
+    )
+    return entry
+
+
+def _rollout_list(x0: Any, controls: Any, config: Any, step: Callable[..., Any]) -> list[Any]:
+    from riskmap.mppi.model import clip_controls
+
+    states, state = [], x0
+    for u in clip_controls(controls, config.model):
+        state = step(state, u, config.dt, config.model)
+        states.append(state)
+    return states
+
+
+def _time(fn: Callable[[], Any], repeats: int, warmup: int) -> list[float]:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - start) * 1e3)
+    return times
+
+
+def _summary(times_ms: list[float], B: int) -> dict[str, Any]:
+    import numpy as np
+
+    median = float(np.median(times_ms))
+    return {
+        "median_ms": median,
+        "min_ms": float(np.min(times_ms)),
+        "max_ms": float(np.max(times_ms)),
+        "median_ms_per_problem": median / B,
+        "repeats": len(times_ms),
+    }
+
+
+def _quality(solution: Any, goal: Any) -> dict[str, Any]:
+    import numpy as np
+
+    final = np.linalg.norm(solution.trajectory[:, -1, :2] - goal, axis=1)
+    return {
+        "final_distance_m": float(final.mean()),
+        "mean_cost": float(solution.costs.mean()),
+        "min_cost": float(solution.best_cost.mean()),
+        "ess": float(solution.ess.mean()),
+    }
+
+
+def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
+    import numba
+    import numpy as np
+    import torch
+
+    irl, irl16, mpc = results["numba_irl_b1"], results["numba_irl_b16"], results["numba_mpc_b1"]
+    targets = {
+        "irl_b1_ms": {
+            "target": TARGET_IRL_MS,
+            "got": irl["median_ms"],
+            "met": irl["median_ms"] <= TARGET_IRL_MS,
+        },
+        "irl_b16_ms_per_problem": {
+            "target": TARGET_IRL_MS,
+            "got": irl16["median_ms_per_problem"],
+            "met": irl16["median_ms_per_problem"] <= TARGET_IRL_MS,
+        },
+        "mpc_b1_ms": {
+            "target": TARGET_MPC_MS,
+            "got": mpc["median_ms"],
+            "met": mpc["median_ms"] < TARGET_MPC_MS,
+        },
+    }
+    if "pytorch_mppi_irl_b1" in results:
+        ratio = results["pytorch_mppi_irl_b1"]["median_ms"] / irl["median_ms"]
+        targets["speedup_over_pytorch_mppi"] = {
+            "target": TARGET_SPEEDUP,
+            "got": ratio,
+            "met": ratio >= TARGET_SPEEDUP,
+        }
+    return {
+        "benchmark": "mppi",
+        "results": results,
+        "targets": targets,
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor(),
+            "cpu_count": os.cpu_count(),
+            "threads": threads,
+            "numba_threading_layer": _threading_layer(),
+            "numpy": np.__version__,
+            "numba": numba.__version__,
+            "torch": torch.__version__,
+        },
+        "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+
+
+def _threading_layer() -> str:
+    import numba
+
+    try:
+        return str(numba.threading_layer())
+    except ValueError:
+        return "not initialised"
+
+
+def _print_table(report: dict[str, Any]) -> None:
+    header = f"{'solver':<24}{'B':>4}{'median ms':>11}{'min':>9}{'max':>9}{'ms/prob':>9}"
+    header += f"{'goal dist m':>13}{'mean cost':>11}{'ESS':>8}"
+    print(header)
+    for name, r in report["results"].items():
+        print(
+            f"{name:<24}{r['B']:>4}{r['median_ms']:>11.2f}{r['min_ms']:>9.2f}{r['max_ms']:>9.2f}"
+            f"{r['median_ms_per_problem']:>9.2f}{r['final_distance_m']:>13.2f}"
+            f"{r['mean_cost']:>11.1f}{r['ess']:>8.1f}"
+        )
+    for name, t in report["targets"].items():
+        print(f"target {name}: got {t['got']:.2f}, target {t['target']}, met: {t['met']}")
+    print(f"threads: {report['machine']['threads']}")
+
+
+def _write_json_atomic(path: str, data: dict[str, Any]) -> None:
+    directory = os.path.dirname(os.path.abspath(path))
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".mppi-", suffix=".json")
+    with os.fdopen(fd, "w") as handle:
+        json.dump(data, handle, indent=2)
+    os.replace(tmp, path)
