@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean clean-cache
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -27,5 +27,8 @@ bench: $(STAMP)  ## every benchmark, JSON into benchmarks/
 	$(BIN)/riskmap bench mppi
 	$(BIN)/riskmap bench mapping
 
-clean:
+clean: clean-cache
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+
+clean-cache:  ## numba caches compiled kernels by their own file only: clear after editing model.py or random.py
+	find src -name '*.nbi' -delete -o -name '*.nbc' -delete

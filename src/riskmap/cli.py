@@ -1,4 +1,4 @@
-"""The `riskmap` command. Subcommands import their stage lazily so `riskmap --help` is instant."""
+"""The `riskmap` command. Subcommands import their heavy dependencies only when they run."""
 
 from __future__ import annotations
 

@@ -58,7 +58,7 @@ def test_nan_in_a_torch_costmap_is_refused(solver, grid, ok) -> None:
 
 
 def test_a_grid_that_is_not_a_gridspec_is_refused(solver, ok) -> None:
-    with pytest.raises(ValueError, match="grid must be a riskmap.GridSpec"):
+    with pytest.raises(ValueError, match=r"grid must be a riskmap\.GridSpec"):
         solver.solve(*ok, (0.0, 0.0, 0.5))
 
 

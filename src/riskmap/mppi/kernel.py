@@ -1,10 +1,18 @@
 """The fused CPU MPPI kernel (numba): noise, rollout, cost, temperature and update in one call.
 
 Layout: the samples of one problem are processed ``LANES`` at a time with the lane as the innermost
-loop, so each step of the bicycle model, the noise recursion and the costmap lookup run as SIMD
-over lanes. Per-lane state lives in one flat scratch array at fixed offsets (separate arrays made
-LLVM keep the loop scalar). Sampled controls and states are stored lane-contiguous, [B, T, 2, K]
-and [B, T, 5, K]; the solver hands them out as [B, K, T, .] views.
+loop. Each step runs a SIMD lane loop (noise draws, noise recursion, bicycle step and the costmap
+cell of every lane), one copy loop per stored variable (sampled controls, and states in the last
+iteration), and a scalar loop that gathers the cell costs (indirect loads keep a loop scalar, so
+they get their own short loop). Per-lane state
+lives in per-task rows of scratch arrays allocated once per solve, with fixed offsets per
+variable: as arguments of the parallel loop (indexed, not sliced: a view made inside the loop
+turns numba's no-alias marking of its arguments off) they are known not to alias the other arrays,
+so LLVM vectorizes without runtime checks. Sample indices k0 + lane are cast to unsigned: numba
+wraps negative signed indices, which makes the store address non-affine and the loop scalar.
+Sampled controls and states are stored lane-contiguous, [B, T, 2, K] and [B, T, 5, K]; the
+solver hands them out as [B, K, T, .] views. Problems are solved one after the other (the samples
+of one stay in cache between the rollout and the update), their samples in parallel.
 
 Everything here is a mirror of a documented pure function elsewhere: the model of ``model.py``,
 the draws of ``random.py``, the cost of ``cost.py`` (nearest cell by the floor convention of
@@ -19,7 +27,7 @@ import numpy as np
 
 from riskmap.mppi.model import P_DMAX, P_VMAX, P_VMIN, rk2_step
 from riskmap.mppi.noise import ALPHA, DRIVE, INIT, KEEP
-from riskmap.mppi.random import normal_draw, sample_key
+from riskmap.mppi.random import normal_pair, sample_key
 
 LANES = 64
 """Samples per inner SIMD loop."""
@@ -30,117 +38,203 @@ BISECTION_STEPS = 30
 LOG_LAMBDA_SPAN = 12.0
 """The bracket is mean(c - c_min) * exp(+-LOG_LAMBDA_SPAN)."""
 
-# Offsets of the per-lane scratch variables.
+# Offsets (in lanes) of the per-lane scratch variables.
 _S_X, _S_Y, _S_YAW, _S_C, _S_S, _S_V, _S_D, _S_DZV, _S_DZD, _S_EV, _S_ED, _S_COST = range(12)
-_NUM_SCRATCH = 12
+_S_VT, _S_DT = 12, 13  # the sampled controls (v_target, delta_target) of the step
+_NUM_SCRATCH = 14
+_OFF_MAP = -1
+"""Cell index of a lane whose position is off the map."""
 
 
 @numba.njit(inline="always")
-def _rollout_lanes(b, k0, width, x0, goal, costmap, grid, oob, p, noise, key, table, u_nom,
-                   u_samples, states, store_states, costs, scratch, keys, goal_weight):  # type: ignore[no-untyped-def]  # fmt: skip
-    """Sample, roll out and score samples k0 .. k0 + width of problem b."""
-    T = u_nom.shape[1]
-    ox, oy, res, nx, ny = grid[0], grid[1], grid[2], grid[3], grid[4]
-    ny_int = costmap.shape[1] // int(nx)
-    K = costs.shape[1]
+def _init_lanes(b, k0, width, x0, noise, key, constants, scratch, keys, row, K):
+    """Keys, initial state and initial noise rates of samples k0 .. k0 + width of problem b."""
     L = LANES
     cos0, sin0 = np.cos(x0[b, 2]), np.sin(x0[b, 2])
+    zero = scratch.dtype.type(0.0)
     for lane in range(width):
-        k = k0 + lane
-        keys[lane] = sample_key(key, np.uint64(b * K + k))
-        scratch[_S_X * L + lane] = x0[b, 0]
-        scratch[_S_Y * L + lane] = x0[b, 1]
-        scratch[_S_YAW * L + lane] = x0[b, 2]
-        scratch[_S_C * L + lane] = cos0
-        scratch[_S_S * L + lane] = sin0
-        scratch[_S_V * L + lane] = x0[b, 3]
-        scratch[_S_D * L + lane] = x0[b, 4]
-        scratch[_S_DZV * L + lane] = noise[INIT, 0] * normal_draw(keys[lane], 0, table)
-        scratch[_S_DZD * L + lane] = noise[INIT, 1] * normal_draw(keys[lane], 1, table)
-        scratch[_S_EV * L + lane] = 0.0
-        scratch[_S_ED * L + lane] = 0.0
-        scratch[_S_COST * L + lane] = 0.0
+        keys[row, lane] = sample_key(key, b * K + k0 + lane)
+        n_v, n_d = normal_pair(keys[row, lane], 0, constants)
+        scratch[row, _S_X * L + lane] = x0[b, 0]
+        scratch[row, _S_Y * L + lane] = x0[b, 1]
+        scratch[row, _S_YAW * L + lane] = x0[b, 2]
+        scratch[row, _S_C * L + lane] = cos0
+        scratch[row, _S_S * L + lane] = sin0
+        scratch[row, _S_V * L + lane] = x0[b, 3]
+        scratch[row, _S_D * L + lane] = x0[b, 4]
+        scratch[row, _S_DZV * L + lane] = noise[INIT, 0] * n_v
+        scratch[row, _S_DZD * L + lane] = noise[INIT, 1] * n_d
+        scratch[row, _S_EV * L + lane] = zero
+        scratch[row, _S_ED * L + lane] = zero
+        scratch[row, _S_COST * L + lane] = zero
+
+
+@numba.njit(inline="always")
+def _step_lanes(b, t, width, grid, p, noise, constants, u_nom, scratch, keys, cells, row):
+    """Step t of the lanes: draw the noise, sample the controls, step the model, find the cell.
+
+    Writes the sampled controls and the new state into scratch and the flat costmap index
+    (ix * ny + iy, or ``_OFF_MAP``) of the new position into cells.
+    """
+    L = LANES
+    zero = scratch.dtype.type(0.0)
+    one = scratch.dtype.type(1.0)
+    ox, oy, res, nx, ny = grid[0], grid[1], grid[2], grid[3], grid[4]
+    ny_int = np.int32(ny)
+    nominal_v, nominal_d = u_nom[b, t, 0], u_nom[b, t, 1]
+    lo_v, hi_v = p[P_VMIN] - nominal_v, p[P_VMAX] - nominal_v
+    lo_d, hi_d = -p[P_DMAX] - nominal_d, p[P_DMAX] - nominal_d
     alpha_v, alpha_d = noise[ALPHA, 0], noise[ALPHA, 1]
     drive_v, drive_d = noise[DRIVE, 0], noise[DRIVE, 1]
     keep_v, keep_d = noise[KEEP, 0], noise[KEEP, 1]
-    for t in range(T):
-        nominal_v, nominal_d = u_nom[b, t, 0], u_nom[b, t, 1]
-        lo_v, hi_v = p[P_VMIN] - nominal_v, p[P_VMAX] - nominal_v
-        lo_d, hi_d = -p[P_DMAX] - nominal_d, p[P_DMAX] - nominal_d
-        for lane in range(width):
-            # Noise: dz <- alpha dz + drive n;  eps <- clip(keep * eps + dz, limits - nominal).
-            dzv = alpha_v * scratch[_S_DZV * L + lane] + drive_v * normal_draw(
-                keys[lane], 2 + 2 * t, table
-            )
-            dzd = alpha_d * scratch[_S_DZD * L + lane] + drive_d * normal_draw(
-                keys[lane], 3 + 2 * t, table
-            )
-            ev = min(max(keep_v * scratch[_S_EV * L + lane] + dzv, lo_v), hi_v)
-            ed = min(max(keep_d * scratch[_S_ED * L + lane] + dzd, lo_d), hi_d)
-            scratch[_S_DZV * L + lane] = dzv
-            scratch[_S_DZD * L + lane] = dzd
-            scratch[_S_EV * L + lane] = ev
-            scratch[_S_ED * L + lane] = ed
-            v_target = nominal_v + ev
-            delta_target = nominal_d + ed
-            u_samples[b, t, 0, k0 + lane] = v_target
-            u_samples[b, t, 1, k0 + lane] = delta_target
-            x, y, yaw, c, s, v, d = rk2_step(
-                scratch[_S_X * L + lane],
-                scratch[_S_Y * L + lane],
-                scratch[_S_YAW * L + lane],
-                scratch[_S_C * L + lane],
-                scratch[_S_S * L + lane],
-                scratch[_S_V * L + lane],
-                scratch[_S_D * L + lane],
-                v_target,
-                delta_target,
-                p,
-            )
-            scratch[_S_X * L + lane] = x
-            scratch[_S_Y * L + lane] = y
-            scratch[_S_YAW * L + lane] = yaw
-            scratch[_S_C * L + lane] = c
-            scratch[_S_S * L + lane] = s
-            scratch[_S_V * L + lane] = v
-            scratch[_S_D * L + lane] = d
-            # Nearest cell, floor convention of GridSpec.world_to_cell (clamp, then truncate).
-            fx = (x - ox) / res
-            fy = (y - oy) / res
-            inside = (fx >= 0.0) & (fx < nx) & (fy >= 0.0) & (fy < ny)
-            ix = int(min(max(fx, 0.0), nx - 1.0))
-            iy = int(min(max(fy, 0.0), ny - 1.0))
-            cell_cost = costmap[b, ix * ny_int + iy]
-            scratch[_S_COST * L + lane] += cell_cost if inside else oob[b]
-            if store_states:
-                states[b, t, 0, k0 + lane] = x
-                states[b, t, 1, k0 + lane] = y
-                states[b, t, 2, k0 + lane] = yaw
-                states[b, t, 3, k0 + lane] = v
-                states[b, t, 4, k0 + lane] = d
-    gx, gy = goal[b, 0], goal[b, 1]
     for lane in range(width):
-        dx = scratch[_S_X * L + lane] - gx
-        dy = scratch[_S_Y * L + lane] - gy
-        costs[b, k0 + lane] = scratch[_S_COST * L + lane] + goal_weight * np.sqrt(dx * dx + dy * dy)
+        # Noise: dz <- alpha dz + drive n;  eps <- clip(keep * eps + dz, limits - nominal).
+        n_v, n_d = normal_pair(keys[row, lane], 1 + t, constants)
+        dzv = alpha_v * scratch[row, _S_DZV * L + lane] + drive_v * n_v
+        dzd = alpha_d * scratch[row, _S_DZD * L + lane] + drive_d * n_d
+        ev = min(max(keep_v * scratch[row, _S_EV * L + lane] + dzv, lo_v), hi_v)
+        ed = min(max(keep_d * scratch[row, _S_ED * L + lane] + dzd, lo_d), hi_d)
+        scratch[row, _S_DZV * L + lane] = dzv
+        scratch[row, _S_DZD * L + lane] = dzd
+        scratch[row, _S_EV * L + lane] = ev
+        scratch[row, _S_ED * L + lane] = ed
+        v_target = nominal_v + ev
+        delta_target = nominal_d + ed
+        scratch[row, _S_VT * L + lane] = v_target
+        scratch[row, _S_DT * L + lane] = delta_target
+        x, y, yaw, c, s, v, d = rk2_step(
+            scratch[row, _S_X * L + lane],
+            scratch[row, _S_Y * L + lane],
+            scratch[row, _S_YAW * L + lane],
+            scratch[row, _S_C * L + lane],
+            scratch[row, _S_S * L + lane],
+            scratch[row, _S_V * L + lane],
+            scratch[row, _S_D * L + lane],
+            v_target,
+            delta_target,
+            p,
+        )
+        scratch[row, _S_X * L + lane] = x
+        scratch[row, _S_Y * L + lane] = y
+        scratch[row, _S_YAW * L + lane] = yaw
+        scratch[row, _S_C * L + lane] = c
+        scratch[row, _S_S * L + lane] = s
+        scratch[row, _S_V * L + lane] = v
+        scratch[row, _S_D * L + lane] = d
+        # Nearest cell, floor convention of GridSpec.world_to_cell (clamp, then truncate).
+        fx = (x - ox) / res
+        fy = (y - oy) / res
+        inside = (fx >= zero) & (fx < nx) & (fy >= zero) & (fy < ny)
+        ix = np.int32(min(max(fx, zero), nx - one))
+        iy = np.int32(min(max(fy, zero), ny - one))
+        cells[row, lane] = ix * ny_int + iy if inside else np.int32(_OFF_MAP)
 
 
 @numba.njit(inline="always")
-def _exp_neg(x):  # type: ignore[no-untyped-def]
+def _store_lanes(offset, width, scratch, row, out, b, t, j, k0):
+    """Copy the scratch variable at ``offset`` into out[b, t, j, k0 : k0 + width].
+
+    One store stream per loop: two into the same array at a distance known only at run time
+    need an overlap check, which LLVM hoists out of the step loop where it always fails.
+    """
+    for lane in range(width):
+        out[b, t, j, np.uint64(k0 + lane)] = scratch[row, offset * LANES + lane]
+
+
+@numba.njit(inline="always")
+def _add_cell_costs(b, width, costmap, oob, cells, scratch, row):
+    """Add the cost of each lane's cell (or the off-map cost) to its running cost."""
+    L = LANES
+    for lane in range(width):
+        cell = cells[row, lane]
+        scratch[row, _S_COST * L + lane] += costmap[b, cell] if cell != _OFF_MAP else oob[b]
+
+
+@numba.njit(inline="always")
+def _finish_lanes(b, k0, width, goal, goal_weight, scratch, row, costs):
+    """Total cost: running cost plus goal_weight times the final distance to the goal."""
+    L = LANES
+    gx, gy = goal[b, 0], goal[b, 1]
+    for lane in range(width):
+        dx = scratch[row, _S_X * L + lane] - gx
+        dy = scratch[row, _S_Y * L + lane] - gy
+        distance = np.sqrt(dx * dx + dy * dy)
+        costs[b, np.uint64(k0 + lane)] = scratch[row, _S_COST * L + lane] + goal_weight * distance
+
+
+@numba.njit(inline="always")
+def _rollout_chunk(
+    b,
+    k0,
+    width,
+    x0,
+    goal,
+    costmap,
+    grid,
+    oob,
+    p,
+    noise,
+    key,
+    constants,
+    goal_weight,
+    u_nom,
+    u_samples,
+    states,
+    store,
+    costs,
+    scratch,
+    keys,
+    cells,
+    row,
+):
+    """Sample, roll out and score samples k0 .. k0 + width of problem b (scratch row ``row``)."""
+    K = costs.shape[1]
+    _init_lanes(b, k0, width, x0, noise, key, constants, scratch, keys, row, K)
+    for t in range(u_nom.shape[1]):
+        _step_lanes(b, t, width, grid, p, noise, constants, u_nom, scratch, keys, cells, row)
+        _store_lanes(_S_VT, width, scratch, row, u_samples, b, t, 0, k0)
+        _store_lanes(_S_DT, width, scratch, row, u_samples, b, t, 1, k0)
+        if store:
+            _store_lanes(_S_X, width, scratch, row, states, b, t, 0, k0)
+            _store_lanes(_S_Y, width, scratch, row, states, b, t, 1, k0)
+            _store_lanes(_S_YAW, width, scratch, row, states, b, t, 2, k0)
+            _store_lanes(_S_V, width, scratch, row, states, b, t, 3, k0)
+            _store_lanes(_S_D, width, scratch, row, states, b, t, 4, k0)
+        _add_cell_costs(b, width, costmap, oob, cells, scratch, row)
+    _finish_lanes(b, k0, width, goal, goal_weight, scratch, row, costs)
+
+
+@numba.njit(inline="always")
+def _exp_neg(x):
     """exp(-x) for x >= 0 by (Taylor-8 of exp(-x / 256))^256; 0 beyond EXP_UNDERFLOW.
 
     Relative error about 3e-8 in float64: it only steers the temperature bisection.
     """
     y = -x * (1.0 / 256.0)
-    e = 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (
-        1.0 / 120.0 + y * (1.0 / 720.0 + y * (1.0 / 5040.0 + y * (1.0 / 40320.0))))))))  # fmt: skip
+    e = 1.0 + y * (
+        1.0
+        + y
+        * (
+            0.5
+            + y
+            * (
+                1.0 / 6.0
+                + y
+                * (
+                    1.0 / 24.0
+                    + y
+                    * (1.0 / 120.0 + y * (1.0 / 720.0 + y * (1.0 / 5040.0 + y * (1.0 / 40320.0))))
+                )
+            )
+        )
+    )
     for _ in range(8):
         e = e * e
     return e if x < EXP_UNDERFLOW else 0.0
 
 
 @numba.njit(fastmath=True)
-def _ess_at(costs_b, c_min, inv_lambda):  # type: ignore[no-untyped-def]
+def _ess_at(costs_b, c_min, inv_lambda):
     """Effective sample size (sum w)^2 / sum w^2 of the weights exp(-(c - c_min) / lambda)."""
     total = 0.0
     total_sq = 0.0
@@ -152,7 +246,7 @@ def _ess_at(costs_b, c_min, inv_lambda):  # type: ignore[no-untyped-def]
 
 
 @numba.njit
-def _temperature(costs_b, c_min, fixed_lambda, target_ess):  # type: ignore[no-untyped-def]
+def _temperature(costs_b, c_min, fixed_lambda, target_ess):
     """lambda of one problem: fixed, or by bisection on log(lambda) so the ESS reaches target."""
     if target_ess <= 0.0:
         return fixed_lambda
@@ -171,7 +265,7 @@ def _temperature(costs_b, c_min, fixed_lambda, target_ess):  # type: ignore[no-u
 
 
 @numba.njit
-def _weights(costs_b, lam, out):  # type: ignore[no-untyped-def]
+def _weights(costs_b, lam, out):
     """Normalized weights exp(-(c - c_min) / lam) into out; returns the ESS 1 / sum(w^2)."""
     c_min = np.min(costs_b)
     total = 0.0
@@ -188,7 +282,7 @@ def _weights(costs_b, lam, out):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(fastmath=True)
-def _weighted_mean(weights_b, samples_row):  # type: ignore[no-untyped-def]
+def _weighted_mean(weights_b, samples_row):
     acc = 0.0
     for k in range(weights_b.shape[0]):
         acc += weights_b[k] * samples_row[k]
@@ -196,36 +290,75 @@ def _weighted_mean(weights_b, samples_row):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(parallel=True, error_model="numpy", cache=True)
-def solve_kernel(x0, goal, costmap, grid, oob, p, noise, keys, table, goal_weight, fixed_lambda,
-                 target_ess, u_nom, u_samples, states, costs, weights, lambdas, ess):  # type: ignore[no-untyped-def]  # fmt: skip
+def solve_kernel(
+    x0,
+    goal,
+    costmap,
+    grid,
+    oob,
+    p,
+    noise,
+    keys,
+    constants,
+    goal_weight,
+    fixed_lambda,
+    target_ess,
+    u_nom,
+    u_samples,
+    states,
+    costs,
+    weights,
+    lambdas,
+    ess,
+):
     """Run ``keys.shape[0]`` MPPI iterations on B problems; updates u_nom in place.
 
     x0 [B, 5], goal [B, 2], costmap [B, nx * ny] (flat, ix * ny + iy), grid [5] = (ox, oy, res,
     nx, ny), oob [B] (cost of a step off the map), p (model params), noise [4, 2], keys uint64
-    [iterations], table float32 normal knots, goal_weight, fixed_lambda, target_ess (samples;
+    [iterations], constants (``NORMAL_CONSTANTS``), goal_weight, fixed_lambda, target_ess (samples;
     <= 0 for the fixed lambda). Outputs: u_nom [B, T, 2], u_samples [B, T, 2, K],
     states [B, T, 5, K] (last iteration only), costs, weights [B, K], lambdas, ess [B].
     """
     B, K = costs.shape
+    T = u_nom.shape[1]
     chunks = (K + LANES - 1) // LANES
     iterations = keys.shape[0]
-    for it in range(iterations):
-        store = it == iterations - 1
-        for task in numba.prange(B * chunks):
-            b = task // chunks
-            k0 = (task % chunks) * LANES
-            width = min(LANES, K - k0)
-            scratch = np.empty(_NUM_SCRATCH * LANES, dtype=costs.dtype)
-            lane_keys = np.empty(LANES, dtype=np.uint64)
-            _rollout_lanes(b, k0, width, x0, goal, costmap, grid, oob, p, noise, keys[it], table,
-                           u_nom, u_samples, states, store, costs, scratch, lane_keys, goal_weight)  # fmt: skip
-        for b in numba.prange(B):
+    scratch = np.empty((chunks, _NUM_SCRATCH * LANES), dtype=costs.dtype)
+    lane_keys = np.empty((chunks, LANES), dtype=np.uint32)
+    cells = np.empty((chunks, LANES), dtype=np.int32)
+    for b in range(B):  # one problem at a time: its samples stay in cache between the passes
+        for it in range(iterations):
+            store = it == iterations - 1
+            for chunk in numba.prange(chunks):
+                k0 = chunk * LANES
+                width = min(LANES, K - k0)
+                _rollout_chunk(
+                    b,
+                    k0,
+                    width,
+                    x0,
+                    goal,
+                    costmap,
+                    grid,
+                    oob,
+                    p,
+                    noise,
+                    np.uint32(keys[it]),
+                    constants,
+                    goal_weight,
+                    u_nom,
+                    u_samples,
+                    states,
+                    store,
+                    costs,
+                    scratch,
+                    lane_keys,
+                    cells,
+                    chunk,
+                )
             c_min = np.min(costs[b])
             lambdas[b] = _temperature(costs[b], c_min, fixed_lambda, target_ess)
             ess[b] = _weights(costs[b], lambdas[b], weights[b])
-        T = u_nom.shape[1]
-        for task in numba.prange(B * T * 2):
-            b = task // (T * 2)
-            t = (task // 2) % T
-            j = task % 2
-            u_nom[b, t, j] = _weighted_mean(weights[b], u_samples[b, t, j])
+            for task in numba.prange(T * 2):
+                t, j = task // 2, task % 2
+                u_nom[b, t, j] = _weighted_mean(weights[b], u_samples[b, t, j])

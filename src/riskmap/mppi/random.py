@@ -1,25 +1,30 @@
 """Counter-based standard normals, identical in the numba kernel and in torch.
 
 Both MPPI backends draw the same numbers from (solve key, problem b, sample k, draw j), so given
-the same seed they sample the same noise; the draws need no generator state and cost a few integer
-operations plus one table lookup, which the fused kernel vectorizes (calling a library normal
-generator took longer than the whole solve: REFERENCE_NOTES 2).
+the same seed they sample the same noise; the draws need no generator state and cost integer
+operations and float32 arithmetic only (no table lookup, no library call), so the fused kernel
+vectorizes them (calling a library normal generator took longer than the whole solve:
+REFERENCE_NOTES 2).
 
 - Hash: Wellons' ``lowbias32`` integer finaliser on 32-bit words, a bijection with good avalanche.
-- Streams: ``sample_key = hash(iteration_key + hash(b * K + k))``; draw j of a sample is
-  ``hash(sample_key + j * GOLDEN)`` (all mod 2^32). Draw order per sample: j = 0, 1 are the OU
+- Streams: ``sample_key = hash(iteration_key + hash(b * K + k))``; the hash of draw j of a sample
+  is ``hash(sample_key + j * GOLDEN)`` (all mod 2^32). Draw order per sample: j = 0, 1 are the OU
   initial rates (v, delta), j = 2 + 2t and 3 + 2t the driving noise of step t.
-- Uniform -> normal: a piecewise-linear inverse normal CDF on ``NORMAL_TABLE_BINS`` equal-probability
-  bins (top 12 bits choose the bin, the low 20 bits place the value in it). The two tail bins are
-  widened so each keeps the normal's conditional tail mean, and the table is scaled so the draws
-  have unit variance exactly. Draws are bounded at about +-4.0 sigma (a normal exceeds that with
-  probability 6e-5); within the bulk the CDF error is below 1e-4.
+- Hashes -> normals: Box-Muller on the pair of draws (2m, 2m + 1). The hash of draw 2m gives
+  u = (2 floor(h / 2^9) + 1) / 2^24 in (0, 1) and the radius sqrt(-2 ln u); the hash of draw 2m + 1
+  gives the angle: its top 2 bits the quadrant q, its next 24 bits a in [-pi/4, pi/4), angle
+  q pi/2 + a. Draw 2m is radius * cos(angle), draw 2m + 1 radius * sin(angle).
+- Arithmetic, float32 throughout and in the same operation order in both backends (so they agree
+  bit for bit): u is normalised to [0.5, 1) by exact integer shifts, ln by 2 atanh((u - 1) /
+  (u + 1)) to degree 9 on [sqrt(1/2), sqrt(2)), sin and cos by Taylor polynomials (degree 9 / 10)
+  on [-pi/4, pi/4]. The polynomial errors (below 3e-8) are under float32 rounding; the draws are
+  float32 Box-Muller normals up to a few float32 ulps, bounded by |n| <= sqrt(48 ln 2) = 5.77
+  (a normal exceeds that with probability 8e-9).
 """
 
 from __future__ import annotations
 
 import math
-from statistics import NormalDist
 
 import numba
 import numpy as np
@@ -28,64 +33,137 @@ import torch
 MASK32 = 0xFFFFFFFF
 GOLDEN = 0x9E3779B9
 """2^32 / golden ratio, odd: j -> j * GOLDEN is a bijection mod 2^32."""
-NORMAL_TABLE_BITS = 12
-NORMAL_TABLE_BINS = 1 << NORMAL_TABLE_BITS
-_FRACTION_BITS = 32 - NORMAL_TABLE_BITS
-_FRACTION_MASK = (1 << _FRACTION_BITS) - 1
-_FRACTION_SCALE = 1.0 / (1 << _FRACTION_BITS)
 _MUL1 = 0x21F0AAAD
 _MUL2 = 0x735A2D97
+_UNIFORM_BITS = 24
+"""u and the angle fraction are 24-bit fixed-point numbers: exact in float32."""
+_NORMALIZE_SHIFTS = (16, 8, 4, 2, 1)
+
+# Offsets of the generator's float32 constants in ``NORMAL_CONSTANTS``.
+_T_UNIT, _T_ONE, _T_SQRT_HALF, _T_LN2, _T_ANGLE, _T_QUARTER_PI = range(6)
+_T_LOG = 6  # 5 coefficients of ln(u) / s in s^2, s = (u - 1) / (u + 1)
+_T_SIN = 11  # 5 coefficients of sin(a) / a in a^2
+_T_COS = 16  # 6 coefficients of cos(a) in a^2
+_NUM_CONSTANTS = 22
 
 
-def _build_normal_table() -> np.ndarray:
-    """Knots [NORMAL_TABLE_BINS + 1] of the piecewise-linear inverse CDF (float64)."""
-    n = NORMAL_TABLE_BINS
-    dist = NormalDist()
-    knots = np.array([dist.inv_cdf(j / n) if 0 < j < n else 0.0 for j in range(n + 1)])
-    # Tail bins: uniform on [t0, t1] with mean equal to E[Z | Z < t1] = -pdf(t1) / cdf(t1).
-    t1 = knots[1]
-    tail_mean = -dist.pdf(t1) / dist.cdf(t1)
-    knots[0] = 2.0 * tail_mean - t1
-    knots[n] = -knots[0]
-    # Each bin is uniform on [a, b] with probability 1/n: E[z^2] = mean((a^2 + ab + b^2) / 3).
-    a, b = knots[:-1], knots[1:]
-    second_moment = float(np.mean((a * a + a * b + b * b) / 3.0))
-    return knots / math.sqrt(second_moment)
+def _build_normal_constants() -> np.ndarray:
+    """The generator's constants (float64; see the ``_T_*`` offsets)."""
+    coef = np.zeros(_NUM_CONSTANTS)
+    coef[_T_UNIT] = 2.0**-_UNIFORM_BITS
+    coef[_T_ONE] = 1.0
+    coef[_T_SQRT_HALF] = math.sqrt(0.5)
+    coef[_T_LN2] = math.log(2.0)
+    coef[_T_ANGLE] = 0.5 * math.pi * 2.0**-_UNIFORM_BITS
+    coef[_T_QUARTER_PI] = 0.25 * math.pi
+    coef[_T_LOG : _T_LOG + 5] = [2.0 / (2 * n + 1) for n in range(5)]
+    coef[_T_SIN : _T_SIN + 5] = [(-1.0) ** n / math.factorial(2 * n + 1) for n in range(5)]
+    coef[_T_COS : _T_COS + 6] = [(-1.0) ** n / math.factorial(2 * n) for n in range(6)]
+    return coef
 
 
-NORMAL_TABLE = _build_normal_table().astype(np.float32)
-"""float32 [NORMAL_TABLE_BINS + 1] knots; draws are float32 whatever the solve's dtype."""
-
-
-@numba.njit(inline="always")
-def hash32(x: np.uint64) -> np.uint64:
-    """lowbias32 on the low 32 bits of x; returns a value in [0, 2^32)."""
-    x = x & np.uint64(MASK32)
-    x ^= x >> np.uint64(16)
-    x = (x * np.uint64(_MUL1)) & np.uint64(MASK32)
-    x ^= x >> np.uint64(15)
-    x = (x * np.uint64(_MUL2)) & np.uint64(MASK32)
-    x ^= x >> np.uint64(15)
-    return x
+NORMAL_CONSTANTS = _build_normal_constants().astype(np.float32)
+"""float32 [22] constants of the uniform -> normal map; draws are float32 in every backend."""
 
 
 @numba.njit(inline="always")
-def sample_key(iteration_key: np.uint64, stream: np.uint64) -> np.uint64:
-    """Key of one sample's stream (stream = b * K + k)."""
-    return hash32(iteration_key + hash32(stream))
+def hash32(x: np.uint32) -> np.uint32:
+    """lowbias32 of a 32-bit word.
 
-
-@numba.njit(inline="always")
-def normal_draw(key: np.uint64, j: int, table: np.ndarray) -> float:
-    """Draw j of the stream with this key: a float32 (approximately) standard normal number.
-
-    table: float32 ``NORMAL_TABLE``; draws are float32 in every backend and solve dtype.
+    numba widens integer arithmetic to 64 bits; truncating every step back to uint32 lets LLVM
+    keep the whole hash in 32-bit lanes (twice the SIMD width of 64-bit ones).
     """
-    h = hash32(key + np.uint64(j) * np.uint64(GOLDEN))
-    i = h >> np.uint64(_FRACTION_BITS)
-    f = np.float32(h & np.uint64(_FRACTION_MASK)) * np.float32(_FRACTION_SCALE)
-    lo = table[i]
-    return lo + f * (table[i + np.uint64(1)] - lo)
+    x1 = np.uint32(x ^ (x >> np.uint32(16)))
+    x2 = np.uint32(x1 * np.uint32(_MUL1))
+    x3 = np.uint32(x2 ^ (x2 >> np.uint32(15)))
+    x4 = np.uint32(x3 * np.uint32(_MUL2))
+    return np.uint32(x4 ^ (x4 >> np.uint32(15)))
+
+
+@numba.njit(inline="always")
+def sample_key(iteration_key: np.uint32, stream: int) -> np.uint32:
+    """Key of one sample's stream (stream = b * K + k)."""
+    return hash32(np.uint32(iteration_key + hash32(np.uint32(stream))))
+
+
+@numba.njit(inline="always")
+def _normalize(n, e, shift):
+    """(n << shift, e + shift) where n < 2^(24 - shift), else (n, e) (uint32)."""
+    small = n < np.uint32(1 << (_UNIFORM_BITS - shift))
+    return (np.uint32(n << np.uint32(shift)) if small else n), (
+        np.uint32(e + np.uint32(shift)) if small else e
+    )
+
+
+@numba.njit(inline="always")
+def _radius(h, coef):
+    """sqrt(-2 ln u) of u = (2 floor(h / 2^9) + 1) / 2^24 (float32)."""
+    n0 = np.uint32(((h >> np.uint32(9)) << np.uint32(1)) | np.uint32(1))  # u = n0 / 2^24
+    n1, e1 = _normalize(n0, np.uint32(0), _NORMALIZE_SHIFTS[0])
+    n2, e2 = _normalize(n1, e1, _NORMALIZE_SHIFTS[1])
+    n3, e3 = _normalize(n2, e2, _NORMALIZE_SHIFTS[2])
+    n4, e4 = _normalize(n3, e3, _NORMALIZE_SHIFTS[3])
+    n5, e5 = _normalize(n4, e4, _NORMALIZE_SHIFTS[4])
+    m = np.float32(n5) * coef[_T_UNIT]  # u = m 2^-e5, m in [0.5, 1)
+    low = m < coef[_T_SQRT_HALF]
+    r = m + m if low else m  # u = r 2^-exponent, r in [sqrt(1/2), sqrt(2))
+    exponent = np.float32(np.uint32(e5 + np.uint32(1)) if low else e5)
+    s = (r - coef[_T_ONE]) / (r + coef[_T_ONE])
+    z = s * s
+    log_r = s * (
+        coef[_T_LOG]
+        + z
+        * (
+            coef[_T_LOG + 1]
+            + z * (coef[_T_LOG + 2] + z * (coef[_T_LOG + 3] + z * coef[_T_LOG + 4]))
+        )
+    )
+    minus_log_u = exponent * coef[_T_LN2] - log_r
+    return np.sqrt(minus_log_u + minus_log_u)
+
+
+@numba.njit(inline="always")
+def _cos_sin(h, coef):
+    """(cos, sin) of the angle q pi/2 + a of hash h (float32)."""
+    fraction = np.float32(
+        np.uint32((h >> np.uint32(32 - 2 - _UNIFORM_BITS)) & np.uint32((1 << _UNIFORM_BITS) - 1))
+    )
+    a = fraction * coef[_T_ANGLE] - coef[_T_QUARTER_PI]
+    z = a * a
+    sin_a = a * (
+        coef[_T_SIN]
+        + z
+        * (
+            coef[_T_SIN + 1]
+            + z * (coef[_T_SIN + 2] + z * (coef[_T_SIN + 3] + z * coef[_T_SIN + 4]))
+        )
+    )
+    cos_a = coef[_T_COS] + z * (
+        coef[_T_COS + 1]
+        + z
+        * (
+            coef[_T_COS + 2]
+            + z * (coef[_T_COS + 3] + z * (coef[_T_COS + 4] + z * coef[_T_COS + 5]))
+        )
+    )
+    odd = (h >> np.uint32(30)) & np.uint32(1) == np.uint32(1)
+    flip = h >> np.uint32(31) == np.uint32(1)
+    cos_q = -sin_a if odd else cos_a
+    sin_q = cos_a if odd else sin_a
+    return (-cos_q if flip else cos_q), (-sin_q if flip else sin_q)
+
+
+@numba.njit(inline="always")
+def normal_pair(key: np.uint32, m: int, coef: np.ndarray) -> tuple[float, float]:
+    """Draws 2m and 2m + 1 of the stream with this key: two float32 standard normal numbers.
+
+    coef: float32 ``NORMAL_CONSTANTS``; draws are float32 in every backend and solve dtype.
+    """
+    h_radius = hash32(np.uint32(key + np.uint32(2 * m) * np.uint32(GOLDEN)))
+    h_angle = hash32(np.uint32(key + np.uint32(2 * m + 1) * np.uint32(GOLDEN)))
+    radius = _radius(h_radius, coef)
+    cos_q, sin_q = _cos_sin(h_angle, coef)
+    return radius * cos_q, radius * sin_q
 
 
 def iteration_keys(seed: int, solve_index: int, iterations: int) -> np.ndarray:
@@ -115,20 +193,57 @@ def _hash32_torch(x: torch.Tensor) -> torch.Tensor:
     return x ^ (x >> 15)
 
 
-def normals_torch(
-    iteration_key: int, B: int, K: int, num_draws: int, table: torch.Tensor
-) -> torch.Tensor:
-    """The draws of every sample of one iteration: float32 [B, K, num_draws] on the table's device.
+def _radius_torch(h: torch.Tensor, coef: torch.Tensor) -> torch.Tensor:
+    """``_radius`` on int64 hashes: float32 of the same shape."""
+    n = ((h >> 9) << 1) | 1
+    e = torch.zeros_like(n)
+    for shift in _NORMALIZE_SHIFTS:
+        small = n < (1 << (_UNIFORM_BITS - shift))
+        n = torch.where(small, n << shift, n)
+        e = torch.where(small, e + shift, e)
+    m = n.to(torch.float32) * coef[_T_UNIT]
+    low = m < coef[_T_SQRT_HALF]
+    r = torch.where(low, m + m, m)
+    exponent = torch.where(low, e + 1, e).to(torch.float32)
+    s = (r - coef[_T_ONE]) / (r + coef[_T_ONE])
+    z = s * s
+    c = coef[_T_LOG : _T_LOG + 5]
+    log_r = s * (c[0] + z * (c[1] + z * (c[2] + z * (c[3] + z * c[4]))))
+    minus_log_u = exponent * coef[_T_LN2] - log_r
+    # torch's float32 sqrt is not correctly rounded; the float64 one, rounded to float32, is.
+    return torch.sqrt((minus_log_u + minus_log_u).to(torch.float64)).to(torch.float32)
 
-    table: ``NORMAL_TABLE`` as a float32 tensor. Equal to ``normal_draw`` in the kernel.
+
+def _cos_sin_torch(h: torch.Tensor, coef: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``_cos_sin`` on int64 hashes: two float32 tensors of the same shape."""
+    fraction = ((h >> (32 - 2 - _UNIFORM_BITS)) & ((1 << 24) - 1)).to(torch.float32)
+    a = fraction * coef[_T_ANGLE] - coef[_T_QUARTER_PI]
+    z = a * a
+    s, c = coef[_T_SIN : _T_SIN + 5], coef[_T_COS : _T_COS + 6]
+    sin_a = a * (s[0] + z * (s[1] + z * (s[2] + z * (s[3] + z * s[4]))))
+    cos_a = c[0] + z * (c[1] + z * (c[2] + z * (c[3] + z * (c[4] + z * c[5]))))
+    odd = ((h >> 30) & 1) == 1
+    flip = (h >> 31) == 1
+    cos_q = torch.where(odd, -sin_a, cos_a)
+    sin_q = torch.where(odd, cos_a, sin_a)
+    return torch.where(flip, -cos_q, cos_q), torch.where(flip, -sin_q, sin_q)
+
+
+def normals_torch(
+    iteration_key: int, B: int, K: int, num_draws: int, coef: torch.Tensor
+) -> torch.Tensor:
+    """The draws of every sample of one iteration: float32 [B, K, num_draws] on coef's device.
+
+    num_draws is even (draws come in Box-Muller pairs). coef: ``NORMAL_CONSTANTS`` as a float32
+    tensor. Equal to ``normal_pair`` in the kernel.
     """
-    device = table.device
+    device = coef.device
     stream = torch.arange(B * K, dtype=torch.int64, device=device)  # [B*K]
     keys = _hash32_torch(iteration_key + _hash32_torch(stream))  # [B*K]
-    j = torch.arange(num_draws, dtype=torch.int64, device=device)
-    h = _hash32_torch(keys[:, None] + j[None, :] * GOLDEN)  # [B*K, num_draws]
-    index = h >> _FRACTION_BITS
-    fraction = (h & _FRACTION_MASK).to(torch.float32) * torch.tensor(_FRACTION_SCALE, dtype=torch.float32)
-    lo = table[index]
-    draws = lo + fraction * (table[index + 1] - lo)
+    m = torch.arange(num_draws // 2, dtype=torch.int64, device=device)  # pairs
+    h_radius = _hash32_torch(keys[:, None] + (2 * m)[None, :] * GOLDEN)  # [B*K, num_draws / 2]
+    h_angle = _hash32_torch(keys[:, None] + (2 * m + 1)[None, :] * GOLDEN)
+    radius = _radius_torch(h_radius, coef)
+    cos_q, sin_q = _cos_sin_torch(h_angle, coef)
+    draws = torch.stack((radius * cos_q, radius * sin_q), dim=-1)  # [B*K, num_draws / 2, 2]
     return draws.reshape(B, K, num_draws)

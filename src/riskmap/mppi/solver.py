@@ -38,7 +38,7 @@ from riskmap.mppi.model import (
     rollout_kernel,
 )
 from riskmap.mppi.noise import noise_coefficients, sample_controls
-from riskmap.mppi.random import NORMAL_TABLE, iteration_keys
+from riskmap.mppi.random import NORMAL_CONSTANTS, iteration_keys
 from riskmap.mppi.weights import effective_sample_size, softmin_weights, temperature_for_ess
 
 Array = Any
@@ -191,7 +191,7 @@ class MPPI:
             self._params,
             self._noise,
             keys,
-            NORMAL_TABLE,
+            NORMAL_CONSTANTS,
             dtype(cfg.goal_weight),
             dtype(cfg.temperature),
             float(self._target_ess_samples),
@@ -240,11 +240,11 @@ class MPPI:
         coefficients = torch.as_tensor(self._noise, device=device)
         u_min = torch.tensor(cfg.model.u_min, dtype=dtype, device=device)
         u_max = torch.tensor(cfg.model.u_max, dtype=dtype, device=device)
-        table = torch.as_tensor(NORMAL_TABLE, device=device)
+        constants = torch.as_tensor(NORMAL_CONSTANTS, device=device)
         B, K = x0.shape[0], cfg.num_samples
         x0_samples = x0[:, None, :].expand(B, K, STATE_DIM)
         for key in keys.tolist():
-            controls = sample_controls(u_nom, coefficients, u_min, u_max, key, K, table)
+            controls = sample_controls(u_nom, coefficients, u_min, u_max, key, K, constants)
             states = rollout(x0_samples, controls, cfg.dt, cfg.model)  # [B, K, T, 5]
             costs = trajectory_cost(states, goal, costmap, grid, cfg.goal_weight, out_of_map)
             if cfg.target_ess is None:
@@ -320,7 +320,9 @@ def _float_tensor(value: Array, name: str) -> torch.Tensor:
             raise ValueError(f"{name} must hold floating-point numbers, got dtype {value.dtype}")
         return torch.from_numpy(np.ascontiguousarray(value))
     if not isinstance(value, torch.Tensor):
-        raise ValueError(f"{name} must be a NumPy array or torch tensor, got {type(value).__name__}")
+        raise ValueError(
+            f"{name} must be a NumPy array or torch tensor, got {type(value).__name__}"
+        )
     if not value.is_floating_point():
         raise ValueError(f"{name} must hold floating-point numbers, got dtype {value.dtype}")
     return value
