@@ -1,0 +1,54 @@
+"""Conditional value at risk over an ensemble of costmaps (paper eqs. 5-6).
+
+With E members a cell's costs are an empirical distribution of E equally likely atoms. For
+nu in [0, 1], CVaR_nu is the mean of the upper tail of probability mass 1 - nu (Rockafellar and
+Uryasev): the m = (1 - nu) E largest atoms, where a fractional m takes that fraction of the next
+atom. For nu in [-1, 0) it is the mean of the lower tail of mass 1 + nu. So nu = 0 is the mean,
+nu -> +1 the max and nu -> -1 the min (taken as the limits), the value is continuous and
+monotone non-decreasing in nu, and it always lies within [min, max].
+
+This differs from the authors' code, which takes a quantile q and averages the members at or above
+it: that jumps as nu crosses each 1/E and its nu = -1 and +1 are undefined (they reject them).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+
+def tail_weights(num_members: int, nu: float) -> np.ndarray:
+    """Weights [E] of the ascending-sorted members whose dot product is CVaR_nu (sum to 1)."""
+    _check_nu(nu)
+    if num_members < 1:
+        raise ValueError(f"need at least one ensemble member, got {num_members}")
+    mass = (1.0 - abs(nu)) * num_members  # atoms in the tail
+    rank = np.arange(num_members, dtype=np.float64)  # 0 = the extreme atom of the tail
+    if mass <= 0.0:  # nu = +-1: the extreme atom alone
+        from_extreme = (rank == 0).astype(np.float64)
+    else:
+        from_extreme = np.clip(mass - rank, 0.0, 1.0) / mass
+    return from_extreme[::-1].copy() if nu >= 0 else from_extreme
+
+
+def cvar(costmaps: torch.Tensor | np.ndarray, nu: float) -> torch.Tensor | np.ndarray:
+    """CVaR_nu over the first axis: costmaps [E, ...] -> [...], in the library of the input.
+
+    nu in [-1, 1]: > 0 risk-averse (upper tail), < 0 risk-seeking (lower tail), 0 the mean.
+    """
+    _check_nu(nu)
+    if costmaps.ndim < 1 or costmaps.shape[0] < 1:
+        raise ValueError(f"costmaps must have shape [E, ...] with E >= 1, got {costmaps.shape}")
+    weights = tail_weights(int(costmaps.shape[0]), nu)
+    if isinstance(costmaps, torch.Tensor):
+        ordered = torch.sort(costmaps, dim=0).values
+        w = torch.as_tensor(weights, dtype=ordered.dtype, device=ordered.device)
+        return torch.tensordot(w, ordered, dims=1)
+    return np.tensordot(weights, np.sort(np.asarray(costmaps), axis=0), axes=1)
+
+
+def _check_nu(nu: float) -> None:
+    if not (isinstance(nu, int | float) and math.isfinite(nu) and -1.0 <= nu <= 1.0):
+        raise ValueError(f"nu (the CVaR risk level) must be a number in [-1, 1], got {nu!r}")

@@ -1,0 +1,39 @@
+"""CVaR: closed-form values and its invariants over parametrized ensembles."""
+
+import numpy as np
+import pytest
+import torch
+
+from riskmap.costmaps.cvar import cvar, tail_weights
+
+
+def test_closed_form_values() -> None:
+    members = np.array([1.0, 2.0, 3.0, 4.0])  # E = 4
+    assert cvar(members, 0.0) == pytest.approx(2.5)
+    assert cvar(members, 0.5) == pytest.approx(3.5)  # the top half: (3 + 4) / 2
+    assert cvar(members, 0.75) == pytest.approx(4.0)  # mass 1 atom: the max
+    assert cvar(members, 0.625) == pytest.approx((4.0 + 0.5 * 3.0) / 1.5)
+    assert cvar(members, -0.5) == pytest.approx(1.5)
+    assert cvar(members, 1.0) == 4.0 and cvar(members, -1.0) == 1.0
+
+
+@pytest.mark.parametrize("E", [1, 2, 5, 16])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_invariants(E: int, seed: int) -> None:
+    costmaps = torch.from_numpy(np.random.default_rng(seed).normal(size=(E, 7, 9)))
+    nus = np.linspace(-1.0, 1.0, 41)
+    values = torch.stack([cvar(costmaps, float(nu)) for nu in nus])  # [41, 7, 9]
+    assert torch.all(values[1:] - values[:-1] >= -1e-12), "CVaR must not decrease with nu"
+    torch.testing.assert_close(values[20], costmaps.mean(0))
+    torch.testing.assert_close(values[-1], costmaps.amax(0))
+    torch.testing.assert_close(values[0], costmaps.amin(0))
+    assert torch.all(values <= costmaps.amax(0) + 1e-12)
+    assert torch.all(values >= costmaps.amin(0) - 1e-12)
+    for nu in nus:
+        np.testing.assert_allclose(tail_weights(E, float(nu)).sum(), 1.0)
+
+
+@pytest.mark.parametrize("nu", [1.01, -1.5, float("nan"), float("inf"), "0.5"])
+def test_nu_outside_the_range_is_refused(nu) -> None:
+    with pytest.raises(ValueError, match=r"nu .* in \[-1, 1\]"):
+        cvar(np.zeros((4, 2, 2)), nu)
