@@ -1,0 +1,306 @@
+"""The expert driver: routes on the hidden true cost, drives them with pure pursuit.
+
+The expert must not share the learner's solver (riskmap's MPPI), so a learner cannot win by
+reproducing its optimiser. It works like a careful human with a map:
+
+1. **Route** (``plan_route``): the cheapest 8-connected path over the planning grid from start to
+   goal, minimising sum over the path of (1 + route_cost) per metre, where route_cost is the true
+   cost times a smooth log-normal "taste" field drawn per run (so when two routes cost about the
+   same, runs pick either). Lethal cells, grown by ``lethal_margin_m``, are impassable. Dijkstra
+   runs in scipy's compiled ``csgraph``. The path is resampled every metre and smoothed by a
+   moving average (kept only if it stays off the grown lethal cells).
+2. **Speed** (``speed_profile``): per point, v_terrain = v_min + (v_max - v_min) exp(-cost /
+   speed_cost_scale) (fast on trails and open ground, slower in grass and on slopes, whose true
+   cost is higher), capped by sqrt(lateral_accel_max / curvature), scaled by a per-run jitter,
+   then limited by forward (accel_max) and backward (brake_max) passes.
+3. **Tracking** (``drive``): pure pursuit on the same kinematic bicycle as the planner
+   (``riskmap.mppi.model``) at dt, lookahead max(lookahead_min_m, lookahead_time_s v), plus small
+   process noise on speed and heading. The run ends at the goal (within ``goal_tolerance_m``),
+   after ``max_time_s``, or as soon as the vehicle enters a lethal cell (reported, so the caller
+   discards the run and counts it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage, sparse
+from scipy.sparse import csgraph
+
+from riskmap.grid import GridSpec
+from riskmap.mppi.config import BicycleConfig
+from riskmap.mppi.model import kernel_params, rollout_kernel
+
+_NEIGHBOURS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """How the expert plans and drives."""
+
+    model: BicycleConfig = field(default_factory=BicycleConfig)
+    """The vehicle (the planner's bicycle; v limits are the expert's speed range)."""
+    dt: float = 0.1
+    """Control and logging step [s]."""
+    lethal_margin_m: float = 2.0
+    """Lethal cells are grown by this much before routing [m]: half the vehicle's width plus the
+    tracking error of pure pursuit with the paper's slow steering (0.2 rad/s; measured <= 2.6 m)."""
+    taste_sigma: float = 0.25
+    """Std of the log of the per-run multiplicative route-cost noise."""
+    taste_length_m: float = 15.0
+    """Correlation length of that noise [m]."""
+    speed_cost_scale: float = 1.0
+    """Cost at which the terrain speed falls to 1/e of the way from v_max to v_min."""
+    lateral_accel_max: float = 2.5
+    """Lateral acceleration limit of the speed profile [m/s^2]."""
+    accel_max: float = 1.5
+    """Longitudinal acceleration limit of the speed profile [m/s^2]."""
+    brake_max: float = 3.0
+    """Deceleration limit of the speed profile [m/s^2]."""
+    speed_jitter: float = 0.15
+    """Per-run speed factor drawn uniformly from [1 - jitter, 1]."""
+    smoothing_m: float = 7.0
+    """Moving-average window of the route [m]."""
+    lookahead_time_s: float = 1.5
+    """Pure-pursuit lookahead per m/s of speed [s]."""
+    lookahead_min_m: float = 8.0
+    """Shortest lookahead [m]."""
+    speed_noise: float = 0.05
+    """Std of the process noise on speed per step [m/s]."""
+    yaw_noise: float = 0.002
+    """Std of the process noise on heading per step [rad]."""
+    goal_tolerance_m: float = 3.0
+    """Distance at which the goal counts as reached [m]."""
+    max_time_s: float = 120.0
+    """Longest run [s]."""
+
+    def __post_init__(self) -> None:
+        positive = (
+            "dt",
+            "speed_cost_scale",
+            "lateral_accel_max",
+            "accel_max",
+            "brake_max",
+            "smoothing_m",
+            "lookahead_time_s",
+            "lookahead_min_m",
+            "goal_tolerance_m",
+            "max_time_s",
+            "taste_length_m",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"ExpertConfig.{name} must be a finite number > 0, got {value}")
+        if not 0.0 <= self.speed_jitter < 1.0:
+            raise ValueError(f"speed_jitter must be in [0, 1), got {self.speed_jitter}")
+
+
+@dataclass(frozen=True)
+class ExpertRun:
+    """One drive of the expert."""
+
+    states: np.ndarray
+    """float64 [N, 5] states (x, y, yaw, v, delta) every dt, starting at the start state."""
+    route: np.ndarray
+    """float64 [M, 2] the smoothed route it tracked [m]."""
+    reached: bool
+    """Whether it came within goal_tolerance_m of the goal."""
+    entered_lethal: bool
+    """Whether it entered a lethal cell (the run stops there; callers discard such runs)."""
+
+
+def plan_route(
+    grid: GridSpec,
+    cost: np.ndarray,
+    lethal: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    config: ExpertConfig,
+    rng: np.random.Generator,
+) -> np.ndarray | None:
+    """Smoothed route [M, 2] [m] from start [2] to goal [2], or None if the goal is unreachable.
+
+    cost: float [nx, ny] true cost (finite, >= 0); lethal: bool [nx, ny]; both on ``grid``.
+    """
+    grid.check_array(cost, "cost")
+    grid.check_array(lethal, "lethal")
+    blocked = _grow(lethal, config.lethal_margin_m / grid.resolution)
+    ij = grid.world_to_cell(np.stack([start, goal]))
+    if not np.all(grid.cell_in_bounds(ij)):
+        raise ValueError(f"start {start} or goal {goal} lies outside the grid {grid.extent}")
+    blocked[tuple(ij[0])] = False  # the vehicle is where it is
+    if blocked[tuple(ij[1])]:
+        return None
+    taste = np.exp(config.taste_sigma * _smooth_noise(grid, config.taste_length_m, rng))
+    node_cost = 1.0 + np.maximum(cost, 0.0) * taste  # per metre
+    graph = _grid_graph(node_cost, blocked, grid.resolution)
+    flat = ij[:, 0] * grid.shape[1] + ij[:, 1]
+    distance, predecessors = csgraph.dijkstra(graph, indices=int(flat[0]), return_predecessors=True)
+    if not np.isfinite(distance[flat[1]]):
+        return None
+    path = _backtrack(predecessors, int(flat[0]), int(flat[1]))
+    cells = np.column_stack(np.unravel_index(path, grid.shape))
+    route = grid.cell_to_world(cells)
+    route[0], route[-1] = start, goal
+    return _smoothed(route, blocked, grid, config.smoothing_m)
+
+
+def speed_profile(
+    route: np.ndarray, route_cost: np.ndarray, config: ExpertConfig, jitter: float
+) -> np.ndarray:
+    """Target speed [M] [m/s] along a route [M, 2] with per-point true cost [M]."""
+    model = config.model
+    v = model.v_min + (model.v_max - model.v_min) * np.exp(-route_cost / config.speed_cost_scale)
+    curvature = _curvature(route)
+    v = np.minimum(v, np.sqrt(config.lateral_accel_max / np.maximum(curvature, 1e-9)))
+    # The steer can only turn at steer_rate_limit: v <= rate / |d delta / ds|, delta = atan(L k).
+    steer = np.arctan(model.wheelbase * curvature)
+    arc = np.maximum(np.linalg.norm(np.gradient(route, axis=0), axis=1), 1e-9)
+    steer_per_m = np.abs(np.gradient(steer)) / arc
+    v = np.minimum(v, model.steer_rate_limit / np.maximum(steer_per_m, 1e-9))
+    v = np.clip(v * jitter, model.v_min, model.v_max)
+    step = np.linalg.norm(np.diff(route, axis=0), axis=1)
+    for i in range(1, len(v)):  # accelerate no harder than accel_max
+        v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2.0 * config.accel_max * step[i - 1]))
+    for i in range(len(v) - 2, -1, -1):  # brake no harder than brake_max
+        v[i] = min(v[i], math.sqrt(v[i + 1] ** 2 + 2.0 * config.brake_max * step[i]))
+    return v
+
+
+def drive(
+    grid: GridSpec,
+    cost: np.ndarray,
+    lethal: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    config: ExpertConfig,
+    rng: np.random.Generator,
+) -> ExpertRun | None:
+    """Plan and drive from start state [5] to goal [2]; None if no route exists."""
+    start = np.asarray(start, dtype=np.float64)
+    route = plan_route(grid, cost, lethal, start[:2], np.asarray(goal, float), config, rng)
+    if route is None:
+        return None
+    route_ij = np.clip(grid.world_to_cell(route), 0, np.array(grid.shape) - 1)
+    speeds = speed_profile(
+        route,
+        cost[route_ij[:, 0], route_ij[:, 1]],
+        config,
+        1.0 - rng.uniform(0, config.speed_jitter),
+    )
+    states, entered_lethal = _track(grid, lethal, route, speeds, start, config, rng)
+    reached = bool(np.linalg.norm(states[-1, :2] - route[-1]) <= config.goal_tolerance_m)
+    return ExpertRun(states=states, route=route, reached=reached, entered_lethal=entered_lethal)
+
+
+def _track(grid, lethal, route, speeds, start, config, rng):  # type: ignore[no-untyped-def]
+    """Pure pursuit along route at speeds; returns (states [N, 5], entered_lethal)."""
+    model, dt = config.model, config.dt
+    params = kernel_params(model, dt, np.float64)
+    state = start.copy()
+    states = [state.copy()]
+    control = np.empty((1, 1, 2))
+    out = np.empty((1, 1, 5))
+    nearest = 0
+    for _ in range(int(config.max_time_s / dt)):
+        window = route[nearest : nearest + 50]
+        nearest += int(np.argmin(np.linalg.norm(window - state[:2], axis=1)))
+        if np.linalg.norm(state[:2] - route[-1]) <= config.goal_tolerance_m:
+            break
+        lookahead = max(config.lookahead_min_m, config.lookahead_time_s * state[3])
+        target = _lookahead_point(route, nearest, state[:2], lookahead)
+        alpha = math.atan2(target[1] - state[1], target[0] - state[0]) - state[2]
+        steer = math.atan2(2.0 * model.wheelbase * math.sin(alpha), lookahead)
+        control[0, 0] = (speeds[nearest], steer)
+        rollout_kernel(state[None], control, params, out)
+        state = out[0, 0].copy()
+        state[2] += config.yaw_noise * rng.standard_normal()
+        state[3] = max(0.0, state[3] + config.speed_noise * rng.standard_normal())
+        states.append(state.copy())
+        ij = grid.world_to_cell(state[:2])
+        if not grid.cell_in_bounds(ij) or lethal[ij[0], ij[1]]:
+            return np.array(states), True
+    return np.array(states), False
+
+
+def _lookahead_point(route: np.ndarray, start: int, xy: np.ndarray, lookahead: float) -> np.ndarray:
+    """The first route point at least ``lookahead`` metres from xy after index start."""
+    ahead = route[start:]
+    far = np.nonzero(np.linalg.norm(ahead - xy, axis=1) >= lookahead)[0]
+    return ahead[far[0]] if len(far) else route[-1]
+
+
+def _grow(mask: np.ndarray, cells: float) -> np.ndarray:
+    """mask dilated by a disc of radius ``cells``."""
+    r = math.ceil(cells)
+    if r <= 0:
+        return mask.copy()
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    return ndimage.binary_dilation(mask, structure=(xx * xx + yy * yy) <= cells * cells)
+
+
+def _smooth_noise(grid: GridSpec, length_m: float, rng: np.random.Generator) -> np.ndarray:
+    """Unit-variance Gaussian random field [nx, ny] with correlation length ~ length_m."""
+    sigma = max(length_m / grid.resolution / 2.0, 0.5)
+    field = ndimage.gaussian_filter(rng.standard_normal(grid.shape), sigma, mode="wrap")
+    return field / max(float(field.std()), 1e-12)
+
+
+def _grid_graph(node_cost: np.ndarray, blocked: np.ndarray, resolution: float) -> sparse.csr_matrix:
+    """8-connected graph over free cells; edge weight = length [m] x mean of the two node costs."""
+    nx, ny = node_cost.shape
+    ids = np.arange(nx * ny).reshape(nx, ny)
+    rows, cols, weights = [], [], []
+    for di, dj in _NEIGHBOURS:
+        src = ids[max(0, -di) : nx - max(0, di), max(0, -dj) : ny - max(0, dj)]
+        dst = ids[max(0, di) : nx - max(0, -di), max(0, dj) : ny - max(0, -dj)]
+        src, dst = src.ravel(), dst.ravel()
+        free = ~blocked.ravel()[src] & ~blocked.ravel()[dst]
+        src, dst = src[free], dst[free]
+        length = resolution * math.hypot(di, dj)
+        weights.append(length * 0.5 * (node_cost.ravel()[src] + node_cost.ravel()[dst]))
+        rows.append(src)
+        cols.append(dst)
+    return sparse.csr_matrix(
+        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(nx * ny, nx * ny),
+    )
+
+
+def _backtrack(predecessors: np.ndarray, start: int, goal: int) -> np.ndarray:
+    path = [goal]
+    while path[-1] != start:
+        path.append(int(predecessors[path[-1]]))
+    return np.array(path[::-1])
+
+
+def _smoothed(
+    route: np.ndarray, blocked: np.ndarray, grid: GridSpec, window_m: float
+) -> np.ndarray:
+    """Route resampled every metre and moving-averaged, unless that touches a blocked cell."""
+    length = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
+    s = np.linspace(0.0, length[-1], max(int(length[-1]) + 1, 2))
+    resampled = np.column_stack([np.interp(s, length, route[:, k]) for k in range(2)])
+    window = max(int(window_m), 1) | 1
+    pad = window // 2
+    padded = np.pad(resampled, ((pad, pad), (0, 0)), mode="edge")
+    kernel = np.ones(window) / window
+    smooth = np.column_stack([np.convolve(padded[:, k], kernel, mode="valid") for k in range(2)])
+    smooth[0], smooth[-1] = route[0], route[-1]
+    ij = np.clip(grid.world_to_cell(smooth), 0, np.array(grid.shape) - 1)
+    return resampled if blocked[ij[:, 0], ij[:, 1]].any() else smooth
+
+
+def _curvature(route: np.ndarray) -> np.ndarray:
+    """Unsigned curvature [1/m] at each route point (0 at the ends)."""
+    curvature = np.zeros(len(route))
+    if len(route) < 3:
+        return curvature
+    a, b, c = route[:-2], route[1:-1], route[2:]
+    ab, bc, ca = (np.linalg.norm(u, axis=1) for u in (b - a, c - b, a - c))
+    cross = np.abs((b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0])
+    curvature[1:-1] = 2.0 * cross / np.maximum(ab * bc * ca, 1e-12)
+    return curvature
