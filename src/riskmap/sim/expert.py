@@ -196,7 +196,15 @@ def drive(
     return ExpertRun(states=states, route=route, reached=reached, entered_lethal=entered_lethal)
 
 
-def _track(grid, lethal, route, speeds, start, config, rng):  # type: ignore[no-untyped-def]
+def _track(
+    grid: GridSpec,
+    lethal: np.ndarray,
+    route: np.ndarray,
+    speeds: np.ndarray,
+    start: np.ndarray,
+    config: ExpertConfig,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, bool]:
     """Pure pursuit along route at speeds; returns (states [N, 5], entered_lethal)."""
     model, dt = config.model, config.dt
     params = kernel_params(model, dt, np.float64)
