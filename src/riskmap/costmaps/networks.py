@@ -142,7 +142,11 @@ def _conv_rows(conv: nn.Conv2d, x: torch.Tensor, rows: slice) -> torch.Tensor:
     return F.conv2d(x, conv.weight[rows], conv.bias[rows], padding=padding)
 
 
-def build_costmap_net(config: CostmapNetConfig, in_channels: int) -> nn.Module:
+CostmapEnsemble = LinearEnsemble | ResNetEnsemble
+"""Any of the ensembles: ``forward`` -> [B, E, nx, ny], ``member(features, e)`` -> [B, nx, ny]."""
+
+
+def build_costmap_net(config: CostmapNetConfig, in_channels: int) -> CostmapEnsemble:
     """The ensemble a config names, for maps of ``in_channels`` feature layers."""
     if in_channels < 1:
         raise ValueError(f"in_channels must be >= 1, got {in_channels}")

@@ -1,0 +1,242 @@
+"""Fast MaxEnt IRL training (the paper's Algorithm 2) with checkpoints that resume exactly.
+
+Per sample of a batch: start x0 = the expert's first state, goal = its last position; draw an
+ensemble member e; predict member e's costmap; solve with MPPI (the irl preset; the batch's
+solves in one call); the learner's visitation from the weighted samples and the expert's from its
+states (``visitation.state_visitation``); backpropagate (D_E - D_L) / batch through the costmap;
+one Adam step per batch.
+
+Maps of different samples have different origins, so every problem is solved in its own map's
+frame (positions minus the map origin, grid origin (0, 0)): MPPI is translation invariant, and
+one batched solve then serves samples from anywhere in the world.
+
+Reproducibility: the member draws and the sample order of epoch n come from a generator seeded by
+(seed, n), MPPI's noise by (seed, n, step) and torch's (dropout) by (seed, n); a checkpoint is
+written at the end of each epoch, so resuming from it replays the next epochs exactly as an
+uninterrupted run would.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from riskmap.costmaps.cvar import cvar
+from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
+from riskmap.eval.metrics import modified_hausdorff
+from riskmap.grid import GridSpec
+from riskmap.irl.visitation import maxent_costmap_gradient, state_visitation
+from riskmap.mppi import MPPI, MPPIConfig
+
+CHECKPOINT_FORMAT = 1
+"""Version of the checkpoint layout (a dict of tensors and plain data, never a pickled object)."""
+
+Sample = dict[str, Any]
+"""One training item: ``features`` float32 [C, nx, ny] (standardized), ``expert`` [T, 5] world
+frame, ``grid`` (GridSpec); what ``riskmap.data.DrivingDataset`` yields."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    model: CostmapNetConfig = field(default_factory=CostmapNetConfig)
+    """The ensemble."""
+    mppi: MPPIConfig = field(default_factory=MPPIConfig.irl)
+    """The inner solve (the paper's irl preset)."""
+    epochs: int = 50
+    """Passes over the training set (the authors: 50)."""
+    batch_size: int = 12
+    """Samples per Adam step, solved in one batched MPPI call (the authors: 12)."""
+    learning_rate: float = 1e-3
+    """Adam's step size (the authors: 1e-3, no weight decay)."""
+    grad_clip: float | None = None
+    """Clip the parameters' gradient norm to this (None: no clipping, as at ICRA)."""
+    validation_samples: int = 8
+    """Samples of the training set on which the learner's MHD is measured each epoch."""
+    seed: int = 0
+    """Seeds the initialization, member draws, sample order and MPPI noise."""
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """What one batch measured."""
+
+    mismatch: float
+    """Mean total-variation distance 0.5 |D_E - D_L|_1 between the visitations, in [0, 1]."""
+    ess: float
+    """Mean effective sample size of the final MPPI weights."""
+    seconds: float
+    """Wall time of the step [s]."""
+    samples: int
+    """Samples in the batch."""
+
+
+class Trainer:
+    """Holds the ensemble, its optimizer and the MPPI solver between steps."""
+
+    def __init__(self, config: TrainConfig, feature_names: Sequence[str]) -> None:
+        self.config = config
+        self.feature_names = tuple(feature_names)
+        torch.manual_seed(config.seed)
+        self.net = build_costmap_net(config.model, in_channels=len(self.feature_names))
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
+        self.solver = MPPI(config.mppi, seed=config.seed)
+        self.epoch = 0
+
+    def train_epoch(
+        self, samples: Sequence[Sample], on_step: Callable[[StepMetrics], None] | None = None
+    ) -> list[StepMetrics]:
+        """One pass over samples in a seeded order; returns each batch's metrics."""
+        rng = np.random.default_rng([self.config.seed, self.epoch])
+        torch.manual_seed(self.config.seed * 100_003 + self.epoch)
+        order = rng.permutation(len(samples))
+        size = self.config.batch_size
+        metrics = []
+        for step, first in enumerate(range(0, len(order), size)):
+            batch = [samples[int(i)] for i in order[first : first + size]]
+            members = rng.integers(0, self.config.model.members, size=len(batch))
+            result = self.train_step(batch, members, mppi_seed=self._mppi_seed(step))
+            metrics.append(result)
+            if on_step is not None:
+                on_step(result)
+        self.epoch += 1
+        return metrics
+
+    def train_step(
+        self, batch: Sequence[Sample], members: np.ndarray, mppi_seed: int
+    ) -> StepMetrics:
+        """Algorithm 2 on one batch, with member members[b] for sample b."""
+        start = time.perf_counter()
+        self.net.train()
+        features = torch.stack([torch.as_tensor(s["features"]) for s in batch])  # [B, C, nx, ny]
+        costmaps = torch.cat(
+            [self.net.member(features[b : b + 1], int(e)) for b, e in enumerate(members)]
+        )  # [B, nx, ny]
+        grid, x0, goal, expert = _local_problems(batch)
+        solution = self.solver.solve(x0, goal, costmaps.detach(), grid, seed=mppi_seed)
+        d_learner = state_visitation(solution.samples, grid, solution.weights).to(costmaps.dtype)
+        d_expert = state_visitation(expert[:, None], grid).to(costmaps.dtype)
+        gradient = maxent_costmap_gradient(d_expert, d_learner) / len(batch)
+        self.optimizer.zero_grad()
+        costmaps.backward(gradient=gradient)
+        if self.config.grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.config.grad_clip)
+        self.optimizer.step()
+        mismatch = 0.5 * (d_expert - d_learner).abs().sum(dim=(1, 2)).mean()
+        return StepMetrics(
+            float(mismatch), float(solution.ess.mean()), time.perf_counter() - start, len(batch)
+        )
+
+    @torch.no_grad()
+    def costmaps(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
+        """CVaR_nu of the ensemble: features [B, C, nx, ny] (standardized) -> [B, nx, ny]."""
+        self.net.eval()
+        ensemble = self.net(features)  # [B, E, nx, ny]
+        return torch.stack([torch.as_tensor(cvar(e, nu)) for e in ensemble])
+
+    def validation_mhd(self, samples: Sequence[Sample], seed: int = 0) -> float:
+        """Mean MHD [m] between the expert and the lowest-cost MPPI sample on CVaR_0 costmaps."""
+        chosen = list(samples[: self.config.validation_samples])
+        features = torch.stack([torch.as_tensor(s["features"]) for s in chosen])
+        grid, x0, goal, expert = _local_problems(chosen)
+        solution = self.solver.solve(x0, goal, self.costmaps(features), grid, seed=seed)
+        best = solution.best_trajectory
+        distances = [modified_hausdorff(best[b], expert[b]) for b in range(len(chosen))]
+        return float(np.mean(distances))
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything a checkpoint needs, as plain data and tensors."""
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "epoch": self.epoch,
+            "config": asdict(self.config),
+            "feature_names": list(self.feature_names),
+            "net": self.net.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any], source: str = "checkpoint") -> None:
+        """Restore from ``state_dict()``; refuses other features or formats, naming both."""
+        if state.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(
+                f"{source} has checkpoint format {state.get('format')!r}; this riskmap reads "
+                f"format {CHECKPOINT_FORMAT}"
+            )
+        names = tuple(state["feature_names"])
+        if names != self.feature_names:
+            raise ValueError(
+                f"{source} was trained on features {list(names)} ({len(names)}), but these "
+                f"features are {list(self.feature_names)} ({len(self.feature_names)})"
+            )
+        self.net.load_state_dict(state["net"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.epoch = int(state["epoch"])
+
+    def _mppi_seed(self, step: int) -> int:
+        return (self.config.seed * 1_000_003 + self.epoch) * 10_007 + step
+
+
+def save_checkpoint(state: dict[str, Any], path: str | Path) -> None:
+    """Write a checkpoint atomically (a temp file beside it, then a rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            torch.save(state, handle)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Read a checkpoint; a missing or corrupt file is a ValueError naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"no checkpoint at {path}")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:
+        raise ValueError(
+            f"checkpoint {path} is corrupt or not a riskmap checkpoint: {error}"
+        ) from error
+    if not isinstance(state, dict) or "format" not in state:
+        raise ValueError(f"checkpoint {path} is not a riskmap checkpoint (no format field)")
+    return state
+
+
+def _local_problems(
+    batch: Sequence[Sample],
+) -> tuple[GridSpec, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(grid at origin (0, 0), x0 [B, 5], goal [B, 2], expert [B, T, 5]) in map frames."""
+    grids = [s["grid"] for s in batch]
+    first = grids[0]
+    for g in grids[1:]:
+        if (g.resolution, g.shape) != (first.resolution, first.shape):
+            raise ValueError(
+                f"a batch needs maps of one resolution and shape; got {first.resolution} m, "
+                f"{first.shape} and {g.resolution} m, {g.shape}"
+            )
+    origins = torch.tensor([g.origin for g in grids], dtype=torch.float64)  # [B, 2]
+    expert = torch.stack([torch.as_tensor(s["expert"], dtype=torch.float64) for s in batch])
+    expert = expert.clone()
+    expert[..., :2] -= origins[:, None, :]
+    local = GridSpec(origin=(0.0, 0.0), resolution=first.resolution, shape=first.shape)
+    return local, expert[:, 0].clone(), expert[:, -1, :2].clone(), expert
