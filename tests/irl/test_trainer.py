@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import torch
 
+from riskmap.costmaps.checkpoint import load_checkpoint, save_checkpoint
 from riskmap.costmaps.networks import CostmapNetConfig
 from riskmap.grid import GridSpec
-from riskmap.irl.trainer import TrainConfig, Trainer, load_checkpoint, save_checkpoint
+from riskmap.irl.trainer import TrainConfig, Trainer
 from riskmap.mppi import MPPIConfig
 
 NAMES = ("trail", "grass", "one")

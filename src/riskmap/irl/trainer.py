@@ -18,26 +18,21 @@ uninterrupted run would.
 
 from __future__ import annotations
 
-import os
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from riskmap.costmaps.checkpoint import CHECKPOINT_FORMAT
 from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.eval.metrics import modified_hausdorff
 from riskmap.grid import GridSpec
 from riskmap.irl.visitation import maxent_costmap_gradient, state_visitation
 from riskmap.mppi import MPPI, MPPIConfig
-
-CHECKPOINT_FORMAT = 1
-"""Version of the checkpoint layout (a dict of tensors and plain data, never a pickled object)."""
 
 Sample = dict[str, Any]
 """One training item: ``features`` float32 [C, nx, ny] (standardized), ``expert`` [T, 5] world
@@ -190,36 +185,6 @@ class Trainer:
 
     def _mppi_seed(self, step: int) -> int:
         return (self.config.seed * 1_000_003 + self.epoch) * 10_007 + step
-
-
-def save_checkpoint(state: dict[str, Any], path: str | Path) -> None:
-    """Write a checkpoint atomically (a temp file beside it, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            torch.save(state, handle)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Read a checkpoint; a missing or corrupt file is a ValueError naming it."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"no checkpoint at {path}")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:
-        raise ValueError(
-            f"checkpoint {path} is corrupt or not a riskmap checkpoint: {error}"
-        ) from error
-    if not isinstance(state, dict) or "format" not in state:
-        raise ValueError(f"checkpoint {path} is not a riskmap checkpoint (no format field)")
-    return state
 
 
 def _local_problems(

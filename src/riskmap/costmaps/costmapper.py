@@ -1,0 +1,98 @@
+"""One interface from features to a costmap, for every method evaluation and driving compare.
+
+``Costmapper.costmap(features, nu, truth=None) -> [B, nx, ny]`` takes *raw* features [B, C, nx, ny]
+(metres, as ``riskmap.mapping`` builds them; each method does its own preprocessing) and a risk
+level nu:
+
+- ``LearnedCostmapper``: a trained ensemble (from a checkpoint), features standardized with the
+  training split's statistics, members fused per cell by CVaR_nu;
+- ``OccupancyCostmapper``: the geometric baseline (nu is ignored: it has no ensemble);
+- ``OracleCostmapper``: the simulator's hidden true cost (evaluation only; ``truth`` required).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from riskmap.costmaps.checkpoint import load_checkpoint
+from riskmap.costmaps.cvar import cvar
+from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
+from riskmap.costmaps.occupancy import OccupancyConfig, occupancy_costmap
+from riskmap.data.normalization import NormalizationStats
+
+
+class Costmapper(ABC):
+    """Features -> costmap at a risk level."""
+
+    name: str = "costmapper"
+
+    @abstractmethod
+    def costmap(
+        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """features: raw float [B, C, nx, ny]; truth: true cost [B, nx, ny] (oracle only)."""
+
+
+class LearnedCostmapper(Costmapper):
+    """A trained ensemble fused by CVaR."""
+
+    def __init__(self, net: torch.nn.Module, stats: NormalizationStats, name: str) -> None:
+        self.net = net.eval()
+        self.stats = stats
+        self.name = name
+
+    @classmethod
+    def from_checkpoint(
+        cls, state: dict[str, Any], source: str = "checkpoint"
+    ) -> LearnedCostmapper:
+        """From a training checkpoint that carries ``normalization`` (see ``riskmap train``)."""
+        if "normalization" not in state:
+            raise ValueError(f"{source} holds no normalization statistics")
+        model = CostmapNetConfig(**state["config"]["model"])
+        net = build_costmap_net(model, in_channels=len(state["feature_names"]))
+        net.load_state_dict(state["net"])
+        stats = NormalizationStats(**state["normalization"])
+        return cls(net, stats, name=model.kind)
+
+    @torch.no_grad()
+    def costmap(
+        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        ensemble = self.net(self.stats.apply(features))  # [B, E, nx, ny]
+        return torch.stack([torch.as_tensor(cvar(members, nu)) for members in ensemble])
+
+
+class OccupancyCostmapper(Costmapper):
+    """The lethal-height baseline."""
+
+    name = "occupancy"
+
+    def __init__(self, config: OccupancyConfig | None = None) -> None:
+        self.config = config or OccupancyConfig()
+
+    def costmap(
+        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        return torch.from_numpy(occupancy_costmap(features, self.config))
+
+
+class OracleCostmapper(Costmapper):
+    """The hidden true cost (the ceiling of every table; never a learner's input)."""
+
+    name = "oracle"
+
+    def costmap(
+        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        if truth is None:
+            raise ValueError("the oracle costmapper needs the true cost (truth=[B, nx, ny])")
+        return torch.as_tensor(truth, dtype=torch.float32)
+
+
+def load_learned(path: str | Path) -> LearnedCostmapper:
+    """A ``LearnedCostmapper`` from a checkpoint file."""
+    return LearnedCostmapper.from_checkpoint(load_checkpoint(path), source=str(path))

@@ -1,0 +1,182 @@
+"""``DrivingDataset``: a torch Dataset over one split folder, loading samples lazily."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch.utils.data import Dataset
+
+from riskmap.data.format import (
+    NORMALIZATION_FILE,
+    Manifest,
+    list_sample_ids,
+    load_sample,
+    load_sample_info,
+    load_truth,
+    read_manifest,
+    sample_path,
+    truth_path,
+)
+from riskmap.data.normalization import NormalizationStats
+
+
+class DrivingDataset(Dataset[dict[str, Any]]):
+    """The samples of one split folder (see ``riskmap.data.format``), sorted by id.
+
+    root: the split folder; ValueError if it or its manifest is missing or damaged.
+    normalize: standardize the features with ``stats`` (default True); False gives them raw.
+    stats: the statistics to standardize with; default: the folder's own ``normalization.json``
+    (training split). For a test split pass the training split's
+    ``NormalizationStats.load(train_dir)``. ValueError if normalize is True and none exist, or if
+    their feature names differ from the manifest's.
+    with_truth: also return each sample's ground truth (``truth_cost``, ``truth_lethal``).
+
+    Each item is a dict:
+
+    - ``features``: float32 tensor [C, nx, ny] (standardized and clipped unless normalize=False)
+    - ``expert``: float64 tensor [T, 5] (x [m], y [m], yaw [rad], v [m/s], delta [rad]), world
+      frame, every ``manifest.dt_s`` seconds
+    - ``pose``: float64 tensor [4] (x [m], y [m], z [m], yaw [rad]) when the map was made
+    - ``grid``: the map's ``GridSpec``
+    - ``sample_id`` (str), ``source`` (str), ``time_s`` (float)
+    - ``expert_z``: float64 tensor [T] [m], only if the sample stores it
+    - ``truth_cost`` float32 tensor [nx, ny] and ``truth_lethal`` bool tensor [nx, ny], only if
+      with_truth (ValueError naming the file if it is missing)
+
+    A missing or damaged sample file raises ValueError naming it when the item is read.
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        normalize: bool = True,
+        stats: NormalizationStats | None = None,
+        with_truth: bool = False,
+    ) -> None:
+        self.root = Path(root)
+        self.manifest: Manifest = read_manifest(self.root)
+        self.sample_ids: list[str] = list_sample_ids(self.root)
+        self.with_truth = with_truth
+        self.stats: NormalizationStats | None = None
+        if normalize:
+            self.stats = stats if stats is not None else self._own_stats()
+            if self.stats.feature_names != self.manifest.feature_names:
+                raise ValueError(
+                    f"stats are for the features {self.stats.feature_names}; the dataset "
+                    f"{str(self.root)!r} has {self.manifest.feature_names}"
+                )
+
+    def _own_stats(self) -> NormalizationStats:
+        path = self.root / NORMALIZATION_FILE
+        if not path.is_file():
+            hint = (
+                "run DatasetWriter.finalize() on it"
+                if self.manifest.split == "train"
+                else "for a test split pass stats=NormalizationStats.load(<training split folder>)"
+            )
+            raise ValueError(
+                f"normalize=True but {str(path)!r} does not exist; {hint}, or pass normalize=False"
+            )
+        stats = NormalizationStats.load(path)
+        if stats.num_samples != len(self.sample_ids):
+            raise ValueError(
+                f"{str(path)!r} was computed over {stats.num_samples} samples but the folder "
+                f"holds {len(self.sample_ids)}; it is stale: run DatasetWriter.finalize() again"
+            )
+        return stats
+
+    def __len__(self) -> int:
+        return len(self.sample_ids)
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        sample_id = self.sample_ids[index]
+        path = sample_path(self.root, sample_id)
+        sample = load_sample(path)
+        if sample.feature_names != self.manifest.feature_names:
+            raise ValueError(
+                f"sample file {str(path)!r} has feature_names {sample.feature_names}; the "
+                f"manifest says {self.manifest.feature_names}"
+            )
+        if sample.horizon_steps != self.manifest.horizon_steps:
+            raise ValueError(
+                f"sample file {str(path)!r} has {sample.horizon_steps} expert states; the "
+                f"manifest says horizon_steps = {self.manifest.horizon_steps}"
+            )
+        features = torch.from_numpy(sample.features)  # [C, nx, ny] float32
+        if self.stats is not None:
+            features = self.stats.apply(features)
+        item: dict[str, Any] = {
+            "features": features,
+            "expert": torch.from_numpy(sample.expert),
+            "pose": torch.from_numpy(sample.pose),
+            "grid": sample.grid,
+            "sample_id": sample.sample_id,
+            "source": sample.source,
+            "time_s": sample.time_s,
+        }
+        if sample.expert_z is not None:
+            item["expert_z"] = torch.from_numpy(sample.expert_z)
+        if self.with_truth:
+            truth = load_truth(truth_path(self.root, sample_id))
+            if truth.cost.shape != sample.grid.shape:
+                raise ValueError(
+                    f"truth file {str(truth_path(self.root, sample_id))!r} is over "
+                    f"{truth.cost.shape} cells; its sample's grid is {sample.grid.shape}"
+                )
+            item["truth_cost"] = torch.from_numpy(truth.cost)
+            item["truth_lethal"] = torch.from_numpy(truth.lethal)
+        return item
+
+    def infos(self) -> Iterator[dict[str, Any]]:
+        """Each sample's small members (``load_sample_info``), in id order, without features."""
+        for sample_id in self.sample_ids:
+            yield load_sample_info(sample_path(self.root, sample_id))
+
+
+STACKED_KEYS: tuple[str, ...] = (
+    "features",
+    "expert",
+    "pose",
+    "expert_z",
+    "truth_cost",
+    "truth_lethal",
+)
+"""Item keys whose tensors ``collate`` stacks along a new first axis B."""
+
+
+def collate(items: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Batch ``DrivingDataset`` items for a DataLoader (``collate_fn=collate``).
+
+    Stacks the tensors of ``STACKED_KEYS`` (features [B, C, nx, ny], expert [B, T, 5], pose
+    [B, 4], ...) and keeps the rest (``grid``, ``sample_id``, ``source``, ``time_s``) as lists
+    of length B. ValueError if the items disagree on their keys or on a tensor's shape.
+    """
+    if not items:
+        raise ValueError("items is empty; a batch needs at least one item")
+    keys = set(items[0])
+    for item in items[1:]:
+        if set(item) != keys:
+            raise ValueError(
+                f"items disagree on their keys: {sorted(keys)} vs {sorted(item)} (sample "
+                f"{item.get('sample_id')!r})"
+            )
+    batch: dict[str, Any] = {}
+    for key in items[0]:
+        values = [item[key] for item in items]
+        if key in STACKED_KEYS:
+            shapes = {tuple(v.shape) for v in values}
+            if len(shapes) > 1:
+                ids = [item.get("sample_id") for item in items]
+                raise ValueError(
+                    f"cannot stack {key!r}: shapes {sorted(shapes)} differ across samples {ids}"
+                )
+            batch[key] = torch.stack(values)
+        else:
+            batch[key] = values
+    return batch
+
+
+__all__ = ["STACKED_KEYS", "DrivingDataset", "collate"]

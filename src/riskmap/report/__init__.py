@@ -1,0 +1,1 @@
+"""Figures and reports (the only place riskmap imports matplotlib)."""
