@@ -8,12 +8,17 @@ import sys
 from collections.abc import Sequence
 
 import riskmap
+from riskmap.commands import add_commands
 
 BENCHMARKS = {
     "mppi": ("riskmap.bench.mppi", "time MPPI solves (irl and mpc presets) against pytorch-mppi"),
     "mapping": (
         "riskmap.bench.mapping",
         "time one 160 x 160 x 12 lidar feature map from 300k and 1.2M points",
+    ),
+    "sim": (
+        "riskmap.bench.sim",
+        "time world generation and one 32 x 1800-ray lidar scan of the simulated site",
     ),
 }
 """Benchmark name -> (module with configure(parser) and run(args) -> int, help line)."""
@@ -36,7 +41,33 @@ def build_parser() -> argparse.ArgumentParser:
         module = importlib.import_module(module_name)
         module.configure(sub)
         sub.set_defaults(handler=module.run)
+
+    sim = commands.add_parser("sim", help="the procedural off-road world and its lidar")
+    sim_commands = sim.add_subparsers(dest="sim_command", metavar="COMMAND")
+    sim_commands.required = True
+    render = sim_commands.add_parser(
+        "render",
+        help="draw a world, one lidar scan, the mapper's features and the true cost as a PNG",
+    )
+    render.add_argument("--seed", type=int, default=0, help="world seed (integer >= 0)")
+    render.add_argument("--out", default="world.png", help="PNG path")
+    render.add_argument("--preset", default="default", help="world preset: default or tiny")
+    render.set_defaults(handler=_sim_render)
+    add_commands(commands)
     return parser
+
+
+def _sim_render(args: argparse.Namespace) -> int:
+    from riskmap.report.world import render_world
+
+    summary = render_world(args.seed, args.out, preset=args.preset)
+    x, y, _, yaw = summary.pose
+    print(
+        f"wrote {summary.out}: scan at ({x:.1f}, {y:.1f}) m, yaw {yaw:.2f} rad, "
+        f"{summary.scan_points} points; tall grass within 15 m with diff > 0.5 m: "
+        f"{100 * summary.tall_grass_diff_over_half_m:.0f}%"
+    )
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -37,6 +37,14 @@ from riskmap.mppi import MPPI, MPPIConfig
 Sample = dict[str, Any]
 """One training item: ``features`` float32 [C, nx, ny] (standardized), ``expert`` [T, 5] world
 frame, ``grid`` (GridSpec); what ``riskmap.data.DrivingDataset`` yields."""
+
+
+class Samples(Protocol):
+    """Indexable samples: a list, or a ``DrivingDataset`` that loads them lazily."""
+
+    def __len__(self) -> int: ...
+
+    def __getitem__(self, index: int) -> Sample: ...
 
 
 @dataclass(frozen=True)
@@ -95,7 +103,7 @@ class Trainer:
         self.epoch = 0
 
     def train_epoch(
-        self, samples: Sequence[Sample], on_step: Callable[[StepMetrics], None] | None = None
+        self, samples: Samples, on_step: Callable[[StepMetrics], None] | None = None
     ) -> list[StepMetrics]:
         """One pass over samples in a seeded order; returns each batch's metrics."""
         rng = np.random.default_rng([self.config.seed, self.epoch])
@@ -145,9 +153,9 @@ class Trainer:
         ensemble = self.net(features)  # [B, E, nx, ny]
         return torch.stack([torch.as_tensor(cvar(e, nu)) for e in ensemble])
 
-    def validation_mhd(self, samples: Sequence[Sample], seed: int = 0) -> float:
+    def validation_mhd(self, samples: Samples, seed: int = 0) -> float:
         """Mean MHD [m] between the expert and the lowest-cost MPPI sample on CVaR_0 costmaps."""
-        chosen = list(samples[: self.config.validation_samples])
+        chosen = [samples[i] for i in range(min(self.config.validation_samples, len(samples)))]
         features = torch.stack([torch.as_tensor(s["features"]) for s in chosen])
         grid, x0, goal, expert = _local_problems(chosen)
         solution = self.solver.solve(x0, goal, self.costmaps(features), grid, seed=seed)

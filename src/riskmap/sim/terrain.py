@@ -1,0 +1,124 @@
+"""Random fields and heightfield geometry of the procedural world. Pure functions.
+
+- ``smooth_field``: a periodic Gaussian random field by spectral synthesis (white noise shaped in
+  the Fourier domain), zero mean and unit standard deviation, of a chosen corner wavelength.
+- ``hills``: the fractal hill heightfield, scaled so its slopes span flat to ``max_slope_deg``.
+- ``height_at``: the world's terrain surface, the triangulated heightfield (see below). The lidar
+  kernel (``riskmap.sim.raycast``) intersects rays with exactly this surface.
+
+Heightfield convention: ``heights[i, j]`` is the terrain height [m] at the vertex
+``origin + (i, j) * resolution`` (the corners of the world's cells; [n + 1, n + 1] for n x n cells).
+Inside cell (i, j), with local coordinates u, v in [0, 1] along x and y, the surface is two planar
+triangles split along the diagonal from vertex (i, j) to (i + 1, j + 1):
+
+- u >= v: h = h00 + (h10 - h00) u + (h11 - h10) v
+- u < v:  h = h00 + (h11 - h01) u + (h01 - h00) v
+
+(h10 = heights[i + 1, j], h01 = heights[i, j + 1]); continuous across every edge.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+
+COARSE_SAMPLES_PER_WAVELENGTH = 12.0
+"""A smooth field of corner wavelength lambda is synthesised at about lambda / 12 spacing and then
+interpolated (bilinear) to the world's cells: its spectrum is negligible past that sampling."""
+
+
+def smooth_field(
+    rng: np.random.Generator, n: int, resolution: float, wavelength_m: float, order: float = 3.0
+) -> np.ndarray:
+    """A periodic, isotropic Gaussian random field on n x n cells, float64 [n, n].
+
+    rng: the generator it draws from. n: cells per side. resolution: [m/cell].
+    wavelength_m: corner wavelength lambda_c [m]; the amplitude spectrum is
+    ``(1 + (k lambda_c)^2)^(-order / 2)`` with k the wavenumber [1/m], so features much smaller
+    than lambda_c fade. Normalised to mean 0 and standard deviation 1. Synthesised on a coarser
+    lattice when lambda_c spans many cells, then bilinearly interpolated (periodic).
+    """
+    step = max(1, int(wavelength_m / resolution / COARSE_SAMPLES_PER_WAVELENGTH))
+    m = max(8, math.ceil(n / step))
+    field = _spectral(rng, m, resolution * n / m, wavelength_m, order)
+    if m != n:
+        field = ndimage.zoom(field, n / m, order=1, mode="grid-wrap", grid_mode=True)
+        field = field[:n, :n]
+    return (field - field.mean()) / max(float(field.std()), 1e-12)
+
+
+def _spectral(
+    rng: np.random.Generator, m: int, spacing: float, wavelength_m: float, order: float
+) -> np.ndarray:
+    kx = np.fft.fftfreq(m, d=spacing)  # [1/m]
+    ky = np.fft.rfftfreq(m, d=spacing)
+    k2 = kx[:, None] ** 2 + ky[None, :] ** 2
+    amplitude = (1.0 + k2 * wavelength_m**2) ** (-order / 2.0)
+    amplitude[0, 0] = 0.0
+    noise = rng.standard_normal((m, ky.size)) + 1j * rng.standard_normal((m, ky.size))
+    return np.fft.irfft2(noise * amplitude, s=(m, m))
+
+
+def uniform_from_normal(field: np.ndarray) -> np.ndarray:
+    """Map a standard-normal field to [0, 1] by the normal CDF (uniform in distribution)."""
+    from scipy.special import ndtr
+
+    return np.asarray(ndtr(field))
+
+
+def slope_deg(heights: np.ndarray, resolution: float) -> np.ndarray:
+    """Slope [deg] of a vertex heightfield [n, n] by central differences (one-sided at edges)."""
+    gx, gy = np.gradient(heights, resolution)
+    return np.degrees(np.arctan(np.hypot(gx, gy)))
+
+
+def hills(
+    rng: np.random.Generator,
+    n: int,
+    resolution: float,
+    wavelength_m: float,
+    max_slope_deg: float,
+    flat_share: float,
+) -> np.ndarray:
+    """Periodic hill heights [m] on an n x n lattice, float64 [n, n].
+
+    A smooth field of corner ``wavelength_m`` (its spectrum falling as k^-3, so hills have gentle
+    flanks and few small bumps) is multiplied by a mask, smooth in [0, 1], that is 0 over about
+    ``flat_share`` of the area (plains) and 1 over the hilliest part; the product is scaled so its
+    99.5th-percentile slope is ``max_slope_deg``.
+    """
+    relief = smooth_field(rng, n, resolution, wavelength_m, order=3.0)
+    mask_field = smooth_field(rng, n, resolution, 2.0 * wavelength_m, order=3.0)
+    lo = float(np.quantile(mask_field, flat_share))
+    hi = float(np.quantile(mask_field, min(1.0, flat_share + 0.3)))
+    s = np.clip((mask_field - lo) / max(hi - lo, 1e-9), 0.0, 1.0)
+    height = relief * s * s * (3.0 - 2.0 * s)  # smoothstep: no crease at the plain's edge
+    slopes = slope_deg(height, resolution)
+    current = math.tan(math.radians(float(np.quantile(slopes, 0.995))))
+    wanted = math.tan(math.radians(max_slope_deg))
+    return np.asarray(height * (wanted / max(current, 1e-12)))
+
+
+def height_at(
+    heights: np.ndarray, origin: tuple[float, float], resolution: float, xy: np.ndarray
+) -> np.ndarray:
+    """Terrain height [m] of the triangulated heightfield at world points xy [..., 2] [m].
+
+    heights: [n + 1, n + 1] vertex heights (module docstring). Points must lie inside the world
+    (the caller checks); points on the far edge belong to the last cell. Returns float64 [...].
+    """
+    n = heights.shape[0] - 1
+    fx = (xy[..., 0] - origin[0]) / resolution
+    fy = (xy[..., 1] - origin[1]) / resolution
+    i = np.clip(np.floor(fx), 0, n - 1).astype(np.int64)
+    j = np.clip(np.floor(fy), 0, n - 1).astype(np.int64)
+    u, v = fx - i, fy - j
+    h00 = heights[i, j]
+    h10 = heights[i + 1, j]
+    h01 = heights[i, j + 1]
+    h11 = heights[i + 1, j + 1]
+    lower = h00 + (h10 - h00) * u + (h11 - h10) * v
+    upper = h00 + (h11 - h01) * u + (h01 - h00) * v
+    return np.where(u >= v, lower, upper)
