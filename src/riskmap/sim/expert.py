@@ -63,6 +63,9 @@ class ExpertConfig:
     """Per-run speed factor drawn uniformly from [1 - jitter, 1]."""
     smoothing_m: float = 7.0
     """Moving-average window of the route [m]."""
+    curvature_scale_m: float = 5.0
+    """The speed profile reads the curvature of circles through route points this far apart [m]
+    (the tracker does not follow the 1 m wiggles of a grid route; they must not slow it)."""
     lookahead_time_s: float = 1.5
     """Pure-pursuit lookahead per m/s of speed [s]."""
     lookahead_min_m: float = 8.0
@@ -78,6 +81,7 @@ class ExpertConfig:
 
     def __post_init__(self) -> None:
         positive = (
+            "curvature_scale_m",
             "dt",
             "speed_cost_scale",
             "lateral_accel_max",
@@ -154,7 +158,8 @@ def speed_profile(
     """Target speed [M] [m/s] along a route [M, 2] with per-point true cost [M]."""
     model = config.model
     v = model.v_min + (model.v_max - model.v_min) * np.exp(-route_cost / config.speed_cost_scale)
-    curvature = _curvature(route)
+    # Curvature at the scale the vehicle drives (the 1 m wiggles of a grid route do not count).
+    curvature = _curvature(route, stride=max(round(config.curvature_scale_m), 1))
     v = np.minimum(v, np.sqrt(config.lateral_accel_max / np.maximum(curvature, 1e-9)))
     # The steer can only turn at steer_rate_limit: v <= rate / |d delta / ds|, delta = atan(L k).
     steer = np.arctan(model.wheelbase * curvature)
@@ -302,13 +307,14 @@ def _smoothed(
     return resampled if blocked[ij[:, 0], ij[:, 1]].any() else smooth
 
 
-def _curvature(route: np.ndarray) -> np.ndarray:
-    """Unsigned curvature [1/m] at each route point (0 at the ends)."""
+def _curvature(route: np.ndarray, stride: int = 1) -> np.ndarray:
+    """Unsigned curvature [1/m] at each point of a route resampled every metre: the circle
+    through the points ``stride`` before and after it (0 within ``stride`` of the ends)."""
     curvature = np.zeros(len(route))
-    if len(route) < 3:
+    if len(route) < 2 * stride + 1:
         return curvature
-    a, b, c = route[:-2], route[1:-1], route[2:]
+    a, b, c = route[: -2 * stride], route[stride:-stride], route[2 * stride :]
     ab, bc, ca = (np.linalg.norm(u, axis=1) for u in (b - a, c - b, a - c))
     cross = np.abs((b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0])
-    curvature[1:-1] = 2.0 * cross / np.maximum(ab * bc * ca, 1e-12)
+    curvature[stride:-stride] = 2.0 * cross / np.maximum(ab * bc * ca, 1e-12)
     return curvature
