@@ -16,6 +16,10 @@ BENCHMARKS = {
         "riskmap.bench.mapping",
         "time one 160 x 160 x 12 lidar feature map from 300k and 1.2M points",
     ),
+    "train": (
+        "riskmap.bench.train",
+        "time IRL training steps (linear, resnet), value iteration, and ensemble + CVaR",
+    ),
     "sim": (
         "riskmap.bench.sim",
         "time world generation and one 32 x 1800-ray lidar scan of the simulated site",

@@ -1,0 +1,168 @@
+"""`riskmap bench train`: ms per IRL training sample, and the ensemble + CVaR forward.
+
+Samples are synthetic and seeded (the paper's shapes: 12 x 160 x 160 features at 0.5 m, 75 expert
+states at dt 0.1 along a gentle curve), so the benchmark needs no dataset. Timed after a warm-up
+step, 2 threads:
+
+- one training step of ``Trainer`` per batch of 12 (MPPI irl preset batched over the 12, state
+  visitation, one member's forward and backward, Adam), reported per sample, for the linear and
+  resnet ensembles (16 members);
+- the value-iteration baseline's inner solve on the same maps (soft value iteration to the goal
+  cell + expected visitation; the per-sample cost of MEDIRL before the network step);
+- a 16-member forward + CVaR_0.9 on one 160 x 160 map, for both ensembles.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+from riskmap.bench.mppi import _summary, _time, _write_json_atomic
+
+TARGET_RESNET_MS_PER_SAMPLE = 40.0
+TARGET_ENSEMBLE_CVAR_MS = 50.0
+BATCH = 12
+VI_ITERATIONS = 160
+"""Soft value-iteration sweeps (enough to reach every cell of a 160-cell map)."""
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="benchmarks/train.json", help="JSON result path")
+    parser.add_argument("--repeats", type=int, default=5, help="timed steps per entry")
+    parser.add_argument("--threads", type=int, default=2, help="torch and numba threads")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numba
+    import torch
+
+    numba.set_num_threads(args.threads)
+    torch.set_num_threads(args.threads)
+    repeats = max(int(args.repeats), 1)
+    samples = synthetic_samples(BATCH)
+    results: dict[str, Any] = {}
+    for kind in ("linear", "resnet"):
+        results[f"train_step_{kind}"] = _bench_train_step(kind, samples, repeats)
+        results[f"ensemble_cvar_{kind}"] = _bench_ensemble(kind, repeats * 2)
+    results["value_iteration_inner"] = _bench_value_iteration(samples, repeats)
+    ours = results["train_step_resnet"]["median_ms_per_problem"]
+    vi = results["value_iteration_inner"]["median_ms_per_problem"]
+    report = {
+        "benchmark": "train",
+        "results": results,
+        "targets": {
+            "resnet_ms_per_sample": {
+                "target": TARGET_RESNET_MS_PER_SAMPLE,
+                "got": ours,
+                "met": ours <= TARGET_RESNET_MS_PER_SAMPLE,
+            },
+            "ensemble_cvar_ms": {
+                "target": TARGET_ENSEMBLE_CVAR_MS,
+                "got": results["ensemble_cvar_resnet"]["median_ms"],
+                "met": results["ensemble_cvar_resnet"]["median_ms"] <= TARGET_ENSEMBLE_CVAR_MS,
+            },
+            "value_iteration_over_ours": {"target": 10.0, "got": vi / ours, "met": vi / ours >= 10},
+        },
+        "machine": {"threads": args.threads, "torch": torch.__version__},
+        "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    for name, entry in results.items():
+        print(
+            f"{name:<26} median {entry['median_ms']:8.1f} ms  (min {entry['min_ms']:.1f}, "
+            f"max {entry['max_ms']:.1f})  per sample {entry['median_ms_per_problem']:.1f} ms"
+        )
+    for name, target in report["targets"].items():
+        got, goal, met = target["got"], target["target"], target["met"]
+        print(f"target {name}: got {got:.2f}, target {goal}, met: {met}")
+    print(f"threads: {args.threads}")
+    _write_json_atomic(args.out, report)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def synthetic_samples(count: int, seed: int = 0) -> list[dict[str, Any]]:
+    """Seeded training samples of the paper's shapes (see the module docstring)."""
+    import numpy as np
+    import torch
+
+    from riskmap.grid import GridSpec
+
+    rng = np.random.default_rng(seed)
+    samples = []
+    for i in range(count):
+        grid = GridSpec.centered(center=(50.0 * i, 0.0), size_m=(80.0, 80.0), resolution=0.5)
+        features = rng.normal(size=(12, *grid.shape)).astype(np.float32)
+        t = np.linspace(0.0, 1.0, 75)
+        bend = rng.uniform(-8.0, 8.0)
+        x = 50.0 * i - 20.0 + 40.0 * t
+        y = bend * np.sin(np.pi * t)
+        heading = np.arctan2(np.gradient(y), np.gradient(x))
+        expert = np.column_stack([x, y, heading, np.full(75, 40.0 / 7.5), np.zeros(75)])
+        samples.append(
+            {
+                "features": torch.from_numpy(features),
+                "expert": torch.from_numpy(expert),
+                "grid": grid,
+            }
+        )
+    return samples
+
+
+def _bench_train_step(kind: str, samples: list[dict[str, Any]], repeats: int) -> dict[str, Any]:
+    import numpy as np
+
+    from riskmap.costmaps.networks import CostmapNetConfig
+    from riskmap.irl.trainer import TrainConfig, Trainer
+
+    trainer = Trainer(TrainConfig(model=CostmapNetConfig(kind=kind)), [str(i) for i in range(12)])
+    members = np.arange(len(samples)) % trainer.config.model.members
+    counter = {"step": 0}
+
+    def step() -> None:
+        counter["step"] += 1
+        trainer.train_step(samples, members, mppi_seed=counter["step"])
+
+    entry = _summary(_time(step, repeats, warmup=1), len(samples))
+    entry.update({"kind": kind, "batch": len(samples), "members": trainer.config.model.members})
+    return entry
+
+
+def _bench_ensemble(kind: str, repeats: int) -> dict[str, Any]:
+    import torch
+
+    from riskmap.costmaps.cvar import cvar
+    from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
+
+    net = build_costmap_net(CostmapNetConfig(kind=kind), in_channels=12).eval()
+    features = torch.randn(1, 12, 160, 160)
+
+    def forward() -> None:
+        with torch.no_grad():
+            cvar(net(features)[0], 0.9)
+
+    entry = _summary(_time(forward, repeats, warmup=2), 1)
+    entry.update({"kind": kind, "members": 16, "map": [12, 160, 160]})
+    return entry
+
+
+def _bench_value_iteration(samples: list[dict[str, Any]], repeats: int) -> dict[str, Any]:
+    import torch
+
+    from riskmap.irl.trainer import _local_problems
+    from riskmap.irl.value_iteration import expected_visitation, soft_value_iteration
+
+    grid, x0, goal, _ = _local_problems(samples)
+    cells = grid.world_to_cell(torch.cat([x0[:, :2], goal]).double())
+    costmaps = torch.rand(len(samples), *grid.shape, dtype=torch.float64)
+
+    def solve_all() -> None:
+        for b in range(len(samples)):
+            start = tuple(int(v) for v in cells[b])
+            target = tuple(int(v) for v in cells[len(samples) + b])
+            log_policy = soft_value_iteration(costmaps[b], target, VI_ITERATIONS)
+            expected_visitation(log_policy, start, target, steps=VI_ITERATIONS)
+
+    entry = _summary(_time(solve_all, max(repeats // 2, 1), warmup=0), len(samples))
+    entry.update({"iterations": VI_ITERATIONS, "what": "inner solve only (no network step)"})
+    return entry
