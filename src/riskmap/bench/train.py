@@ -16,9 +16,12 @@ from __future__ import annotations
 
 import argparse
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from riskmap.bench.mppi import _summary, _time, _write_json_atomic
+
+if TYPE_CHECKING:
+    from riskmap.costmaps.networks import Kind
 
 TARGET_RESNET_MS_PER_SAMPLE = 40.0
 TARGET_ENSEMBLE_CVAR_MS = 50.0
@@ -42,13 +45,14 @@ def run(args: argparse.Namespace) -> int:
     repeats = max(int(args.repeats), 1)
     samples = synthetic_samples(BATCH)
     results: dict[str, Any] = {}
-    for kind in ("linear", "resnet"):
+    kinds: tuple[Kind, ...] = ("linear", "resnet")
+    for kind in kinds:
         results[f"train_step_{kind}"] = _bench_train_step(kind, samples, repeats)
         results[f"ensemble_cvar_{kind}"] = _bench_ensemble(kind, repeats * 2)
     results["value_iteration_inner"] = _bench_value_iteration(samples, repeats)
     ours = results["train_step_resnet"]["median_ms_per_problem"]
     vi = results["value_iteration_inner"]["median_ms_per_problem"]
-    report = {
+    report: dict[str, Any] = {
         "benchmark": "train",
         "results": results,
         "targets": {
@@ -109,7 +113,7 @@ def synthetic_samples(count: int, seed: int = 0) -> list[dict[str, Any]]:
     return samples
 
 
-def _bench_train_step(kind: str, samples: list[dict[str, Any]], repeats: int) -> dict[str, Any]:
+def _bench_train_step(kind: Kind, samples: list[dict[str, Any]], repeats: int) -> dict[str, Any]:
     import numpy as np
 
     from riskmap.costmaps.networks import CostmapNetConfig
@@ -128,7 +132,7 @@ def _bench_train_step(kind: str, samples: list[dict[str, Any]], repeats: int) ->
     return entry
 
 
-def _bench_ensemble(kind: str, repeats: int) -> dict[str, Any]:
+def _bench_ensemble(kind: Kind, repeats: int) -> dict[str, Any]:
     import torch
 
     from riskmap.costmaps.cvar import cvar
@@ -158,8 +162,8 @@ def _bench_value_iteration(samples: list[dict[str, Any]], repeats: int) -> dict[
 
     def solve_all() -> None:
         for b in range(len(samples)):
-            start = tuple(int(v) for v in cells[b])
-            target = tuple(int(v) for v in cells[len(samples) + b])
+            start = (int(cells[b, 0]), int(cells[b, 1]))
+            target = (int(cells[len(samples) + b, 0]), int(cells[len(samples) + b, 1]))
             log_policy = soft_value_iteration(costmaps[b], target, VI_ITERATIONS)
             expected_visitation(log_policy, start, target, steps=VI_ITERATIONS)
 
