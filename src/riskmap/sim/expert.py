@@ -33,6 +33,8 @@ from riskmap.grid import GridSpec
 from riskmap.mppi.config import BicycleConfig
 from riskmap.mppi.model import kernel_params, rollout_kernel
 
+FACE_ROUTE_M = 10
+"""With ``face_route`` the start faces the route point this far ahead [m] (points 1 m apart)."""
 _NEIGHBOURS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 
 
@@ -183,12 +185,20 @@ def drive(
     goal: np.ndarray,
     config: ExpertConfig,
     rng: np.random.Generator,
+    face_route: bool = False,
 ) -> ExpertRun | None:
-    """Plan and drive from start state [5] to goal [2]; None if no route exists."""
-    start = np.asarray(start, dtype=np.float64)
+    """Plan and drive from start state [5] to goal [2]; None if no route exists.
+
+    face_route: start heading along the route (toward its point ``FACE_ROUTE_M`` ahead) instead
+    of start[2], as a driver who has just set off does; no run then begins with a U-turn.
+    """
+    start = np.array(start, dtype=np.float64)
     route = plan_route(grid, cost, lethal, start[:2], np.asarray(goal, float), config, rng)
     if route is None:
         return None
+    if face_route:
+        ahead = route[min(FACE_ROUTE_M, len(route) - 1)] - route[0]
+        start[2] = math.atan2(ahead[1], ahead[0])
     route_ij = np.clip(grid.world_to_cell(route), 0, np.array(grid.shape) - 1)
     speeds = speed_profile(
         route,

@@ -230,8 +230,8 @@ def _expert_run(
         report.runs_unreachable += 1
         return None
     start_xy, goal = points
-    start = np.array([*start_xy, rng.uniform(-math.pi, math.pi), config.expert.model.v_min, 0.0])
-    run = drive(plan_grid, cost, lethal, start, goal, config.expert, rng)
+    start = np.array([*start_xy, 0.0, config.expert.model.v_min, 0.0])
+    run = drive(plan_grid, cost, lethal, start, goal, config.expert, rng, face_route=True)
     if run is None:
         report.runs_unreachable += 1
         return None
