@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 import riskmap
 from riskmap.commands import add_commands
+from riskmap.eval.commands import add_eval_commands
 
 BENCHMARKS = {
     "mppi": ("riskmap.bench.mppi", "time MPPI solves (irl and mpc presets) against pytorch-mppi"),
@@ -58,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--preset", default="default", help="world preset: default or tiny")
     render.set_defaults(handler=_sim_render)
     add_commands(commands)
+    add_eval_commands(commands)
     return parser
 
 

@@ -1,0 +1,267 @@
+"""Offline evaluation (the paper's Table I metric): how close a planner on a method's costmap
+drives to the expert.
+
+Per test sample: the method's costmap from the sample's raw features (``Costmapper.costmap``, at
+risk level nu), one MPPI solve (the irl preset, horizon = the dataset's) from the expert's first
+state to its last position, and the modified Hausdorff distance [m] between the lowest-cost
+sample of that solve and the expert's states. Problems are solved in their own map's frame
+(``riskmap.irl.trainer._local_problems``), B of them per call, each batch with a fixed seed, so
+an evaluation is reproducible.
+
+The occupancy baseline's height threshold is fit on a *training* split only
+(``fit_occupancy_config``): the test split never chooses anything.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from riskmap.costmaps.costmapper import Costmapper, LearnedCostmapper, OccupancyCostmapper
+from riskmap.costmaps.occupancy import DIFF, OccupancyConfig, fit_height_threshold
+from riskmap.data.dataset import DrivingDataset
+from riskmap.eval.metrics import modified_hausdorff
+from riskmap.irl.trainer import _local_problems
+from riskmap.mppi import MPPI, MPPIConfig
+
+EVALUATION_FORMAT = 1
+"""Version of the evaluation JSON layout (``EvaluationResult.to_json``)."""
+
+BATCH_SEED_STRIDE = 1_000_003
+"""Solve seed of batch j under evaluation seed s: s * BATCH_SEED_STRIDE + j."""
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """One method evaluated on one test split."""
+
+    method: str
+    """``"learned"``, ``"occupancy"`` or ``"oracle"`` (``Costmapper`` kind)."""
+    nu: float
+    """The CVaR risk level in [-1, 1] the costmaps were made at (ignored by occupancy, oracle)."""
+    per_sample: tuple[dict[str, Any], ...]
+    """One ``{"sample_id": str, "mhd_m": float}`` per test sample, in id order."""
+    mean: float
+    """Mean MHD over the samples [m]."""
+    std: float
+    """Sample standard deviation (ddof 1) of the MHD over the samples [m]; 0 for one sample."""
+    n: int
+    """Number of samples."""
+    seconds: float
+    """Wall time of the whole evaluation (costmaps and solves) [s]."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    """What made it: the MPPI config, batch size, seed, data folder and fingerprint, and (added
+    by the command) the run, model kind and occupancy threshold."""
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON data (``from_json`` reads it back)."""
+        return {
+            "format": EVALUATION_FORMAT,
+            "method": self.method,
+            "nu": self.nu,
+            "mean": self.mean,
+            "std": self.std,
+            "n": self.n,
+            "seconds": self.seconds,
+            "settings": self.settings,
+            "per_sample": [dict(row) for row in self.per_sample],
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any], source: str = "evaluation") -> EvaluationResult:
+        """Read ``to_json`` output; ValueError naming ``source`` if it is not one."""
+        missing = [k for k in ("method", "nu", "per_sample", "mean", "std", "n") if k not in data]
+        if missing:
+            raise ValueError(f"{source} is not a riskmap evaluation: it lacks {missing}")
+        return cls(
+            method=str(data["method"]),
+            nu=float(data["nu"]),
+            per_sample=tuple(dict(row) for row in data["per_sample"]),
+            mean=float(data["mean"]),
+            std=float(data["std"]),
+            n=int(data["n"]),
+            seconds=float(data.get("seconds", 0.0)),
+            settings=dict(data.get("settings", {})),
+        )
+
+
+def evaluate(
+    costmapper: Costmapper,
+    dataset: DrivingDataset,
+    nu: float = 0.0,
+    mppi_config: MPPIConfig | None = None,
+    batch_size: int = 8,
+    seed: int = 0,
+) -> EvaluationResult:
+    """MHD [m] between the expert and the lowest-cost MPPI sample on each sample's costmap.
+
+    costmapper: any ``Costmapper``; it gets the *raw* features [B, C, nx, ny] (so ``dataset``
+    must be made with ``normalize=False``) and, if ``dataset.with_truth``, the true cost.
+    nu: CVaR risk level in [-1, 1].
+    mppi_config: the solve (default ``MPPIConfig.irl()``); its horizon is always set to the
+    dataset's ``horizon_steps`` T.
+    batch_size: problems B per MPPI call. seed: batch j is solved with seed
+    ``seed * BATCH_SEED_STRIDE + j``.
+    """
+    check_nu(nu)
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    if len(dataset) == 0:
+        raise ValueError(f"test folder {str(dataset.root)!r} holds no samples")
+    if dataset.stats is not None:
+        raise ValueError(
+            "evaluate needs raw features (DrivingDataset(..., normalize=False)); each "
+            "Costmapper standardizes its own input"
+        )
+    check_features(costmapper, dataset)
+    if costmapper.name == "oracle" and not dataset.with_truth:
+        raise ValueError("the oracle needs the true cost: load the test split with with_truth=True")
+    horizon = dataset.manifest.horizon_steps
+    config = (mppi_config or MPPIConfig.irl()).with_(horizon=horizon)
+    solver = MPPI(config, seed=seed)
+    start = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    for j, first in enumerate(range(0, len(dataset), batch_size)):
+        batch = [dataset[i] for i in range(first, min(first + batch_size, len(dataset)))]
+        features = torch.stack([torch.as_tensor(s["features"]) for s in batch])  # [B, C, nx, ny]
+        truth = (
+            torch.stack([torch.as_tensor(s["truth_cost"]) for s in batch])  # [B, nx, ny]
+            if dataset.with_truth
+            else None
+        )
+        costmaps = costmapper.costmap(features, nu, truth=truth)  # [B, nx, ny]
+        grid, x0, goal, expert = _local_problems(batch)
+        solution = solver.solve(x0, goal, costmaps, grid, seed=seed * BATCH_SEED_STRIDE + j)
+        best = solution.best_trajectory  # [B, T, 5]
+        for b, sample in enumerate(batch):
+            mhd = modified_hausdorff(best[b], expert[b])
+            rows.append({"sample_id": sample["sample_id"], "mhd_m": mhd})
+    seconds = time.perf_counter() - start
+    values = np.array([row["mhd_m"] for row in rows], dtype=np.float64)
+    settings = {
+        "mppi": json.loads(json.dumps(asdict(config))),
+        "batch_size": batch_size,
+        "seed": seed,
+        "data": str(dataset.root),
+        "data_split": dataset.manifest.split,
+        "data_fingerprint": data_fingerprint(dataset),
+        "feature_names": list(dataset.manifest.feature_names),
+        "horizon_steps": horizon,
+        "ms_per_sample": 1e3 * seconds / len(rows),
+        "torch_threads": torch.get_num_threads(),
+    }
+    return EvaluationResult(
+        method=_method_of(costmapper),
+        nu=float(nu),
+        per_sample=tuple(rows),
+        mean=float(values.mean()),
+        std=float(values.std(ddof=1)) if len(values) > 1 else 0.0,
+        n=len(rows),
+        seconds=seconds,
+        settings=settings,
+    )
+
+
+def expert_cell_diffs(dataset: DrivingDataset) -> np.ndarray:
+    """The diff layer [m] at every distinct cell each expert path crosses: [N].
+
+    dataset: raw features (``normalize=False``), usually the training split.
+    """
+    if dataset.stats is not None:
+        raise ValueError("expert_cell_diffs needs raw features (normalize=False)")
+    names = dataset.manifest.feature_names
+    if "diff" not in names:
+        raise ValueError(f"{str(dataset.root)!r} has no 'diff' feature layer; it has {names}")
+    channel = names.index("diff")
+    values: list[np.ndarray] = []
+    for i in range(len(dataset)):
+        sample = dataset[i]
+        grid = sample["grid"]
+        cells = grid.world_to_cell(np.asarray(sample["expert"][:, :2]))  # [T, 2]
+        cells = np.unique(cells[grid.cell_in_bounds(cells)], axis=0)  # [N_i, 2]
+        diff = np.asarray(sample["features"][channel], dtype=np.float64)  # [nx, ny]
+        values.append(diff[cells[:, 0], cells[:, 1]])
+    return np.concatenate(values) if values else np.empty(0)
+
+
+def fit_occupancy_config(
+    train: DrivingDataset, max_expert_blocked: float = 0.01
+) -> OccupancyConfig:
+    """The occupancy baseline with its height threshold fit on a training split.
+
+    ``fit_height_threshold`` over ``expert_cell_diffs(train)``; ValueError if ``train`` is not a
+    training split (the test split must not choose the threshold) or holds no sample.
+    """
+    if train.manifest.split != "train":
+        raise ValueError(
+            f"the occupancy threshold is fit on a training split; {str(train.root)!r} is a "
+            f"{train.manifest.split!r} split"
+        )
+    if len(train) == 0:
+        raise ValueError(f"training folder {str(train.root)!r} holds no samples")
+    threshold = fit_height_threshold(expert_cell_diffs(train), max_expert_blocked)
+    return OccupancyConfig(height_threshold_m=threshold)
+
+
+def check_nu(nu: float) -> None:
+    """ValueError unless nu is a finite number in [-1, 1]."""
+    if not (isinstance(nu, int | float) and math.isfinite(nu) and -1.0 <= nu <= 1.0):
+        raise ValueError(f"nu (the CVaR risk level) must be a number in [-1, 1], got {nu!r}")
+
+
+def check_features(costmapper: Costmapper, dataset: DrivingDataset) -> None:
+    """ValueError if the dataset's feature layers are not the ones the costmapper reads."""
+    names = tuple(dataset.manifest.feature_names)
+    if isinstance(costmapper, LearnedCostmapper):
+        trained = tuple(costmapper.stats.feature_names)
+        if trained != names:
+            raise ValueError(
+                f"test folder {str(dataset.root)!r} has features {list(names)} ({len(names)}); "
+                f"the run was trained on {list(trained)} ({len(trained)})"
+            )
+    if isinstance(costmapper, OccupancyCostmapper) and (
+        len(names) <= DIFF or names[DIFF] != "diff"
+    ):
+        raise ValueError(
+            f"the occupancy baseline reads 'diff' as feature layer {DIFF}; test folder "
+            f"{str(dataset.root)!r} has features {list(names)}"
+        )
+
+
+def data_fingerprint(dataset: DrivingDataset) -> str:
+    """sha256 (16 hex digits) of a split's manifest settings, split, features and sample ids."""
+    manifest = dataset.manifest
+    identity = {
+        "split": manifest.split,
+        "settings": manifest.settings,
+        "feature_names": list(manifest.feature_names),
+        "horizon_steps": manifest.horizon_steps,
+        "sample_ids": list(dataset.sample_ids),
+    }
+    text = json.dumps(identity, sort_keys=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def _method_of(costmapper: Costmapper) -> str:
+    if isinstance(costmapper, LearnedCostmapper):
+        return "learned"
+    return costmapper.name
+
+
+__all__ = [
+    "EVALUATION_FORMAT",
+    "EvaluationResult",
+    "check_features",
+    "check_nu",
+    "data_fingerprint",
+    "evaluate",
+    "expert_cell_diffs",
+    "fit_occupancy_config",
+]

@@ -1,0 +1,390 @@
+"""The paper's Table I (MHD to the expert per method) and Table II (training time per sample),
+as pure functions from JSON data to a JSON-ready dict, and its Markdown rendering.
+
+Inputs are plain dicts:
+
+- an *evaluation*: ``EvaluationResult.to_json()`` (``riskmap evaluate``); for a learned method
+  its ``settings`` carry ``model`` (the run's model kind), ``train_seed`` and ``run``;
+- a *run*: ``{"path": str, "model": str, "algo": str, "seed": int | None, "log": [entries]}``,
+  where the entries are the run's ``log.jsonl`` lines (each with ``ms_per_sample``) and ``algo``
+  is ``"vi"`` for the value-iteration baseline, anything else (default ``"maxent_mppi"``) ours.
+
+Spreads across seeds are sample standard deviations (ddof 1); a row with one seed has none.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import PurePath
+from typing import Any
+
+import numpy as np
+
+TABLE_ONE_ROWS: tuple[str, ...] = (
+    "occupancy",
+    "linear",
+    "linear_sigmoid",
+    "resnet",
+    "resnet_sigmoid",
+    "oracle",
+)
+"""Table I's rows, in the paper's order (the oracle last, as the ceiling)."""
+
+LEARNED_ROWS: tuple[str, ...] = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
+"""The IRL approximators among ``TABLE_ONE_ROWS``."""
+
+PAPER_MHD_REDUCTION = 0.44
+"""The paper's Table I: its best approximator's MHD reduction vs occupancy (fraction)."""
+
+PAPER_TABLE_ONE_MHD_M: dict[str, tuple[float, float]] = {
+    "occupancy": (3.220, 0.027),
+    "linear": (1.847, 0.033),
+    "linear_sigmoid": (1.955, 0.046),
+    "resnet": (1.973, 0.022),
+    "resnet_sigmoid": (1.794, 0.033),
+}
+"""The paper's Table I: (mean, std) MHD [m] over three seeds, on its real ATV data (no oracle)."""
+
+PAPER_SECONDS_PER_SAMPLE: dict[str, float] = {
+    "ours": 0.3,
+    "Zhu et al. 2020 (value iteration, kinematics)": 0.9,
+    "Zhang et al. 2018 (value iteration on a grid)": 2.0,
+}
+"""The paper's Table II [s per training sample]."""
+
+VI_ALGO = "vi"
+"""The ``algo`` of a run trained with the value-iteration baseline."""
+
+NU_TOLERANCE = 1e-9
+"""Two risk levels closer than this are the same."""
+
+
+def table_one(evaluations: Sequence[dict[str, Any]], nu: float = 0.0) -> dict[str, Any]:
+    """Table I: per method, the mean +- std over seeds of each evaluation's mean MHD [m].
+
+    Learned evaluations are grouped by ``settings["model"]`` and kept only at risk level ``nu``;
+    occupancy and oracle (which ignore nu) are kept at ``nu`` if any are, else at any nu.
+    ValueError if the kept evaluations were made on different test splits.
+    """
+    groups: dict[str, list[dict[str, Any]]] = {row: [] for row in TABLE_ONE_ROWS}
+    notes: list[str] = []
+    for evaluation in evaluations:
+        key = row_of(evaluation)
+        if key not in groups:
+            notes.append(f"{_source(evaluation)}: method {key!r} is not a Table I row; skipped")
+            continue
+        groups[key].append(evaluation)
+    for key, members in groups.items():
+        at_nu = [e for e in members if _same_nu(e, nu)]
+        if key in LEARNED_ROWS or at_nu:
+            dropped = len(members) - len(at_nu)
+            if dropped and key in LEARNED_ROWS:
+                notes.append(f"{key}: {dropped} evaluation(s) at another nu than {nu:g} left out")
+            groups[key] = at_nu
+    _check_same_test_split([e for members in groups.values() for e in members])
+    rows = [_table_one_row(key, groups[key]) for key in TABLE_ONE_ROWS]
+    return {"nu": nu, "rows": rows, "notes": notes}
+
+
+def table_two(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Table II: training time per sample [s], ours per model kind vs value iteration.
+
+    A run's time is the mean ``ms_per_sample`` of its log's epochs after the first (the first
+    includes compiling the MPPI kernel) or its only epoch; rows give mean +- std over runs.
+    """
+    ours: dict[str, list[dict[str, Any]]] = {}
+    vi: list[dict[str, Any]] = []
+    notes: list[str] = []
+    for run in runs:
+        if run_seconds_per_sample(run) is None:
+            notes.append(f"{run.get('path', 'a run')}: no ms_per_sample in its log; left out")
+            continue
+        if run.get("algo") == VI_ALGO:
+            vi.append(run)
+        else:
+            ours.setdefault(str(run.get("model", "unknown")), []).append(run)
+    rows = [
+        _table_two_row(f"ours ({model})", "ours", members, kinematics=True, dynamics=True)
+        for model, members in sorted(ours.items(), key=lambda item: _model_order(item[0]))
+    ]
+    rows.append(_table_two_row("value iteration", "vi", vi, kinematics=False, dynamics=False))
+    if not ours:
+        notes.append("no run of ours with a training log: its row is missing")
+    return {"rows": rows, "notes": notes}
+
+
+def results(table_1: dict[str, Any]) -> dict[str, Any]:
+    """The headline numbers from Table I: the best IRL approximator's MHD reduction vs
+    occupancy, the fraction of the occupancy-to-oracle gap it closes, and the paper's 44% target.
+    """
+    rows = {row["method"]: row for row in table_1["rows"]}
+    learned = [rows[k] for k in LEARNED_ROWS if rows[k]["mean_m"] is not None]
+    occupancy = rows["occupancy"]["mean_m"]
+    oracle = rows["oracle"]["mean_m"]
+    out: dict[str, Any] = {
+        "best_method": None,
+        "best_mean_m": None,
+        "occupancy_mean_m": occupancy,
+        "oracle_mean_m": oracle,
+        "reduction_vs_occupancy": None,
+        "gap_closed": None,
+        "paper_reduction": PAPER_MHD_REDUCTION,
+        "target_met": None,
+        "statements": [],
+    }
+    statements: list[str] = out["statements"]
+    if not learned or occupancy is None:
+        missing = [
+            name
+            for name, absent in (
+                ("an IRL approximator", not learned),
+                ("occupancy", occupancy is None),
+            )
+            if absent
+        ]
+        statements.append(f"cannot compare: no evaluation of {' or '.join(missing)}")
+        return out
+    best = min(learned, key=lambda row: row["mean_m"])
+    out["best_method"], out["best_mean_m"] = best["method"], best["mean_m"]
+    if occupancy <= 0:
+        statements.append(f"occupancy's mean MHD is {occupancy:.3f} m: no reduction to compute")
+        return out
+    reduction = 1.0 - best["mean_m"] / occupancy
+    out["reduction_vs_occupancy"] = reduction
+    out["target_met"] = reduction >= PAPER_MHD_REDUCTION
+    verdict = (
+        "meets"
+        if out["target_met"]
+        else f"MISSES (short by {100 * (PAPER_MHD_REDUCTION - reduction):.1f} points)"
+    )
+    statements.append(
+        f"best IRL approximator: {best['method']} at {best['mean_m']:.3f} m vs occupancy "
+        f"{occupancy:.3f} m: MHD reduction {100 * reduction:.1f}%, which {verdict} the paper's "
+        f">= {100 * PAPER_MHD_REDUCTION:.0f}% target ({_seeds_phrase(best)})"
+    )
+    if oracle is None:
+        statements.append("no oracle evaluation: the gap to the ceiling is not computed")
+    elif occupancy - oracle <= 0:
+        statements.append(
+            f"the oracle ({oracle:.3f} m) is not better than occupancy ({occupancy:.3f} m) "
+            f"here: the fraction of the gap closed is undefined"
+        )
+    else:
+        gap = (occupancy - best["mean_m"]) / (occupancy - oracle)
+        out["gap_closed"] = gap
+        statements.append(
+            f"it closes {100 * gap:.0f}% of the occupancy-to-oracle gap "
+            f"({occupancy:.3f} m -> oracle {oracle:.3f} m)"
+        )
+        if gap > 1.0:
+            statements.append(
+                "above 100%: on this test split the learner's plans are closer to the expert "
+                "than the oracle's. The expert routes on the true cost times a per-run taste "
+                "field, around grown lethal cells, with its own planner; MPPI on the true cost "
+                "alone does not reproduce that, so the oracle is a reference, not a strict "
+                "ceiling"
+            )
+    return out
+
+
+def build_tables(
+    evaluations: Sequence[dict[str, Any]], runs: Sequence[dict[str, Any]], nu: float = 0.0
+) -> dict[str, Any]:
+    """Both tables and the results, as JSON-ready data (``render_markdown`` draws them).
+
+    A run of ours with no learned evaluation at ``nu`` beside it (an evaluation whose
+    ``source`` lies in the run's folder) gets a note saying so.
+    """
+    first = table_one(evaluations, nu)
+    evaluated = {
+        str(PurePath(str(e["source"])).parent)
+        for e in evaluations
+        if e.get("method") == "learned" and e.get("source") and _same_nu(e, nu)
+    }
+    for run in runs:
+        if run.get("algo") != VI_ALGO and str(run.get("path")) not in evaluated:
+            first["notes"].append(
+                f"run {run.get('path')} has no evaluation at nu = {nu:g}: run "
+                f"riskmap evaluate --run {run.get('path')} --nu {nu:g}"
+            )
+    return {
+        "table_1": first,
+        "table_2": table_two(runs),
+        "results": results(first),
+        "paper": {
+            "table_1_mhd_m": {k: list(v) for k, v in PAPER_TABLE_ONE_MHD_M.items()},
+            "table_1_mhd_reduction": PAPER_MHD_REDUCTION,
+            "table_2_seconds_per_sample": PAPER_SECONDS_PER_SAMPLE,
+        },
+    }
+
+
+def render_markdown(tables: dict[str, Any]) -> str:
+    """Markdown of ``build_tables`` output: Table I, results, Table II, and their notes."""
+    first, second, res = tables["table_1"], tables["table_2"], tables["results"]
+    lines = [
+        f"## Table I: MHD to the expert on the test split (nu = {first['nu']:g})",
+        "",
+        "| method | MHD [m], mean +- std over seeds | seeds | test samples | "
+        "per-sample std [m] | paper [m] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in first["rows"]:
+        paper = PAPER_TABLE_ONE_MHD_M.get(row["method"])
+        paper_cell = f"{paper[0]:.3f} +- {paper[1]:.3f}" if paper else "-"
+        if row["mean_m"] is None:
+            lines.append(f"| {row['method']} | not evaluated | 0 | - | - | {paper_cell} |")
+            continue
+        spread = f"{row['std_m']:.3f}" if row["std_m"] is not None else "n/a"
+        lines.append(
+            f"| {row['method']} | {row['mean_m']:.3f} +- {spread} | {row['seeds']} | "
+            f"{row['samples']} | {row['per_sample_std_m']:.3f} | {paper_cell} |"
+        )
+    lines += [
+        "",
+        "Paper (Table I, real ATV data, no oracle row): the best IRL approximator (resnet "
+        "sigmoid, 1.794 m) reduces MHD by 44% vs occupancy (3.220 m). Seeds are "
+        "training seeds for the learned rows and evaluation files for occupancy and oracle; "
+        "the std over seeds is n/a with one seed.",
+        *(f"- {note}" for note in first["notes"]),
+        "",
+        "### Results",
+        "",
+        *(f"- {statement}" for statement in res["statements"]),
+        "",
+        "## Table II: training time per sample",
+        "",
+        "| method | s per sample, mean +- std over runs | runs | kinematics | dynamics |",
+        "|---|---|---|---|---|",
+    ]
+    for row in second["rows"]:
+        if row["seconds_per_sample"] is None:
+            value = "not measured"
+        else:
+            spread = f"{row['std_s']:.3g}" if row["std_s"] is not None else "n/a"
+            value = f"{row['seconds_per_sample']:.3g} +- {spread}"
+        lines.append(
+            f"| {row['method']} | {value} | {row['runs']} | {_yes(row['kinematics'])} | "
+            f"{_yes(row['dynamics'])} |"
+        )
+    lines += [
+        "",
+        "Paper (Table II): ours 0.3 s per sample (kinematics yes, dynamics yes) vs 0.9 s "
+        "(Zhu et al., kinematics yes, dynamics no) and 2.0 s (Zhang et al., no, no). riskmap's "
+        "value-iteration baseline is on the 8-connected grid (no kinematics, no dynamics). "
+        "Times are as each run logged them (ms_per_sample of its training log, epochs after "
+        "the first), on the machine that trained it.",
+        *(f"- {note}" for note in second["notes"]),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def row_of(evaluation: dict[str, Any]) -> str:
+    """Table I row of an evaluation: the model kind for a learned method, else the method."""
+    method = str(evaluation.get("method", ""))
+    if method == "learned":
+        settings = evaluation.get("settings", {})
+        model = str(settings.get("model", "learned"))
+        return f"{model} (value iteration)" if settings.get("algo") == VI_ALGO else model
+    return method
+
+
+def run_seconds_per_sample(run: dict[str, Any]) -> float | None:
+    """A run's training time per sample [s]: mean over its epochs after the first (or its only
+    epoch) of ``ms_per_sample``; None if its log holds none."""
+    values = [
+        float(entry["ms_per_sample"])
+        for entry in run.get("log", [])
+        if isinstance(entry.get("ms_per_sample"), int | float)
+        and math.isfinite(entry["ms_per_sample"])
+    ]
+    if not values:
+        return None
+    kept = values[1:] if len(values) > 1 else values
+    return float(np.mean(kept)) / 1e3
+
+
+def _table_one_row(method: str, members: list[dict[str, Any]]) -> dict[str, Any]:
+    means = [float(e["mean"]) for e in members]
+    seeds = [e.get("settings", {}).get("train_seed") for e in members]
+    return {
+        "method": method,
+        "mean_m": float(np.mean(means)) if means else None,
+        "std_m": float(np.std(means, ddof=1)) if len(means) > 1 else None,
+        "seeds": len(means),
+        "train_seeds": seeds if method in LEARNED_ROWS else [],
+        "per_seed_mean_m": means,
+        "samples": int(members[0]["n"]) if members else 0,
+        "per_sample_std_m": float(np.mean([float(e["std"]) for e in members])) if means else None,
+        "sources": [_source(e) for e in members],
+    }
+
+
+def _table_two_row(
+    label: str, algo: str, members: list[dict[str, Any]], kinematics: bool, dynamics: bool
+) -> dict[str, Any]:
+    values = [v for v in (run_seconds_per_sample(r) for r in members) if v is not None]
+    return {
+        "method": label,
+        "algo": algo,
+        "seconds_per_sample": float(np.mean(values)) if values else None,
+        "std_s": float(np.std(values, ddof=1)) if len(values) > 1 else None,
+        "runs": len(values),
+        "kinematics": kinematics,
+        "dynamics": dynamics,
+        "sources": [str(r.get("path", "")) for r in members],
+    }
+
+
+def _same_nu(evaluation: dict[str, Any], nu: float) -> bool:
+    return abs(float(evaluation["nu"]) - nu) <= NU_TOLERANCE
+
+
+def _check_same_test_split(evaluations: list[dict[str, Any]]) -> None:
+    by_print: dict[str, list[str]] = {}
+    for evaluation in evaluations:
+        fingerprint = evaluation.get("settings", {}).get("data_fingerprint")
+        if fingerprint is not None:
+            by_print.setdefault(str(fingerprint), []).append(_source(evaluation))
+    if len(by_print) > 1:
+        detail = "; ".join(f"{fp}: {', '.join(src)}" for fp, src in by_print.items())
+        raise ValueError(
+            f"the evaluations were made on {len(by_print)} different test splits (by data "
+            f"fingerprint): {detail}; a table compares methods on one split"
+        )
+
+
+def _source(evaluation: dict[str, Any]) -> str:
+    return str(evaluation.get("source") or evaluation.get("settings", {}).get("run") or "?")
+
+
+def _seeds_phrase(row: dict[str, Any]) -> str:
+    count = row["seeds"]
+    return f"{count} seed" if count == 1 else f"{count} seeds"
+
+
+def _model_order(model: str) -> tuple[int, str]:
+    order = TABLE_ONE_ROWS.index(model) if model in TABLE_ONE_ROWS else len(TABLE_ONE_ROWS)
+    return (order, model)
+
+
+def _yes(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
+__all__ = [
+    "LEARNED_ROWS",
+    "PAPER_MHD_REDUCTION",
+    "PAPER_SECONDS_PER_SAMPLE",
+    "PAPER_TABLE_ONE_MHD_M",
+    "TABLE_ONE_ROWS",
+    "build_tables",
+    "render_markdown",
+    "results",
+    "row_of",
+    "run_seconds_per_sample",
+    "table_one",
+    "table_two",
+]

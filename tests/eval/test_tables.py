@@ -1,0 +1,174 @@
+"""Tables I and II from hand-made evaluation and run records, against hand-computed numbers."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from riskmap.eval.tables import (
+    build_tables,
+    render_markdown,
+    results,
+    run_seconds_per_sample,
+    table_one,
+    table_two,
+)
+
+
+def _evaluation(
+    method: str,
+    mean: float,
+    model: str | None = None,
+    nu: float = 0.0,
+    seed: int = 0,
+    fingerprint: str = "abc",
+) -> dict[str, Any]:
+    settings: dict[str, Any] = {"data_fingerprint": fingerprint, "train_seed": seed}
+    if model is not None:
+        settings["model"] = model
+    per_sample = [
+        {"sample_id": "s0", "mhd_m": mean - 0.1},
+        {"sample_id": "s1", "mhd_m": mean + 0.1},
+    ]
+    return {
+        "method": method,
+        "nu": nu,
+        "mean": mean,
+        "std": 0.2**0.5,
+        "n": 2,
+        "per_sample": per_sample,
+        "settings": settings,
+        "source": f"{model or method}-{seed}",
+    }
+
+
+def _paper_like() -> list[dict[str, Any]]:
+    return [
+        _evaluation("occupancy", 2.0),
+        *(_evaluation("learned", m, "linear", seed=s) for s, m in enumerate((1.0, 1.2, 1.1))),
+        _evaluation("learned", 1.5, "resnet"),
+        _evaluation("learned", 0.2, "linear", nu=0.5),  # another risk level: not in the nu=0 table
+        _evaluation("oracle", 0.5),
+    ]
+
+
+def test_rows_are_mean_and_sample_std_over_seeds() -> None:
+    table = table_one(_paper_like(), nu=0.0)
+    rows = {row["method"]: row for row in table["rows"]}
+    assert [row["method"] for row in table["rows"]] == [
+        "occupancy",
+        "linear",
+        "linear_sigmoid",
+        "resnet",
+        "resnet_sigmoid",
+        "oracle",
+    ]
+    assert rows["linear"]["mean_m"] == pytest.approx(1.1)
+    assert rows["linear"]["std_m"] == pytest.approx(0.1)  # ddof 1 over 1.0, 1.2, 1.1
+    assert rows["linear"]["seeds"] == 3
+    assert rows["linear"]["train_seeds"] == [0, 1, 2]
+    assert rows["resnet"]["seeds"] == 1 and rows["resnet"]["std_m"] is None
+    assert rows["resnet_sigmoid"]["mean_m"] is None and rows["resnet_sigmoid"]["seeds"] == 0
+    assert any("another nu" in note for note in table["notes"])
+
+
+def test_results_give_reduction_gap_closed_and_the_44_percent_verdict() -> None:
+    out = results(table_one(_paper_like()))
+    assert out["best_method"] == "linear"
+    assert out["reduction_vs_occupancy"] == pytest.approx(1 - 1.1 / 2.0)  # 45%
+    assert out["gap_closed"] == pytest.approx((2.0 - 1.1) / (2.0 - 0.5))  # 60%
+    assert out["target_met"] is True
+    assert "45.0%" in out["statements"][0] and "meets" in out["statements"][0]
+
+
+def test_a_missed_target_is_said_plainly_with_numbers() -> None:
+    evaluations = [_evaluation("occupancy", 1.5), _evaluation("learned", 1.0, "resnet_sigmoid")]
+    out = results(table_one(evaluations))
+    assert out["target_met"] is False
+    assert out["reduction_vs_occupancy"] == pytest.approx(1 / 3)
+    statement = out["statements"][0]
+    assert "MISSES" in statement and "33.3%" in statement and "1.000 m" in statement
+    assert "short by 10.7 points" in statement
+    assert any("no oracle" in s for s in out["statements"])
+
+
+def test_missing_rows_and_an_oracle_worse_than_occupancy_are_reported() -> None:
+    assert "cannot compare" in results(table_one([_evaluation("oracle", 1.0)]))["statements"][0]
+    evaluations = [
+        _evaluation("occupancy", 1.0),
+        _evaluation("learned", 0.8, "linear"),
+        _evaluation("oracle", 1.2),
+    ]
+    out = results(table_one(evaluations))
+    assert out["gap_closed"] is None
+    assert any("undefined" in s for s in out["statements"])
+
+
+def test_evaluations_of_different_test_splits_are_refused() -> None:
+    evaluations = [_evaluation("occupancy", 1.0), _evaluation("oracle", 0.5, fingerprint="other")]
+    with pytest.raises(ValueError, match="2 different test splits"):
+        table_one(evaluations)
+
+
+def test_table_two_uses_the_epochs_after_the_first_and_says_vi_is_not_measured() -> None:
+    log = [{"ms_per_sample": 100.0}, {"ms_per_sample": 10.0}, {"ms_per_sample": 12.0}]
+    ours = {"path": "r0", "model": "linear", "algo": "maxent_mppi", "seed": 0, "log": log}
+    assert run_seconds_per_sample(ours) == pytest.approx(0.011)
+    assert run_seconds_per_sample({"log": [{"ms_per_sample": 7.0}]}) == pytest.approx(0.007)
+    table = table_two([ours])
+    rows = {row["algo"]: row for row in table["rows"]}
+    assert rows["ours"]["seconds_per_sample"] == pytest.approx(0.011)
+    assert (rows["ours"]["kinematics"], rows["ours"]["dynamics"]) == (True, True)
+    assert rows["vi"]["seconds_per_sample"] is None
+    assert (rows["vi"]["kinematics"], rows["vi"]["dynamics"]) == (False, False)
+    markdown = render_markdown(build_tables([], [ours]))
+    assert "| value iteration | not measured | 0 | no | no |" in markdown
+
+
+def test_table_two_measures_value_iteration_runs_when_present() -> None:
+    vi = [
+        {
+            "path": f"v{s}",
+            "model": "linear",
+            "algo": "vi",
+            "seed": s,
+            "log": [{"ms_per_sample": ms}],
+        }
+        for s, ms in enumerate((900.0, 1100.0))
+    ]
+    rows = {row["algo"]: row for row in table_two(vi)["rows"]}
+    assert rows["vi"]["seconds_per_sample"] == pytest.approx(1.0)
+    assert rows["vi"]["std_s"] == pytest.approx(2**0.5 * 0.1)
+    assert rows["vi"]["runs"] == 2
+
+
+def test_markdown_shows_every_row_the_results_and_the_papers_figures() -> None:
+    markdown = render_markdown(build_tables(_paper_like(), []))
+    assert "| linear | 1.100 +- 0.100 | 3 | 2 |" in markdown
+    assert "| resnet | 1.500 +- n/a | 1 |" in markdown
+    assert "| linear_sigmoid | not evaluated | 0 |" in markdown
+    assert "| oracle | 0.500 +- n/a | 1 |" in markdown
+    assert "44%" in markdown and "0.3 s" in markdown and "2.0 s" in markdown
+    assert "MHD reduction 45.0%" in markdown
+
+
+def test_value_iteration_evaluations_are_not_mixed_into_our_rows() -> None:
+    vi = _evaluation("learned", 0.1, "linear")
+    vi["settings"]["algo"] = "vi"
+    table = table_one([_evaluation("occupancy", 2.0), vi])
+    assert table["rows"][1]["method"] == "linear" and table["rows"][1]["seeds"] == 0
+    assert any("linear (value iteration)" in note for note in table["notes"])
+
+
+def test_a_run_without_an_evaluation_at_nu_gets_a_note() -> None:
+    evaluation = _evaluation("learned", 1.0, "linear")
+    evaluation["source"] = "runs/a/eval_learned_nu0.json"
+    runs = [
+        {"path": "runs/a", "model": "linear", "algo": "maxent_mppi", "log": []},
+        {"path": "runs/b", "model": "linear", "algo": "maxent_mppi", "log": []},
+    ]
+    notes = build_tables([evaluation], runs)["table_1"]["notes"]
+    assert notes == [
+        "run runs/b has no evaluation at nu = 0: run riskmap evaluate --run runs/b --nu 0"
+    ]
