@@ -12,8 +12,17 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,bench]'
 	touch $(STAMP)
 
-demo: $(STAMP)  ## the main job (until the full pipeline lands: the MPPI benchmark table)
-	$(BIN)/riskmap bench mppi
+DEMO := runs/demo
+demo: $(STAMP)  ## the main job: simulate, train, evaluate (Table I), benchmark the planner
+	$(BIN)/riskmap simulate --out $(DEMO)/data/train --preset demo
+	$(BIN)/riskmap simulate --out $(DEMO)/data/test --preset demo --split test
+	$(BIN)/riskmap dataset stats $(DEMO)/data/train
+	$(BIN)/riskmap train --data $(DEMO)/data/train --model resnet --epochs 5 --out $(DEMO)/resnet --resume
+	$(BIN)/riskmap evaluate --run $(DEMO)/resnet --data $(DEMO)/data/test
+	$(BIN)/riskmap evaluate --method occupancy --data $(DEMO)/data/test --out $(DEMO)/baselines
+	$(BIN)/riskmap evaluate --method oracle --data $(DEMO)/data/test --out $(DEMO)/baselines
+	$(BIN)/riskmap table --runs $(DEMO)/resnet $(DEMO)/baselines --out $(DEMO)/tables
+	$(BIN)/riskmap bench mppi --out $(DEMO)/bench-mppi.json
 
 test: $(STAMP) lint  ## lint, format check, type check, then the tests
 	$(BIN)/python -m pytest -q

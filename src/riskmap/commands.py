@@ -48,7 +48,9 @@ def add_commands(commands: Any) -> None:
     train.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--out", required=True, type=Path, help="the run's folder")
-    train.add_argument("--resume", action="store_true", help="continue the run in --out")
+    train.add_argument(
+        "--resume", action="store_true", help="continue the run in --out (if it has begun)"
+    )
     train.set_defaults(handler=_train)
 
 
@@ -121,7 +123,7 @@ def _train(args: argparse.Namespace) -> int:
     if checkpoint.exists() and not args.resume:
         raise ValueError(f"{run} already holds a run; pass --resume to continue it")
     trainer = Trainer(config, data.manifest.feature_names)
-    if args.resume:
+    if args.resume and checkpoint.exists():
         state = load_checkpoint(checkpoint)
         _check_same_config(state, config, checkpoint)
         trainer.load_state_dict(state, source=str(checkpoint))
