@@ -18,10 +18,11 @@ demo: $(STAMP)  ## the main job: simulate, train, evaluate (Table I), benchmark 
 	$(BIN)/riskmap simulate --out $(DEMO)/data/test --preset demo --split test
 	$(BIN)/riskmap dataset stats $(DEMO)/data/train
 	$(BIN)/riskmap train --data $(DEMO)/data/train --model resnet --epochs 5 --out $(DEMO)/resnet --resume
+	$(BIN)/riskmap train --data $(DEMO)/data/train --model resnet --epochs 1 --algo vi --out $(DEMO)/resnet-vi --resume
 	$(BIN)/riskmap evaluate --run $(DEMO)/resnet --data $(DEMO)/data/test
 	$(BIN)/riskmap evaluate --method occupancy --data $(DEMO)/data/test --out $(DEMO)/baselines
 	$(BIN)/riskmap evaluate --method oracle --data $(DEMO)/data/test --out $(DEMO)/baselines
-	$(BIN)/riskmap table --runs $(DEMO)/resnet $(DEMO)/baselines --out $(DEMO)/tables
+	$(BIN)/riskmap table --runs $(DEMO)/resnet $(DEMO)/resnet-vi $(DEMO)/baselines --out $(DEMO)/tables
 	$(BIN)/riskmap bench mppi --out $(DEMO)/bench-mppi.json
 
 test: $(STAMP) lint  ## lint, format check, type check, then the tests

@@ -43,6 +43,12 @@ def add_commands(commands: Any) -> None:
         "--model", default="resnet", help="linear, linear_sigmoid, resnet or resnet_sigmoid"
     )
     train.add_argument("--ensemble", type=int, default=16, help="ensemble members E")
+    train.add_argument(
+        "--algo",
+        default="mppi",
+        choices=("mppi", "vi"),
+        help="inner solve: mppi (ours) or vi (the value-iteration baseline)",
+    )
     train.add_argument("--epochs", type=int, default=50)
     train.add_argument("--batch-size", type=int, default=12)
     train.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
@@ -117,6 +123,7 @@ def _train(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         learning_rate=args.lr,
         seed=args.seed,
+        algo=args.algo,
     )
     run = Path(args.out)
     checkpoint = run / CHECKPOINT_NAME
@@ -141,7 +148,7 @@ def _train(args: argparse.Namespace) -> int:
         entry = {
             "epoch": trainer.epoch,
             "mismatch": sum(m.mismatch * m.samples for m in steps) / len(samples),
-            "ess": sum(m.ess * m.samples for m in steps) / len(samples),
+            "ess": _mean_or_none([m.ess for m in steps], [m.samples for m in steps]),
             "ms_per_sample": 1e3 * sum(m.seconds for m in steps) / len(samples),
             "validation_mhd_m": trainer.validation_mhd(samples),
         }
@@ -153,6 +160,14 @@ def _train(args: argparse.Namespace) -> int:
         _append_jsonl(run / LOG_NAME, entry)
         print(json.dumps(entry))
     return 0
+
+
+def _mean_or_none(values: list[float], weights: list[int]) -> float | None:
+    """Weighted mean, or None where the values are NaN (the "vi" baseline has no ESS)."""
+    import math
+
+    total = sum(v * w for v, w in zip(values, weights, strict=True)) / sum(weights)
+    return None if math.isnan(total) else total
 
 
 def _check_same_config(state: dict[str, Any], config: Any, path: Path) -> None:

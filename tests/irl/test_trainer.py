@@ -98,3 +98,18 @@ def test_mismatched_and_corrupt_checkpoints_are_refused(tmp_path) -> None:
         load_checkpoint(path)
     with pytest.raises(ValueError, match="no checkpoint"):
         load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_value_iteration_baseline_trains_the_same_networks() -> None:
+    data = _dataset()
+    trainer = Trainer(_config(algo="vi", vi_iterations=90), NAMES)
+    for _ in range(2):
+        metrics = trainer.train_epoch(data)
+    assert all(math.isnan(m.ess) and 0.0 <= m.mismatch <= 1.0 for m in metrics)
+    weight = trainer.net.weight.detach()
+    assert torch.all(weight[:, 0] < weight[:, 1]), "the trail must end up cheaper than the grass"
+
+
+def test_unknown_algo_is_refused() -> None:
+    with pytest.raises(ValueError, match="algo must be 'mppi' or 'vi'"):
+        TrainConfig(algo="a-star")

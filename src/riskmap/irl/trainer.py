@@ -18,10 +18,11 @@ uninterrupted run would.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import torch
@@ -31,6 +32,7 @@ from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.eval.metrics import modified_hausdorff
 from riskmap.grid import GridSpec
+from riskmap.irl.value_iteration import expected_visitation, soft_value_iteration
 from riskmap.irl.visitation import maxent_costmap_gradient, state_visitation
 from riskmap.mppi import MPPI, MPPIConfig
 
@@ -67,9 +69,16 @@ class TrainConfig:
     """Samples of the training set on which the learner's MHD is measured each epoch."""
     seed: int = 0
     """Seeds the initialization, member draws, sample order and MPPI noise."""
+    algo: Literal["mppi", "vi"] = "mppi"
+    """The inner RL solve: "mppi" (ours, the paper's) or "vi", the value-iteration MaxEnt
+    baseline on the 8-connected grid (``value_iteration.py``) that the paper replaces."""
+    vi_iterations: int = 200
+    """Soft value-iteration sweeps and forward-pass steps of the "vi" baseline."""
 
     def __post_init__(self) -> None:
-        for name in ("epochs", "batch_size"):
+        if self.algo not in ("mppi", "vi"):
+            raise ValueError(f"algo must be 'mppi' or 'vi', got {self.algo!r}")
+        for name in ("epochs", "batch_size", "vi_iterations"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not self.learning_rate > 0:
@@ -83,7 +92,7 @@ class StepMetrics:
     mismatch: float
     """Mean total-variation distance 0.5 |D_E - D_L|_1 between the visitations, in [0, 1]."""
     ess: float
-    """Mean effective sample size of the final MPPI weights."""
+    """Mean effective sample size of the final MPPI weights (NaN for the "vi" baseline)."""
     seconds: float
     """Wall time of the step [s]."""
     samples: int
@@ -132,8 +141,16 @@ class Trainer:
             [self.net.member(features[b : b + 1], int(e)) for b, e in enumerate(members)]
         )  # [B, nx, ny]
         grid, x0, goal, expert = _local_problems(batch)
-        solution = self.solver.solve(x0, goal, costmaps.detach(), grid, seed=mppi_seed)
-        d_learner = state_visitation(solution.samples, grid, solution.weights).to(costmaps.dtype)
+        if self.config.algo == "mppi":
+            solution = self.solver.solve(x0, goal, costmaps.detach(), grid, seed=mppi_seed)
+            d_learner = state_visitation(solution.samples, grid, solution.weights)
+            ess = float(solution.ess.mean())
+        else:
+            d_learner = _value_iteration_visitation(
+                costmaps.detach(), grid, x0, goal, self.config.vi_iterations
+            )
+            ess = math.nan
+        d_learner = d_learner.to(costmaps.dtype)
         d_expert = state_visitation(expert[:, None], grid).to(costmaps.dtype)
         gradient = maxent_costmap_gradient(d_expert, d_learner) / len(batch)
         self.optimizer.zero_grad()
@@ -142,9 +159,7 @@ class Trainer:
             torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.config.grad_clip)
         self.optimizer.step()
         mismatch = 0.5 * (d_expert - d_learner).abs().sum(dim=(1, 2)).mean()
-        return StepMetrics(
-            float(mismatch), float(solution.ess.mean()), time.perf_counter() - start, len(batch)
-        )
+        return StepMetrics(float(mismatch), ess, time.perf_counter() - start, len(batch))
 
     @torch.no_grad()
     def costmaps(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
@@ -193,6 +208,24 @@ class Trainer:
 
     def _mppi_seed(self, step: int) -> int:
         return (self.config.seed * 1_000_003 + self.epoch) * 10_007 + step
+
+
+def _value_iteration_visitation(
+    costmaps: torch.Tensor, grid: GridSpec, x0: torch.Tensor, goal: torch.Tensor, iterations: int
+) -> torch.Tensor:
+    """The baseline's learner visitation [B, nx, ny]: MaxEnt policy to the goal cell, from x0."""
+    cells = grid.world_to_cell(torch.cat([x0[:, :2], goal]))
+    nx, ny = grid.shape
+    cells[..., 0].clamp_(0, nx - 1)
+    cells[..., 1].clamp_(0, ny - 1)
+    B = x0.shape[0]
+    visits = []
+    for b in range(B):
+        start = (int(cells[b, 0]), int(cells[b, 1]))
+        target = (int(cells[B + b, 0]), int(cells[B + b, 1]))
+        log_policy = soft_value_iteration(costmaps[b].double(), target, iterations)
+        visits.append(expected_visitation(log_policy, start, target, steps=iterations))
+    return torch.stack(visits)
 
 
 def _local_problems(
