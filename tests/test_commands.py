@@ -91,4 +91,5 @@ def test_train_resumes_to_the_same_result(dataset: Path, tmp_path: Path) -> None
     log = (tmp_path / "split" / "log.jsonl").read_text().splitlines()
     assert [json.loads(line)["epoch"] for line in log] == [1, 2]
     assert (tmp_path / "split" / "config.yaml").exists()
+    assert any((tmp_path / "split" / "tensorboard").iterdir()), "TensorBoard events expected"
     assert a["feature_names"][0] == "height_low" and a["normalization"] is not None

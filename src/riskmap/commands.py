@@ -16,6 +16,7 @@ from typing import Any
 CHECKPOINT_NAME = "checkpoint.pt"
 LOG_NAME = "log.jsonl"
 CONFIG_NAME = "config.yaml"
+TENSORBOARD_DIR = "tensorboard"
 
 
 def add_commands(commands: Any) -> None:
@@ -138,6 +139,7 @@ def _train(args: argparse.Namespace) -> int:
     _write_run_config(run, config, args)
     _truncate_log(run / LOG_NAME, trainer.epoch)  # entries past the checkpoint are replayed
     samples = data  # loads lazily
+    scalars = _tensorboard(run / TENSORBOARD_DIR, first_step=trainer.epoch + 1)
     for _ in range(trainer.epoch, config.epochs):
         with tqdm(total=len(samples), unit="sample", desc=f"epoch {trainer.epoch + 1}") as bar:
 
@@ -158,8 +160,26 @@ def _train(args: argparse.Namespace) -> int:
         }
         save_checkpoint(state, checkpoint)  # then the log: a log entry implies its checkpoint
         _append_jsonl(run / LOG_NAME, entry)
+        if scalars is not None:
+            for name, value in entry.items():
+                if name != "epoch" and value is not None:
+                    scalars.add_scalar(f"train/{name}", value, trainer.epoch)
+            scalars.flush()
         print(json.dumps(entry))
+    if scalars is not None:
+        scalars.close()
     return 0
+
+
+def _tensorboard(folder: Path, first_step: int) -> Any:
+    """A TensorBoard writer (events from first_step on replace a resumed run's), or None if the
+    optional ``tensorboard`` package is not installed (the JSONL log holds the same scalars)."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        print("tensorboard is not installed: scalars go to the JSONL log only")
+        return None
+    return SummaryWriter(log_dir=str(folder), purge_step=first_step)
 
 
 def _mean_or_none(values: list[float], weights: list[int]) -> float | None:
