@@ -12,18 +12,9 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,bench,tensorboard]'
 	touch $(STAMP)
 
-DEMO := runs/demo
-demo: $(STAMP)  ## the main job: simulate, train, evaluate (Table I), benchmark the planner
-	$(BIN)/riskmap simulate --out $(DEMO)/data/train --preset demo
-	$(BIN)/riskmap simulate --out $(DEMO)/data/test --preset demo --split test
-	$(BIN)/riskmap dataset stats $(DEMO)/data/train
-	$(BIN)/riskmap train --data $(DEMO)/data/train --model resnet --epochs 5 --out $(DEMO)/resnet --resume
-	$(BIN)/riskmap train --data $(DEMO)/data/train --model resnet --epochs 1 --algo vi --out $(DEMO)/resnet-vi --resume
-	$(BIN)/riskmap evaluate --run $(DEMO)/resnet --data $(DEMO)/data/test
-	$(BIN)/riskmap evaluate --method occupancy --data $(DEMO)/data/test --out $(DEMO)/baselines
-	$(BIN)/riskmap evaluate --method oracle --data $(DEMO)/data/test --out $(DEMO)/baselines
-	$(BIN)/riskmap table --runs $(DEMO)/resnet $(DEMO)/resnet-vi $(DEMO)/baselines --out $(DEMO)/tables
-	$(BIN)/riskmap bench mppi --out $(DEMO)/bench-mppi.json
+demo: $(STAMP)  ## the main job: simulate, train, evaluate, tabulate, report; then the planner benchmark
+	$(BIN)/riskmap demo --preset demo --out runs/demo
+	$(BIN)/riskmap bench mppi --out runs/demo/bench-mppi.json
 
 test: $(STAMP) lint  ## lint, format check, type check, then the tests
 	$(BIN)/python -m pytest -q
@@ -36,6 +27,8 @@ lint: $(STAMP)
 bench: $(STAMP)  ## every benchmark, JSON into benchmarks/
 	$(BIN)/riskmap bench mppi
 	$(BIN)/riskmap bench mapping
+	$(BIN)/riskmap bench sim
+	$(BIN)/riskmap bench train
 
 clean: clean-cache
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

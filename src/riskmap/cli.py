@@ -8,7 +8,7 @@ import sys
 from collections.abc import Sequence
 
 import riskmap
-from riskmap.commands import add_commands
+from riskmap.commands import add_commands, add_report_commands
 from riskmap.eval.commands import add_eval_commands
 
 BENCHMARKS = {
@@ -60,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.set_defaults(handler=_sim_render)
     add_commands(commands)
     add_eval_commands(commands)
+    add_report_commands(commands)
     return parser
 
 

@@ -1,0 +1,274 @@
+"""`riskmap report DIR`: an HTML page with PNG figures from a pipeline folder.
+
+The folder is what `riskmap demo` writes (any part may be missing; its section then says so):
+
+    DIR/data/train, DIR/data/test        dataset splits (riskmap simulate)
+    DIR/runs/<name>/                     training runs (riskmap train), with eval_learned_nu*.json
+    DIR/baselines/                       eval_occupancy_nu*.json, eval_oracle_nu*.json
+    DIR/tables/table.json, table.md      paper Tables I and II (riskmap table)
+    DIR/navigation/*.json                closed-loop results (riskmap navigate), if any
+
+Figures: Table I as bars; training curves; one test scene's costmaps at nu = -0.9, 0, 0.9 for
+each learned run beside the map's height layer and the true cost, with each method's plan on it
+(the offline stand-in for the paper's Fig. 4 until closed-loop routes exist); the CVaR spread of
+every learned run over the test split (appendix figures); the dataset-difficulty figure.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from riskmap.data.format import write_atomic
+
+NUS = (-0.9, 0.0, 0.9)
+"""Risk levels shown in the costmap figures."""
+REPORT_NAME = "index.html"
+
+
+def write_report(root: str | Path) -> Path:
+    """Write DIR/report/index.html and its figures; returns the HTML path."""
+    root = Path(root)
+    if not root.is_dir():
+        raise ValueError(f"report folder {root} does not exist")
+    out = root / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    sections = [
+        _tables_section(root, out),
+        _training_section(root, out),
+        _scene_section(root, out),
+        _difficulty_section(root, out),
+        _navigation_section(root),
+    ]
+    page = _page("riskmap report", sections)
+    path = out / REPORT_NAME
+    write_atomic(path, lambda f: _write(f, page.encode("utf-8")))
+    return path
+
+
+def _runs(root: Path) -> list[Path]:
+    runs = root / "runs"
+    if not runs.is_dir():
+        return []
+    return sorted(p for p in runs.iterdir() if (p / "checkpoint.pt").exists())
+
+
+def _tables_section(root: Path, out: Path) -> str:
+    table_json = root / "tables" / "table.json"
+    if not table_json.exists():
+        return _section("Tables I and II", "<p>No tables yet (run <code>riskmap table</code>).</p>")
+    tables = json.loads(table_json.read_text())
+    markdown = (
+        (root / "tables" / "table.md").read_text()
+        if (root / "tables" / "table.md").exists()
+        else ""
+    )
+    rows = [r for r in tables["table_1"]["rows"] if r.get("mean_m") is not None]
+    figure = out / "table1.png"
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    names = [r["method"] for r in rows]
+    means = [r["mean_m"] for r in rows]
+    spread = [
+        (r.get("per_sample_std_m") or 0.0) / math.sqrt(max(r.get("samples") or 1, 1)) for r in rows
+    ]
+    colours = [
+        "#999999" if n == "occupancy" else "#2a9d8f" if n == "oracle" else "#e76f51" for n in names
+    ]
+    ax.bar(names, means, yerr=spread, color=colours, capsize=4)
+    ax.set_ylabel("MHD to the expert [m]")
+    ax.set_title("Table I: MHD on the test split (error bars: standard error over samples)")
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(figure, dpi=110)
+    plt.close(fig)
+    body = f'<img src="{figure.name}" alt="Table I">' + f"<pre>{html.escape(markdown)}</pre>"
+    return _section("Tables I and II", body)
+
+
+def _training_section(root: Path, out: Path) -> str:
+    logs = {run.name: _read_jsonl(run / "log.jsonl") for run in _runs(root)}
+    logs = {name: entries for name, entries in logs.items() if entries}
+    if not logs:
+        return _section("Training curves", "<p>No training runs yet.</p>")
+    figure = out / "training.png"
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.4))
+    for name, entries in logs.items():
+        epochs = [e["epoch"] for e in entries]
+        for ax, key in zip(axes, ("mismatch", "validation_mhd_m", "ms_per_sample"), strict=True):
+            ax.plot(epochs, [e.get(key) for e in entries], marker="o", label=name)
+    titles = ("visitation mismatch 0.5|D_E - D_L|", "validation MHD [m]", "ms per sample")
+    for ax, title in zip(axes, titles, strict=True):
+        ax.set_title(title)
+        ax.set_xlabel("epoch")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(figure, dpi=110)
+    plt.close(fig)
+    return _section("Training curves", f'<img src="{figure.name}" alt="training curves">')
+
+
+def _scene_section(root: Path, out: Path) -> str:
+    """One test scene: each learned run's costmaps at NUS, the height layer, truth, plans."""
+    from riskmap.costmaps.costmapper import OccupancyCostmapper, OracleCostmapper, load_learned
+    from riskmap.data.dataset import DrivingDataset
+    from riskmap.irl.trainer import _local_problems
+    from riskmap.mapping.features import FEATURE_INDEX
+    from riskmap.mppi import MPPI, MPPIConfig
+
+    runs = _runs(root)
+    test = root / "data" / "test"
+    if not runs or not (test / "manifest.json").exists():
+        return _section("Costmaps by risk level", "<p>Needs a training run and a test split.</p>")
+    data = DrivingDataset(test, normalize=False, with_truth=True)
+    index = _most_curved(data)
+    item = data[index]
+    features = torch.as_tensor(item["features"])[None]
+    truth = torch.as_tensor(item["truth_cost"])[None]
+    grid, x0, goal, expert = _local_problems([item])
+    solver = MPPI(MPPIConfig.irl().with_(horizon=data.manifest.horizon_steps), seed=0)
+    learned = [(run.name, load_learned(run / "checkpoint.pt")) for run in runs]
+    columns = len(NUS) + 1
+    fig, axes = plt.subplots(
+        len(learned) + 1, columns, figsize=(3.3 * columns, 3.3 * (len(learned) + 1)), squeeze=False
+    )
+    extent = (0.0, grid.size_m[0], 0.0, grid.size_m[1])
+    expert_xy = expert[0, :, :2].numpy()
+
+    def show(ax: Any, image: Any, title: str, plan: Any | None = None, limits: Any = None) -> None:
+        lo, hi = limits if limits is not None else (None, None)
+        shown = ax.imshow(
+            np.asarray(image).T, origin="lower", extent=extent, cmap="magma", vmin=lo, vmax=hi
+        )
+        fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.02)
+        ax.plot(expert_xy[:, 0], expert_xy[:, 1], color="#4cc9f0", lw=2, label="expert")
+        if plan is not None:
+            ax.plot(plan[:, 0], plan[:, 1], color="#80ff80", lw=1.5, ls="--", label="MPPI plan")
+        ax.set_title(title, fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+
+    def plan_on(costmap: torch.Tensor) -> np.ndarray:
+        return np.asarray(solver.solve(x0, goal, costmap, grid, seed=0).best_trajectory[0, :, :2])
+
+    show(axes[0, 0], features[0, FEATURE_INDEX["height_high"]], "height_high [m] (BEV)")
+    occupancy = OccupancyCostmapper().costmap(features)
+    show(axes[0, 1], occupancy[0], "occupancy baseline", plan_on(occupancy))
+    oracle = OracleCostmapper().costmap(features, truth=truth)
+    show(axes[0, 2], oracle[0], "true cost (hidden)", plan_on(oracle))
+    show(axes[0, 3], features[0, FEATURE_INDEX["diff"]], "diff [m]")
+    axes[0, 1].legend(fontsize=7, loc="lower left")
+    for row, (name, mapper) in enumerate(learned, start=1):
+        show(axes[row, 0], features[0, FEATURE_INDEX["terrain"]], f"{name}: terrain [m]")
+        costmaps = [mapper.costmap(features, nu) for nu in NUS]
+        limits = (min(float(c.min()) for c in costmaps), max(float(c.max()) for c in costmaps))
+        for col, (nu, costmap) in enumerate(zip(NUS, costmaps, strict=True), start=1):
+            title = f"{name}: CVaR nu = {nu:g} (shared scale)"
+            show(axes[row, col], costmap[0], title, plan_on(costmap), limits)
+    fig.suptitle(f"test sample {item['sample_id']} (80 m x 80 m map, vehicle at the centre)")
+    fig.tight_layout()
+    figure = out / "scene.png"
+    fig.savefig(figure, dpi=100)
+    plt.close(fig)
+    spread = _cvar_spread_figure(learned, data, out)
+    body = f'<img src="{figure.name}" alt="scene">' + spread
+    return _section("Costmaps by risk level (one test scene)", body)
+
+
+def _cvar_spread_figure(learned: list[tuple[str, Any]], data: Any, out: Path) -> str:
+    """Mean |CVaR_0.9 - CVaR_-0.9| per cell over test maps, per run: how much risk moves cost."""
+    nus = np.linspace(-0.9, 0.9, 7)
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    count = min(len(data), 8)
+    for name, mapper in learned:
+        means = []
+        for nu in nus:
+            values = [
+                float(mapper.costmap(torch.as_tensor(data[i]["features"])[None], float(nu)).mean())
+                for i in range(count)
+            ]
+            means.append(np.mean(values))
+        ax.plot(nus, means, marker="o", label=name)
+    ax.set_xlabel("risk level nu")
+    ax.set_ylabel("mean cost over the map")
+    ax.set_title("CVaR sweep: mean cost of the fused costmap vs nu", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    figure = out / "cvar_sweep.png"
+    fig.savefig(figure, dpi=110)
+    plt.close(fig)
+    return f'<img src="{figure.name}" alt="CVaR sweep">'
+
+
+def _difficulty_section(root: Path, out: Path) -> str:
+    from riskmap.data import dataset_difficulty
+    from riskmap.report.dataset import plot_difficulty
+
+    train = root / "data" / "train"
+    if not (train / "manifest.json").exists():
+        return _section("Dataset difficulty", "<p>No training split.</p>")
+    figure = plot_difficulty(dataset_difficulty(train), out / "difficulty.png")
+    return _section("Dataset difficulty", f'<img src="{Path(figure).name}" alt="difficulty">')
+
+
+def _navigation_section(root: Path) -> str:
+    folder = root / "navigation"
+    results = sorted(folder.glob("*.json")) if folder.is_dir() else []
+    if not results:
+        return _section("Table III: closed-loop navigation", "<p>Not run yet.</p>")
+    rows = []
+    for path in results:
+        data = json.loads(path.read_text())
+        summary = html.escape(json.dumps(data.get("summary", {})))
+        rows.append(f"<tr><td>{html.escape(path.stem)}</td><td>{summary}</td></tr>")
+    return _section("Table III: closed-loop navigation", "<table>" + "".join(rows) + "</table>")
+
+
+def _most_curved(data: Any) -> int:
+    """Index of the test sample whose expert turns the most (the most telling scene)."""
+    best, best_turn = 0, -math.inf
+    for i, info in enumerate(data.infos()):
+        yaw = np.unwrap(np.asarray(info["expert"])[:, 2])
+        turn = float(np.abs(np.diff(yaw)).sum())
+        if turn > best_turn:
+            best, best_turn = i, turn
+    return best
+
+
+def _read_jsonl(path: Path) -> list[dict[str, Any]]:
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _section(title: str, body: str) -> str:
+    return f"<section><h2>{html.escape(title)}</h2>{body}</section>"
+
+
+def _page(title: str, sections: list[str]) -> str:
+    style = (
+        "body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em}"
+        "img{max-width:100%;border:1px solid #ddd}pre{background:#f6f6f6;padding:1em;"
+        "overflow-x:auto}section{margin-bottom:2.5em}"
+    )
+    return (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+        f"</title><style>{style}</style></head><body><h1>{html.escape(title)}</h1>"
+        + "".join(sections)
+        + "</body></html>\n"
+    )
+
+
+def _write(handle: Any, data: bytes) -> None:
+    handle.write(data)
