@@ -9,9 +9,10 @@ import argparse
 import json
 import os
 import subprocess
-import tempfile
 from pathlib import Path
 from typing import Any
+
+from riskmap.io import write_text_atomic
 
 CHECKPOINT_NAME = "checkpoint.pt"
 LOG_NAME = "log.jsonl"
@@ -317,7 +318,7 @@ def _write_run_config(run: Path, config: Any, args: argparse.Namespace) -> None:
         "seed": args.seed,
         "git_revision": _git_revision(),
     }
-    _write_text_atomic(run / CONFIG_NAME, yaml.safe_dump(resolved, sort_keys=False))
+    write_text_atomic(run / CONFIG_NAME, yaml.safe_dump(resolved, sort_keys=False))
 
 
 def _truncate_log(path: Path, epoch: int) -> None:
@@ -329,19 +330,12 @@ def _truncate_log(path: Path, epoch: int) -> None:
         for line in path.read_text(encoding="utf-8").splitlines()
         if line.strip() and json.loads(line)["epoch"] <= epoch
     ]
-    _write_text_atomic(path, "".join(line + "\n" for line in kept))
+    write_text_atomic(path, "".join(line + "\n" for line in kept))
 
 
 def _append_jsonl(path: Path, entry: dict[str, Any]) -> None:
     with path.open("a", encoding="utf-8") as handle:
         handle.write(json.dumps(entry) + "\n")
-
-
-def _write_text_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as handle:
-        handle.write(text)
-    os.replace(tmp, path)
 
 
 def _git_revision() -> str:

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from riskmap.data import DrivingDataset
-from riskmap.data.format import MANIFEST_FILE, SAMPLES_DIR, TRUTH_DIR, write_atomic
+from riskmap.data.format import MANIFEST_FILE, SAMPLES_DIR, TRUTH_DIR
 from riskmap.data.writer import remove_temp_files
+from riskmap.io import write_atomic
 from tests.data._synthetic import SETTINGS, make_sample, open_writer, write_split
 
 

@@ -10,12 +10,13 @@ ratio of the two sizes' medians, and the map's own figures (known cells, points 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import tempfile
 import time
 from typing import Any
+
+from riskmap.bench import threading_layer
+from riskmap.io import write_json_atomic
 
 SIZES = (300_000, 1_200_000)
 """Cloud sizes [points] timed."""
@@ -132,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
             "cpu_count": os.cpu_count(),
             "threads": args.threads,
             "numba_threads": numba.get_num_threads(),
-            "numba_threading_layer": _threading_layer(numba),
+            "numba_threading_layer": threading_layer(),
             "numpy": np.__version__,
             "numba": numba.__version__,
         },
@@ -148,27 +149,6 @@ def run(args: argparse.Namespace) -> int:
         f"ratio {report['ratio_large_over_small']:.2f} for {report['points_ratio']:.0f}x points; "
         f"target <= {TARGET_MS} ms at 300k: {'met' if report['meets_target'] else 'missed'}"
     )
-    _write_json_atomically(args.out, report)
+    write_json_atomic(args.out, report)
     print(f"wrote {args.out}")
     return 0
-
-
-def _threading_layer(numba: Any) -> str:
-    try:
-        return str(numba.threading_layer())
-    except ValueError:  # no parallel kernel has run yet
-        return "unset"
-
-
-def _write_json_atomically(path: str, report: dict[str, Any]) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".mapping-", suffix=".json", dir=directory)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(report, f, indent=2)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise

@@ -16,13 +16,14 @@ cost of the last iteration, ESS. Medians with min and max; thread counts are set
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import tempfile
 import time
 from collections.abc import Callable
 from typing import Any
+
+from riskmap.bench import threading_layer
+from riskmap.io import write_json_atomic
 
 TARGET_IRL_MS = 5.0
 """Target [ms] per irl solve at B = 1, and per problem at B = 16."""
@@ -61,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         results["pytorch_mppi_irl_b1"] = _bench_pytorch_mppi(max(repeats // 4, 2))
     report = _report(results, args.threads)
     _print_table(report)
-    _write_json_atomic(args.out, report)
+    write_json_atomic(args.out, report)
     print(f"wrote {args.out}")
     return 0
 
@@ -277,22 +278,13 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
             "processor": platform.processor(),
             "cpu_count": os.cpu_count(),
             "threads": threads,
-            "numba_threading_layer": _threading_layer(),
+            "numba_threading_layer": threading_layer(),
             "numpy": np.__version__,
             "numba": numba.__version__,
             "torch": torch.__version__,
         },
         "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-
-
-def _threading_layer() -> str:
-    import numba
-
-    try:
-        return str(numba.threading_layer())
-    except ValueError:
-        return "not initialised"
 
 
 def _print_table(report: dict[str, Any]) -> None:
@@ -308,12 +300,3 @@ def _print_table(report: dict[str, Any]) -> None:
     for name, t in report["targets"].items():
         print(f"target {name}: got {t['got']:.2f}, target {t['target']}, met: {t['met']}")
     print(f"threads: {report['machine']['threads']}")
-
-
-def _write_json_atomic(path: str, data: dict[str, Any]) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".mppi-", suffix=".json")
-    with os.fdopen(fd, "w") as handle:
-        json.dump(data, handle, indent=2)
-    os.replace(tmp, path)

@@ -9,12 +9,13 @@ Reports the median, min and max, points per scan and the mix of surfaces hit.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import tempfile
 import time
 from typing import Any
+
+from riskmap.bench import threading_layer
+from riskmap.io import write_json_atomic
 
 TARGET_MS = 30.0
 """Target median [ms] per 57 600-ray scan on 2 threads."""
@@ -115,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
             "cpu_count": os.cpu_count(),
             "threads": args.threads,
             "numba_threads": numba.get_num_threads(),
-            "numba_threading_layer": _threading_layer(numba),
+            "numba_threading_layer": threading_layer(),
             "numpy": np.__version__,
             "numba": numba.__version__,
         },
@@ -133,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         f"target <= {TARGET_MS} ms per scan on {args.threads} threads: "
         f"{'met' if report['meets_target'] else 'missed'}"
     )
-    _write_json_atomically(args.out, report)
+    write_json_atomic(args.out, report)
     print(f"wrote {args.out}")
     return 0
 
@@ -146,24 +147,3 @@ def _stats(values: list[float] | list[int]) -> dict[str, float]:
         "min": float(np.min(values)),
         "max": float(np.max(values)),
     }
-
-
-def _threading_layer(numba: Any) -> str:
-    try:
-        return str(numba.threading_layer())
-    except ValueError:  # no parallel kernel has run yet
-        return "unset"
-
-
-def _write_json_atomically(path: str, report: dict[str, Any]) -> None:
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".sim-", suffix=".json", dir=directory)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(report, f, indent=2)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise

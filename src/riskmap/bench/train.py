@@ -18,7 +18,8 @@ import argparse
 import time
 from typing import TYPE_CHECKING, Any
 
-from riskmap.bench.mppi import _summary, _time, _write_json_atomic
+from riskmap.bench.mppi import _summary, _time
+from riskmap.io import write_json_atomic
 
 if TYPE_CHECKING:
     from riskmap.costmaps.networks import Kind
@@ -80,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         got, goal, met = target["got"], target["target"], target["met"]
         print(f"target {name}: got {got:.2f}, target {goal}, met: {met}")
     print(f"threads: {args.threads}")
-    _write_json_atomic(args.out, report)
+    write_json_atomic(args.out, report)
     print(f"wrote {args.out}")
     return 0
 

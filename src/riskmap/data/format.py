@@ -42,9 +42,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import tempfile
 import zipfile
 import zlib
 from collections.abc import Callable
@@ -71,8 +69,6 @@ NORMALIZATION_FILE = "normalization.json"
 """Per-channel statistics of a training split, in the split folder."""
 SAMPLE_SUFFIX = ".npz"
 """Suffix of sample and truth files."""
-TEMP_PREFIX = ".tmp-"
-"""Prefix of the writer's temporary files; such files are never read as samples."""
 
 SPLITS: tuple[str, ...] = ("train", "test")
 """The allowed ``Manifest.split`` values."""
@@ -374,25 +370,6 @@ def read_manifest(root: str | Path) -> Manifest:
         return Manifest.from_json(data)
     except (OSError, UnicodeDecodeError, ValueError, TypeError) as error:
         raise ValueError(f"manifest {str(path)!r} is damaged or unsupported: {error}") from error
-
-
-def write_atomic(path: Path, write: Callable[[IO[bytes]], object]) -> None:
-    """Create or replace ``path`` with what ``write`` writes to an open binary file, atomically.
-
-    The bytes go to a ``.tmp-*`` file in the same folder, are flushed to disk, and the file is
-    renamed onto ``path`` (``os.replace``); a crash leaves either the old file or the new one,
-    plus at worst a temporary file that ``DatasetWriter`` removes on open.
-    """
-    fd, tmp = tempfile.mkstemp(prefix=TEMP_PREFIX, dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 # --- sample and truth files ---------------------------------------------------------------------

@@ -21,7 +21,8 @@ from typing import Any, TypeVar
 import numpy as np
 import torch
 
-from riskmap.data.format import NORMALIZATION_FILE, write_atomic
+from riskmap.data.format import NORMALIZATION_FILE
+from riskmap.io import write_atomic
 
 ArrayT = TypeVar("ArrayT", np.ndarray, torch.Tensor)
 

@@ -28,7 +28,6 @@ from riskmap.data.format import (
     MANIFEST_FILE,
     NORMALIZATION_FILE,
     SAMPLES_DIR,
-    TEMP_PREFIX,
     TRUTH_DIR,
     Manifest,
     Sample,
@@ -40,9 +39,9 @@ from riskmap.data.format import (
     save_sample,
     save_truth,
     truth_path,
-    write_atomic,
 )
 from riskmap.data.normalization import DEFAULT_BORDER_CELLS, NormalizationStats
+from riskmap.io import TEMP_PREFIX, write_atomic
 from riskmap.mapping.features import FEATURE_NAMES
 
 

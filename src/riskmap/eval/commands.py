@@ -18,9 +18,10 @@ import argparse
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
+
+from riskmap.io import write_text_atomic
 
 CHECKPOINT_NAME = "checkpoint.pt"
 """A run's checkpoint (as ``riskmap train`` writes it)."""
@@ -226,18 +227,6 @@ def read_run(run: Path) -> dict[str, Any]:
     }
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    """Create or replace ``path`` with ``text`` (a temp file beside it, then ``os.replace``)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _learned(run: Path, test: Any) -> tuple[Any, dict[str, Any]]:
     from riskmap.costmaps.checkpoint import load_checkpoint
     from riskmap.costmaps.costmapper import LearnedCostmapper
@@ -384,5 +373,4 @@ __all__ = [
     "evaluation_filename",
     "read_run",
     "summary_of",
-    "write_text_atomic",
 ]

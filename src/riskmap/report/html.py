@@ -23,13 +23,13 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from riskmap.data.format import write_atomic
+from riskmap.io import write_text_atomic
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
 
 NUS = (-0.9, 0.0, 0.9)
 """Risk levels shown in the costmap figures."""
@@ -52,7 +52,7 @@ def write_report(root: str | Path) -> Path:
     ]
     page = _page("riskmap report", sections)
     path = out / REPORT_NAME
-    write_atomic(path, lambda f: _write(f, page.encode("utf-8")))
+    write_text_atomic(path, page)
     return path
 
 
@@ -268,7 +268,3 @@ def _page(title: str, sections: list[str]) -> str:
         + "".join(sections)
         + "</body></html>\n"
     )
-
-
-def _write(handle: Any, data: bytes) -> None:
-    handle.write(data)

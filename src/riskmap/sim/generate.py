@@ -27,9 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from riskmap.data.format import write_atomic
 from riskmap.data.writer import DatasetWriter
 from riskmap.grid import GridSpec
+from riskmap.io import write_text_atomic
 from riskmap.mapping.features import FEATURE_NAMES, MapConfig
 from riskmap.mapping.rolling import RollingMapper
 from riskmap.sim.config import LidarConfig, WorldConfig
@@ -200,7 +200,7 @@ def simulate(
     writer.finalize()
     path = Path(out) / REPORT_FILE
     text = json.dumps(asdict(report), indent=2) + "\n"
-    write_atomic(path, lambda f: _write_bytes(f, text.encode("utf-8")))
+    write_text_atomic(path, text)
     return report
 
 
@@ -322,7 +322,3 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [_jsonable(v) for v in value]
     return value
-
-
-def _write_bytes(handle: Any, data: bytes) -> None:
-    handle.write(data)
