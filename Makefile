@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,bench,tensorboard]'
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,bench,tensorboard,ros]'
 	touch $(STAMP)
 
 demo: $(STAMP)  ## the main job: simulate, train, evaluate, tabulate, report; then the planner benchmark
@@ -29,6 +29,7 @@ bench: $(STAMP)  ## every benchmark, JSON into benchmarks/
 	$(BIN)/riskmap bench mapping
 	$(BIN)/riskmap bench sim
 	$(BIN)/riskmap bench train
+	$(BIN)/riskmap bench ingest
 
 clean: clean-cache
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 import riskmap
 from riskmap.commands import add_commands, add_report_commands
 from riskmap.eval.commands import add_eval_commands
+from riskmap.ingest_commands import add_ingest_commands
 
 BENCHMARKS = {
     "mppi": ("riskmap.bench.mppi", "time MPPI solves (irl and mpc presets) against pytorch-mppi"),
@@ -20,6 +21,10 @@ BENCHMARKS = {
     "train": (
         "riskmap.bench.train",
         "time IRL training steps (linear, resnet), value iteration, and ensemble + CVaR",
+    ),
+    "ingest": (
+        "riskmap.bench.ingest",
+        "time bag ingestion (ROS 1, ROS 2 sqlite3, mcap) of 32 x 1800-point clouds, scans/s",
     ),
     "sim": (
         "riskmap.bench.sim",
@@ -60,6 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.set_defaults(handler=_sim_render)
     add_commands(commands)
     add_eval_commands(commands)
+    add_ingest_commands(commands)
     add_report_commands(commands)
     return parser
 

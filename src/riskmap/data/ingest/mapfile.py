@@ -1,0 +1,99 @@
+"""`riskmap map FILE`: one point cloud file (LAS/LAZ, a KITTI .bin, .npy) to a feature map.
+
+LAS/LAZ (laspy; .laz needs lazrs) hold scaled world coordinates, often airborne: the map is
+centred on the cloud's bounding box unless a pose is given, and its z is the cloud's 1st
+percentile height (about the ground) so heights read as metres above ground. A KITTI .bin is in
+the lidar frame: pose (0, 0, 0, 0) unless given. ``.npy``: float [N, >= 3] x, y, z in one frame.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from riskmap.mapping.features import FEATURE_NAMES, Features, MapConfig, build_features
+
+GROUND_PERCENTILE = 1.0
+"""Percentile of a LAS cloud's z taken as the vehicle's z by default [%]."""
+
+
+def read_points(path: str | Path) -> np.ndarray:
+    """float64 [N, 3] x, y, z [m] of a .las, .laz, .bin (KITTI) or .npy file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"point file {str(p)!r} does not exist")
+    suffix = p.suffix.lower()
+    if suffix in (".las", ".laz"):
+        try:
+            import laspy
+        except ImportError as error:
+            raise ValueError(
+                "LAS/LAZ files need laspy (and lazrs for .laz): pip install 'riskmap[ros]'"
+            ) from error
+        try:
+            las = laspy.read(p)
+        except Exception as error:  # laspy raises its own errors (and lazrs's) for damage
+            raise ValueError(f"cannot read {str(p)!r}: {type(error).__name__}: {error}") from error
+        return np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
+    if suffix == ".bin":
+        from riskmap.data.ingest.kitti import read_bin
+
+        return read_bin(p)[:, :3].astype(np.float64)
+    if suffix == ".npy":
+        pts = np.load(p, allow_pickle=False)
+        if pts.ndim != 2 or pts.shape[1] < 3:
+            raise ValueError(f"{str(p)!r} holds {list(pts.shape)}; expected [N, >= 3] x, y, z")
+        return np.asarray(pts[:, :3], dtype=np.float64)
+    raise ValueError(f"unknown point file type {suffix!r}; expected .las, .laz, .bin or .npy")
+
+
+def default_pose(path: str | Path, points: np.ndarray) -> tuple[float, float, float, float]:
+    if Path(path).suffix.lower() in (".las", ".laz") and len(points):
+        lo, hi = points[:, :2].min(axis=0), points[:, :2].max(axis=0)
+        z = float(np.percentile(points[:, 2], GROUND_PERCENTILE))
+        return (float(lo[0] + hi[0]) / 2, float(lo[1] + hi[1]) / 2, z, 0.0)
+    return (0.0, 0.0, 0.0, 0.0)
+
+
+def map_file(
+    path: str | Path, config: MapConfig, pose: tuple[float, float, float, float] | None = None
+) -> Features:
+    points = read_points(path)
+    return build_features(points, pose if pose is not None else default_pose(path, points), config)
+
+
+def save_features(path: str | Path, features: Features) -> None:
+    """Write a feature map as .npz: data [12, nx, ny] float32, names, grid, pose."""
+    from riskmap.io import write_atomic
+
+    arrays: dict[str, Any] = {
+        "features": features.data,
+        "feature_names": np.asarray(FEATURE_NAMES, dtype=np.str_),
+        "grid_origin": np.asarray(features.grid.origin),
+        "grid_resolution": np.asarray(features.grid.resolution),
+        "grid_shape": np.asarray(features.grid.shape, dtype=np.int64),
+        "pose": np.asarray(features.pose, dtype=np.float64),
+        "n_points": np.asarray(features.n_points),
+    }
+    write_atomic(Path(path), lambda f: np.savez_compressed(f, allow_pickle=False, **arrays))
+
+
+def plot_features(path: str | Path, features: Features, title: str = "") -> None:
+    """A PNG of the 12 layers (3 x 4 panels, x right, y up, world metres)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x0, x1, y0, y1 = features.grid.extent
+    fig, axes = plt.subplots(3, 4, figsize=(16, 11), constrained_layout=True)
+    for ax, name, layer in zip(axes.ravel(), FEATURE_NAMES, features.data, strict=True):
+        im = ax.imshow(layer.T, origin="lower", extent=(x0, x1, y0, y1), cmap="viridis")
+        ax.set_title(name)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

@@ -1,0 +1,299 @@
+"""ROS 1 and ROS 2 (sqlite3, mcap) bags in, through the pure-Python ``rosbags`` library.
+
+The adapter between bags and ``riskmap.data.ingest.samples``: it lists and checks topics, reads
+nav_msgs/Odometry (and an optional steer topic, and /tf_static) into a ``Trajectory`` in a first
+pass, then streams the PointCloud2 messages in a second. A bag that cannot be read to its end
+(truncated, corrupt chunk) gives what was readable and the report says where it stopped.
+``rosbags`` is imported here only (install riskmap's ``ros`` extra).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from riskmap.data.ingest.config import IngestConfig
+from riskmap.data.ingest.frames import Transform, chain
+from riskmap.data.ingest.pointcloud import decode_pointcloud2
+from riskmap.data.ingest.samples import (
+    IngestReport,
+    TimedCloud,
+    apply_fixes,
+    ingest_clouds,
+    sample_prefix,
+)
+from riskmap.data.ingest.trajectory import NS_PER_S, Trajectory
+from riskmap.data.writer import DatasetWriter
+from riskmap.mapping.features import Features
+
+POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
+ODOMETRY = "nav_msgs/msg/Odometry"
+STEER_TYPES = ("std_msgs/msg/Float32", "std_msgs/msg/Float64")
+TF_STATIC = "/tf_static"
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+
+
+def require_rosbags() -> None:
+    try:
+        import rosbags  # noqa: F401
+    except ImportError as error:
+        raise ValueError(
+            "reading bags needs the rosbags package: pip install 'riskmap[ros]'"
+        ) from error
+
+
+def bag_path(path: str | Path) -> Path:
+    """The path rosbags opens: a ROS 1 ``.bag`` file, or a ROS 2 bag folder (a ``.db3`` or
+    ``.mcap`` file inside one stands for its folder)."""
+    p = Path(path)
+    if p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists():
+        return p.parent
+    if not p.exists():
+        raise ValueError(f"bag {str(p)!r} does not exist")
+    if p.is_dir() and not (p / "metadata.yaml").exists():
+        raise ValueError(
+            f"{str(p)!r} is a folder without metadata.yaml: not a ROS 2 bag (rosbags needs the "
+            "metadata.yaml that ros2 bag record writes)"
+        )
+    return p
+
+
+@contextmanager
+def open_bag(path: str | Path) -> Iterator[Any]:
+    """An open ``rosbags.highlevel.AnyReader`` on one bag; ValueError if it cannot be opened."""
+    require_rosbags()
+    from rosbags.highlevel import AnyReader
+
+    p = bag_path(path)
+    reader = AnyReader([p])
+    try:
+        reader.open()
+    except Exception as error:  # rosbags raises its own error types for every kind of damage
+        raise ValueError(f"cannot open bag {str(p)!r}: {type(error).__name__}: {error}") from error
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def describe_topics(reader: Any) -> str:
+    """One line per topic: name, type, message count."""
+    lines = [
+        f"  {topic} ({info.msgtype}, {info.msgcount} messages)"
+        for topic, info in sorted(reader.topics.items())
+    ]
+    return "\n".join(lines) if lines else "  (none)"
+
+
+def connections_of(
+    reader: Any, topic: str, types: tuple[str, ...], role: str, path: Any
+) -> list[Any]:
+    """The connections of ``topic``; ValueError listing the bag's topics if it is missing or of
+    another type."""
+    info = reader.topics.get(topic)
+    if info is None:
+        raise ValueError(
+            f"bag {str(path)!r} has no topic {topic!r} ({role}, {' or '.join(types)}); "
+            f"its topics are:\n{describe_topics(reader)}"
+        )
+    if info.msgtype not in types:
+        raise ValueError(
+            f"topic {topic!r} ({role}) in bag {str(path)!r} is {info.msgtype}; expected "
+            f"{' or '.join(types)}. The bag's topics are:\n{describe_topics(reader)}"
+        )
+    return list(info.connections)
+
+
+def safe_messages(
+    reader: Any, connections: list[Any], report: IngestReport, what: str
+) -> Iterator[tuple[Any, int, Any]]:
+    """(connection, log time [ns], message) until the end or the first unreadable record.
+
+    A message that does not deserialize is skipped (counted in ``report.notes``); a reading error
+    ends the stream and is recorded in ``report.stopped_early`` with the last good log time.
+    """
+    it = reader.messages(connections=connections)
+    count, last_t, bad = 0, None, 0
+    while True:
+        try:
+            conn, t, raw = next(it)
+        except StopIteration:
+            break
+        except Exception as error:
+            where = (
+                f"after {count} {what} messages (last log time {last_t / NS_PER_S:.3f} s)"
+                if last_t is not None
+                else f"before the first {what} message"
+            )
+            text = f"reading stopped {where}: {type(error).__name__}: {error}"
+            if not report.stopped_early:
+                report.stopped_early = text
+            break
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except Exception:
+            bad += 1
+            continue
+        count, last_t = count + 1, t
+        yield conn, t, msg
+    if bad:
+        report.notes.append(f"{bad} {what} messages could not be deserialized (skipped)")
+
+
+def stamp_ns(header: Any) -> int:
+    """A std_msgs/Header's stamp [ns]."""
+    return int(header.stamp.sec) * NS_PER_S + int(header.stamp.nanosec)
+
+
+@dataclass(frozen=True, eq=False)
+class OdometryLog:
+    """The odometry of a bag and its frames."""
+
+    trajectory: Trajectory
+    frame: str
+    """header.frame_id: the fixed frame the poses are in (e.g. odom)."""
+    child_frame: str
+    """child_frame_id: the base frame."""
+
+
+def read_odometry(
+    reader: Any, config: IngestConfig, report: IngestReport, path: Any
+) -> OdometryLog:
+    """First pass: odometry (and steer) into a Trajectory; ValueError when there is too little."""
+    conns = connections_of(reader, config.odom_topic, (ODOMETRY,), "--odom", path)
+    stamps, pos, quat, speed, rate = [], [], [], [], []
+    frame, child = "", ""
+    for _, _, msg in safe_messages(reader, conns, report, "odometry"):
+        stamps.append(stamp_ns(msg.header))
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        pos.append((p.x, p.y, p.z))
+        quat.append((o.x, o.y, o.z, o.w))
+        speed.append(msg.twist.twist.linear.x)
+        rate.append(msg.twist.twist.angular.z)
+        frame, child = frame or msg.header.frame_id, child or msg.child_frame_id
+    report.odom_messages = len(stamps)
+    if len(stamps) < 2:
+        raise ValueError(
+            f"topic {config.odom_topic!r} in bag {str(path)!r} has {len(stamps)} readable "
+            "odometry messages; at least 2 are needed"
+        )
+    steer = None
+    if config.steer_topic:
+        sconns = connections_of(reader, config.steer_topic, STEER_TYPES, "--steer", path)
+        s_t, s_v = [], []
+        for _, t, msg in safe_messages(reader, sconns, report, "steer"):
+            s_t.append(t)  # std_msgs have no header: the log time
+            s_v.append(float(msg.data))
+        if not s_t:
+            raise ValueError(f"steer topic {config.steer_topic!r} holds no readable messages")
+        steer = (np.array(s_t, dtype=np.int64), np.array(s_v))
+    trajectory = Trajectory(
+        np.array(stamps, dtype=np.int64),
+        np.array(pos),
+        np.array(quat),
+        np.array(speed),
+        np.array(rate),
+        steer=steer,
+        max_gap_s=config.max_gap_s,
+        wheelbase_m=config.wheelbase_m,
+        min_speed=config.min_speed,
+    )
+    apply_fixes(report, trajectory)
+    return OdometryLog(trajectory, frame.lstrip("/"), child.lstrip("/"))
+
+
+def read_tf_static(reader: Any, report: IngestReport) -> dict[str, tuple[str, Transform]]:
+    """child frame -> (parent frame, child-to-parent transform) from /tf_static (if present)."""
+    info = reader.topics.get(TF_STATIC)
+    if info is None or info.msgtype != TF_TYPE:
+        return {}
+    edges: dict[str, tuple[str, Transform]] = {}
+    for _, _, msg in safe_messages(reader, list(info.connections), report, "tf_static"):
+        for tf in msg.transforms:
+            t, r = tf.transform.translation, tf.transform.rotation
+            edges[tf.child_frame_id.lstrip("/")] = (
+                tf.header.frame_id.lstrip("/"),
+                Transform((t.x, t.y, t.z), (r.x, r.y, r.z, r.w)),
+            )
+    return edges
+
+
+class FrameResolver:
+    """Cloud frame -> the transform into the base frame (None: already in the odometry frame)."""
+
+    def __init__(
+        self, odom: OdometryLog, config: IngestConfig, edges: dict[str, tuple[str, Transform]]
+    ) -> None:
+        self.odom, self.config, self.edges = odom, config, edges
+        self._cache: dict[str, Transform | None] = {}
+
+    def __call__(self, frame: str) -> Transform | None:
+        frame = frame.lstrip("/")
+        if frame not in self._cache:
+            self._cache[frame] = self._resolve(frame)
+        return self._cache[frame]
+
+    def _resolve(self, frame: str) -> Transform | None:
+        if self.config.sensor_to_base is not None:
+            return self.config.sensor_to_base
+        if frame and frame == self.odom.frame:
+            return None
+        if not frame or frame == self.odom.child_frame:
+            return Transform()
+        found = chain(self.edges, self.odom.child_frame, frame)
+        if found is None:
+            raise ValueError(
+                f"no transform from the cloud's frame {frame!r} to the odometry's child frame "
+                f"{self.odom.child_frame!r}: /tf_static does not link them (frames there: "
+                f"{sorted(set(self.edges) | {p for p, _ in self.edges.values()})}); pass "
+                "--sensor-to-base x,y,z,roll,pitch,yaw"
+            )
+        return found
+
+
+def ingest_bag(
+    path: str | Path,
+    writer: DatasetWriter | None,
+    config: IngestConfig,
+    *,
+    progress: Callable[[int], None] | None = None,
+    on_total: Callable[[int], None] | None = None,
+    on_map: Callable[[int, Features], None] | None = None,
+    require_window: bool = True,
+) -> IngestReport:
+    """Ingest one bag into ``writer`` (resuming: samples already there are skipped).
+
+    With ``writer=None`` and ``on_map``, only the maps are made (``require_window=False``: also
+    where no expert window fits, as the costmap export wants)."""
+    report = IngestReport(source=Path(path).name)
+    with open_bag(path) as reader:
+        clouds = connections_of(reader, config.points_topic, (POINTCLOUD2,), "--points", path)
+        odom = read_odometry(reader, config, report, path)
+        frames = FrameResolver(odom, config, read_tf_static(reader, report))
+        if on_total is not None:
+            on_total(sum(c.msgcount for c in clouds))
+
+        def stream() -> Iterator[TimedCloud]:
+            for _, _, msg in safe_messages(reader, clouds, report, "point cloud"):
+                decoded = decode_pointcloud2(msg, config.points_topic)
+                report.points_dropped_nonfinite += decoded.dropped
+                to_base = frames(msg.header.frame_id)
+                yield TimedCloud(stamp_ns(msg.header), decoded.points, to_base)
+
+        ingest_clouds(
+            stream(),
+            odom.trajectory,
+            writer,
+            config,
+            report,
+            prefix=sample_prefix(Path(path).stem),
+            progress=progress,
+            on_map=on_map,
+            require_window=require_window,
+        )
+    return report

@@ -1,0 +1,198 @@
+"""The log subcommands of `riskmap`: ingest, map, costmap.
+
+``add_ingest_commands(subparsers)`` registers them; each handler imports its stage when it runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+
+def add_ingest_commands(commands: Any) -> None:
+    """Add ingest, map and costmap to the `riskmap` subparsers."""
+    ingest = commands.add_parser(
+        "ingest", help="read ROS 1/2 bags or KITTI folders into a dataset split"
+    )
+    ingest.add_argument("logs", nargs="+", type=Path, metavar="BAG", help="bags or KITTI folders")
+    ingest.add_argument("--out", required=True, type=Path, help="the split's folder")
+    ingest.add_argument("--split", default="train", choices=("train", "test"))
+    _add_log_options(ingest)
+    ingest.add_argument("--horizon", type=int, default=None, help="expert states T per sample")
+    ingest.set_defaults(handler=_ingest)
+
+    mapping = commands.add_parser("map", help="one point cloud file (LAS/LAZ, .bin) to features")
+    mapping.add_argument("file", type=Path, help=".las, .laz, .bin (KITTI) or .npy")
+    mapping.add_argument("--out", required=True, type=Path, help="features .npz")
+    mapping.add_argument("--png", type=Path, default=None, help="layers PNG (default OUT.png)")
+    mapping.add_argument("--map-size", type=float, default=None, help="map edge [m] (80)")
+    mapping.add_argument("--resolution", type=float, default=None, help="[m/cell] (0.5)")
+    mapping.add_argument("--pose", default=None, help="x,y,z,yaw the map is built around")
+    mapping.set_defaults(handler=_map)
+
+    costmap = commands.add_parser(
+        "costmap", help="run a trained ensemble over a bag; write GridMaps to a bag"
+    )
+    costmap.add_argument("--run", required=True, type=Path, help="run folder or checkpoint")
+    costmap.add_argument("--bag", required=True, type=Path, help="input bag")
+    costmap.add_argument("--out", required=True, type=Path, help="output bag")
+    costmap.add_argument("--nu", type=float, nargs="+", default=[0.0], help="CVaR levels")
+    costmap.add_argument("--features", action="store_true", help="add the 12 feature layers")
+    costmap.add_argument(
+        "--format", default=None, choices=("ros1", "sqlite3", "mcap"), help="default: input's"
+    )
+    costmap.add_argument("--topic", default="/riskmap/costmap", help="GridMap topic")
+    _add_log_options(costmap)
+    costmap.set_defaults(handler=_costmap)
+
+
+def _add_log_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--preset", default="default", help="default, tartandrive2 or rellis3d")
+    parser.add_argument("--points", default=None, help="sensor_msgs/PointCloud2 topic")
+    parser.add_argument("--odom", default=None, help="nav_msgs/Odometry topic")
+    parser.add_argument("--steer", default=None, help="optional std_msgs/Float32|64 steer [rad]")
+    parser.add_argument(
+        "--sensor-to-base", default=None, help="x,y,z,roll,pitch,yaw cloud frame -> base (m, rad)"
+    )
+    parser.add_argument("--map-size", type=float, default=None, help="map edge [m] (80)")
+    parser.add_argument("--resolution", type=float, default=None, help="[m/cell] (0.5)")
+
+
+def _numbers(text: str, n: int, flag: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError as error:
+        raise ValueError(f"{flag} must be {n} comma-separated numbers, got {text!r}") from error
+    if len(values) != n:
+        raise ValueError(f"{flag} must be {n} comma-separated numbers, got {text!r}")
+    return values
+
+
+def _map_config(args: argparse.Namespace, base: Any) -> Any:
+    from dataclasses import replace
+
+    if args.map_size is not None:
+        base = replace(base, size_m=(args.map_size, args.map_size))
+    if args.resolution is not None:
+        base = replace(base, resolution=args.resolution)
+    return base
+
+
+def _log_config(args: argparse.Namespace, needs_cloud_topic: bool = True) -> Any:
+    from riskmap.data.ingest.config import IngestConfig
+    from riskmap.data.ingest.frames import Transform
+
+    config = IngestConfig.from_preset(args.preset)
+    changes: dict[str, Any] = {"map": _map_config(args, config.map)}
+    if args.points:
+        changes["points_topic"] = args.points
+    if args.odom:
+        changes["odom_topic"] = args.odom
+    if args.steer:
+        changes["steer_topic"] = args.steer
+    if args.sensor_to_base:
+        changes["sensor_to_base"] = Transform.from_xyz_rpy(
+            _numbers(args.sensor_to_base, 6, "--sensor-to-base")
+        )
+    if getattr(args, "horizon", None) is not None:
+        changes["horizon_steps"] = args.horizon
+    if getattr(args, "split", None) is not None:
+        changes["split"] = args.split
+    return config.with_(**changes)
+
+
+def _ingest(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from riskmap.data.ingest.kitti import ingest_kitti, is_kitti_folder
+    from riskmap.data.ingest.rosbag import ingest_bag
+    from riskmap.data.writer import DatasetWriter
+
+    config = _log_config(args)
+    bags = [p for p in args.logs if not is_kitti_folder(p)]
+    if bags and not (config.points_topic and config.odom_topic):
+        raise ValueError("bags need --points TOPIC and --odom TOPIC (or a --preset)")
+    writer = DatasetWriter(
+        args.out, config.split, config.settings(), dt_s=config.dt_s,
+        horizon_steps=config.horizon_steps,
+    )  # fmt: skip
+    totals: dict[str, Any] = {"clouds": 0, "written": 0, "skipped": 0, "seconds": 0.0}
+    for log in args.logs:
+        with tqdm(unit="scan", desc=f"ingest {log.name}") as bar:
+
+            def total(n: int, bar: Any = bar) -> None:
+                bar.total = n
+                bar.refresh()
+
+            def advance(n: int, bar: Any = bar) -> None:
+                bar.update(n)
+
+            if is_kitti_folder(log):
+                report = ingest_kitti(log, writer, config, progress=advance, on_total=total)
+            else:
+                report = ingest_bag(log, writer, config, progress=advance, on_total=total)
+        for line in report.warnings():
+            print(f"{log.name}: warning: {line}")
+        print(
+            f"{log.name}: {report.clouds_read} clouds, {report.samples_written} samples written, "
+            f"{report.samples_skipped_existing} already there; {report.scans_per_s:.1f} scans/s"
+        )
+        _append_report(Path(args.out) / "ingest_report.jsonl", report.to_json())
+        totals["clouds"] += report.clouds_read
+        totals["written"] += report.samples_written
+        totals["skipped"] += report.samples_skipped_existing
+        totals["seconds"] += report.seconds
+    if config.split == "train" and writer.existing_ids():
+        writer.finalize()
+    rate = totals["clouds"] / totals["seconds"] if totals["seconds"] > 0 else float("nan")
+    print(
+        f"{config.split}: {totals['written']} samples written, {totals['skipped']} already there, "
+        f"{totals['clouds']} clouds at {rate:.1f} scans/s -> {args.out}"
+    )
+    return 0
+
+
+def _append_report(path: Path, entry: dict[str, Any]) -> None:
+    with path.open("a", encoding="utf-8") as handle:
+        handle.write(json.dumps(entry) + "\n")
+
+
+def _map(args: argparse.Namespace) -> int:
+    from riskmap.data.ingest.mapfile import map_file, plot_features, save_features
+    from riskmap.mapping.features import MapConfig
+
+    config = _map_config(args, MapConfig.paper())
+    pose = tuple(_numbers(args.pose, 4, "--pose")) if args.pose else None
+    features = map_file(args.file, config, pose)  # type: ignore[arg-type]
+    save_features(args.out, features)
+    png = args.png if args.png is not None else Path(args.out).with_suffix(".png")
+    plot_features(png, features, title=str(args.file.name))
+    known = int((features.data[-1] < 0.5).sum())
+    print(
+        f"{args.file}: {features.n_points} points in the map, {known} known cells of "
+        f"{features.grid.num_cells} -> {args.out}, {png}"
+    )
+    return 0
+
+
+def _costmap(args: argparse.Namespace) -> int:
+    from riskmap.export.costmap import export_costmaps
+
+    config = _log_config(args)
+    if not (config.points_topic and config.odom_topic):
+        raise ValueError("costmap needs --points TOPIC and --odom TOPIC (or a --preset)")
+    checkpoint = args.run / "checkpoint.pt" if Path(args.run).is_dir() else args.run
+    report = export_costmaps(
+        checkpoint, args.bag, args.out, config, list(args.nu),
+        with_features=args.features, kind=args.format, topic=args.topic,
+    )  # fmt: skip
+    if report.ingest is not None:
+        for line in report.ingest.warnings():
+            print(f"{args.bag.name}: warning: {line}")
+    print(
+        f"{report.maps} GridMaps ({', '.join(report.layers)}) on {args.topic} and "
+        f"{report.odometry_copied} odometry messages -> {args.out} ({report.kind})"
+    )
+    return 0
