@@ -11,6 +11,7 @@ import riskmap
 from riskmap.commands import add_commands, add_report_commands
 from riskmap.eval.commands import add_eval_commands
 from riskmap.ingest_commands import add_ingest_commands
+from riskmap.nav_commands import add_nav_commands
 
 BENCHMARKS = {
     "mppi": ("riskmap.bench.mppi", "time MPPI solves (irl and mpc presets) against pytorch-mppi"),
@@ -66,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_commands(commands)
     add_eval_commands(commands)
     add_ingest_commands(commands)
+    add_nav_commands(commands)
     add_report_commands(commands)
     return parser
 

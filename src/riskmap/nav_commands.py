@@ -1,0 +1,379 @@
+"""The navigation subcommands of `riskmap`: navigate (one method over one course) and nav-table.
+
+``add_nav_commands(subparsers)`` registers them; each handler imports its stage when it runs.
+
+- ``riskmap navigate --run RUN --nu 0.9 [--course-seed S] [--preset default|fast|tiny]``: the run's
+  ensemble at CVaR_nu drives course S (world seed S); writes
+  ``RUN/nav_learned_nu0.9_course<S>.json`` (metrics, interventions, trajectory) and a PNG of the
+  route beside it. The occupancy baseline's threshold is fit on the run's training split.
+- ``riskmap navigate --method occupancy|oracle --out DIR [--train TRAIN]``: the baseline (its
+  threshold fit on TRAIN if given, else the default 0.5 m; the JSON records which) or the true
+  cost; writes into DIR.
+- ``riskmap nav-table FILES_OR_DIRS... [--out DIR]``: mean and spread per method over courses.
+
+A course seed is a world seed and must be one no training split used: even seeds are training
+worlds by construction (``riskmap.sim.generate.world_seed``), and so are the worlds of the run's
+training split; both are refused unless ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import Any
+
+CHECKPOINT_NAME = "checkpoint.pt"
+"""A run's checkpoint (as ``riskmap train`` writes it)."""
+CONFIG_NAME = "config.yaml"
+"""A run's resolved configuration (its ``data`` names the training split)."""
+NAV_METHODS = ("learned", "occupancy", "oracle")
+"""What ``navigate --method`` accepts."""
+NAV_PATTERN = "nav_*.json"
+"""Navigation results in a folder."""
+DEFAULT_COURSE_SEED = 1
+"""The first test world of dataset seed 0 (odd: never a training world)."""
+_WORLD_OF_SAMPLE = re.compile(r"^w(\d+)-")
+
+
+def add_nav_commands(commands: Any) -> None:
+    """Add navigate and nav-table to the `riskmap` subparsers."""
+    nav = commands.add_parser(
+        "navigate",
+        help="drive a course of waypoints closed-loop on one method's costmaps (Table III)",
+    )
+    nav.add_argument("--run", type=Path, default=None, help="a run folder (learned; optional else)")
+    nav.add_argument(
+        "--method", default=None, choices=NAV_METHODS, help="default: learned with --run"
+    )
+    nav.add_argument("--nu", type=float, default=0.0, help="CVaR risk level in [-1, 1]")
+    nav.add_argument(
+        "--course-seed",
+        type=int,
+        default=DEFAULT_COURSE_SEED,
+        help=f"world and course seed, odd and unused by training (default {DEFAULT_COURSE_SEED})",
+    )
+    nav.add_argument("--preset", default="default", help="default, fast (coarse lidar) or tiny")
+    nav.add_argument("--out", type=Path, default=None, help="folder for the JSON (default RUN)")
+    nav.add_argument(
+        "--train", type=Path, default=None, help="training split for the occupancy threshold"
+    )
+    nav.add_argument("--seed", type=int, default=0, help="seed of the MPPI noise and scans")
+    nav.add_argument(
+        "--force", action="store_true", help="allow a course seed that a training split used"
+    )
+    nav.add_argument("--no-figure", action="store_true", help="do not write the PNG")
+    nav.set_defaults(handler=_navigate)
+
+    table = commands.add_parser(
+        "nav-table", help="mean and spread of navigation metrics per method over courses"
+    )
+    table.add_argument("paths", nargs="+", type=Path, help="nav_*.json files or their folders")
+    table.add_argument("--out", type=Path, default=None, help="folder for nav_table.json")
+    table.set_defaults(handler=_nav_table)
+
+
+def _navigate(args: argparse.Namespace) -> int:
+    import numpy as np
+    from tqdm import tqdm
+
+    from riskmap.eval.course import RouteMap, hazard_map, make_course
+    from riskmap.eval.navigation import (
+        NavigationConfig,
+        Progress,
+        navigate,
+        result_filename,
+        write_result,
+    )
+    from riskmap.eval.offline import check_nu
+    from riskmap.sim.config import WorldConfig
+    from riskmap.sim.world import World
+
+    method = args.method or ("learned" if args.run is not None else None)
+    if method is None:
+        raise ValueError("give --run RUN (a learned run) or --method occupancy|oracle")
+    if not isinstance(args.nu, float | int) or not -1.0 <= float(args.nu) <= 1.0:
+        raise ValueError(f"--nu (the CVaR risk level) must be in [-1, 1], got {args.nu}")
+    check_nu(float(args.nu))
+    if args.seed < 0 or args.course_seed < 0:
+        raise ValueError(
+            f"--seed and --course-seed must be integers >= 0, got {args.seed}, {args.course_seed}"
+        )
+    config = NavigationConfig.from_preset(args.preset)
+    run = Path(args.run) if args.run is not None else None
+    if run is not None and not run.is_dir():
+        raise ValueError(f"run folder {run} does not exist")
+    out = _output_folder(args, run)
+    train_dir = _train_folder(args, run)
+    _check_course_seed(args.course_seed, train_dir, args.force)
+    costmapper, extra = _costmapper(method, run, train_dir)
+
+    world = World.generate(args.course_seed, WorldConfig.from_preset(config.course.world_preset))
+    routes = RouteMap.of(world)
+    hazards = hazard_map(world, config.safety.footprint_m)
+    course = make_course(world, config.course, np.random.default_rng(args.course_seed), routes)
+    desc = f"navigate {method}" + (f" nu={args.nu:g}" if method == "learned" else "")
+    with tqdm(total=len(course.waypoints), unit="wp", desc=desc) as bar:
+
+        def advance(p: Progress) -> None:
+            bar.update(p.target - bar.n)
+            rtf = p.time_s / p.wall_s if p.wall_s > 0 else 0.0
+            bar.set_postfix(
+                sim=f"{p.time_s:.0f}s",
+                rtf=f"{rtf:.1f}x",
+                interventions=p.interventions,
+                refresh=False,
+            )
+
+        result = navigate(
+            world,
+            course,
+            costmapper,
+            float(args.nu),
+            config,
+            seed=args.seed,
+            hazards=hazards,
+            routes=routes,
+            progress=advance,
+        )
+        if result.completed:
+            bar.update(len(course.waypoints) - bar.n)
+    result.method = method
+    result.settings = _settings(config, args, method, extra)
+    out.mkdir(parents=True, exist_ok=True)
+    path = write_result(result, out / result_filename(method, float(args.nu), args.course_seed))
+    summary = {"method": method, "nu": float(args.nu), "course_seed": args.course_seed}
+    summary |= {k: v for k, v in result.metrics().items() if k != "stage_wall_s"}
+    summary["written"] = str(path)
+    if not args.no_figure:
+        from riskmap.report.navigation import plot_navigation
+
+        figure = plot_navigation(world, [result.to_json()], path.with_suffix(".png"))
+        summary["figure"] = str(figure)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _nav_table(args: argparse.Namespace) -> int:
+    from riskmap.eval.navigation import summarize
+    from riskmap.io import write_text_atomic
+
+    files: list[Path] = []
+    for p in args.paths:
+        if p.is_dir():
+            files.extend(sorted(p.glob(NAV_PATTERN)))
+        elif p.is_file():
+            files.append(p)
+        else:
+            raise ValueError(f"{p} does not exist (expected a nav_*.json file or its folder)")
+    if not files:
+        raise ValueError(f"no navigation results ({NAV_PATTERN}) in {[str(p) for p in args.paths]}")
+    results = []
+    for f in files:
+        try:
+            results.append(json.loads(f.read_text(encoding="utf-8")))
+        except (OSError, json.JSONDecodeError) as error:
+            raise ValueError(f"cannot read navigation result {f}: {error}") from error
+    rows = summarize(results)
+    print(_markdown(rows))
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(args.out / "nav_table.json", json.dumps(rows, indent=2) + "\n")
+    return 0
+
+
+def _markdown(rows: list[dict[str, Any]]) -> str:
+    lines = [
+        "| Method | courses | Auto. dist. [m] | Auto. speed [m/s] | Interventions "
+        "(obstacle / missed / stuck) | Tall grass [m] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        name = r["method"] if r["nu"] is None else f"{r['method']} (CVaR {r['nu']:g})"
+        c = r["interventions_by_cause"]
+
+        def ms(key: str, digits: int = 1, row: dict[str, Any] = r) -> str:
+            return f"{row[key]['mean']:.{digits}f} ± {row[key]['std']:.{digits}f}"
+
+        lines.append(
+            f"| {name} | {r['n']} | {ms('autonomous_distance_m', 0)} | "
+            f"{ms('autonomous_speed_mps', 2)} | {ms('interventions')} "
+            f"({c['obstacle']:.1f} / {c['missed_waypoint']:.1f} / {c['stuck']:.1f}) | "
+            f"{ms('tall_grass_distance_m', 0)} |"
+        )
+    return "\n".join(lines)
+
+
+def _output_folder(args: argparse.Namespace, run: Path | None) -> Path:
+    """The output folder, checked writable now (it is created only when the result is written)."""
+    if args.out is not None:
+        out = Path(args.out)
+    elif run is not None:
+        out = run
+    else:
+        raise ValueError(f"--method {args.method} without --run needs --out DIR")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} exists and is not a folder")
+    existing = out
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"--out {out}: {existing} is not a folder")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=existing, prefix=".riskmap-write-test.")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as error:
+        raise ValueError(f"cannot write to --out {out} ({existing}: {error.strerror})") from error
+    return out
+
+
+def _train_folder(args: argparse.Namespace, run: Path | None) -> Path | None:
+    """--train, else the run's training split (config.yaml's data), else None."""
+    if args.train is not None:
+        train = Path(args.train)
+        if not train.is_dir():
+            raise ValueError(f"--train {train} is not a folder")
+        return train
+    if run is None or not (run / CONFIG_NAME).is_file():
+        return None
+    import yaml
+
+    loaded = yaml.safe_load((run / CONFIG_NAME).read_text(encoding="utf-8"))
+    data = loaded.get("data") if isinstance(loaded, dict) else None
+    return Path(data) if data else None
+
+
+def training_world_seeds(train_dir: Path | None) -> set[int]:
+    """World seeds of a training split's samples (their ids begin ``w<seed>-``) and of its
+    simulate report; empty if the folder is missing."""
+    from riskmap.data.format import list_sample_ids
+
+    if train_dir is None or not train_dir.is_dir():
+        return set()
+    seeds = set()
+    for sample_id in list_sample_ids(train_dir):
+        match = _WORLD_OF_SAMPLE.match(sample_id)
+        if match:
+            seeds.add(int(match.group(1)))
+    report = train_dir / "simulate_report.json"
+    if report.is_file():
+        with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
+            seeds.update(int(s) for s in json.loads(report.read_text(encoding="utf-8"))["worlds"])
+    return seeds
+
+
+def _check_course_seed(seed: int, train_dir: Path | None, force: bool) -> None:
+    if force:
+        return
+    used = training_world_seeds(train_dir)
+    if seed in used:
+        raise ValueError(
+            f"--course-seed {seed} is a world of the training split {train_dir} (worlds "
+            f"{sorted(used)}); pick an odd seed it did not use, or pass --force"
+        )
+    if seed % 2 == 0:
+        raise ValueError(
+            f"--course-seed {seed} is even: even world seeds are training worlds "
+            f"(riskmap simulate's world_seed); pick an odd seed, or pass --force"
+        )
+
+
+def _costmapper(
+    method: str, run: Path | None, train_dir: Path | None
+) -> tuple[Any, dict[str, Any]]:
+    from dataclasses import asdict
+
+    if method == "oracle":
+        from riskmap.costmaps.costmapper import OracleCostmapper
+
+        return OracleCostmapper(), {}
+    if method == "occupancy":
+        from riskmap.costmaps.costmapper import OccupancyCostmapper
+        from riskmap.costmaps.occupancy import OccupancyConfig
+
+        if train_dir is not None and train_dir.is_dir():
+            from riskmap.data.dataset import DrivingDataset
+            from riskmap.eval.offline import fit_occupancy_config
+
+            config = fit_occupancy_config(DrivingDataset(train_dir, normalize=False))
+            source = str(train_dir)
+        else:
+            config, source = OccupancyConfig(), "default (no training split given)"
+        return OccupancyCostmapper(config), {
+            "occupancy": asdict(config),
+            "height_threshold_m": config.height_threshold_m,
+            "threshold_fit_on": source,
+        }
+    return _learned(run)
+
+
+def _learned(run: Path | None) -> tuple[Any, dict[str, Any]]:
+    from riskmap.costmaps.checkpoint import load_checkpoint
+    from riskmap.costmaps.costmapper import LearnedCostmapper
+    from riskmap.mapping.features import FEATURE_NAMES
+
+    if run is None:
+        raise ValueError("--method learned needs --run RUN (a folder from riskmap train)")
+    checkpoint = run / CHECKPOINT_NAME
+    if not checkpoint.is_file():
+        raise ValueError(
+            f"run folder {run} holds no {CHECKPOINT_NAME}: train it first "
+            f"(riskmap train --data TRAIN --out {run})"
+        )
+    state = load_checkpoint(checkpoint)
+    trained = list(state.get("feature_names", []))
+    if trained != list(FEATURE_NAMES):
+        raise ValueError(
+            f"the run {run} was trained on features {trained}; the navigation mapper builds "
+            f"{list(FEATURE_NAMES)}"
+        )
+    costmapper = LearnedCostmapper.from_checkpoint(state, source=str(checkpoint))
+    config = dict(state.get("config", {}))
+    return costmapper, {
+        "run": str(run),
+        "model": costmapper.name,
+        "train_seed": config.get("seed"),
+        "epoch": state.get("epoch"),
+        "members": dict(config.get("model", {})).get("members"),
+        "checkpoint_git_revision": state.get("git_revision"),
+    }
+
+
+def _settings(
+    config: Any, args: argparse.Namespace, method: str, extra: dict[str, Any]
+) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    return {
+        "method": method,
+        "preset": args.preset,
+        "course_seed": args.course_seed,
+        "seed": args.seed,
+        "forced": bool(args.force),
+        "config": json.loads(json.dumps(asdict(config))),
+        "safety": asdict(config.safety),
+        "git_revision": _git_revision(),
+        **extra,
+    }
+
+
+def _git_revision() -> str:
+    import subprocess
+
+    try:
+        result = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            timeout=5,
+            check=False,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return "unknown"
+    return result.stdout.strip() or "unknown"

@@ -1,0 +1,84 @@
+"""`riskmap navigate` and `riskmap nav-table`: a tiny run per kind of method, and bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from riskmap.cli import main as _main
+
+
+def test_oracle_run_writes_metrics_trajectory_and_figure(tmp_path: Path) -> None:
+    out = tmp_path / "nav"
+    argv = ["navigate", "--method", "oracle", "--preset", "tiny", "--out", str(out)]
+    assert _main(argv) == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "nav_oracle_nu0_course1.json",
+        "nav_oracle_nu0_course1.png",
+    ]
+    data = json.loads((out / "nav_oracle_nu0_course1.json").read_text())
+    assert data["method"] == "oracle" and data["settings"]["course_seed"] == 1
+    assert data["metrics"]["completed"] and len(data["trajectory"]["rows"]) > 10
+    assert _main(["nav-table", str(out), "--out", str(out)]) == 0
+    assert (out / "nav_table.json").is_file()
+
+
+def test_learned_run_writes_into_the_run_folder(run_dir: Path) -> None:
+    argv = ["navigate", "--run", str(run_dir), "--nu", "0.9", "--preset", "tiny", "--no-figure"]
+    assert _main(argv) == 0
+    data = json.loads((run_dir / "nav_learned_nu0.9_course1.json").read_text())
+    assert data["nu"] == 0.9 and data["settings"]["model"] == "linear"
+
+
+def test_occupancy_records_its_threshold_source(tmp_path: Path) -> None:
+    argv = ["navigate", "--method", "occupancy", "--preset", "tiny", "--out", str(tmp_path)]
+    assert _main([*argv, "--no-figure"]) == 0
+    data = json.loads((tmp_path / "nav_occupancy_nu0_course1.json").read_text())
+    assert data["settings"]["height_threshold_m"] == 0.5
+    assert data["settings"]["threshold_fit_on"].startswith("default")
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--nu", "1.5"], "nu"),
+        (["--course-seed", "4"], "even"),
+        (["--course-seed", "3"], "training split"),
+        (["--method", "learned", "--run", "MISSING"], "does not exist"),
+    ],
+)
+def test_bad_input_is_refused_and_nothing_is_written(
+    run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list, message: str
+) -> None:
+    before = sorted(p.name for p in run_dir.iterdir())
+    extra = [str(tmp_path / e) if e == "MISSING" else e for e in extra]
+    run = [] if "--run" in extra else ["--run", str(run_dir)]
+    assert _main(["navigate", *run, "--preset", "tiny", *extra]) == 2
+    assert message in capsys.readouterr().err
+    assert sorted(p.name for p in run_dir.iterdir()) == before
+
+
+def test_a_run_without_checkpoint_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    (tmp_path / "empty_run").mkdir()
+    assert _main(["navigate", "--run", str(tmp_path / "empty_run"), "--preset", "tiny"]) == 2
+    assert "holds no checkpoint.pt" in capsys.readouterr().err
+    assert list((tmp_path / "empty_run").iterdir()) == []
+
+
+def test_an_unwritable_output_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    argv = ["navigate", "--method", "oracle", "--preset", "tiny", "--out", str(blocker / "x")]
+    assert _main(argv) == 2
+    assert "is not a folder" in capsys.readouterr().err
+    assert _main(["navigate", "--method", "oracle", "--preset", "tiny"]) == 2  # no --out
+    assert "needs --out" in capsys.readouterr().err
+
+
+def test_even_seed_is_allowed_with_force(tmp_path: Path) -> None:
+    argv = ["navigate", "--method", "oracle", "--preset", "tiny", "--course-seed", "2"]
+    assert _main([*argv, "--force", "--no-figure", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "nav_oracle_nu0_course2.json").read_text())
+    assert data["settings"]["forced"] is True

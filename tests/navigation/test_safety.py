@@ -1,0 +1,133 @@
+"""The safety driver on hand-made hazards and hand-made trajectories."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from riskmap.eval.course import FENCE, NONE, ROCK, TRUNK, HazardMap
+from riskmap.eval.navigation import SafetyConfig, SafetyDriver, first_hazard, passed_waypoint
+from riskmap.grid import GridSpec
+
+GRID = GridSpec(origin=(-50.0, -50.0), resolution=0.25, shape=(400, 400))
+
+
+def _planted(xy: tuple[float, float], kind: int = ROCK, footprint_m: float = 0.5) -> HazardMap:
+    kinds = np.zeros(GRID.shape, dtype=np.int8)
+    ij = GRID.world_to_cell(np.array(xy))
+    kinds[ij[0], ij[1]] = kind
+    return HazardMap.from_kinds(GRID, kinds, footprint_m)
+
+
+def _line(a: tuple[float, float], b: tuple[float, float], step_m: float = 0.45) -> np.ndarray:
+    a_, b_ = np.array(a), np.array(b)
+    n = int(np.ceil(np.linalg.norm(b_ - a_) / step_m)) + 1
+    return a_ + np.linspace(0.0, 1.0, n)[:, None] * (b_ - a_)
+
+
+def test_footprint_grows_a_cell_by_its_radius() -> None:
+    hazards = _planted((0.1, 0.1), kind=TRUNK, footprint_m=1.0)
+    # The cell centre is (0.125, 0.125); centres within 1 m are in danger, farther ones are not.
+    assert hazards.danger_at(np.array([0.125 + 0.75, 0.125])) == TRUNK
+    assert hazards.danger_at(np.array([0.125 + 1.25, 0.125])) == NONE
+    assert hazards.danger_at(np.array([60.0, 0.0])) == FENCE  # off the grid: the fence
+
+
+def test_first_hazard_is_the_first_point_touching_one() -> None:
+    hazards = _planted((5.0, 0.0))
+    path = _line((0.0, 0.0), (10.0, 0.0), step_m=1.0)  # points at x = 0, 1, ..., 10
+    hit = first_hazard(hazards, path)
+    assert hit is not None and hit[1] == ROCK
+    assert path[hit[0], 0] == pytest.approx(5.0)  # 4 m is 1.0 m from the cell: clear
+    assert first_hazard(hazards, _line((0.0, 3.0), (10.0, 3.0))) is None
+
+
+@pytest.mark.parametrize(
+    ("xy", "expected"),
+    [((0.0, 1.0), True), ((0.0, -1.0), False), ((19.0, 1.0), True), ((25.0, 1.0), False)],
+)
+def test_passed_waypoint_is_beyond_the_line_square_to_the_approach(
+    xy: tuple[float, float], expected: bool
+) -> None:
+    # Approach from (0, -20) to the waypoint (0, 0): "past" is y > 0 within 20 m of it.
+    got = passed_waypoint(np.zeros(2), np.array([0.0, -20.0]), np.array(xy), pass_zone_m=20.0)
+    assert got is expected
+
+
+def _drive(driver: SafetyDriver, path: np.ndarray, lookahead: int = 3) -> list:
+    """Observe along path (0.15 s apart), the prediction = the next `lookahead` points."""
+    fired = []
+    for k, xy in enumerate(path):
+        got = driver.observe(0.15 * k, xy, path[k + 1 : k + 1 + lookahead])
+        if got is not None:
+            fired.append(got)
+    return fired
+
+
+def test_a_planted_obstacle_fires_once_before_the_vehicle_reaches_it() -> None:
+    hazards = _planted((10.0, 0.0))
+    waypoints = np.array([[30.0, 0.0]])
+    driver = SafetyDriver(hazards, waypoints, np.zeros(2), SafetyConfig())
+    path = _line((0.0, 0.0), (30.0, 0.0))  # straight through the rock, no teleport
+    fired = _drive(driver, path)
+    counted = [i for i in fired if i.counted]
+    assert len(counted) == 1
+    first = counted[0]
+    assert first.cause == "obstacle" and first.hazard == "rock"
+    assert np.hypot(first.xy[0] - 10.0, first.xy[1]) <= 1.0  # the trouble spot is the rock
+    assert first.vehicle_xy[0] < 10.0 - 0.5  # the driver took over before the footprint hit it
+    assert all(not i.counted for i in fired[1:])  # the same spot is handled, not counted again
+    assert driver.done and driver.reached == [(0, pytest.approx(driver.reached[0][1]), True)]
+
+
+def test_a_skipped_waypoint_fires_once() -> None:
+    hazards = HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), 0.5)
+    waypoints = np.array([[20.0, 0.0], [40.0, 0.0]])
+    driver = SafetyDriver(hazards, waypoints, np.zeros(2), SafetyConfig())
+    # Pass 6 m beside waypoint 0 (outside its 4 m), then drive through waypoint 1.
+    path = np.vstack([_line((0.0, 6.0), (30.0, 6.0)), _line((30.0, 6.0), (40.0, 0.0))])
+    fired = _drive(driver, path)
+    assert [(i.cause, i.waypoint, i.counted) for i in fired] == [("missed_waypoint", 0, True)]
+    assert fired[0].xy == (20.0, 0.0)
+    assert fired[0].vehicle_xy[0] == pytest.approx(20.0, abs=0.5)  # as it crosses the line
+    assert driver.done
+    assert [(w, auto) for w, _, auto in driver.reached] == [(0, False), (1, True)]
+
+
+def test_a_waypoint_reached_within_4_m_does_not_fire() -> None:
+    hazards = HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), 0.5)
+    driver = SafetyDriver(hazards, np.array([[20.0, 0.0]]), np.zeros(2), SafetyConfig())
+    assert _drive(driver, _line((0.0, 3.5), (30.0, 3.5))) == []
+    assert driver.done
+
+
+def test_a_vehicle_making_no_progress_is_stuck() -> None:
+    hazards = HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), 0.5)
+    config = SafetyConfig(stuck_s=10.0)
+    driver = SafetyDriver(hazards, np.array([[30.0, 0.0]]), np.zeros(2), config)
+    angle = np.linspace(0.0, 6 * np.pi, 200)  # circling 5 m around the start for 30 s
+    circle = np.column_stack([-5.0 + 5.0 * np.cos(angle), 5.0 * np.sin(angle)])
+    fired = _drive(driver, circle, lookahead=0)
+    assert fired and fired[0].cause == "stuck"
+    assert fired[0].time_s == pytest.approx(10.0, abs=0.2)
+
+
+def test_resume_within_reach_counts_the_waypoint_as_not_autonomous() -> None:
+    hazards = HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), 0.5)
+    driver = SafetyDriver(
+        hazards, np.array([[20.0, 0.0], [40.0, 0.0]]), np.zeros(2), SafetyConfig()
+    )
+    driver.resume(1.0, np.array([19.0, 0.0]))
+    assert driver.target == 1 and driver.reached == [(0, 1.0, False)]
+
+
+def test_bad_configs_and_waypoints_are_refused() -> None:
+    with pytest.raises(ValueError, match="reach_m"):
+        SafetyConfig(reach_m=0.0)
+    with pytest.raises(ValueError, match="pass_zone_m"):
+        SafetyConfig(pass_zone_m=2.0)
+    hazards = HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), 0.5)
+    with pytest.raises(ValueError, match="waypoints"):
+        SafetyDriver(hazards, np.zeros((0, 2)), np.zeros(2), SafetyConfig())
+    with pytest.raises(ValueError, match="footprint_m"):
+        HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), -1.0)
