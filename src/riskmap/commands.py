@@ -68,11 +68,20 @@ def add_report_commands(commands: Any) -> None:
     report.add_argument("dir", type=Path, help="a folder laid out as `riskmap demo` writes it")
     report.set_defaults(handler=_report)
     demo = commands.add_parser(
-        "demo", help="the main job: simulate, train, evaluate, tabulate, report"
+        "demo", help="the main job: simulate, train, evaluate, drive the course, report"
     )
     demo.add_argument("--preset", default="demo", choices=("tiny", "demo"))
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="the pipeline folder")
     demo.set_defaults(handler=_demo)
+    reproduce = commands.add_parser(
+        "reproduce",
+        help="the full-size experiment (paper-sized data, 4 approximators x 3 seeds; hours)",
+    )
+    reproduce.add_argument("--preset", default="paper", choices=("paper",))
+    reproduce.add_argument(
+        "--out", type=Path, default=Path("runs/paper"), help="the pipeline folder"
+    )
+    reproduce.set_defaults(handler=_demo)
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -82,86 +91,12 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
-DEMO_TRAINING = {"tiny": {"epochs": 2, "ensemble": 4}, "demo": {"epochs": 5, "ensemble": 16}}
-"""Epochs and ensemble size of the demo's training runs, per preset."""
-
-
 def _demo(args: argparse.Namespace) -> int:
     """Every step through ``riskmap.cli.main``, so each is exactly the command a user would type;
-    rerunning resumes (simulate and train resume, evaluations are recomputed)."""
-    from riskmap.cli import main
+    rerunning resumes (see ``riskmap.pipeline``)."""
+    from riskmap.pipeline import PLANS, run_pipeline
 
-    out, preset = Path(args.out), args.preset
-    data, runs, baselines = out / "data", out / "runs", out / "baselines"
-    size = DEMO_TRAINING[preset]
-    train = ["--data", str(data / "train"), "--ensemble", str(size["ensemble"]), "--resume"]
-    steps: list[list[str]] = [
-        ["simulate", "--out", str(data / "train"), "--preset", preset],
-        ["simulate", "--out", str(data / "test"), "--preset", preset, "--split", "test"],
-        ["dataset", "stats", str(data / "train")],
-        [
-            "train",
-            *train,
-            "--model",
-            "resnet_sigmoid",
-            "--epochs",
-            str(size["epochs"]),
-            "--out",
-            str(runs / "resnet_sigmoid"),
-        ],
-        [
-            "train",
-            *train,
-            "--model",
-            "linear",
-            "--epochs",
-            str(size["epochs"]),
-            "--out",
-            str(runs / "linear"),
-        ],
-        [
-            "train",
-            *train,
-            "--model",
-            "resnet_sigmoid",
-            "--epochs",
-            "1",
-            "--algo",
-            "vi",
-            "--out",
-            str(runs / "resnet_sigmoid_vi"),
-        ],
-        ["evaluate", "--run", str(runs / "resnet_sigmoid"), "--data", str(data / "test")],
-        ["evaluate", "--run", str(runs / "linear"), "--data", str(data / "test")],
-        [
-            "evaluate",
-            "--method",
-            "occupancy",
-            "--data",
-            str(data / "test"),
-            "--out",
-            str(baselines),
-        ],
-        ["evaluate", "--method", "oracle", "--data", str(data / "test"), "--out", str(baselines)],
-        [
-            "table",
-            "--runs",
-            str(runs / "resnet_sigmoid"),
-            str(runs / "linear"),
-            str(runs / "resnet_sigmoid_vi"),
-            str(baselines),
-            "--out",
-            str(out / "tables"),
-        ],
-        ["report", str(out)],
-    ]
-    for step in steps:
-        print(f"\n$ riskmap {' '.join(step)}", flush=True)
-        code = main(step)
-        if code != 0:
-            return code
-    print(f"\ndemo done: open {out / 'report' / 'index.html'}")
-    return 0
+    return run_pipeline(PLANS[args.preset], Path(args.out))
 
 
 def _simulate(args: argparse.Namespace) -> int:

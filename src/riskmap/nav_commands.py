@@ -57,7 +57,11 @@ def add_nav_commands(commands: Any) -> None:
         default=DEFAULT_COURSE_SEED,
         help=f"world and course seed, odd and unused by training (default {DEFAULT_COURSE_SEED})",
     )
-    nav.add_argument("--preset", default="default", help="default, fast (coarse lidar) or tiny")
+    nav.add_argument(
+        "--preset",
+        default="default",
+        help="default (1.6 km, ultrapuck lidar), fast (coarse lidar), demo (fast, 800 m), tiny",
+    )
     nav.add_argument("--out", type=Path, default=None, help="folder for the JSON (default RUN)")
     nav.add_argument(
         "--train", type=Path, default=None, help="training split for the occupancy threshold"
@@ -159,7 +163,7 @@ def _navigate(args: argparse.Namespace) -> int:
 
 
 def _nav_table(args: argparse.Namespace) -> int:
-    from riskmap.eval.navigation import summarize
+    from riskmap.eval.navigation import navigation_findings, render_markdown, summarize
     from riskmap.io import write_text_atomic
 
     files: list[Path] = []
@@ -179,33 +183,15 @@ def _nav_table(args: argparse.Namespace) -> int:
         except (OSError, json.JSONDecodeError) as error:
             raise ValueError(f"cannot read navigation result {f}: {error}") from error
     rows = summarize(results)
-    print(_markdown(rows))
+    findings = navigation_findings(rows)
+    markdown = render_markdown(rows, findings)
+    print(markdown)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(args.out / "nav_table.json", json.dumps(rows, indent=2) + "\n")
+        table = {"rows": rows, "findings": findings, "sources": [str(f) for f in files]}
+        write_text_atomic(args.out / "nav_table.json", json.dumps(table, indent=2) + "\n")
+        write_text_atomic(args.out / "nav_table.md", markdown + "\n")
     return 0
-
-
-def _markdown(rows: list[dict[str, Any]]) -> str:
-    lines = [
-        "| Method | courses | Auto. dist. [m] | Auto. speed [m/s] | Interventions "
-        "(obstacle / missed / stuck) | Tall grass [m] |",
-        "|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        name = r["method"] if r["nu"] is None else f"{r['method']} (CVaR {r['nu']:g})"
-        c = r["interventions_by_cause"]
-
-        def ms(key: str, digits: int = 1, row: dict[str, Any] = r) -> str:
-            return f"{row[key]['mean']:.{digits}f} ± {row[key]['std']:.{digits}f}"
-
-        lines.append(
-            f"| {name} | {r['n']} | {ms('autonomous_distance_m', 0)} | "
-            f"{ms('autonomous_speed_mps', 2)} | {ms('interventions')} "
-            f"({c['obstacle']:.1f} / {c['missed_waypoint']:.1f} / {c['stuck']:.1f}) | "
-            f"{ms('tall_grass_distance_m', 0)} |"
-        )
-    return "\n".join(lines)
 
 
 def _output_folder(args: argparse.Namespace, run: Path | None) -> Path:

@@ -367,6 +367,13 @@ class NavigationConfig:
         return cls(lidar=LidarConfig.tiny())
 
     @classmethod
+    def demo(cls) -> NavigationConfig:
+        """``fast`` on a half-length course (16 waypoints, 800 m), for ``riskmap demo``."""
+        return cls(
+            course=replace(CourseConfig.default(), total_length_m=800.0), lidar=LidarConfig.tiny()
+        )
+
+    @classmethod
     def tiny(cls) -> NavigationConfig:
         """For tests: the tiny course and lidar, a 40 m map, 4 scan slots, 120 s at most."""
         return cls(
@@ -385,7 +392,7 @@ class NavigationConfig:
         return preset()
 
 
-NAVIGATION_PRESETS: tuple[str, ...] = ("default", "fast", "tiny")
+NAVIGATION_PRESETS: tuple[str, ...] = ("default", "fast", "demo", "tiny")
 """Names accepted by ``NavigationConfig.from_preset``."""
 
 
@@ -826,3 +833,145 @@ def summarize(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
 _NU_FREE = ("occupancy", "oracle")
 """Methods that ignore nu."""
+
+
+PAPER_TABLE_III: dict[str, tuple[float, float, int]] = {
+    "Baseline": (1465.0, 3.21, 7),
+    "IRL (CVaR -0.9)": (1482.0, 3.25, 4),
+    "IRL (CVaR 0.0)": (1498.0, 3.29, 3),
+    "IRL (CVaR 0.9)": (1592.0, 3.14, 4),
+}
+"""The paper's Table III on its 1.6 km course: (autonomous distance [m], speed [m/s],
+interventions) per method, on its real ATV."""
+PAPER_INTERVENTION_REDUCTION = 1.0 - 3.0 / 7.0
+"""IRL at CVaR 0 vs the occupancy baseline in the paper: 3 interventions vs 7 (57% fewer)."""
+
+
+def method_order(row: dict[str, Any]) -> tuple[int, float]:
+    """Table III's order: occupancy, learned by rising nu, oracle."""
+    rank = {"occupancy": 0, "learned": 1, "oracle": 2}.get(str(row["method"]), 1)
+    return rank, float(row["nu"] or 0.0)
+
+
+def navigation_findings(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The paper's claims checked on ``summarize`` rows: IRL at CVaR 0 has >= 57% fewer
+    interventions than occupancy; tall-grass distance falls and autonomous distance grows as nu
+    rises over the learned rows. Each claim's numbers are given with whether it holds; a claim
+    whose rows are missing is None."""
+    by_key = {(r["method"], r["nu"]): r for r in rows}
+    occupancy, irl0 = by_key.get(("occupancy", None)), by_key.get(("learned", 0.0))
+    reduction = None
+    if occupancy is not None and irl0 is not None:
+        base, ours = occupancy["interventions"]["mean"], irl0["interventions"]["mean"]
+        fraction = (base - ours) / base if base > 0 else None
+        reduction = {
+            "occupancy": base,
+            "irl_cvar0": ours,
+            "fewer_fraction": fraction,
+            "target_fraction": PAPER_INTERVENTION_REDUCTION,
+            "met": fraction is not None and fraction >= PAPER_INTERVENTION_REDUCTION - 1e-9,
+        }
+    learned = sorted((r for r in rows if r["method"] == "learned"), key=method_order)
+
+    def trend(metric: str, rising: bool) -> dict[str, Any] | None:
+        if len(learned) < 2:
+            return None
+        values = [r[metric]["mean"] for r in learned]
+        steps = np.diff(values)
+        return {
+            "nu": [r["nu"] for r in learned],
+            "mean": values,
+            "met": bool(np.all(steps > 0) if rising else np.all(steps < 0)),
+        }
+
+    return {
+        "interventions_cvar0_vs_occupancy": reduction,
+        "tall_grass_falls_with_nu": trend("tall_grass_distance_m", rising=False),
+        "distance_grows_with_nu": trend("autonomous_distance_m", rising=True),
+    }
+
+
+TABLE_III_HEADER: tuple[str, ...] = (
+    "Method",
+    "courses",
+    "Auto. dist. [m]",
+    "Auto. speed [m/s]",
+    "Interventions",
+    "obstacle / missed / stuck",
+    "Tall grass [m]",
+)
+
+
+def method_label(row: dict[str, Any]) -> str:
+    """The paper's names: Baseline (occupancy), IRL (CVaR nu), Oracle (true cost)."""
+    if row["method"] == "occupancy":
+        return "Baseline (occupancy)"
+    if row["method"] == "oracle":
+        return "Oracle (true cost)"
+    return f"IRL (CVaR {float(row['nu']):g})"
+
+
+def table_three(rows: Sequence[dict[str, Any]]) -> list[list[str]]:
+    """Table III's cells (``TABLE_III_HEADER``), mean +- std over courses, in the paper's order."""
+
+    def ms(row: dict[str, Any], key: str, digits: int) -> str:
+        return f"{row[key]['mean']:.{digits}f} ± {row[key]['std']:.{digits}f}"
+
+    cells = []
+    for r in sorted(rows, key=method_order):
+        causes = r["interventions_by_cause"]
+        cells.append(
+            [
+                method_label(r),
+                str(r["n"]),
+                ms(r, "autonomous_distance_m", 0),
+                ms(r, "autonomous_speed_mps", 2),
+                ms(r, "interventions", 1),
+                f"{causes['obstacle']:.1f} / {causes['missed_waypoint']:.1f} / "
+                f"{causes['stuck']:.1f}",
+                ms(r, "tall_grass_distance_m", 0),
+            ]
+        )
+    return cells
+
+
+def findings_text(findings: dict[str, Any]) -> list[str]:
+    """One sentence per claim of ``navigation_findings``, with its numbers."""
+    lines = []
+    reduction = findings["interventions_cvar0_vs_occupancy"]
+    if reduction is not None and reduction["fewer_fraction"] is not None:
+        verdict = "met" if reduction["met"] else "NOT met"
+        lines.append(
+            f"IRL (CVaR 0) {reduction['irl_cvar0']:.1f} vs baseline {reduction['occupancy']:.1f} "
+            f"interventions: {100 * reduction['fewer_fraction']:.0f}% fewer (paper: "
+            f"{100 * reduction['target_fraction']:.0f}%; target {verdict})"
+        )
+    for key, what in (
+        ("tall_grass_falls_with_nu", "tall-grass distance falls as nu rises"),
+        ("distance_grows_with_nu", "autonomous distance grows as nu rises"),
+    ):
+        trend = findings[key]
+        if trend is not None:
+            values = ", ".join(
+                f"{v:.1f} m (nu {nu:g})" for v, nu in zip(trend["mean"], trend["nu"], strict=True)
+            )
+            lines.append(f"{what}: {'yes' if trend['met'] else 'no'} ({values})")
+    return lines
+
+
+def render_markdown(rows: Sequence[dict[str, Any]], findings: dict[str, Any]) -> str:
+    """Table III in Markdown, the paper's numbers beside it, and the findings."""
+    lines = [
+        "| " + " | ".join(TABLE_III_HEADER) + " |",
+        "|" + "---|" * len(TABLE_III_HEADER),
+        *("| " + " | ".join(cells) + " |" for cells in table_three(rows)),
+        "",
+        "Paper (real ATV, one 1.6 km course): "
+        + "; ".join(
+            f"{name} {d:.0f} m, {v:.2f} m/s, {n} interventions"
+            for name, (d, v, n) in PAPER_TABLE_III.items()
+        ),
+        "",
+        *(f"- {line}" for line in findings_text(findings)),
+    ]
+    return "\n".join(lines)

@@ -9,9 +9,10 @@ The folder is what `riskmap demo` writes (any part may be missing; its section t
     DIR/navigation/*.json                closed-loop results (riskmap navigate), if any
 
 Figures: Table I as bars; training curves; one test scene's costmaps at nu = -0.9, 0, 0.9 for
-each learned run beside the map's height layer and the true cost, with each method's plan on it
-(the offline stand-in for the paper's Fig. 4 until closed-loop routes exist); the CVaR spread of
-every learned run over the test split (appendix figures); the dataset-difficulty figure.
+each seed-0 learned run beside the map's height layer and the true cost, with each method's plan
+on it; the CVaR spread of those runs over the test split (appendix figures); the
+dataset-difficulty figure; Table III with the paper's claims checked, and per course every
+method's closed-loop route over the world (the paper's Fig. 4 and 5 left column).
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ def write_report(root: str | Path) -> Path:
         _training_section(root, out),
         _scene_section(root, out),
         _difficulty_section(root, out),
-        _navigation_section(root),
+        _navigation_section(root, out),
     ]
     page = _page("riskmap report", sections)
     path = out / REPORT_NAME
@@ -61,6 +62,12 @@ def _runs(root: Path) -> list[Path]:
     if not runs.is_dir():
         return []
     return sorted(p for p in runs.iterdir() if (p / "checkpoint.pt").exists())
+
+
+def _seed_zero_runs(root: Path) -> list[Path]:
+    """The runs of training seed 0 (``riskmap.pipeline.run_name``: no ``-seed`` suffix), so the
+    costmap figures keep one row per approximator however many seeds were trained."""
+    return [run for run in _runs(root) if "-seed" not in run.name]
 
 
 def _tables_section(root: Path, out: Path) -> str:
@@ -126,7 +133,7 @@ def _scene_section(root: Path, out: Path) -> str:
     from riskmap.mapping.features import FEATURE_INDEX
     from riskmap.mppi import MPPI, MPPIConfig
 
-    runs = _runs(root)
+    runs = _seed_zero_runs(root)
     test = root / "data" / "test"
     if not runs or not (test / "manifest.json").exists():
         return _section("Costmaps by risk level", "<p>Needs a training run and a test split.</p>")
@@ -222,17 +229,69 @@ def _difficulty_section(root: Path, out: Path) -> str:
     return _section("Dataset difficulty", f'<img src="{Path(figure).name}" alt="difficulty">')
 
 
-def _navigation_section(root: Path) -> str:
+def _navigation_section(root: Path, out: Path) -> str:
+    """Table III over every course driven, the paper's claims checked, and per course the routes
+    of every method over the world (the closed-loop counterpart of the paper's Fig. 4)."""
+    from riskmap.eval.navigation import (
+        PAPER_TABLE_III,
+        TABLE_III_HEADER,
+        findings_text,
+        navigation_findings,
+        summarize,
+        table_three,
+    )
+
+    title = "Table III: closed-loop navigation"
     folder = root / "navigation"
-    results = sorted(folder.glob("*.json")) if folder.is_dir() else []
-    if not results:
-        return _section("Table III: closed-loop navigation", "<p>Not run yet.</p>")
-    rows = []
-    for path in results:
-        data = json.loads(path.read_text())
-        summary = html.escape(json.dumps(data.get("summary", {})))
-        rows.append(f"<tr><td>{html.escape(path.stem)}</td><td>{summary}</td></tr>")
-    return _section("Table III: closed-loop navigation", "<table>" + "".join(rows) + "</table>")
+    files = sorted(folder.glob("nav_*.json")) if folder.is_dir() else []
+    if not files:
+        return _section(title, "<p>Not run yet (<code>riskmap navigate</code>).</p>")
+    results = [json.loads(path.read_text(encoding="utf-8")) for path in files]
+    rows = summarize(results)
+    paper = "; ".join(
+        f"{name}: {d:.0f} m, {v:.2f} m/s, {n}" for name, (d, v, n) in PAPER_TABLE_III.items()
+    )
+    findings = "".join(
+        f"<li>{html.escape(line)}</li>" for line in findings_text(navigation_findings(rows))
+    )
+    body = (
+        _html_table(TABLE_III_HEADER, table_three(rows))
+        + "<p>Mean ± std over courses; distance and speed exclude tele-operated moves. "
+        + f"Paper (real ATV, one 1.6 km course): {html.escape(paper)}.</p>"
+        + f"<ul>{findings}</ul>"
+        + _course_figures(results, out)
+    )
+    return _section(title, body)
+
+
+def _course_figures(results: list[dict[str, Any]], out: Path) -> str:
+    """One PNG per course: every method's route over the world (occupancy, IRL by nu, oracle)."""
+    from riskmap.eval.navigation import NavigationConfig
+    from riskmap.report.navigation import plot_navigation
+    from riskmap.sim.config import WorldConfig
+    from riskmap.sim.world import World
+
+    by_course: dict[int, list[dict[str, Any]]] = {}
+    for result in results:
+        by_course.setdefault(int(result["course"]["world_seed"]), []).append(result)
+    images = []
+    for seed, drives in sorted(by_course.items()):
+        preset = str(drives[0].get("settings", {}).get("preset", "default"))
+        world_preset = NavigationConfig.from_preset(preset).course.world_preset
+        world = World.generate(seed, WorldConfig.from_preset(world_preset))
+        order = {"occupancy": 0, "learned": 1, "oracle": 2}
+        drives.sort(key=lambda r: (order.get(str(r["method"]), 1), float(r["nu"])))
+        figure = plot_navigation(world, drives, out / f"navigation_course{seed}.png")
+        images.append(f'<img src="{figure.name}" alt="routes on course {seed}">')
+    return "".join(images)
+
+
+def _html_table(header: tuple[str, ...] | list[str], cells: list[list[str]]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in cells
+    )
+    return f"<table><tr>{head}</tr>{body}</table>"
 
 
 def _most_curved(data: Any) -> int:
@@ -260,7 +319,8 @@ def _page(title: str, sections: list[str]) -> str:
     style = (
         "body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em}"
         "img{max-width:100%;border:1px solid #ddd}pre{background:#f6f6f6;padding:1em;"
-        "overflow-x:auto}section{margin-bottom:2.5em}"
+        "overflow-x:auto}section{margin-bottom:2.5em}table{border-collapse:collapse}"
+        "td,th{border:1px solid #ccc;padding:0.3em 0.6em;text-align:right}"
     )
     return (
         f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"

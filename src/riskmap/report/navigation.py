@@ -24,11 +24,12 @@ VIEW_MARGIN_M = 15.0
 
 
 def result_label(result: dict[str, Any]) -> str:
-    """``occupancy``, ``oracle`` or ``<model> nu=<nu>``."""
+    """``occupancy``, ``oracle`` or ``IRL <model> CVaR <nu>``."""
     method = str(result["method"])
     if method in ("occupancy", "oracle"):
         return method
-    return f"{method} CVaR {float(result['nu']):g}"
+    model = result.get("settings", {}).get("model", method)
+    return f"IRL {model} CVaR {float(result['nu']):g}"
 
 
 def plot_navigation(
