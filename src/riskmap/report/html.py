@@ -259,13 +259,14 @@ def _navigation_section(root: Path, out: Path) -> str:
         + "<p>Mean ± std over courses; distance and speed exclude tele-operated moves. "
         + f"Paper (real ATV, one 1.6 km course): {html.escape(paper)}.</p>"
         + f"<ul>{findings}</ul>"
-        + _course_figures(results, out)
+        + _course_figures(root, results, out)
     )
     return _section(title, body)
 
 
-def _course_figures(results: list[dict[str, Any]], out: Path) -> str:
-    """One PNG per course: every method's route over the world (occupancy, IRL by nu, oracle)."""
+def _course_figures(root: Path, results: list[dict[str, Any]], out: Path) -> str:
+    """Per course: every method's route over the world (occupancy, IRL by nu, oracle); for the
+    first course also the close-up where the routes part, with each method's costmap there."""
     from riskmap.eval.navigation import NavigationConfig
     from riskmap.report.navigation import plot_navigation
     from riskmap.sim.config import WorldConfig
@@ -275,15 +276,61 @@ def _course_figures(results: list[dict[str, Any]], out: Path) -> str:
     for result in results:
         by_course.setdefault(int(result["course"]["world_seed"]), []).append(result)
     images = []
-    for seed, drives in sorted(by_course.items()):
-        preset = str(drives[0].get("settings", {}).get("preset", "default"))
-        world_preset = NavigationConfig.from_preset(preset).course.world_preset
-        world = World.generate(seed, WorldConfig.from_preset(world_preset))
+    for n, (seed, drives) in enumerate(sorted(by_course.items())):
+        config = NavigationConfig.from_preset(str(drives[0].get("settings", {}).get("preset")))
+        world = World.generate(seed, WorldConfig.from_preset(config.course.world_preset))
         order = {"occupancy": 0, "learned": 1, "oracle": 2}
         drives.sort(key=lambda r: (order.get(str(r["method"]), 1), float(r["nu"])))
+        if n == 0:
+            scene = out / "navigation_scene.png"
+            images.append(_scene_figure(root, world, drives, config, scene))
         figure = plot_navigation(world, drives, out / f"navigation_course{seed}.png")
         images.append(f'<img src="{figure.name}" alt="routes on course {seed}">')
     return "".join(images)
+
+
+def _run_folder(root: Path, recorded: Path) -> Path:
+    """The run a drive recorded, or the run of that name under root/runs (a moved folder)."""
+    moved = root / "runs" / recorded.name
+    return recorded if (recorded / "checkpoint.pt").exists() or not moved.is_dir() else moved
+
+
+def _scene_figure(
+    root: Path, world: Any, drives: list[dict[str, Any]], config: Any, path: Path
+) -> str:
+    """The paper's Fig. 4 from closed-loop drives: where the routes part, each method's costmap
+    there (as the reference drive, IRL at CVaR 0 if present, mapped it) with its own route."""
+    from riskmap.costmaps.costmapper import OccupancyCostmapper, OracleCostmapper, load_learned
+    from riskmap.costmaps.occupancy import OccupancyConfig
+    from riskmap.report.navigation import divergence_point, plot_scene, scene_features
+
+    reference = next(
+        (k for k, r in enumerate(drives) if r["method"] == "learned" and float(r["nu"]) == 0.0), 0
+    )
+    centre = divergence_point(drives, reference)
+    features = scene_features(world, drives[reference], centre, config)
+    raw = torch.from_numpy(np.ascontiguousarray(features.data[None], dtype=np.float32))
+    learned: dict[Path, Any] = {}
+    costmaps = []
+    for drive in drives:
+        settings = drive.get("settings", {})
+        if drive["method"] == "occupancy":
+            mapper: Any = OccupancyCostmapper(OccupancyConfig(**settings["occupancy"]))
+            truth = None
+        elif drive["method"] == "oracle":
+            mapper = OracleCostmapper()
+            truth = torch.from_numpy(world.truth(features.grid)[0][None])
+        else:
+            run = _run_folder(root, Path(settings["run"]))
+            if run not in learned:
+                learned[run] = load_learned(run / "checkpoint.pt")
+            mapper = learned[run]
+            truth = None
+        with torch.no_grad():
+            costmap = mapper.costmap(raw, float(drive["nu"]), truth=truth)
+        costmaps.append((costmap[0].numpy(), features.grid))
+    figure = plot_scene(world, drives, costmaps, centre, path)
+    return f'<img src="{figure.name}" alt="where the routes part">'
 
 
 def _html_table(header: tuple[str, ...] | list[str], cells: list[list[str]]) -> str:
