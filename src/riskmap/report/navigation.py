@@ -60,7 +60,7 @@ def plot_navigation(
     xy = np.vstack([waypoints, start[None], *[r[:, 1:3] for r in rows if len(r)]])
     lo, hi = xy.min(axis=0) - VIEW_MARGIN_M, xy.max(axis=0) + VIEW_MARGIN_M
 
-    fig, ax = plt.subplots(figsize=(9, 9), dpi=120)
+    fig, ax = plt.subplots(figsize=(12, 9), dpi=120)
     _draw_site(ax, world)
     _draw_course(ax, results[0], numbered=True)
     for k, result in enumerate(results):
@@ -70,7 +70,7 @@ def plot_navigation(
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(title or f"course in world {course['world_seed']}")
-    routes = ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
+    routes = ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     _terrain_legend(ax)
     ax.add_artist(routes)
     return _save(fig, out)
@@ -244,7 +244,9 @@ def _terrain_legend(ax: Any) -> None:
         for name, colour in zip(CLASS_NAMES, CLASS_COLOURS, strict=True)
     ]
     terrain.append(Patch(color=HAZARD_RGBA, label="lethal (trunk, rock, slope)"))
-    ax.legend(handles=terrain, loc="lower left", fontsize=7, framealpha=0.85, title="terrain")
+    ax.legend(
+        handles=terrain, loc="lower left", bbox_to_anchor=(1.01, 0.0), fontsize=8, title="terrain"
+    )
 
 
 def _save(fig: Any, out: str | Path, tight: bool = True) -> Path:
