@@ -73,7 +73,8 @@ def plot_navigation(
     routes = ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     _terrain_legend(ax)
     ax.add_artist(routes)
-    return _save(fig, out)
+    fig.subplots_adjust(left=0.07, right=0.70, top=0.95, bottom=0.07)  # legends on the right
+    return _save(fig, out, tight=False)
 
 
 def divergence_point(results: Sequence[dict[str, Any]], reference: int = 0) -> np.ndarray:
