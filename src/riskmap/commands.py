@@ -8,11 +8,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 from pathlib import Path
 from typing import Any
 
 from riskmap.io import write_text_atomic
+from riskmap.provenance import git_revision
 
 CHECKPOINT_NAME = "checkpoint.pt"
 LOG_NAME = "log.jsonl"
@@ -194,7 +194,7 @@ def _train(args: argparse.Namespace) -> int:
         }
         state = trainer.state_dict() | {
             "normalization": data.stats.to_json() if data.stats is not None else None,
-            "git_revision": _git_revision(),
+            "git_revision": git_revision(),
         }
         save_checkpoint(state, checkpoint)  # then the log: a log entry implies its checkpoint
         _append_jsonl(run / LOG_NAME, entry)
@@ -251,7 +251,7 @@ def _write_run_config(run: Path, config: Any, args: argparse.Namespace) -> None:
         "train": json.loads(json.dumps(asdict(config))),
         "data": str(args.data),
         "seed": args.seed,
-        "git_revision": _git_revision(),
+        "git_revision": git_revision(),
     }
     write_text_atomic(run / CONFIG_NAME, yaml.safe_dump(resolved, sort_keys=False))
 
@@ -271,18 +271,3 @@ def _truncate_log(path: Path, epoch: int) -> None:
 def _append_jsonl(path: Path, entry: dict[str, Any]) -> None:
     with path.open("a", encoding="utf-8") as handle:
         handle.write(json.dumps(entry) + "\n")
-
-
-def _git_revision() -> str:
-    try:
-        result = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            cwd=Path(__file__).parent,
-            timeout=5,
-            check=False,
-        )
-    except (OSError, subprocess.TimeoutExpired):
-        return "unknown"
-    return result.stdout.strip() or "unknown"

@@ -27,8 +27,6 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-CHECKPOINT_NAME = "checkpoint.pt"
-"""A run's checkpoint (as ``riskmap train`` writes it)."""
 CONFIG_NAME = "config.yaml"
 """A run's resolved configuration (its ``data`` names the training split)."""
 NAV_METHODS = ("learned", "occupancy", "oracle")
@@ -299,41 +297,22 @@ def _costmapper(
 
 
 def _learned(run: Path | None) -> tuple[Any, dict[str, Any]]:
-    from riskmap.costmaps.checkpoint import load_checkpoint
-    from riskmap.costmaps.costmapper import LearnedCostmapper
+    from riskmap.costmaps.costmapper import load_run
     from riskmap.mapping.features import FEATURE_NAMES
 
     if run is None:
         raise ValueError("--method learned needs --run RUN (a folder from riskmap train)")
-    checkpoint = run / CHECKPOINT_NAME
-    if not checkpoint.is_file():
-        raise ValueError(
-            f"run folder {run} holds no {CHECKPOINT_NAME}: train it first "
-            f"(riskmap train --data TRAIN --out {run})"
-        )
-    state = load_checkpoint(checkpoint)
-    trained = list(state.get("feature_names", []))
-    if trained != list(FEATURE_NAMES):
-        raise ValueError(
-            f"the run {run} was trained on features {trained}; the navigation mapper builds "
-            f"{list(FEATURE_NAMES)}"
-        )
-    costmapper = LearnedCostmapper.from_checkpoint(state, source=str(checkpoint))
-    config = dict(state.get("config", {}))
-    return costmapper, {
-        "run": str(run),
-        "model": costmapper.name,
-        "train_seed": config.get("seed"),
-        "epoch": state.get("epoch"),
-        "members": dict(config.get("model", {})).get("members"),
-        "checkpoint_git_revision": state.get("git_revision"),
-    }
+    costmapper, provenance = load_run(run, FEATURE_NAMES, "the navigation mapper")
+    provenance["checkpoint_git_revision"] = provenance.pop("git_revision")
+    return costmapper, provenance
 
 
 def _settings(
     config: Any, args: argparse.Namespace, method: str, extra: dict[str, Any]
 ) -> dict[str, Any]:
     from dataclasses import asdict
+
+    from riskmap.provenance import git_revision
 
     return {
         "method": method,
@@ -343,23 +322,6 @@ def _settings(
         "forced": bool(args.force),
         "config": json.loads(json.dumps(asdict(config))),
         "safety": asdict(config.safety),
-        "git_revision": _git_revision(),
+        "git_revision": git_revision(),
         **extra,
     }
-
-
-def _git_revision() -> str:
-    import subprocess
-
-    try:
-        result = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            cwd=Path(__file__).parent,
-            timeout=5,
-            check=False,
-        )
-    except (OSError, subprocess.TimeoutExpired):
-        return "unknown"
-    return result.stdout.strip() or "unknown"

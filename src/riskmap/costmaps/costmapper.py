@@ -13,6 +13,7 @@ level nu:
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -96,3 +97,44 @@ class OracleCostmapper(Costmapper):
 def load_learned(path: str | Path) -> LearnedCostmapper:
     """A ``LearnedCostmapper`` from a checkpoint file."""
     return LearnedCostmapper.from_checkpoint(load_checkpoint(path), source=str(path))
+
+
+RUN_CHECKPOINT = "checkpoint.pt"
+"""A run folder's checkpoint (as ``riskmap train`` writes it)."""
+
+
+def load_run(
+    run: Path, feature_names: Sequence[str], features_from: str
+) -> tuple[LearnedCostmapper, dict[str, Any]]:
+    """The ``LearnedCostmapper`` of a run folder and its provenance (run, model, train seed,
+    algo, epoch, members, the checkpoint's git revision).
+
+    feature_names: what the caller will feed it, from ``features_from`` (named in the error when
+    the run was trained on other features). Raises ValueError for a missing folder or checkpoint.
+    """
+    if not run.is_dir():
+        raise ValueError(f"run folder {run} does not exist")
+    checkpoint = run / RUN_CHECKPOINT
+    if not checkpoint.is_file():
+        raise ValueError(
+            f"run folder {run} holds no {RUN_CHECKPOINT}: train it first "
+            f"(riskmap train --data TRAIN --out {run})"
+        )
+    state = load_checkpoint(checkpoint)
+    trained, names = list(state.get("feature_names", [])), list(feature_names)
+    if trained != names:
+        raise ValueError(
+            f"{features_from} has features {names} ({len(names)}); the run {run} was "
+            f"trained on {trained} ({len(trained)})"
+        )
+    costmapper = LearnedCostmapper.from_checkpoint(state, source=str(checkpoint))
+    config = dict(state.get("config", {}))
+    return costmapper, {
+        "run": str(run),
+        "model": costmapper.name,
+        "train_seed": config.get("seed"),
+        "algo": config.get("algo"),
+        "epoch": state.get("epoch"),
+        "members": dict(config.get("model", {})).get("members"),
+        "git_revision": state.get("git_revision"),
+    }

@@ -228,36 +228,11 @@ def read_run(run: Path) -> dict[str, Any]:
 
 
 def _learned(run: Path, test: Any) -> tuple[Any, dict[str, Any]]:
-    from riskmap.costmaps.checkpoint import load_checkpoint
-    from riskmap.costmaps.costmapper import LearnedCostmapper
+    from riskmap.costmaps.costmapper import load_run
 
-    if not run.is_dir():
-        raise ValueError(f"run folder {run} does not exist")
-    checkpoint = run / CHECKPOINT_NAME
-    if not checkpoint.is_file():
-        raise ValueError(
-            f"run folder {run} holds no {CHECKPOINT_NAME}: train it first "
-            f"(riskmap train --data TRAIN --out {run})"
-        )
-    state = load_checkpoint(checkpoint)
-    trained = list(state.get("feature_names", []))
-    names = list(test.manifest.feature_names)
-    if trained != names:
-        raise ValueError(
-            f"test folder {test.root} has features {names} ({len(names)}); the run {run} was "
-            f"trained on {trained} ({len(trained)})"
-        )
-    costmapper = LearnedCostmapper.from_checkpoint(state, source=str(checkpoint))
-    config = dict(state.get("config", {}))
-    return costmapper, {
-        "run": str(run),
-        "model": costmapper.name,
-        "train_seed": config.get("seed"),
-        "algo": config.get("algo", DEFAULT_ALGO),
-        "epoch": state.get("epoch"),
-        "members": dict(config.get("model", {})).get("members"),
-        "git_revision": state.get("git_revision"),
-    }
+    costmapper, provenance = load_run(run, test.manifest.feature_names, f"test folder {test.root}")
+    provenance["algo"] = provenance["algo"] or DEFAULT_ALGO
+    return costmapper, provenance
 
 
 def _occupancy(args: argparse.Namespace, test: Any) -> tuple[Any, dict[str, Any]]:
