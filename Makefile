@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,bench,tensorboard,ros]'
 	touch $(STAMP)
 
-demo: $(STAMP)  ## the main job: simulate, train, evaluate, tabulate, report; then the planner benchmark
+demo: $(STAMP)  ## the main job: simulate, train, evaluate, drive the courses, report; then the planner benchmark
 	$(BIN)/riskmap demo --preset demo --out runs/demo
 	$(BIN)/riskmap bench mppi --out runs/demo/bench-mppi.json
 
