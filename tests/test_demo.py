@@ -20,15 +20,17 @@ def test_tiny_demo_end_to_end(tmp_path: Path, capsys) -> None:
     assert (out / "tables" / "table.json").exists()
     drives = sorted(p.name for p in (out / "navigation").glob("nav_*.json"))
     learned = [f"nav_learned_nu{nu:g}_course1.json" for nu in NAV_NUS]
-    baselines = ["nav_occupancy_nu0_course1.json", "nav_oracle_nu0_course1.json"]
+    baselines = [f"nav_{m}_nu0_course1.json" for m in ("occupancy", "occupancy_fixed", "oracle")]
     assert drives == sorted([*learned, *baselines])
     table = json.loads((out / "tables" / "nav_table.json").read_text())
     assert {(r["method"], r["nu"]) for r in table["rows"]} == {
         ("occupancy", None),
+        ("occupancy_fixed", None),
         ("oracle", None),
         *(("learned", nu) for nu in NAV_NUS),
     }
-    assert "Baseline (occupancy)" in page and "IRL (CVaR 0.9)" in page
+    assert "Baseline (occupancy, fitted)" in page and "Baseline (occupancy, 0.5 m)" in page
+    assert "IRL (CVaR 0.9)" in page
     # Rerunning resumes: nothing is simulated, trained or driven again.
     capsys.readouterr()
     assert main(["demo", "--preset", "tiny", "--out", str(out)]) == 0

@@ -33,7 +33,8 @@ def test_each_course_is_driven_by_every_method(tmp_path: Path) -> None:
     names = {p.name for p in drives if p is not None}
     expected = set()
     for course in plan.course_seeds:
-        expected |= {f"nav_{m}_nu0_course{course}.json" for m in ("occupancy", "oracle")}
+        baselines = ("occupancy", "occupancy_fixed", "oracle")
+        expected |= {f"nav_{m}_nu0_course{course}.json" for m in baselines}
         expected |= {f"nav_learned_nu{nu:g}_course{course}.json" for nu in NAV_NUS}
     assert names == expected
     assert all(seed % 2 == 1 for seed in plan.course_seeds)  # held-out worlds

@@ -6,9 +6,9 @@
   ensemble at CVaR_nu drives course S (world seed S); writes
   ``RUN/nav_learned_nu0.9_course<S>.json`` (metrics, interventions, trajectory) and a PNG of the
   route beside it. The occupancy baseline's threshold is fit on the run's training split.
-- ``riskmap navigate --method occupancy|oracle --out DIR [--train TRAIN]``: the baseline (its
-  threshold fit on TRAIN if given, else the default 0.5 m; the JSON records which) or the true
-  cost; writes into DIR.
+- ``riskmap navigate --method occupancy --train TRAIN --out DIR``: the baseline, its threshold fit
+  on TRAIN (or on the training split of ``--run``); ``--method occupancy_fixed``: the baseline at
+  the authors' fixed 0.5 m lethal height; ``--method oracle``: the true cost. Writes into DIR.
 - ``riskmap nav-table FILES_OR_DIRS... [--out DIR]``: mean and spread per method over courses.
 
 A course seed is a world seed and must be one no training split used: even seeds are training
@@ -29,7 +29,7 @@ from typing import Any
 
 CONFIG_NAME = "config.yaml"
 """A run's resolved configuration (its ``data`` names the training split)."""
-NAV_METHODS = ("learned", "occupancy", "oracle")
+NAV_METHODS = ("learned", "occupancy", "occupancy_fixed", "oracle")
 """What ``navigate --method`` accepts."""
 NAV_PATTERN = "nav_*.json"
 """Navigation results in a folder."""
@@ -97,7 +97,7 @@ def _navigate(args: argparse.Namespace) -> int:
 
     method = args.method or ("learned" if args.run is not None else None)
     if method is None:
-        raise ValueError("give --run RUN (a learned run) or --method occupancy|oracle")
+        raise ValueError(f"give --run RUN (a learned run) or --method {'|'.join(NAV_METHODS[1:])}")
     if not isinstance(args.nu, float | int) or not -1.0 <= float(args.nu) <= 1.0:
         raise ValueError(f"--nu (the CVaR risk level) must be in [-1, 1], got {args.nu}")
     check_nu(float(args.nu))
@@ -276,18 +276,24 @@ def _costmapper(
         from riskmap.costmaps.costmapper import OracleCostmapper
 
         return OracleCostmapper(), {}
-    if method == "occupancy":
+    if method in ("occupancy", "occupancy_fixed"):
         from riskmap.costmaps.costmapper import OccupancyCostmapper
         from riskmap.costmaps.occupancy import OccupancyConfig
 
-        if train_dir is not None and train_dir.is_dir():
+        if method == "occupancy_fixed":
+            config, source = OccupancyConfig(), "fixed (the authors' lethal height)"
+        elif train_dir is not None and train_dir.is_dir():
             from riskmap.data.dataset import DrivingDataset
             from riskmap.eval.offline import fit_occupancy_config
 
             config = fit_occupancy_config(DrivingDataset(train_dir, normalize=False))
             source = str(train_dir)
         else:
-            config, source = OccupancyConfig(), "default (no training split given)"
+            raise ValueError(
+                "--method occupancy fits its height threshold on a training split: give --train "
+                "TRAIN (or --run RUN), or use --method occupancy_fixed for the authors' fixed "
+                f"{OccupancyConfig().height_threshold_m} m"
+            )
         return OccupancyCostmapper(config), {
             "occupancy": asdict(config),
             "height_threshold_m": config.height_threshold_m,

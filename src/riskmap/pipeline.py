@@ -133,13 +133,14 @@ def pipeline_steps(plan: PipelinePlan, out: Path) -> list[list[str]]:
 def _navigation_steps(
     plan: PipelinePlan, train: Path, nav_run: Path, navigation: Path
 ) -> list[list[str]]:
-    """One drive per method per course: occupancy (threshold fit on train), the learned run at
-    each of NAV_NUS, and the oracle."""
+    """One drive per method per course: occupancy (threshold fit on train), occupancy at the
+    authors' fixed 0.5 m, the learned run at each of NAV_NUS, and the oracle."""
     steps = []
     for course in plan.course_seeds:
         common = ["--preset", plan.nav_preset, "--course-seed", str(course), "--no-figure"]
         common += ["--out", str(navigation)]
         steps.append(["navigate", "--method", "occupancy", "--train", str(train), *common])
+        steps.append(["navigate", "--method", "occupancy_fixed", *common])
         for nu in NAV_NUS:
             steps.append(["navigate", "--run", str(nav_run), "--nu", f"{nu:g}", *common])
         steps.append(["navigate", "--method", "oracle", *common])

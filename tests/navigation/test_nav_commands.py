@@ -32,12 +32,17 @@ def test_learned_run_writes_into_the_run_folder(run_dir: Path) -> None:
     assert data["nu"] == 0.9 and data["settings"]["model"] == "linear"
 
 
-def test_occupancy_records_its_threshold_source(tmp_path: Path) -> None:
-    argv = ["navigate", "--method", "occupancy", "--preset", "tiny", "--out", str(tmp_path)]
-    assert _main([*argv, "--no-figure"]) == 0
-    data = json.loads((tmp_path / "nav_occupancy_nu0_course1.json").read_text())
+def test_occupancy_records_its_threshold_source(tmp_path: Path, capsys) -> None:
+    argv = ["navigate", "--preset", "tiny", "--out", str(tmp_path), "--no-figure"]
+    assert _main([*argv, "--method", "occupancy_fixed"]) == 0
+    data = json.loads((tmp_path / "nav_occupancy_fixed_nu0_course1.json").read_text())
+    assert data["method"] == "occupancy_fixed"
     assert data["settings"]["height_threshold_m"] == 0.5
-    assert data["settings"]["threshold_fit_on"].startswith("default")
+    assert data["settings"]["threshold_fit_on"].startswith("fixed")
+    # The fitted baseline needs a training split to fit on.
+    assert _main([*argv, "--method", "occupancy"]) == 2
+    assert "occupancy_fixed" in capsys.readouterr().err
+    assert not (tmp_path / "nav_occupancy_nu0_course1.json").exists()
 
 
 @pytest.mark.parametrize(

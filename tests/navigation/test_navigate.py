@@ -107,3 +107,42 @@ def test_bad_navigation_configs_are_refused() -> None:
         NavigationConfig(map_refresh_hz=3.0, sim_dt=1.0 / 60.0)
     with pytest.raises(ValueError, match="n_scans"):
         NavigationConfig(n_scans=0)
+
+
+def _row(method: str, nu: float | None, interventions: float, grass: float, dist: float) -> dict:
+    def stat(v: float) -> dict:
+        return {"mean": v, "std": 0.0}
+
+    return {
+        "method": method,
+        "nu": nu,
+        "n": 1,
+        "interventions": stat(interventions),
+        "tall_grass_distance_m": stat(grass),
+        "autonomous_distance_m": stat(dist),
+        "autonomous_speed_mps": stat(3.0),
+        "interventions_by_cause": {"obstacle": interventions, "missed_waypoint": 0, "stuck": 0},
+    }
+
+
+def test_findings_check_the_papers_claims_with_their_numbers() -> None:
+    from riskmap.eval.navigation import navigation_findings, render_markdown
+
+    rows = [
+        _row("occupancy", None, 5.0, 0, 0),
+        _row("occupancy_fixed", None, 10.0, 0, 0),
+        _row("learned", -0.9, 4.0, 300.0, 900.0),
+        _row("learned", 0.0, 4.0, 250.0, 950.0),
+        _row("learned", 0.9, 4.0, 200.0, 940.0),
+    ]
+    findings = navigation_findings(rows)
+    fewer = findings["interventions_cvar0_vs_baseline"]
+    assert fewer["occupancy"]["fewer_fraction"] == pytest.approx(0.2)
+    assert not fewer["occupancy"]["met"]
+    assert fewer["occupancy_fixed"]["fewer_fraction"] == pytest.approx(0.6)
+    assert fewer["occupancy_fixed"]["met"]
+    assert findings["tall_grass_falls_with_nu"]["met"]
+    assert not findings["distance_grows_with_nu"]["met"]  # 950 -> 940 falls
+    text = render_markdown(rows, findings)
+    assert "60% fewer" in text and "NOT met" in text
+    assert text.index("fitted") < text.index("0.5 m") < text.index("CVaR -0.9")

@@ -831,7 +831,7 @@ def summarize(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-_NU_FREE = ("occupancy", "oracle")
+_NU_FREE = ("occupancy", "occupancy_fixed", "oracle")
 """Methods that ignore nu."""
 
 
@@ -847,25 +847,36 @@ PAPER_INTERVENTION_REDUCTION = 1.0 - 3.0 / 7.0
 """IRL at CVaR 0 vs the occupancy baseline in the paper: 3 interventions vs 7 (57% fewer)."""
 
 
+BASELINES: dict[str, str] = {
+    "occupancy": "Baseline (occupancy, fitted)",
+    "occupancy_fixed": "Baseline (occupancy, 0.5 m)",
+}
+"""The occupancy baselines (threshold fit on the training split; the authors' fixed 0.5 m) and
+their Table III names."""
+
+
 def method_order(row: dict[str, Any]) -> tuple[int, float]:
-    """Table III's order: occupancy, learned by rising nu, oracle."""
-    rank = {"occupancy": 0, "learned": 1, "oracle": 2}.get(str(row["method"]), 1)
-    return rank, float(row["nu"] or 0.0)
+    """Table III's order (rows or result JSONs): the baselines, learned by rising nu, oracle."""
+    ranks = {"occupancy": 0, "occupancy_fixed": 1, "learned": 2, "oracle": 3}
+    return ranks.get(str(row["method"]), 2), float(row["nu"] or 0.0)
 
 
 def navigation_findings(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The paper's claims checked on ``summarize`` rows: IRL at CVaR 0 has >= 57% fewer
-    interventions than occupancy; tall-grass distance falls and autonomous distance grows as nu
-    rises over the learned rows. Each claim's numbers are given with whether it holds; a claim
-    whose rows are missing is None."""
+    interventions than each occupancy baseline present (``BASELINES``); tall-grass distance falls
+    and autonomous distance grows as nu rises over the learned rows. Each claim's numbers are
+    given with whether it holds; a trend whose rows are missing is None."""
     by_key = {(r["method"], r["nu"]): r for r in rows}
-    occupancy, irl0 = by_key.get(("occupancy", None)), by_key.get(("learned", 0.0))
-    reduction = None
-    if occupancy is not None and irl0 is not None:
-        base, ours = occupancy["interventions"]["mean"], irl0["interventions"]["mean"]
+    irl0 = by_key.get(("learned", 0.0))
+    reductions = {}
+    for baseline in BASELINES:
+        row = by_key.get((baseline, None))
+        if row is None or irl0 is None:
+            continue
+        base, ours = row["interventions"]["mean"], irl0["interventions"]["mean"]
         fraction = (base - ours) / base if base > 0 else None
-        reduction = {
-            "occupancy": base,
+        reductions[baseline] = {
+            "baseline": base,
             "irl_cvar0": ours,
             "fewer_fraction": fraction,
             "target_fraction": PAPER_INTERVENTION_REDUCTION,
@@ -885,7 +896,7 @@ def navigation_findings(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
         }
 
     return {
-        "interventions_cvar0_vs_occupancy": reduction,
+        "interventions_cvar0_vs_baseline": reductions,
         "tall_grass_falls_with_nu": trend("tall_grass_distance_m", rising=False),
         "distance_grows_with_nu": trend("autonomous_distance_m", rising=True),
     }
@@ -904,8 +915,8 @@ TABLE_III_HEADER: tuple[str, ...] = (
 
 def method_label(row: dict[str, Any]) -> str:
     """The paper's names: Baseline (occupancy), IRL (CVaR nu), Oracle (true cost)."""
-    if row["method"] == "occupancy":
-        return "Baseline (occupancy)"
+    if row["method"] in BASELINES:
+        return BASELINES[row["method"]]
     if row["method"] == "oracle":
         return "Oracle (true cost)"
     return f"IRL (CVaR {float(row['nu']):g})"
@@ -938,13 +949,14 @@ def table_three(rows: Sequence[dict[str, Any]]) -> list[list[str]]:
 def findings_text(findings: dict[str, Any]) -> list[str]:
     """One sentence per claim of ``navigation_findings``, with its numbers."""
     lines = []
-    reduction = findings["interventions_cvar0_vs_occupancy"]
-    if reduction is not None and reduction["fewer_fraction"] is not None:
+    for baseline, reduction in findings["interventions_cvar0_vs_baseline"].items():
+        if reduction["fewer_fraction"] is None:
+            continue
         verdict = "met" if reduction["met"] else "NOT met"
         lines.append(
-            f"IRL (CVaR 0) {reduction['irl_cvar0']:.1f} vs baseline {reduction['occupancy']:.1f} "
-            f"interventions: {100 * reduction['fewer_fraction']:.0f}% fewer (paper: "
-            f"{100 * reduction['target_fraction']:.0f}%; target {verdict})"
+            f"IRL (CVaR 0) {reduction['irl_cvar0']:.1f} vs {BASELINES[baseline]} "
+            f"{reduction['baseline']:.1f} interventions: {100 * reduction['fewer_fraction']:.0f}% "
+            f"fewer (paper: {100 * reduction['target_fraction']:.0f}%; target {verdict})"
         )
     for key, what in (
         ("tall_grass_falls_with_nu", "tall-grass distance falls as nu rises"),

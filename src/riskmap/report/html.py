@@ -267,7 +267,7 @@ def _navigation_section(root: Path, out: Path) -> str:
 def _course_figures(root: Path, results: list[dict[str, Any]], out: Path) -> str:
     """Per course: every method's route over the world (occupancy, IRL by nu, oracle); for the
     first course also the close-up where the routes part, with each method's costmap there."""
-    from riskmap.eval.navigation import NavigationConfig
+    from riskmap.eval.navigation import NavigationConfig, method_order
     from riskmap.report.navigation import plot_navigation
     from riskmap.sim.config import WorldConfig
     from riskmap.sim.world import World
@@ -279,8 +279,7 @@ def _course_figures(root: Path, results: list[dict[str, Any]], out: Path) -> str
     for n, (seed, drives) in enumerate(sorted(by_course.items())):
         config = NavigationConfig.from_preset(str(drives[0].get("settings", {}).get("preset")))
         world = World.generate(seed, WorldConfig.from_preset(config.course.world_preset))
-        order = {"occupancy": 0, "learned": 1, "oracle": 2}
-        drives.sort(key=lambda r: (order.get(str(r["method"]), 1), float(r["nu"])))
+        drives.sort(key=method_order)
         if n == 0:
             scene = out / "navigation_scene.png"
             images.append(_scene_figure(root, world, drives, config, scene))
@@ -314,7 +313,7 @@ def _scene_figure(
     costmaps = []
     for drive in drives:
         settings = drive.get("settings", {})
-        if drive["method"] == "occupancy":
+        if drive["method"] in ("occupancy", "occupancy_fixed"):
             mapper: Any = OccupancyCostmapper(OccupancyConfig(**settings["occupancy"]))
             truth = None
         elif drive["method"] == "oracle":

@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 from riskmap.report.world import CLASS_COLOURS
 from riskmap.sim.config import CLASS_NAMES
 
-METHOD_COLOURS: tuple[str, ...] = ("#e41a1c", "#377eb8", "#984ea3", "#ff7f00", "#000000")
+METHOD_COLOURS: tuple[str, ...] = ("#e41a1c", "#f781bf", "#377eb8", "#984ea3", "#ff7f00", "#000000")
 """Trajectory colour of the 1st, 2nd, ... result."""
 VIEW_MARGIN_M = 15.0
 """The view extends this far beyond the course and trajectories [m]."""
@@ -38,10 +38,10 @@ HAZARD_RGBA = (0.85, 0.0, 0.0, 1.0)
 
 
 def result_label(result: dict[str, Any]) -> str:
-    """``occupancy``, ``oracle`` or ``IRL <model> CVaR <nu>``."""
+    """``occupancy``, ``occupancy_fixed``, ``oracle`` or ``IRL <model> CVaR <nu>``."""
     method = str(result["method"])
-    if method in ("occupancy", "oracle"):
-        return method
+    if method in ("occupancy", "occupancy_fixed", "oracle"):
+        return method.replace("_fixed", " (0.5 m)")
     model = result.get("settings", {}).get("model", method)
     return f"IRL {model} CVaR {float(result['nu']):g}"
 
