@@ -12,7 +12,14 @@ def test_tiny_demo_end_to_end(tmp_path: Path, capsys) -> None:
     assert main(["demo", "--preset", "tiny", "--out", str(out)]) == 0
     report = out / "report"
     page = (report / "index.html").read_text()
-    figures = ("table1.png", "training.png", "scene.png", "cvar_sweep.png", "difficulty.png")
+    figures = (
+        "table1.png",
+        "training.png",
+        "scene.png",
+        "cvar_sweep.png",
+        "difficulty.png",
+        "expert_runs.png",
+    )
     for figure in (*figures, "navigation_course1.png", "navigation_scene.png"):
         assert (report / figure).stat().st_size > 5_000, figure
         assert f'src="{figure}"' in page

@@ -177,12 +177,40 @@ def _map(args: argparse.Namespace) -> int:
     return 0
 
 
+def _training_map(run: Path) -> dict[str, Any] | None:
+    """size_m and resolution of the maps a run was trained on: the first sample of the training
+    split its config.yaml names; None when the run is a bare checkpoint or the split is gone."""
+    import yaml
+
+    from riskmap.data.format import list_sample_ids, load_sample_info, sample_path
+
+    config = run / "config.yaml"
+    if not config.is_file():
+        return None
+    loaded = yaml.safe_load(config.read_text(encoding="utf-8"))
+    named = loaded.get("data") if isinstance(loaded, dict) else None
+    data = Path(str(named)) if named else None
+    if data is None or not data.is_dir():
+        return None
+    ids = list_sample_ids(data)
+    if not ids:
+        return None
+    grid = load_sample_info(sample_path(data, ids[0]))["grid"]
+    return {"size_m": tuple(float(s) for s in grid.size_m), "resolution": float(grid.resolution)}
+
+
 def _costmap(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from riskmap.export.costmap import export_costmaps
 
     config = _log_config(args)
     if not (config.points_topic and config.odom_topic):
         raise ValueError("costmap needs --points TOPIC and --odom TOPIC (or a --preset)")
+    trained = _training_map(Path(args.run))
+    if trained is not None:
+        config = config.with_(map=_map_config(args, replace(config.map, **trained)))
+        print(f"map as the run was trained: {trained} (flags override)")
     checkpoint = args.run / "checkpoint.pt" if Path(args.run).is_dir() else args.run
     report = export_costmaps(
         checkpoint, args.bag, args.out, config, list(args.nu),

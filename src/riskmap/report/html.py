@@ -10,9 +10,10 @@ The folder is what `riskmap demo` writes (any part may be missing; its section t
 
 Figures: Table I as bars; training curves; one test scene's costmaps at nu = -0.9, 0, 0.9 for
 each seed-0 learned run beside the map's height layer and the true cost, with each method's plan
-on it; the CVaR spread of those runs over the test split (appendix figures); the
-dataset-difficulty figure; Table III with the paper's claims checked, and per course every
-method's closed-loop route over the world (the paper's Fig. 4 and 5 left column).
+on it; the CVaR spread of those runs over the test split (appendix figures); the expert's runs
+over their world and the dataset-difficulty figure; Table III with the paper's claims checked,
+per course every method's closed-loop route over the world, and where those routes part, each
+method's costmap there (the paper's Fig. 4 and Fig. 5, left column).
 """
 
 from __future__ import annotations
@@ -219,14 +220,22 @@ def _cvar_spread_figure(learned: list[tuple[str, Any]], data: Any, out: Path) ->
 
 
 def _difficulty_section(root: Path, out: Path) -> str:
+    """The training split's expert runs over their world, and the dataset-difficulty figure."""
     from riskmap.data import dataset_difficulty
+    from riskmap.data.dataset import DrivingDataset
     from riskmap.report.dataset import plot_difficulty
+    from riskmap.report.expert import plot_expert_runs
 
+    title = "Dataset: the expert's driving and its difficulty"
     train = root / "data" / "train"
     if not (train / "manifest.json").exists():
-        return _section("Dataset difficulty", "<p>No training split.</p>")
+        return _section(title, "<p>No training split.</p>")
+    runs = plot_expert_runs(DrivingDataset(train, normalize=False), out / "expert_runs.png")
     figure = plot_difficulty(dataset_difficulty(train), out / "difficulty.png")
-    return _section("Dataset difficulty", f'<img src="{Path(figure).name}" alt="difficulty">')
+    images = f'<img src="{Path(figure).name}" alt="difficulty">'
+    if runs is not None:
+        images = f'<img src="{runs.name}" alt="expert runs">' + images
+    return _section(title, images)
 
 
 def _navigation_section(root: Path, out: Path) -> str:

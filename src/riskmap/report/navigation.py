@@ -50,7 +50,7 @@ def plot_navigation(
     world: Any, results: Sequence[dict[str, Any]], out: str | Path, title: str | None = None
 ) -> Path:
     """Draw ``results`` (same course) over ``world`` into the PNG ``out``; returns its path."""
-    plt = _pyplot()
+    plt = agg_pyplot()
     if not results:
         raise ValueError("plot_navigation needs at least one result")
     course = results[0]["course"]
@@ -61,7 +61,7 @@ def plot_navigation(
     lo, hi = xy.min(axis=0) - VIEW_MARGIN_M, xy.max(axis=0) + VIEW_MARGIN_M
 
     fig, ax = plt.subplots(figsize=(12, 9), dpi=120)
-    _draw_site(ax, world)
+    draw_site(ax, world)
     _draw_course(ax, results[0], numbered=True)
     for k, result in enumerate(results):
         _draw_route(ax, result, METHOD_COLOURS[k % len(METHOD_COLOURS)], legend=True)
@@ -74,7 +74,7 @@ def plot_navigation(
     _terrain_legend(ax)
     ax.add_artist(routes)
     fig.subplots_adjust(left=0.07, right=0.70, top=0.95, bottom=0.07)  # legends on the right
-    return _save(fig, out, tight=False)
+    return save_figure(fig, out, tight=False)
 
 
 def divergence_point(results: Sequence[dict[str, Any]], reference: int = 0) -> np.ndarray:
@@ -121,7 +121,7 @@ def plot_scene(
     costmaps: one (costmap, grid) per result, same order. Learned costmaps share one colour scale
     (so the risk levels compare); occupancy and the true cost have their own.
     """
-    plt = _pyplot()
+    plt = agg_pyplot()
     columns = 3
     rows = -(-(len(results) + 1) // columns)
     fig, grid_axes = plt.subplots(
@@ -130,7 +130,7 @@ def plot_scene(
     axes = grid_axes.reshape(-1)
     lo, hi = np.asarray(centre) - SCENE_HALF_M, np.asarray(centre) + SCENE_HALF_M
     ax = axes[0]
-    _draw_site(ax, world)
+    draw_site(ax, world)
     _draw_course(ax, results[0], numbered=False)
     for k, result in enumerate(results):
         _draw_route(ax, result, METHOD_COLOURS[k % len(METHOD_COLOURS)], legend=True)
@@ -168,10 +168,11 @@ def plot_scene(
         fontsize=10,
     )
     fig.tight_layout(rect=(0.0, 0.06, 1.0, 1.0))
-    return _save(fig, out, tight=False)
+    return save_figure(fig, out, tight=False)
 
 
-def _pyplot() -> Any:
+def agg_pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -185,7 +186,8 @@ def _rows(result: dict[str, Any]) -> np.ndarray:
     return np.asarray(result["trajectory"]["rows"], dtype=np.float64).reshape(-1, 7)
 
 
-def _draw_site(ax: Any, world: Any) -> None:
+def draw_site(ax: Any, world: Any) -> None:
+    """The site from above on ax: terrain classes, lethal hazard cells in red, equal axes."""
     from matplotlib.colors import ListedColormap
 
     from riskmap.eval.course import hazard_map
@@ -250,7 +252,8 @@ def _terrain_legend(ax: Any) -> None:
     )
 
 
-def _save(fig: Any, out: str | Path, tight: bool = True) -> Path:
+def save_figure(fig: Any, out: str | Path, tight: bool = True) -> Path:
+    """Save fig as the PNG out (tight layout first unless told not to), close it, return out."""
     import matplotlib.pyplot as plt
 
     out = Path(out)
