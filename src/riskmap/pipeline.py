@@ -120,7 +120,7 @@ def pipeline_steps(plan: PipelinePlan, out: Path) -> list[list[str]]:
     options = ["--model", plan.vi_model, "--algo", "vi", "--epochs", str(plan.vi_epochs)]
     steps.append(["train", "--data", str(train), *options, *size, "--out", str(vi_run)])
     steps += [["evaluate", "--run", str(run), "--data", str(test)] for _, _, run in learned]
-    for method in ("occupancy", "oracle"):
+    for method in ("occupancy", "occupancy_fixed", "oracle"):
         steps.append(["evaluate", "--method", method, "--data", str(test), "--out", str(baselines)])
     tables = ["table", "--runs", *(str(run) for _, _, run in learned), str(vi_run)]
     steps.append([*tables, str(baselines), "--out", str(out / "tables")])

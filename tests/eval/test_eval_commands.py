@@ -51,17 +51,20 @@ def evaluated(tiny: TinyWorld, tmp_path_factory: pytest.TempPathFactory) -> dict
     assert (
         run(["evaluate", "--method", "occupancy", "--data", test, "--out", str(evals), *FAST]) == 0
     )
+    fixed = ["evaluate", "--method", "occupancy_fixed", "--data", test, "--out", str(evals)]
+    assert run([*fixed, *FAST]) == 0
     assert run(["evaluate", "--method", "oracle", "--data", test, "--out", str(evals), *FAST]) == 0
     return {
         "run": run_dir,
         "baselines": evals,
         "learned": run_dir / "eval_learned_nu0.json",
         "occupancy": evals / "eval_occupancy_nu0.json",
+        "occupancy_fixed": evals / "eval_occupancy_fixed_nu0.json",
         "oracle": evals / "eval_oracle_nu0.json",
     }
 
 
-@pytest.mark.parametrize("method", ["learned", "occupancy", "oracle"])
+@pytest.mark.parametrize("method", ["learned", "occupancy", "occupancy_fixed", "oracle"])
 def test_evaluate_writes_per_sample_values_whose_mean_is_the_summary(
     evaluated: dict[str, Path], tiny: TinyWorld, method: str
 ) -> None:
@@ -86,6 +89,12 @@ def test_occupancy_records_its_threshold_fit_on_the_training_split(
     expected = fit_occupancy_config(DrivingDataset(tiny.train, normalize=False))
     assert settings["height_threshold_m"] == expected.height_threshold_m
     assert settings["occupancy"]["height_threshold_m"] == expected.height_threshold_m
+
+
+def test_the_fixed_baseline_is_the_authors_half_metre(evaluated: dict[str, Path]) -> None:
+    settings = json.loads(evaluated["occupancy_fixed"].read_text())["settings"]
+    assert settings["height_threshold_m"] == 0.5
+    assert settings["threshold_fit_on"].startswith("fixed")
 
 
 def test_learned_evaluation_names_its_run_and_model(evaluated: dict[str, Path]) -> None:
@@ -116,6 +125,10 @@ def test_table_renders_from_the_runs_and_json_files(
     assert rows["linear"]["mean_m"] == pytest.approx(learned["mean"])
     assert rows["linear"]["seeds"] == 1
     assert rows["occupancy"]["seeds"] == 1 and rows["oracle"]["seeds"] == 1
+    fixed = json.loads(evaluated["occupancy_fixed"].read_text())
+    assert rows["occupancy_fixed"]["mean_m"] == pytest.approx(fixed["mean"])
+    expected_fixed = 1 - learned["mean"] / fixed["mean"]
+    assert tables["results"]["reduction_vs_occupancy_fixed"] == pytest.approx(expected_fixed)
     assert tables["results"]["best_method"] == "linear"
     expected = 1 - learned["mean"] / rows["occupancy"]["mean_m"]
     assert tables["results"]["reduction_vs_occupancy"] == pytest.approx(expected)

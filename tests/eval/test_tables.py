@@ -58,6 +58,7 @@ def test_rows_are_mean_and_sample_std_over_seeds() -> None:
     rows = {row["method"]: row for row in table["rows"]}
     assert [row["method"] for row in table["rows"]] == [
         "occupancy",
+        "occupancy_fixed",
         "linear",
         "linear_sigmoid",
         "resnet",
@@ -157,7 +158,8 @@ def test_value_iteration_evaluations_are_not_mixed_into_our_rows() -> None:
     vi = _evaluation("learned", 0.1, "linear")
     vi["settings"]["algo"] = "vi"
     table = table_one([_evaluation("occupancy", 2.0), vi])
-    assert table["rows"][1]["method"] == "linear" and table["rows"][1]["seeds"] == 0
+    rows = {row["method"]: row for row in table["rows"]}
+    assert rows["linear"]["seeds"] == 0
     assert any("linear (value iteration)" in note for note in table["notes"])
 
 

@@ -31,7 +31,7 @@ CONFIG_NAME = "config.yaml"
 """A run's resolved configuration."""
 EVAL_PATTERN = "eval_*.json"
 """Evaluation files in a run or evaluation folder."""
-METHODS = ("learned", "occupancy", "oracle")
+METHODS = ("learned", "occupancy", "occupancy_fixed", "oracle")
 """What ``evaluate --method`` accepts."""
 DEFAULT_ALGO = "maxent_mppi"
 """A run's ``algo`` when its config names none: ours (MaxEnt IRL with MPPI)."""
@@ -47,7 +47,8 @@ def add_eval_commands(commands: Any) -> None:
         "--method",
         default="learned",
         choices=METHODS,
-        help="learned (needs --run), occupancy, oracle (default learned)",
+        help="learned (needs --run), occupancy (threshold fit on --train), occupancy_fixed (the "
+        "authors' 0.5 m), oracle (default learned)",
     )
     evaluate.add_argument("--run", type=Path, default=None, help="a run folder (learned)")
     evaluate.add_argument(
@@ -101,6 +102,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         costmapper, extra = _learned(Path(args.run), test)
     elif args.method == "occupancy":
         costmapper, extra = _occupancy(args, test)
+    elif args.method == "occupancy_fixed":
+        costmapper, extra = _occupancy_fixed()
     else:
         from riskmap.costmaps.costmapper import OracleCostmapper
 
@@ -109,6 +112,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         costmapper, test, args.nu, mppi_config=mppi, batch_size=args.batch_size, seed=args.seed
     )
     data = result.to_json()
+    if args.method == "occupancy_fixed":  # the same costmapper as occupancy, another Table I row
+        data["method"] = args.method
     data["settings"] = data["settings"] | extra | {"model": extra.get("model", args.method)}
     path = out_dir / evaluation_filename(args.method, args.nu)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -270,6 +275,21 @@ def _occupancy(args: argparse.Namespace, test: Any) -> tuple[Any, dict[str, Any]
         "occupancy": asdict(config),
         "height_threshold_m": config.height_threshold_m,
         "threshold_fit_on": str(train_dir),
+    }
+
+
+def _occupancy_fixed() -> tuple[Any, dict[str, Any]]:
+    """The occupancy baseline at the authors' fixed lethal height (no fit)."""
+    from dataclasses import asdict
+
+    from riskmap.costmaps.costmapper import OccupancyCostmapper
+    from riskmap.costmaps.occupancy import OccupancyConfig
+
+    config = OccupancyConfig()
+    return OccupancyCostmapper(config), {
+        "occupancy": asdict(config),
+        "height_threshold_m": config.height_threshold_m,
+        "threshold_fit_on": "fixed (the authors' lethal height)",
     }
 
 

@@ -23,13 +23,15 @@ import numpy as np
 
 TABLE_ONE_ROWS: tuple[str, ...] = (
     "occupancy",
+    "occupancy_fixed",
     "linear",
     "linear_sigmoid",
     "resnet",
     "resnet_sigmoid",
     "oracle",
 )
-"""Table I's rows, in the paper's order (the oracle last, as the ceiling)."""
+"""Table I's rows, in the paper's order (the oracle last, as the ceiling): occupancy is riskmap's
+baseline (threshold fit on the training split), occupancy_fixed the authors' (0.5 m)."""
 
 LEARNED_ROWS: tuple[str, ...] = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
 """The IRL approximators among ``TABLE_ONE_ROWS``."""
@@ -163,6 +165,15 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
         f"{occupancy:.3f} m: MHD reduction {100 * reduction:.1f}%, which {verdict} the paper's "
         f">= {100 * PAPER_MHD_REDUCTION:.0f}% target ({_seeds_phrase(best)})"
     )
+    fixed = rows["occupancy_fixed"]["mean_m"]
+    out["occupancy_fixed_mean_m"] = fixed
+    out["reduction_vs_occupancy_fixed"] = None
+    if fixed is not None and fixed > 0:
+        out["reduction_vs_occupancy_fixed"] = 1.0 - best["mean_m"] / fixed
+        statements.append(
+            f"against the authors' fixed 0.5 m baseline ({fixed:.3f} m): MHD reduction "
+            f"{100 * out['reduction_vs_occupancy_fixed']:.1f}%"
+        )
     if oracle is None:
         statements.append("no oracle evaluation: the gap to the ceiling is not computed")
     elif occupancy - oracle <= 0:

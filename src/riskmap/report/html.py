@@ -90,7 +90,8 @@ def _tables_section(root: Path, out: Path) -> str:
         (r.get("per_sample_std_m") or 0.0) / math.sqrt(max(r.get("samples") or 1, 1)) for r in rows
     ]
     colours = [
-        "#999999" if n == "occupancy" else "#2a9d8f" if n == "oracle" else "#e76f51" for n in names
+        "#999999" if n.startswith("occupancy") else "#2a9d8f" if n == "oracle" else "#e76f51"
+        for n in names
     ]
     ax.bar(names, means, yerr=spread, color=colours, capsize=4)
     ax.set_ylabel("MHD to the expert [m]")
