@@ -7,8 +7,11 @@ step, 2 threads:
 - one training step of ``Trainer`` per batch of 12 (MPPI irl preset batched over the 12, state
   visitation, one member's forward and backward, Adam), reported per sample, for the linear and
   resnet ensembles (16 members);
-- the value-iteration baseline's inner solve on the same maps (soft value iteration to the goal
-  cell + expected visitation; the per-sample cost of MEDIRL before the network step);
+- the same training step with the value-iteration baseline as the inner solve (``algo="vi"``,
+  what ``riskmap train --algo vi`` runs), resnet ensemble: the like-for-like comparison that the
+  10x target is checked on;
+- the value-iteration baseline's inner solve alone on the same maps (soft value iteration to the
+  goal cell + expected visitation, the trainer's sweeps), for reference;
 - a 16-member forward + CVaR_0.9 on one 160 x 160 map, for both ensembles.
 """
 
@@ -27,8 +30,6 @@ if TYPE_CHECKING:
 TARGET_RESNET_MS_PER_SAMPLE = 40.0
 TARGET_ENSEMBLE_CVAR_MS = 50.0
 BATCH = 12
-VI_ITERATIONS = 160
-"""Soft value-iteration sweeps (enough to reach every cell of a 160-cell map)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -50,9 +51,12 @@ def run(args: argparse.Namespace) -> int:
     for kind in kinds:
         results[f"train_step_{kind}"] = _bench_train_step(kind, samples, repeats)
         results[f"ensemble_cvar_{kind}"] = _bench_ensemble(kind, repeats * 2)
+    results["train_step_resnet_vi"] = _bench_train_step(
+        "resnet", samples, max(repeats // 2, 1), algo="vi"
+    )
     results["value_iteration_inner"] = _bench_value_iteration(samples, repeats)
     ours = results["train_step_resnet"]["median_ms_per_problem"]
-    vi = results["value_iteration_inner"]["median_ms_per_problem"]
+    vi = results["train_step_resnet_vi"]["median_ms_per_problem"]
     report: dict[str, Any] = {
         "benchmark": "train",
         "results": results,
@@ -114,13 +118,16 @@ def synthetic_samples(count: int, seed: int = 0) -> list[dict[str, Any]]:
     return samples
 
 
-def _bench_train_step(kind: Kind, samples: list[dict[str, Any]], repeats: int) -> dict[str, Any]:
+def _bench_train_step(
+    kind: Kind, samples: list[dict[str, Any]], repeats: int, algo: str = "mppi"
+) -> dict[str, Any]:
     import numpy as np
 
     from riskmap.costmaps.networks import CostmapNetConfig
     from riskmap.irl.trainer import TrainConfig, Trainer
 
-    trainer = Trainer(TrainConfig(model=CostmapNetConfig(kind=kind)), [str(i) for i in range(12)])
+    config = TrainConfig(model=CostmapNetConfig(kind=kind), algo=algo)  # type: ignore[arg-type]
+    trainer = Trainer(config, [str(i) for i in range(12)])
     members = np.arange(len(samples)) % trainer.config.model.members
     counter = {"step": 0}
 
@@ -129,7 +136,9 @@ def _bench_train_step(kind: Kind, samples: list[dict[str, Any]], repeats: int) -
         trainer.train_step(samples, members, mppi_seed=counter["step"])
 
     entry = _summary(_time(step, repeats, warmup=1), len(samples))
-    entry.update({"kind": kind, "batch": len(samples), "members": trainer.config.model.members})
+    entry.update(
+        {"kind": kind, "algo": algo, "batch": len(samples), "members": config.model.members}
+    )
     return entry
 
 
@@ -154,8 +163,10 @@ def _bench_ensemble(kind: Kind, repeats: int) -> dict[str, Any]:
 def _bench_value_iteration(samples: list[dict[str, Any]], repeats: int) -> dict[str, Any]:
     import torch
 
-    from riskmap.irl.trainer import _local_problems
+    from riskmap.irl.trainer import TrainConfig, _local_problems
     from riskmap.irl.value_iteration import expected_visitation, soft_value_iteration
+
+    iterations = TrainConfig().vi_iterations
 
     grid, x0, goal, _ = _local_problems(samples)
     cells = grid.world_to_cell(torch.cat([x0[:, :2], goal]).double())
@@ -165,9 +176,9 @@ def _bench_value_iteration(samples: list[dict[str, Any]], repeats: int) -> dict[
         for b in range(len(samples)):
             start = (int(cells[b, 0]), int(cells[b, 1]))
             target = (int(cells[len(samples) + b, 0]), int(cells[len(samples) + b, 1]))
-            log_policy = soft_value_iteration(costmaps[b], target, VI_ITERATIONS)
-            expected_visitation(log_policy, start, target, steps=VI_ITERATIONS)
+            log_policy = soft_value_iteration(costmaps[b], target, iterations)
+            expected_visitation(log_policy, start, target, steps=iterations)
 
     entry = _summary(_time(solve_all, max(repeats // 2, 1), warmup=0), len(samples))
-    entry.update({"iterations": VI_ITERATIONS, "what": "inner solve only (no network step)"})
+    entry.update({"iterations": iterations, "what": "inner solve only (no network step)"})
     return entry
