@@ -180,16 +180,10 @@ def _map(args: argparse.Namespace) -> int:
 def _training_map(run: Path) -> dict[str, Any] | None:
     """size_m and resolution of the maps a run was trained on: the first sample of the training
     split its config.yaml names; None when the run is a bare checkpoint or the split is gone."""
-    import yaml
-
+    from riskmap.costmaps.costmapper import training_split
     from riskmap.data.format import list_sample_ids, load_sample_info, sample_path
 
-    config = run / "config.yaml"
-    if not config.is_file():
-        return None
-    loaded = yaml.safe_load(config.read_text(encoding="utf-8"))
-    named = loaded.get("data") if isinstance(loaded, dict) else None
-    data = Path(str(named)) if named else None
+    data = training_split(run)
     if data is None or not data.is_dir():
         return None
     ids = list_sample_ids(data)

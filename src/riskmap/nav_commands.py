@@ -27,8 +27,6 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-CONFIG_NAME = "config.yaml"
-"""A run's resolved configuration (its ``data`` names the training split)."""
 NAV_METHODS = ("learned", "occupancy", "occupancy_fixed", "oracle")
 """What ``navigate --method`` accepts."""
 NAV_PATTERN = "nav_*.json"
@@ -223,13 +221,11 @@ def _train_folder(args: argparse.Namespace, run: Path | None) -> Path | None:
         if not train.is_dir():
             raise ValueError(f"--train {train} is not a folder")
         return train
-    if run is None or not (run / CONFIG_NAME).is_file():
+    if run is None:
         return None
-    import yaml
+    from riskmap.costmaps.costmapper import training_split
 
-    loaded = yaml.safe_load((run / CONFIG_NAME).read_text(encoding="utf-8"))
-    data = loaded.get("data") if isinstance(loaded, dict) else None
-    return Path(data) if data else None
+    return training_split(run)
 
 
 def training_world_seeds(train_dir: Path | None) -> set[int]:

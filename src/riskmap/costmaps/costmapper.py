@@ -101,6 +101,21 @@ def load_learned(path: str | Path) -> LearnedCostmapper:
 
 RUN_CHECKPOINT = "checkpoint.pt"
 """A run folder's checkpoint (as ``riskmap train`` writes it)."""
+RUN_CONFIG = "config.yaml"
+"""A run folder's resolved configuration; its ``data`` names the training split."""
+
+
+def training_split(run: Path) -> Path | None:
+    """The training split a run folder's config.yaml names, or None (a bare checkpoint, or no
+    ``data`` entry). The folder may no longer exist; callers check."""
+    import yaml
+
+    config = run / RUN_CONFIG
+    if not config.is_file():
+        return None
+    loaded = yaml.safe_load(config.read_text(encoding="utf-8"))
+    named = loaded.get("data") if isinstance(loaded, dict) else None
+    return Path(str(named)) if named else None
 
 
 def load_run(

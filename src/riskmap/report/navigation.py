@@ -35,13 +35,19 @@ DIVERGENCE_CAP_M = 20.0
 """``divergence_point`` caps each route-to-route distance here [m] (a route that skipped a stretch
 by tele-operation does not dominate)."""
 HAZARD_RGBA = (0.85, 0.0, 0.0, 1.0)
+FIXED_LABELS: dict[str, str] = {
+    "occupancy": "occupancy",
+    "occupancy_fixed": "occupancy (0.5 m)",
+    "oracle": "oracle",
+}
+"""Legend names of the methods that ignore nu."""
 
 
 def result_label(result: dict[str, Any]) -> str:
-    """``occupancy``, ``occupancy_fixed``, ``oracle`` or ``IRL <model> CVaR <nu>``."""
+    """``occupancy``, ``occupancy (0.5 m)``, ``oracle`` or ``IRL <model> CVaR <nu>``."""
     method = str(result["method"])
-    if method in ("occupancy", "occupancy_fixed", "oracle"):
-        return method.replace("_fixed", " (0.5 m)")
+    if method in FIXED_LABELS:
+        return FIXED_LABELS[method]
     model = result.get("settings", {}).get("model", method)
     return f"IRL {model} CVaR {float(result['nu']):g}"
 
