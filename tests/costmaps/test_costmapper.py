@@ -45,3 +45,13 @@ def test_occupancy_and_oracle_share_the_interface() -> None:
     torch.testing.assert_close(OracleCostmapper().costmap(features, truth=truth), truth)
     with pytest.raises(ValueError, match="needs the true cost"):
         OracleCostmapper().costmap(features)
+
+
+def test_zero_costmapper_is_all_zeros_of_the_feature_grid() -> None:
+    from riskmap.costmaps.costmapper import ZeroCostmapper
+
+    features = torch.randn(3, 12, 7, 5)  # [B, C, nx, ny]
+    cost = ZeroCostmapper().costmap(features, nu=0.9)
+    assert cost.shape == (3, 7, 5)
+    assert cost.dtype == torch.float32
+    assert not cost.any()

@@ -7,7 +7,9 @@ level nu:
 - ``LearnedCostmapper``: a trained ensemble (from a checkpoint), features standardized with the
   training split's statistics, members fused per cell by CVaR_nu;
 - ``OccupancyCostmapper``: the geometric baseline (nu is ignored: it has no ensemble);
-- ``OracleCostmapper``: the simulator's hidden true cost (evaluation only; ``truth`` required).
+- ``OracleCostmapper``: the simulator's hidden true cost (evaluation only; ``truth`` required);
+- ``ZeroCostmapper``: an all-zero costmap (goal cost only, knows no terrain): the floor every
+  costmap must beat.
 """
 
 from __future__ import annotations
@@ -92,6 +94,18 @@ class OracleCostmapper(Costmapper):
         if truth is None:
             raise ValueError("the oracle costmapper needs the true cost (truth=[B, nx, ny])")
         return torch.as_tensor(truth, dtype=torch.float32)
+
+
+class ZeroCostmapper(Costmapper):
+    """An all-zero costmap: the planner sees only its goal cost (the floor of every table)."""
+
+    name = "zero"
+
+    def costmap(
+        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        batch, _, nx, ny = features.shape  # [B, C, nx, ny]
+        return torch.zeros((batch, nx, ny), dtype=torch.float32)
 
 
 def load_learned(path: str | Path) -> LearnedCostmapper:
