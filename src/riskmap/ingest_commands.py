@@ -37,7 +37,9 @@ def add_ingest_commands(commands: Any) -> None:
     )
     costmap.add_argument("--run", required=True, type=Path, help="run folder or checkpoint")
     costmap.add_argument("--bag", required=True, type=Path, help="input bag")
-    costmap.add_argument("--out", required=True, type=Path, help="output bag")
+    costmap.add_argument(
+        "--out", required=True, type=Path, help="output bag, a new path (never replaced)"
+    )
     costmap.add_argument("--nu", type=float, nargs="+", default=[0.0], help="CVaR levels")
     costmap.add_argument("--features", action="store_true", help="add the 12 feature layers")
     costmap.add_argument(
@@ -196,8 +198,19 @@ def _training_map(run: Path) -> dict[str, Any] | None:
 def _costmap(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from riskmap.export.costmap import export_costmaps
+    from riskmap.data.ingest.rosbag import bag_path
+    from riskmap.eval.offline import check_nu
+    from riskmap.export.costmap import check_new_output, export_costmaps
 
+    for nu in args.nu:  # every argument is checked before anything is written
+        try:
+            check_nu(nu)
+        except ValueError:
+            raise ValueError(f"--nu must be CVaR risk levels in [-1, 1], got {nu!r}") from None
+    bag_path(args.bag)
+    check_new_output(Path(args.out), args.bag)
+    if not Path(args.run).exists():
+        raise ValueError(f"--run {str(args.run)!r} does not exist (a run folder or checkpoint)")
     config = _log_config(args)
     if not (config.points_topic and config.odom_topic):
         raise ValueError("costmap needs --points TOPIC and --odom TOPIC (or a --preset)")

@@ -11,6 +11,9 @@
   the authors' fixed 0.5 m lethal height; ``--method oracle``: the true cost. Writes into DIR.
 - ``riskmap nav-table FILES_OR_DIRS... [--out DIR]``: mean and spread per method over courses.
 
+An existing result file is rewritten only when it was made with the same settings (preset, seed,
+navigation config, model or fitted threshold); otherwise it is refused with the differences named.
+
 A course seed is a world seed and must be one no training split used: even seeds are training
 worlds by construction (``riskmap.sim.generate.world_seed``), and so are the worlds of the run's
 training split; both are refused unless ``--force``.
@@ -77,7 +80,14 @@ def add_nav_commands(commands: Any) -> None:
     table.set_defaults(handler=_nav_table)
 
 
+COMPARED_PROVENANCE = ("model", "train_seed", "algo", "members", "height_threshold_m")
+"""Keys of a method's provenance an earlier result must share to be replaced (with the preset,
+seed and navigation config); a run's newer epoch may replace its result."""
+
+
 def _navigate(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
     import numpy as np
     from tqdm import tqdm
 
@@ -111,6 +121,16 @@ def _navigate(args: argparse.Namespace) -> int:
     train_dir = _train_folder(args, run)
     _check_course_seed(args.course_seed, train_dir, args.force)
     costmapper, extra = _costmapper(method, run, train_dir)
+    from riskmap.io import check_same_settings
+
+    target = out / result_filename(method, float(args.nu), args.course_seed)
+    check_same_settings(
+        target,
+        {"preset": args.preset, "seed": args.seed, "config": asdict(config)}
+        | {k: extra[k] for k in COMPARED_PROVENANCE if k in extra},
+        "a navigation result",
+        "pass --out ANOTHER_FOLDER to keep both, or remove the file to replace it",
+    )
 
     world = World.generate(args.course_seed, WorldConfig.from_preset(config.course.world_preset))
     routes = RouteMap.of(world)
@@ -145,7 +165,7 @@ def _navigate(args: argparse.Namespace) -> int:
     result.method = method
     result.settings = _settings(config, args, method, extra)
     out.mkdir(parents=True, exist_ok=True)
-    path = write_result(result, out / result_filename(method, float(args.nu), args.course_seed))
+    path = write_result(result, target)
     summary = {"method": method, "nu": float(args.nu), "course_seed": args.course_seed}
     summary |= {k: v for k, v in result.metrics().items() if k != "stage_wall_s"}
     summary["written"] = str(path)

@@ -208,3 +208,45 @@ def test_table_refuses_paths_without_evaluations(
     assert "holds no evaluation" in _error(["table", "--runs", str(tmp_path)], capsys)
     missing = tmp_path / "nope.json"
     assert "does not exist" in _error(["table", "--runs", str(missing)], capsys)
+
+
+def test_a_rerun_with_other_settings_is_refused_naming_them(
+    evaluated: dict[str, Path], tiny: TinyWorld, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Rerunning with other --samples, --seed or --data never replaces the earlier file; the
+    same settings rewrite it."""
+    path = evaluated["oracle"]
+    before = path.read_bytes()
+    argv = ["evaluate", "--method", "oracle", "--out", str(evaluated["baselines"])]
+    message = _error([*argv, "--data", str(tiny.test), "--samples", "128", "--iterations", "3"],
+                     capsys)  # fmt: skip
+    assert str(path) in message and "mppi.num_samples: saved 256, now 128" in message
+    message = _error([*argv, "--data", str(tiny.test), *FAST, "--seed", "1"], capsys)
+    assert "seed: saved 0, now 1" in message
+    other = tmp_path / "test"
+    shutil.copytree(tiny.test, other)
+    sorted((other / "samples").iterdir())[0].unlink()  # one sample fewer: other test data
+    message = _error([*argv, "--data", str(other), *FAST], capsys)
+    assert "data_fingerprint" in message
+    assert path.read_bytes() == before
+    assert run([*argv, "--data", str(tiny.test), *FAST]) == 0  # same settings: rewritten
+    assert json.loads(path.read_bytes())["per_sample"] == json.loads(before)["per_sample"]
+
+
+def test_an_unreadable_earlier_evaluation_is_not_replaced(
+    tiny: TinyWorld, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "eval_oracle_nu0.json").write_text("{not json")
+    argv = ["evaluate", "--method", "oracle", "--data", str(tiny.test), "--out", str(tmp_path)]
+    message = _error([*argv, *FAST], capsys)
+    assert "eval_oracle_nu0.json exists but is not an evaluation" in message
+    assert (tmp_path / "eval_oracle_nu0.json").read_text() == "{not json"
+
+
+def test_a_training_split_as_data_is_refused(
+    tiny: TinyWorld, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["evaluate", "--method", "oracle", "--data", str(tiny.train), "--out", str(tmp_path)]
+    message = _error([*argv, *FAST], capsys)
+    assert f"--data {tiny.train} is a 'train' split" in message
+    assert list(tmp_path.iterdir()) == []

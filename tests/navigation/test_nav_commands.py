@@ -87,3 +87,19 @@ def test_even_seed_is_allowed_with_force(tmp_path: Path) -> None:
     assert _main([*argv, "--force", "--no-figure", "--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "nav_oracle_nu0_course2.json").read_text())
     assert data["settings"]["forced"] is True
+
+
+def test_a_result_made_with_other_settings_is_not_replaced(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """An earlier nav_*.json of another preset or seed is refused with the differences named
+    (before any driving); it is left as it was."""
+    earlier = tmp_path / "nav_oracle_nu0_course1.json"
+    earlier.write_text(json.dumps({"settings": {"preset": "default", "seed": 0}}))
+    before = earlier.read_bytes()
+    argv = ["navigate", "--method", "oracle", "--preset", "tiny", "--out", str(tmp_path)]
+    assert _main([*argv, "--seed", "2", "--no-figure"]) == 2
+    message = capsys.readouterr().err
+    assert str(earlier) in message and "preset: saved default, now tiny" in message
+    assert "seed: saved 0, now 2" in message
+    assert earlier.read_bytes() == before and sorted(tmp_path.iterdir()) == [earlier]

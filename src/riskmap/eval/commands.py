@@ -7,6 +7,9 @@
 - ``riskmap evaluate --method occupancy --data TEST --out DIR [--train TRAIN]``: the baseline with
   its threshold fit on TRAIN (default: the ``train`` folder beside TEST); writes
   ``DIR/eval_occupancy_nu<nu>.json``. ``--method oracle`` likewise, on the hidden true cost.
+  ``--data`` must be a test split. An existing evaluation file is rewritten only when it was made
+  with the same settings (MPPI, batch size, seed, test data, model); otherwise it is refused with
+  the differences named (keep both with another ``--out``).
 - ``riskmap table --runs PATH... [--out DIR]``: Tables I and II from run folders, evaluation
   folders and evaluation JSON files; prints Markdown, writes ``DIR/table.md`` and
   ``DIR/table.json``.
@@ -21,7 +24,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from riskmap.io import write_text_atomic
+from riskmap.io import check_same_settings, write_text_atomic
 
 CHECKPOINT_NAME = "checkpoint.pt"
 """A run's checkpoint (as ``riskmap train`` writes it)."""
@@ -97,6 +100,12 @@ def _evaluate(args: argparse.Namespace) -> int:
     _check_flag_nu(args.nu, check_nu)
     out_dir = _output_folder(args)
     test = _open_test(Path(args.data), with_truth=args.method == "oracle")
+    if test.manifest.split != "test":
+        raise ValueError(
+            f"--data {args.data} is a {test.manifest.split!r} split (its manifest.json says so); "
+            f"evaluate measures on a test split (riskmap simulate --split test), so that Table I "
+            f"never reports training worlds as the test split"
+        )
     mppi = MPPIConfig.irl().with_(num_samples=args.samples, iterations=args.iterations)
     if args.method == "learned":
         costmapper, extra = _learned(Path(args.run), test)
@@ -108,6 +117,13 @@ def _evaluate(args: argparse.Namespace) -> int:
         from riskmap.costmaps.costmapper import OracleCostmapper
 
         costmapper, extra = OracleCostmapper(), {}
+    path = out_dir / evaluation_filename(args.method, args.nu)
+    check_same_settings(
+        path,
+        _evaluation_settings(args, mppi, test, extra),
+        "an evaluation",
+        "pass --out ANOTHER_FOLDER to keep both, or remove the file to replace it",
+    )
     result = evaluate(
         costmapper, test, args.nu, mppi_config=mppi, batch_size=args.batch_size, seed=args.seed
     )
@@ -115,11 +131,35 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.method == "occupancy_fixed":  # the same costmapper as occupancy, another Table I row
         data["method"] = args.method
     data["settings"] = data["settings"] | extra | {"model": extra.get("model", args.method)}
-    path = out_dir / evaluation_filename(args.method, args.nu)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(path, json.dumps(data, indent=2) + "\n")
     print(json.dumps(summary_of(data) | {"written": str(path)}, indent=2))
     return 0
+
+
+COMPARED_PROVENANCE = ("model", "train_seed", "algo", "members", "height_threshold_m")
+"""Provenance keys an earlier evaluation file must share to be replaced (with the solve's
+settings, the test data's fingerprint, features and horizon); a run's newer epoch may replace."""
+
+
+def _evaluation_settings(
+    args: argparse.Namespace, mppi: Any, test: Any, extra: dict[str, Any]
+) -> dict[str, Any]:
+    """What ``evaluate`` will record that decides its result, known before the solve."""
+    from dataclasses import asdict
+
+    from riskmap.eval.offline import data_fingerprint
+
+    horizon = test.manifest.horizon_steps
+    return {
+        "mppi": asdict(mppi.with_(horizon=horizon)),
+        "batch_size": args.batch_size,
+        "seed": args.seed,
+        "data_fingerprint": data_fingerprint(test),
+        "feature_names": list(test.manifest.feature_names),
+        "horizon_steps": horizon,
+        "model": extra.get("model", args.method),
+    } | {k: extra[k] for k in COMPARED_PROVENANCE if k in extra}
 
 
 def _table(args: argparse.Namespace) -> int:

@@ -7,10 +7,18 @@ odometry frame, with layers ``cost_nu_<nu>`` (CVaR_nu over the ensemble, for eac
 layers (heights turned back into the frame's z by adding the vehicle's z, NaN where unknown).
 The output bag (ROS 1 or ROS 2, default the input's kind) also holds the input's odometry, so it
 replays and shows in RViz on its own.
+
+The output path must not exist: every argument is checked first, the bag is written under a
+fresh temporary name in the output's folder and moved into place only when it is whole. An
+existing file or folder (an earlier bag, a run folder, the input's folder, ``.``) is refused,
+never replaced or deleted; a failed export removes only its own temporary folder.
 """
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -84,16 +92,57 @@ def export_costmaps(
     kind: str | None = None,
     topic: str = COSTMAP_TOPIC,
 ) -> ExportReport:
-    """Write ``out`` (a bag of ``kind``): GridMaps of the ensemble over ``bag`` + its odometry."""
-    from riskmap.costmaps.costmapper import load_learned
-    from riskmap.data.ingest.bagwriter import LogWriter
+    """Write ``out`` (a new bag of ``kind``): GridMaps of the ensemble over ``bag`` + its odometry.
 
+    ValueError, before anything is written, if ``out`` exists (it is never replaced or deleted),
+    its folder does not, or a nu is outside [-1, 1].
+    """
+    from riskmap.costmaps.costmapper import load_learned
+    from riskmap.eval.offline import check_nu
+
+    out = Path(out)
+    check_new_output(out, bag)
+    for nu in nus:
+        check_nu(nu)
     costmapper = load_learned(checkpoint)
     kind = kind or bag_kind(bag)
     report = ExportReport(kind=kind)
-    out = Path(out)
-    if out.resolve() == bag_path(bag).resolve():
-        raise ValueError(f"--out {str(out)!r} is the input bag; choose another path")
+    staging = Path(tempfile.mkdtemp(prefix=".tmp-costmap-", dir=out.parent))
+    try:
+        staged = staging / out.name
+        _write_export(costmapper, bag, staged, config, nus, with_features, kind, topic, report)
+        check_new_output(out, bag)  # nothing appeared there meanwhile
+        os.rename(staged, out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)  # only the folder made above
+    return report
+
+
+def check_new_output(out: Path, bag: str | Path) -> None:
+    """ValueError unless ``out`` is a new path in an existing folder (and not the input bag)."""
+    if out.exists() or out.is_symlink():
+        what = "is the input bag" if out.resolve() == bag_path(bag).resolve() else "exists"
+        raise ValueError(
+            f"--out {str(out)!r} {what}: riskmap costmap writes a new bag and never replaces or "
+            f"deletes an existing file or folder; give a path that does not exist yet"
+        )
+    if not out.parent.is_dir():
+        raise ValueError(f"--out {str(out)!r}: folder {str(out.parent)!r} does not exist")
+
+
+def _write_export(
+    costmapper: Any,
+    bag: str | Path,
+    out: Path,
+    config: IngestConfig,
+    nus: list[float],
+    with_features: bool,
+    kind: str,
+    topic: str,
+    report: ExportReport,
+) -> None:
+    from riskmap.data.ingest.bagwriter import LogWriter
+
     with LogWriter(out, kind) as writer:
         register_gridmap(writer.typestore, kind == "ros1")
         frame = _copy_odometry(bag, config, writer, report)
@@ -109,7 +158,6 @@ def export_costmaps(
             report.layers = list(layers)
 
         report.ingest = ingest_bag(bag, None, config, on_map=on_map, require_window=False)
-    return report
 
 
 def _copy_odometry(bag: str | Path, config: IngestConfig, writer: Any, report: ExportReport) -> str:

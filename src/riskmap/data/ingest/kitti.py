@@ -30,7 +30,8 @@ from riskmap.data.ingest.samples import (
     TimedCloud,
     apply_fixes,
     ingest_clouds,
-    sample_prefix,
+    source_fingerprint,
+    source_prefix,
 )
 from riskmap.data.ingest.trajectory import NS_PER_S, Trajectory
 from riskmap.data.writer import DatasetWriter
@@ -176,6 +177,14 @@ def ingest_kitti(
 
     ingest_clouds(
         stream(), trajectory, writer, config, report,
-        prefix=sample_prefix(Path(root).resolve().name), progress=progress,
+        prefix=_kitti_prefix(Path(root), seq, writer), progress=progress,
     )  # fmt: skip
     return report
+
+
+def _kitti_prefix(root: Path, seq: KittiSequence, writer: DatasetWriter | None) -> str:
+    """Sample-id prefix of a sequence: its folder name and the fingerprint of its index files
+    (poses, calib, times) and of its first and last scan."""
+    index = [root / n for n in ("poses.txt", "calib.txt", "times.txt") if (root / n).is_file()]
+    scans = [seq.scans[0], seq.scans[-1]] if seq.scans else []
+    return source_prefix(root.resolve().name, source_fingerprint(root, index + scans), writer)

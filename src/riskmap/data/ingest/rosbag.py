@@ -25,7 +25,8 @@ from riskmap.data.ingest.samples import (
     TimedCloud,
     apply_fixes,
     ingest_clouds,
-    sample_prefix,
+    source_fingerprint,
+    source_prefix,
 )
 from riskmap.data.ingest.trajectory import NS_PER_S, Trajectory
 from riskmap.data.writer import DatasetWriter
@@ -256,6 +257,13 @@ class FrameResolver:
         return found
 
 
+def _bag_fingerprint(path: str | Path) -> str:
+    """``source_fingerprint`` of a bag: its file, or every file of a ROS 2 bag folder."""
+    root = bag_path(path)
+    files = [root] if root.is_file() else [f for f in root.rglob("*") if f.is_file()]
+    return source_fingerprint(root, files)
+
+
 def ingest_bag(
     path: str | Path,
     writer: DatasetWriter | None,
@@ -291,7 +299,7 @@ def ingest_bag(
             writer,
             config,
             report,
-            prefix=sample_prefix(Path(path).stem),
+            prefix=source_prefix(Path(path).stem, _bag_fingerprint(path), writer),
             progress=progress,
             on_map=on_map,
             require_window=require_window,

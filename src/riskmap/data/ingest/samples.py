@@ -16,14 +16,20 @@ expert's next T states starting at the map's time. Here the same happens on a lo
 
 Clouds whose stamp is not after the previous kept cloud's, before the first pose, after the
 last, or in an odometry gap are dropped and counted; the mapper restarts after each gap.
+
+Sample ids are ``<log name>-<source fingerprint>-<stamp ns>``: the fingerprint
+(``source_fingerprint``) hashes the log's content, so two logs with the same file name in one
+dataset never collide, while the same log resumes exactly wherever it lies (same name).
 """
 
 from __future__ import annotations
 
+import hashlib
 import re
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,6 +44,10 @@ from riskmap.mapping.rolling import RollingMapper
 
 SAMPLE_TOLERANCE_NS = 1_000_000
 """Slack on ``sample_every_s`` [ns] (1 ms), so 10 Hz clouds with jitter still sample at 1 Hz."""
+FINGERPRINT_CHUNK_BYTES = 1 << 20
+"""Bytes [B] hashed at the start and at the end of each file of a log (1 MiB)."""
+FINGERPRINT_DIGITS = 10
+"""Hex digits of the source fingerprint in sample ids."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,6 +124,38 @@ def sample_prefix(name: str) -> str:
     """A sample-id-safe form of a log's name (letters, digits, ``_ . -``)."""
     safe = re.sub(r"[^A-Za-z0-9_.\-]", "_", name).lstrip(".") or "log"
     return safe[:80]
+
+
+def source_fingerprint(root: Path, files: Iterable[Path]) -> str:
+    """Hex digits of sha256 over each file's path relative to ``root``, its size in bytes, and
+    its first and last ``FINGERPRINT_CHUNK_BYTES``: the same for the same log wherever it lies,
+    different for logs that differ (in size, start or end) though their names agree."""
+    digest = hashlib.sha256()
+    for file in sorted(files):
+        size = file.stat().st_size
+        name = file.name if file == root else file.relative_to(root).as_posix()
+        digest.update(f"{name}\0{size}\0".encode())
+        with file.open("rb") as handle:
+            digest.update(handle.read(FINGERPRINT_CHUNK_BYTES))
+            if size > FINGERPRINT_CHUNK_BYTES:
+                handle.seek(max(size - FINGERPRINT_CHUNK_BYTES, FINGERPRINT_CHUNK_BYTES))
+                digest.update(handle.read())
+    return digest.hexdigest()[:FINGERPRINT_DIGITS]
+
+
+def source_prefix(name: str, fingerprint: str, writer: DatasetWriter | None) -> str:
+    """``<name>-<fingerprint>``, the sample-id prefix of one log; ValueError if ``writer``'s
+    folder holds this log's samples under the old ids ``<name>-<stamp>`` (without the
+    fingerprint), which a resume could not match."""
+    safe = sample_prefix(name)
+    if writer is not None:
+        legacy = re.compile(re.escape(safe) + r"-\d+")
+        if any(legacy.fullmatch(i) for i in writer.existing_ids()):
+            raise ValueError(
+                f"{str(writer.root)!r} holds samples of a log named {name!r} with ids made by an "
+                f"older riskmap (no source fingerprint); ingest into a new folder"
+            )
+    return f"{safe}-{fingerprint}"
 
 
 def ingest_clouds(
