@@ -93,3 +93,47 @@ def test_train_resumes_to_the_same_result(dataset: Path, tmp_path: Path) -> None
     assert (tmp_path / "split" / "config.yaml").exists()
     assert any((tmp_path / "split" / "tensorboard").iterdir()), "TensorBoard events expected"
     assert a["feature_names"][0] == "height_low" and a["normalization"] is not None
+
+
+def test_train_resume_refuses_other_data_and_fewer_epochs_and_repairs_its_log(
+    dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import shutil
+
+    run = tmp_path / "run"
+    common = ["train", "--model", "linear", "--ensemble", "2", "--out", str(run)]
+    train = ["--data", str(dataset / "train")]
+    assert main([*common, *train, "--epochs", "1"]) == 0
+    files = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    first_entry = json.loads((run / "log.jsonl").read_text().splitlines()[0])
+    capsys.readouterr()
+    # other data (same statistics, other manifest): refused with the difference named
+    other = tmp_path / "other"
+    shutil.copytree(dataset / "train", other)
+    manifest = json.loads((other / "manifest.json").read_text())
+    manifest["settings"]["note"] = "another dataset"
+    (other / "manifest.json").write_text(json.dumps(manifest))
+    assert main([*common, "--data", str(other), "--epochs", "2", "--resume"]) == 2
+    message = capsys.readouterr().err
+    assert "trained on other data than --data" in message and "fingerprint" in message
+    assert str(dataset / "train") in message  # the data config.yaml names
+    # as many epochs as done: a no-op that rewrites nothing
+    assert main([*common, *train, "--epochs", "1", "--resume"]) == 0
+    assert "already trained 1 of 1 epochs; nothing to do" in capsys.readouterr().out
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == files
+    # the log lost its last entry and gained a partial line: both reported, the entry restored
+    (run / "log.jsonl").write_text('{"epoch": 2, "mismatch": 0.')
+    assert main([*common, *train, "--epochs", "2", "--resume"]) == 0
+    warnings = capsys.readouterr().err
+    assert f"{run / 'log.jsonl'} line 1 is a partial entry" in warnings
+    assert "lacked epoch 1's entry: restored from the checkpoint" in warnings
+    log = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
+    assert [e["epoch"] for e in log] == [1, 2] and log[0] == first_entry
+    # fewer epochs than trained: refused
+    assert main([*common, *train, "--epochs", "1", "--resume"]) == 2
+    assert "--epochs 1 is fewer than the 2 epochs" in capsys.readouterr().err
+    # a damaged line inside the log is named, not a bare JSON error
+    lines = (run / "log.jsonl").read_text().splitlines()
+    (run / "log.jsonl").write_text("garbage\n" + lines[1] + "\n")
+    assert main([*common, *train, "--epochs", "2", "--resume"]) == 2
+    assert f"{run / 'log.jsonl'} line 1 is not a log entry" in capsys.readouterr().err

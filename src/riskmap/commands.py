@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -133,8 +134,10 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _dataset_stats(args: argparse.Namespace) -> int:
     from riskmap.data import dataset_difficulty
+    from riskmap.data.validate import check_split
     from riskmap.report.dataset import dataset_stats, format_stats, plot_difficulty
 
+    check_split(args.dir)  # a damaged split gets a list of its problems, not a summary
     print(format_stats(dataset_stats(args.dir)))
     out = args.out if args.out is not None else Path(args.dir) / "difficulty.png"
     plot_difficulty(dataset_difficulty(args.dir), out)
@@ -149,6 +152,7 @@ def _train(args: argparse.Namespace) -> int:
     from riskmap.costmaps.checkpoint import load_checkpoint, save_checkpoint
     from riskmap.costmaps.networks import CostmapNetConfig
     from riskmap.data.dataset import DrivingDataset
+    from riskmap.eval.offline import data_fingerprint
     from riskmap.irl.trainer import StepMetrics, TrainConfig, Trainer
     from riskmap.mppi import MPPIConfig
 
@@ -168,14 +172,30 @@ def _train(args: argparse.Namespace) -> int:
     checkpoint = run / CHECKPOINT_NAME
     if checkpoint.exists() and not args.resume:
         raise ValueError(f"{run} already holds a run; pass --resume to continue it")
-    trainer = Trainer(config, data.manifest.feature_names)
+    fingerprint = data_fingerprint(data)
+    saved: dict[str, Any] | None = None
     if args.resume and checkpoint.exists():
-        state = load_checkpoint(checkpoint)
-        _check_same_config(state, config, checkpoint)
-        trainer.load_state_dict(state, source=str(checkpoint))
+        saved = load_checkpoint(checkpoint)
+        _check_same_config(saved, config, checkpoint)
+        _check_same_data(saved, data, fingerprint, checkpoint, run)
+        done = int(saved.get("epoch", 0))
+        if config.epochs < done:
+            raise ValueError(
+                f"--epochs {config.epochs} is fewer than the {done} epochs {checkpoint} has "
+                f"trained; pass --epochs {done} or more to resume (a run is never cut back)"
+            )
+        if config.epochs == done:
+            for note in _reconcile_log(run / LOG_NAME, done, saved, dry_run=True):
+                print(f"riskmap: warning: {note}", file=sys.stderr)
+            print(f"{run}: already trained {done} of {config.epochs} epochs; nothing to do")
+            return 0  # a no-op rewrites nothing
+    trainer = Trainer(config, data.manifest.feature_names)
+    if saved is not None:
+        trainer.load_state_dict(saved, source=str(checkpoint))
     run.mkdir(parents=True, exist_ok=True)
     _write_run_config(run, config, args)
-    _truncate_log(run / LOG_NAME, trainer.epoch)  # entries past the checkpoint are replayed
+    for note in _reconcile_log(run / LOG_NAME, trainer.epoch, saved):  # later entries replay
+        print(f"riskmap: warning: {note}", file=sys.stderr)
     samples = data  # loads lazily
     scalars = _tensorboard(run / TENSORBOARD_DIR, first_step=trainer.epoch + 1)
     for _ in range(trainer.epoch, config.epochs):
@@ -195,6 +215,8 @@ def _train(args: argparse.Namespace) -> int:
         state = trainer.state_dict() | {
             "normalization": data.stats.to_json() if data.stats is not None else None,
             "git_revision": git_revision(),
+            "data_fingerprint": fingerprint,
+            "log_entry": entry,  # the log's last line, restored from here if it was lost
         }
         save_checkpoint(state, checkpoint)  # then the log: a log entry implies its checkpoint
         _append_jsonl(run / LOG_NAME, entry)
@@ -256,16 +278,88 @@ def _write_run_config(run: Path, config: Any, args: argparse.Namespace) -> None:
     write_text_atomic(run / CONFIG_NAME, yaml.safe_dump(resolved, sort_keys=False))
 
 
-def _truncate_log(path: Path, epoch: int) -> None:
-    """Keep the log entries of epochs <= epoch."""
+def _check_same_data(
+    state: dict[str, Any], data: Any, fingerprint: str, path: Path, run: Path
+) -> None:
+    """Resume only on the data the run started on: the checkpoint's data fingerprint (sample
+    ids, manifest settings, features, horizon), or for older checkpoints its normalization."""
+    saved_fingerprint = state.get("data_fingerprint")
+    now_stats = data.stats.to_json() if data.stats is not None else None
+    if saved_fingerprint is not None:
+        same, detail = (
+            saved_fingerprint == fingerprint,
+            (f"fingerprint saved {saved_fingerprint}, now {fingerprint}"),
+        )
+    else:
+        same, detail = state.get("normalization") == now_stats, "other normalization statistics"
+    if not same:
+        named = _config_data(run)
+        raise ValueError(
+            f"{path} was trained on other data than --data {data.root} ({detail}"
+            + (f"; its config.yaml names {named}" if named else "")
+            + "); resume with the same --data, or train into a new --out"
+        )
+
+
+def _config_data(run: Path) -> str | None:
+    """The ``data`` entry of a run's config.yaml (None if absent or unreadable)."""
+    import yaml
+
+    try:
+        loaded = yaml.safe_load((run / CONFIG_NAME).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None
+    return str(loaded["data"]) if isinstance(loaded, dict) and "data" in loaded else None
+
+
+def _reconcile_log(
+    path: Path, epoch: int, state: dict[str, Any] | None, dry_run: bool = False
+) -> list[str]:
+    """Make the log hold the entries of epochs 1..epoch, the checkpoint's: entries past it are
+    dropped (they replay), a partial last line (a write cut short) is dropped, a lost last entry
+    is restored from the checkpoint's ``log_entry``. Returns what was repaired or is still
+    missing, naming the file; ValueError naming the file and line for a damaged line elsewhere.
+    dry_run: report only, rewrite nothing."""
     if not path.exists():
-        return
-    kept = [
-        line
-        for line in path.read_text(encoding="utf-8").splitlines()
-        if line.strip() and json.loads(line)["epoch"] <= epoch
-    ]
-    write_text_atomic(path, "".join(line + "\n" for line in kept))
+        lines: list[str] = []
+    else:
+        text = path.read_text(encoding="utf-8")
+        lines = text.splitlines()
+    notes: list[str] = []
+    entries: list[dict[str, Any]] = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            entry = json.loads(line)
+            if not isinstance(entry, dict) or not isinstance(entry.get("epoch"), int):
+                raise ValueError("not an object with an integer 'epoch'")
+        except ValueError as error:  # json.JSONDecodeError is a ValueError
+            if number == len(lines):
+                notes.append(f"{path} line {number} is a partial entry (an interrupted write)")
+                continue
+            raise ValueError(
+                f"{path} line {number} is not a log entry ({error}); fix or remove that line"
+            ) from error
+        if entry["epoch"] <= epoch:
+            entries.append(entry)
+    logged = {e["epoch"] for e in entries}
+    last = (state or {}).get("log_entry")
+    if epoch >= 1 and epoch not in logged and isinstance(last, dict) and last.get("epoch") == epoch:
+        entries.append(last)
+        logged.add(epoch)
+        done = "restored" if not dry_run else "restorable (the next resume that trains does it)"
+        notes.append(f"{path} lacked epoch {epoch}'s entry: {done} from the checkpoint")
+    missing = sorted(set(range(1, epoch + 1)) - logged)
+    if missing:
+        notes.append(
+            f"{path} lacks the entries of epochs {missing} (the checkpoint is at epoch {epoch}); "
+            f"they cannot be restored"
+        )
+    if not dry_run and (path.exists() or entries):
+        entries.sort(key=lambda e: int(e["epoch"]))
+        write_text_atomic(path, "".join(json.dumps(e) + "\n" for e in entries))
+    return notes
 
 
 def _append_jsonl(path: Path, entry: dict[str, Any]) -> None:

@@ -121,6 +121,7 @@ def _ingest(args: argparse.Namespace) -> int:
         horizon_steps=config.horizon_steps,
     )  # fmt: skip
     totals: dict[str, Any] = {"clouds": 0, "written": 0, "skipped": 0, "seconds": 0.0}
+    longest_s = 0.0
     for log in args.logs:
         with tqdm(unit="scan", desc=f"ingest {log.name}") as bar:
 
@@ -146,6 +147,16 @@ def _ingest(args: argparse.Namespace) -> int:
         totals["written"] += report.samples_written
         totals["skipped"] += report.samples_skipped_existing
         totals["seconds"] += report.seconds
+        longest_s = max(longest_s, report.odom_span_s)
+    if totals["written"] == 0 and totals["skipped"] == 0:
+        window_s = config.horizon_steps * config.dt_s
+        raise ValueError(
+            f"no samples from {len(args.logs)} log(s) ({totals['clouds']} clouds): a sample needs "
+            f"a full map ({config.used_scans} clouds) and then --horizon T = "
+            f"{config.horizon_steps} expert states ({window_s:g} s at {config.dt_s:g} s) of "
+            f"odometry without a gap; the longest log's odometry spans {longest_s:.1f} s. "
+            f"Give a shorter --horizon or longer logs (see the warnings above)"
+        )
     if config.split == "train" and writer.existing_ids():
         writer.finalize()
     rate = totals["clouds"] / totals["seconds"] if totals["seconds"] > 0 else float("nan")

@@ -37,3 +37,26 @@ def test_invariants(E: int, seed: int) -> None:
 def test_nu_outside_the_range_is_refused(nu) -> None:
     with pytest.raises(ValueError, match=r"nu .* in \[-1, 1\]"):
         cvar(np.zeros((4, 2, 2)), nu)
+
+
+@pytest.mark.parametrize("nu", [True, False, np.bool_(True)])
+def test_a_bool_nu_is_refused_not_taken_as_one(nu) -> None:
+    with pytest.raises(ValueError, match=r"nu .* in \[-1, 1\]"):
+        cvar(np.array([1.0, 2.0, 3.0, 4.0]), nu)
+
+
+@pytest.mark.parametrize("nu", [np.float32(0.5), np.float64(0.5), np.float16(0.5)])
+def test_numpy_scalar_nu_is_accepted(nu) -> None:
+    assert cvar(np.array([1.0, 2.0, 3.0, 4.0]), nu) == pytest.approx(3.5)
+    np.testing.assert_allclose(tail_weights(4, nu), [0.0, 0.0, 0.5, 0.5])
+    assert cvar(np.array([1.0, 2.0, 3.0, 4.0]), np.int64(1)) == 4.0
+
+
+def test_a_list_is_read_as_an_array_or_refused_clearly() -> None:
+    value = cvar([[1.0, 2.0], [3.0, 6.0]], 0.0)  # E = 2 members of 2 cells
+    assert isinstance(value, np.ndarray)
+    np.testing.assert_allclose(value, [2.0, 4.0])
+    with pytest.raises(ValueError, match="rectangular nesting of numbers"):
+        cvar([[1.0, 2.0], [3.0]], 0.0)
+    with pytest.raises(ValueError, match="costmaps must be a torch tensor, a NumPy array"):
+        cvar("1 2 3", 0.0)  # type: ignore[arg-type]

@@ -88,3 +88,20 @@ def test_ingest_command(sim_log: SimLog, tmp_path: Path, capsys: pytest.CaptureF
     assert run_command(bad) == 2
     err = capsys.readouterr().err
     assert "no topic '/nope'" in err and "/points (sensor_msgs/msg/PointCloud2" in err
+
+
+def test_ingest_with_no_sample_says_why(
+    sim_log: SimLog, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """--horizon 5000 (500 s) on a 6 s log: exit 2 with the reason, not 0 samples and exit 0."""
+    pytest.importorskip("rosbags")  # riskmap's ros extra
+    from riskmap.data.ingest.simlog import write_sim_bag
+
+    bag = write_sim_bag(tmp_path / "drive.bag", "ros1", sim_log)
+    argv = ["ingest", str(bag), "--out", str(tmp_path / "out"), "--points", "/points"]
+    argv += ["--odom", "/odom", "--steer", "/steer", "--map-size", "40", "--horizon", "5000"]
+    assert run_command(argv) == 2
+    err = capsys.readouterr().err
+    assert "no samples from 1 log(s) (60 clouds)" in err
+    assert "--horizon T = 5000 expert states (500 s at 0.1 s)" in err
+    assert "odometry spans 5.9 s" in err

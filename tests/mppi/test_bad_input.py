@@ -103,3 +103,30 @@ def test_bad_configs_are_refused(build, match) -> None:
 def test_unknown_backend_is_refused() -> None:
     with pytest.raises(ValueError, match="backend"):
         MPPI(MPPIConfig.tiny(), backend="jax")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("backend", ["numba", "torch"])
+def test_overflowing_speed_and_costs_are_refused_not_nan(grid, ok, backend) -> None:
+    """v0 = 1e6 m/s and a finite costmap of 3e38 gave NaN plans, weights and ESS; now refused
+    (v0 = 100 m/s and costs of 1e30 still solve to finite plans)."""
+    solver = MPPI(MPPIConfig.tiny(), backend=backend)
+    x0, goal, costmap = ok
+    with pytest.raises(ValueError, match=r"x0 speed \(column 3\) must lie within \+-100 m/s"):
+        solver.solve(np.array([[0.0, 0.0, 0.0, 1e6, 0.0]]), goal, costmap, grid)
+    with pytest.raises(
+        ValueError, match=r"costmap values must lie within.*got max \|cost\| = 3e\+38"
+    ):
+        solver.solve(x0, goal, np.full_like(costmap, 3e38), grid)
+    for fine in (
+        solver.solve(np.array([[0.0, 0.0, 0.0, 100.0, 0.0]]), goal, costmap, grid),
+        solver.solve(x0, goal, np.full_like(costmap, 1e30), grid),
+    ):
+        assert np.isfinite(fine.best_trajectory).all() and np.isfinite(fine.weights).all()
+        assert np.isfinite(fine.ess).all()
+
+
+def test_a_non_finite_solution_is_an_error(grid, ok) -> None:
+    """A goal so far that its squared distance overflows float32: caught at the output."""
+    x0, _, costmap = ok
+    with pytest.raises(ValueError, match="MPPI produced a non-finite"):
+        MPPI(MPPIConfig.tiny()).solve(x0, np.array([[1e30, 0.0]]), costmap, grid)

@@ -49,9 +49,14 @@ def run(args: argparse.Namespace) -> int:
     import numba
     import torch
 
+    if args.repeats < 1 or args.threads < 1:
+        raise ValueError(
+            f"--repeats and --threads must be >= 1, got repeats={args.repeats}, "
+            f"threads={args.threads}"
+        )
     numba.set_num_threads(args.threads)
     torch.set_num_threads(args.threads)
-    repeats = max(int(args.repeats), 1)
+    repeats = int(args.repeats)
     results = {
         "numba_irl_b1": _bench_riskmap("irl", "numba", 1, repeats),
         "numba_irl_b16": _bench_riskmap("irl", "numba", 16, max(repeats // 4, 2)),

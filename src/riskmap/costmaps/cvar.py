@@ -14,6 +14,7 @@ it: that jumps as nu crosses each 1/E and its nu = -1 and +1 are undefined (they
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 import torch
@@ -22,6 +23,7 @@ import torch
 def tail_weights(num_members: int, nu: float) -> np.ndarray:
     """Weights [E] of the ascending-sorted members whose dot product is CVaR_nu (sum to 1)."""
     _check_nu(nu)
+    nu = float(nu)
     if num_members < 1:
         raise ValueError(f"need at least one ensemble member, got {num_members}")
     mass = (1.0 - abs(nu)) * num_members  # atoms in the tail
@@ -36,9 +38,14 @@ def tail_weights(num_members: int, nu: float) -> np.ndarray:
 def cvar(costmaps: torch.Tensor | np.ndarray, nu: float) -> torch.Tensor | np.ndarray:
     """CVaR_nu over the first axis: costmaps [E, ...] -> [...], in the library of the input.
 
-    nu in [-1, 1]: > 0 risk-averse (upper tail), < 0 risk-seeking (lower tail), 0 the mean.
+    nu in [-1, 1] (any real number type, NumPy's included; not a bool): > 0 risk-averse (upper
+    tail), < 0 risk-seeking (lower tail), 0 the mean. A nested list (or tuple) of numbers is
+    read as a NumPy float64 array and gives a NumPy result.
     """
     _check_nu(nu)
+    nu = float(nu)
+    if not isinstance(costmaps, torch.Tensor | np.ndarray):
+        costmaps = _as_array(costmaps)
     if costmaps.ndim < 1 or costmaps.shape[0] < 1:
         raise ValueError(f"costmaps must have shape [E, ...] with E >= 1, got {costmaps.shape}")
     weights = tail_weights(int(costmaps.shape[0]), nu)
@@ -50,5 +57,21 @@ def cvar(costmaps: torch.Tensor | np.ndarray, nu: float) -> torch.Tensor | np.nd
 
 
 def _check_nu(nu: float) -> None:
-    if not (isinstance(nu, int | float) and math.isfinite(nu) and -1.0 <= nu <= 1.0):
+    is_real = isinstance(nu, numbers.Real) and not isinstance(nu, bool | np.bool_)
+    if not (is_real and math.isfinite(nu) and -1.0 <= nu <= 1.0):
         raise ValueError(f"nu (the CVaR risk level) must be a number in [-1, 1], got {nu!r}")
+
+
+def _as_array(costmaps: object) -> np.ndarray:
+    """A list or tuple of member costmaps as float64 [E, ...]; ValueError for anything else."""
+    if not isinstance(costmaps, list | tuple):
+        raise ValueError(
+            f"costmaps must be a torch tensor, a NumPy array or a nested list of numbers [E, ...], "
+            f"got {type(costmaps).__name__}"
+        )
+    try:
+        return np.asarray(costmaps, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(
+            f"costmaps as a list must be a rectangular nesting of numbers [E, ...] ({error})"
+        ) from error

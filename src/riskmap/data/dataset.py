@@ -21,6 +21,7 @@ from riskmap.data.format import (
     truth_path,
 )
 from riskmap.data.normalization import NormalizationStats
+from riskmap.data.validate import expert_off_map
 
 
 class DrivingDataset(Dataset[dict[str, Any]]):
@@ -46,7 +47,8 @@ class DrivingDataset(Dataset[dict[str, Any]]):
     - ``truth_cost`` float32 tensor [nx, ny] and ``truth_lethal`` bool tensor [nx, ny], only if
       with_truth (ValueError naming the file if it is missing)
 
-    A missing or damaged sample file raises ValueError naming it when the item is read.
+    A missing or damaged sample file, or one whose expert starts off its map, raises ValueError
+    naming it when the item is read.
     """
 
     def __init__(
@@ -105,6 +107,9 @@ class DrivingDataset(Dataset[dict[str, Any]]):
                 f"sample file {str(path)!r} has {sample.horizon_steps} expert states; the "
                 f"manifest says horizon_steps = {self.manifest.horizon_steps}"
             )
+        off_map = expert_off_map(sample.expert, sample.grid)
+        if off_map is not None:
+            raise ValueError(f"sample file {str(path)!r}: {off_map}")
         features = torch.from_numpy(sample.features)  # [C, nx, ny] float32
         if self.stats is not None:
             features = self.stats.apply(features)

@@ -85,6 +85,8 @@ class IngestReport:
     windows_incomplete: int = 0
     """Sample times skipped because an odometry gap cut their expert window (the log's end,
     where the last window cannot fit, is not counted)."""
+    odom_span_s: float = 0.0
+    """Time from the first to the last odometry message [s] (0 before ingestion)."""
     stopped_early: str = ""
     """Empty, or where a truncated or corrupt log stopped being readable and why."""
     notes: list[str] = field(default_factory=list)
@@ -179,6 +181,9 @@ def ingest_clouds(
     if writer is not None and not require_window:
         raise ValueError("require_window=False is for map-only runs (writer=None)")
     start = time.perf_counter()
+    report.odom_span_s = max(
+        report.odom_span_s, (trajectory.end_ns - trajectory.start_ns) / NS_PER_S
+    )
     existing = writer.existing_ids() if writer is not None else set()
     mapper = RollingMapper(config.map, n_scans=config.n_scans, skip=config.scan_skip)
     first_full = (config.used_scans - 1) * config.scan_skip
