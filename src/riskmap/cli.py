@@ -86,12 +86,27 @@ def _sim_render(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run one command; bad input (ValueError) and a file or folder the system refuses (OSError:
+    missing, not writable, a folder where a file goes) exit 2 with one line naming it."""
     args = build_parser().parse_args(argv)
     try:
         return int(args.handler(args))
     except ValueError as error:
         print(f"riskmap: error: {error}", file=sys.stderr)
         return 2
+    except OSError as error:
+        print(f"riskmap: error: {describe_os_error(error)}", file=sys.stderr)
+        return 2
+
+
+def describe_os_error(error: OSError) -> str:
+    """``cannot use PATH: REASON`` (both paths for a rename), from an OSError."""
+    reason = error.strerror or str(error)
+    paths = [p for p in (error.filename, error.filename2) if p is not None]
+    if not paths:
+        return f"{type(error).__name__}: {reason}"
+    named = " -> ".join(repr(str(p)) for p in paths)
+    return f"cannot use {named}: {reason}"
 
 
 if __name__ == "__main__":

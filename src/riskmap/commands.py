@@ -19,6 +19,9 @@ CHECKPOINT_NAME = "checkpoint.pt"
 LOG_NAME = "log.jsonl"
 CONFIG_NAME = "config.yaml"
 TENSORBOARD_DIR = "tensorboard"
+MAX_ENSEMBLE_MEMBERS = 1024
+"""Most ensemble members ``train --ensemble`` takes (the paper uses 16); beyond, the weights and
+their optimizer state would not fit in memory."""
 
 
 def add_commands(commands: Any) -> None:
@@ -108,6 +111,7 @@ def _simulate(args: argparse.Namespace) -> int:
     config = SimulationConfig.from_preset(args.preset)
     if args.seed < 0:
         raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
+    Path(args.out).mkdir(parents=True, exist_ok=True)  # an unusable --out fails here, named
     total = config.driving_s[args.split]
     with tqdm(total=total, unit="s", desc=f"simulate {args.split}", leave=True) as bar:
 
@@ -157,6 +161,11 @@ def _train(args: argparse.Namespace) -> int:
     from riskmap.mppi import MPPIConfig
 
     torch.set_num_threads(min(os.cpu_count() or 1, 2))
+    if not 1 <= args.ensemble <= MAX_ENSEMBLE_MEMBERS:
+        raise ValueError(
+            f"--ensemble (members E) must be an integer in [1, {MAX_ENSEMBLE_MEMBERS}], got "
+            f"{args.ensemble}"
+        )
     data = DrivingDataset(args.data)
     horizon = data.manifest.horizon_steps
     config = TrainConfig(

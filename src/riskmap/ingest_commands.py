@@ -72,6 +72,13 @@ def _numbers(text: str, n: int, flag: str) -> list[float]:
     return values
 
 
+MAX_MAP_CELLS = 4096 * 4096
+"""Most cells nx * ny a map may have (16.8 M: a 2 km square at 0.5 m/cell); the paper's is 160 x
+160. Larger maps are refused up front rather than failing to allocate."""
+FEATURE_BYTES_PER_CELL = 12 * 4
+"""Bytes [B] of one cell's 12 float32 feature layers (the mapper needs several times more)."""
+
+
 def _map_config(args: argparse.Namespace, base: Any) -> Any:
     from dataclasses import replace
 
@@ -79,7 +86,35 @@ def _map_config(args: argparse.Namespace, base: Any) -> Any:
         base = replace(base, size_m=(args.map_size, args.map_size))
     if args.resolution is not None:
         base = replace(base, resolution=args.resolution)
+    _check_map_cells(base)
     return base
+
+
+def _check_map_cells(config: Any) -> None:
+    """ValueError naming --map-size and --resolution if the map has more than MAX_MAP_CELLS."""
+    import math
+
+    sx, sy = (float(v) for v in config.size_m)
+    res = float(config.resolution)
+    if not (math.isfinite(sx) and math.isfinite(sy) and math.isfinite(res) and res > 0):
+        return  # MapConfig names what is wrong
+    cells = math.ceil(sx / res) * math.ceil(sy / res)
+    if cells > MAX_MAP_CELLS:
+        raise ValueError(
+            f"--map-size {sx:g} m at --resolution {res:g} m/cell is {cells:.3g} cells; at most "
+            f"{MAX_MAP_CELLS} are allowed (a {math.isqrt(MAX_MAP_CELLS)} x "
+            f"{math.isqrt(MAX_MAP_CELLS)} map). Its feature layers alone would take "
+            f"{_bytes(cells * FEATURE_BYTES_PER_CELL)} of memory"
+        )
+
+
+def _bytes(n: float) -> str:
+    """A byte count in words: ``3.2 GiB``."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return f"{n:.3g} PiB"
 
 
 def _log_config(args: argparse.Namespace, needs_cloud_topic: bool = True) -> Any:
@@ -174,13 +209,16 @@ def _append_report(path: Path, entry: dict[str, Any]) -> None:
 
 def _map(args: argparse.Namespace) -> int:
     from riskmap.data.ingest.mapfile import map_file, plot_features, save_features
+    from riskmap.io import check_output_file
     from riskmap.mapping.features import MapConfig
 
     config = _map_config(args, MapConfig.paper())
     pose = tuple(_numbers(args.pose, 4, "--pose")) if args.pose else None
+    png = args.png if args.png is not None else Path(args.out).with_suffix(".png")
+    check_output_file(args.out, "--out")
+    check_output_file(png, "--png")
     features = map_file(args.file, config, pose)  # type: ignore[arg-type]
     save_features(args.out, features)
-    png = args.png if args.png is not None else Path(args.out).with_suffix(".png")
     plot_features(png, features, title=str(args.file.name))
     known = int((features.data[-1] < 0.5).sum())
     print(

@@ -115,3 +115,33 @@ def _short(value: Any, limit: int = 120) -> str:
     """A setting's value for a message: its JSON, cut at ``limit`` characters."""
     text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def check_output_file(path: str | Path, flag: str) -> None:
+    """ValueError unless ``path`` can be a file riskmap writes: not a folder, in a folder that
+    exists (``flag`` names the argument in the message)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{flag} {str(path)!r} is a folder; give the path of a file to write")
+    if not path.parent.is_dir():
+        raise ValueError(
+            f"{flag} {str(path)!r}: its folder {str(path.parent)!r} does not exist (create it)"
+        )
+
+
+def read_yaml(path: str | Path) -> Any:
+    """``yaml.safe_load`` of a file; ValueError naming the file if it cannot be read, does not
+    parse, or asks for a Python object (``!!python/...`` tags: never constructed)."""
+    import yaml
+
+    path = Path(path)
+    try:
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.constructor.ConstructorError as error:
+        raise ValueError(
+            f"{path} holds a YAML tag riskmap does not load ({error.problem}); a config.yaml "
+            f"holds plain values only (mappings, lists, strings, numbers)"
+        ) from error
+    except (yaml.YAMLError, UnicodeDecodeError) as error:
+        where = " ".join(str(error).replace('in "<unicode string>", ', "").split())
+        raise ValueError(f"{path} is not valid YAML: {where}") from error

@@ -122,12 +122,12 @@ RUN_CONFIG = "config.yaml"
 def training_split(run: Path) -> Path | None:
     """The training split a run folder's config.yaml names, or None (a bare checkpoint, or no
     ``data`` entry). The folder may no longer exist; callers check."""
-    import yaml
+    from riskmap.io import read_yaml
 
     config = run / RUN_CONFIG
     if not config.is_file():
         return None
-    loaded = yaml.safe_load(config.read_text(encoding="utf-8"))
+    loaded = read_yaml(config)  # ValueError naming the file if it is damaged
     named = loaded.get("data") if isinstance(loaded, dict) else None
     return Path(str(named)) if named else None
 

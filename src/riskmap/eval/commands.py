@@ -255,9 +255,9 @@ def read_run(run: Path) -> dict[str, Any]:
 
         config = dict(load_checkpoint(run / CHECKPOINT_NAME).get("config", {}))
     if (run / CONFIG_NAME).is_file():
-        import yaml
+        from riskmap.io import read_yaml
 
-        loaded = yaml.safe_load((run / CONFIG_NAME).read_text(encoding="utf-8"))
+        loaded = read_yaml(run / CONFIG_NAME)
         yaml_config = loaded if isinstance(loaded, dict) else {}
     train = config or dict(yaml_config.get("train") or {})
     model = dict(train.get("model") or {}).get("kind", "unknown")

@@ -75,7 +75,7 @@ def _tables_section(root: Path, out: Path) -> str:
     table_json = root / "tables" / "table.json"
     if not table_json.exists():
         return _section("Tables I and II", "<p>No tables yet (run <code>riskmap table</code>).</p>")
-    tables = json.loads(table_json.read_text())
+    tables = _read_json(table_json)
     markdown = (
         (root / "tables" / "table.md").read_text()
         if (root / "tables" / "table.md").exists()
@@ -256,7 +256,7 @@ def _navigation_section(root: Path, out: Path) -> str:
     files = sorted(folder.glob("nav_*.json")) if folder.is_dir() else []
     if not files:
         return _section(title, "<p>Not run yet (<code>riskmap navigate</code>).</p>")
-    results = [json.loads(path.read_text(encoding="utf-8")) for path in files]
+    results = [_read_nav_result(path) for path in files]
     rows = summarize(results)
     paper = "; ".join(
         f"{name}: {d:.0f} m, {v:.2f} m/s, {n}" for name, (d, v, n) in PAPER_TABLE_III.items()
@@ -361,10 +361,47 @@ def _most_curved(data: Any) -> int:
     return best
 
 
+def _read_json(path: Path) -> Any:
+    """A JSON file's value; ValueError naming the file if it is unreadable or not JSON."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"cannot read {path} for the report: {error}") from error
+
+
+NAV_RESULT_KEYS = ("method", "nu", "course", "metrics")
+"""Keys every nav_*.json holds (``NavigationResult.to_json``)."""
+
+
+def _read_nav_result(path: Path) -> dict[str, Any]:
+    """A navigation result; ValueError naming the file if it is damaged or not a result."""
+    data = _read_json(path)
+    missing = [k for k in NAV_RESULT_KEYS if not isinstance(data, dict) or k not in data]
+    if missing:
+        raise ValueError(
+            f"{path} is not a riskmap navigation result (it lacks {missing}); rerun "
+            f"riskmap navigate for it or remove it"
+        )
+    return dict(data)
+
+
 def _read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """The entries of a JSON-lines file ([] if it is missing); a partial last line (a write cut
+    short) is skipped, any other damaged line is a ValueError naming the file and line."""
     if not path.exists():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    lines = path.read_text(encoding="utf-8").splitlines()
+    entries = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            entries.append(json.loads(line))
+        except json.JSONDecodeError as error:
+            if number == len(lines):
+                continue
+            raise ValueError(f"{path} line {number} is not JSON: {error}") from error
+    return entries
 
 
 def _section(title: str, body: str) -> str:

@@ -42,7 +42,21 @@ def read_points(path: str | Path) -> np.ndarray:
 
         return read_bin(p)[:, :3].astype(np.float64)
     if suffix == ".npy":
-        pts = np.load(p, allow_pickle=False)
+        try:
+            pts = np.load(p, allow_pickle=False)
+        except (OSError, ValueError, EOFError) as error:
+            raise ValueError(
+                f"cannot read {str(p)!r} as a .npy array of points ({error}); expected a NumPy "
+                f"float array [N, >= 3] x, y, z saved by np.save"
+            ) from error
+        if not isinstance(pts, np.ndarray):  # np.load opened a .npz (zip) archive
+            pts.close()
+            raise ValueError(
+                f"{str(p)!r} is a .npz archive, not a .npy array; riskmap map reads a .npy float "
+                f"array [N, >= 3] x, y, z (np.save)"
+            )
+        if pts.dtype.kind not in "fiu":
+            raise ValueError(f"{str(p)!r} holds {pts.dtype} values; expected numbers x, y, z")
         if pts.ndim != 2 or pts.shape[1] < 3:
             raise ValueError(f"{str(p)!r} holds {list(pts.shape)}; expected [N, >= 3] x, y, z")
         return np.asarray(pts[:, :3], dtype=np.float64)
