@@ -250,3 +250,14 @@ def test_a_training_split_as_data_is_refused(
     message = _error([*argv, *FAST], capsys)
     assert f"--data {tiny.train} is a 'train' split" in message
     assert list(tmp_path.iterdir()) == []
+
+
+def test_table_refuses_an_evaluation_of_a_training_split(
+    evaluated: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = json.loads(evaluated["oracle"].read_text())
+    data["settings"]["data_split"] = "train"  # as evaluate wrote it before it refused this
+    old = tmp_path / "eval_oracle_nu0.json"
+    old.write_text(json.dumps(data))
+    message = _error(["table", "--runs", str(old)], capsys)
+    assert f"evaluation {old} was measured on a 'train' split" in message

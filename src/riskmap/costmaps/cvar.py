@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from typing import Any
 
 import numpy as np
 import torch
@@ -35,7 +36,9 @@ def tail_weights(num_members: int, nu: float) -> np.ndarray:
     return from_extreme[::-1].copy() if nu >= 0 else from_extreme
 
 
-def cvar(costmaps: torch.Tensor | np.ndarray, nu: float) -> torch.Tensor | np.ndarray:
+def cvar(
+    costmaps: torch.Tensor | np.ndarray | list[Any] | tuple[Any, ...], nu: float
+) -> torch.Tensor | np.ndarray:
     """CVaR_nu over the first axis: costmaps [E, ...] -> [...], in the library of the input.
 
     nu in [-1, 1] (any real number type, NumPy's included; not a bool): > 0 risk-averse (upper

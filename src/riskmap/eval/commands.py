@@ -385,6 +385,12 @@ def _read_evaluation(path: Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ValueError(f"evaluation {path} is not a JSON object")
     EvaluationResult.from_json(data, source=str(path))  # validates the keys
+    split = dict(data.get("settings") or {}).get("data_split", "test")
+    if split != "test":
+        raise ValueError(
+            f"evaluation {path} was measured on a {split!r} split; Tables I and II report the "
+            f"test split only (rerun riskmap evaluate --data on a test split)"
+        )
     return data | {"source": str(path)}
 
 
