@@ -37,7 +37,9 @@ def add_ingest_commands(commands: Any) -> None:
     )
     costmap.add_argument("--run", required=True, type=Path, help="run folder or checkpoint")
     costmap.add_argument("--bag", required=True, type=Path, help="input bag")
-    costmap.add_argument("--out", required=True, type=Path, help="output bag")
+    costmap.add_argument(
+        "--out", required=True, type=Path, help="output bag, a new path (never replaced)"
+    )
     costmap.add_argument("--nu", type=float, nargs="+", default=[0.0], help="CVaR levels")
     costmap.add_argument("--features", action="store_true", help="add the 12 feature layers")
     costmap.add_argument(
@@ -70,6 +72,13 @@ def _numbers(text: str, n: int, flag: str) -> list[float]:
     return values
 
 
+MAX_MAP_CELLS = 4096 * 4096
+"""Most cells nx * ny a map may have (16.8 M: a 2 km square at 0.5 m/cell); the paper's is 160 x
+160. Larger maps are refused up front rather than failing to allocate."""
+FEATURE_BYTES_PER_CELL = 12 * 4
+"""Bytes [B] of one cell's 12 float32 feature layers (the mapper needs several times more)."""
+
+
 def _map_config(args: argparse.Namespace, base: Any) -> Any:
     from dataclasses import replace
 
@@ -77,7 +86,35 @@ def _map_config(args: argparse.Namespace, base: Any) -> Any:
         base = replace(base, size_m=(args.map_size, args.map_size))
     if args.resolution is not None:
         base = replace(base, resolution=args.resolution)
+    _check_map_cells(base)
     return base
+
+
+def _check_map_cells(config: Any) -> None:
+    """ValueError naming --map-size and --resolution if the map has more than MAX_MAP_CELLS."""
+    import math
+
+    sx, sy = (float(v) for v in config.size_m)
+    res = float(config.resolution)
+    if not (math.isfinite(sx) and math.isfinite(sy) and math.isfinite(res) and res > 0):
+        return  # MapConfig names what is wrong
+    cells = math.ceil(sx / res) * math.ceil(sy / res)
+    if cells > MAX_MAP_CELLS:
+        raise ValueError(
+            f"--map-size {sx:g} m at --resolution {res:g} m/cell is {cells:.3g} cells; at most "
+            f"{MAX_MAP_CELLS} are allowed (a {math.isqrt(MAX_MAP_CELLS)} x "
+            f"{math.isqrt(MAX_MAP_CELLS)} map). Its feature layers alone would take "
+            f"{_bytes(cells * FEATURE_BYTES_PER_CELL)} of memory"
+        )
+
+
+def _bytes(n: float) -> str:
+    """A byte count in words: ``3.2 GiB``."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return f"{n:.3g} PiB"
 
 
 def _log_config(args: argparse.Namespace, needs_cloud_topic: bool = True) -> Any:
@@ -119,6 +156,7 @@ def _ingest(args: argparse.Namespace) -> int:
         horizon_steps=config.horizon_steps,
     )  # fmt: skip
     totals: dict[str, Any] = {"clouds": 0, "written": 0, "skipped": 0, "seconds": 0.0}
+    longest_s = 0.0
     for log in args.logs:
         with tqdm(unit="scan", desc=f"ingest {log.name}") as bar:
 
@@ -144,6 +182,16 @@ def _ingest(args: argparse.Namespace) -> int:
         totals["written"] += report.samples_written
         totals["skipped"] += report.samples_skipped_existing
         totals["seconds"] += report.seconds
+        longest_s = max(longest_s, report.odom_span_s)
+    if totals["written"] == 0 and totals["skipped"] == 0:
+        window_s = config.horizon_steps * config.dt_s
+        raise ValueError(
+            f"no samples from {len(args.logs)} log(s) ({totals['clouds']} clouds): a sample needs "
+            f"a full map ({config.used_scans} clouds) and then --horizon T = "
+            f"{config.horizon_steps} expert states ({window_s:g} s at {config.dt_s:g} s) of "
+            f"odometry without a gap; the longest log's odometry spans {longest_s:.1f} s. "
+            f"Give a shorter --horizon or longer logs (see the warnings above)"
+        )
     if config.split == "train" and writer.existing_ids():
         writer.finalize()
     rate = totals["clouds"] / totals["seconds"] if totals["seconds"] > 0 else float("nan")
@@ -161,13 +209,16 @@ def _append_report(path: Path, entry: dict[str, Any]) -> None:
 
 def _map(args: argparse.Namespace) -> int:
     from riskmap.data.ingest.mapfile import map_file, plot_features, save_features
+    from riskmap.io import check_output_file
     from riskmap.mapping.features import MapConfig
 
     config = _map_config(args, MapConfig.paper())
     pose = tuple(_numbers(args.pose, 4, "--pose")) if args.pose else None
+    png = args.png if args.png is not None else Path(args.out).with_suffix(".png")
+    check_output_file(args.out, "--out")
+    check_output_file(png, "--png")
     features = map_file(args.file, config, pose)  # type: ignore[arg-type]
     save_features(args.out, features)
-    png = args.png if args.png is not None else Path(args.out).with_suffix(".png")
     plot_features(png, features, title=str(args.file.name))
     known = int((features.data[-1] < 0.5).sum())
     print(
@@ -196,8 +247,19 @@ def _training_map(run: Path) -> dict[str, Any] | None:
 def _costmap(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from riskmap.export.costmap import export_costmaps
+    from riskmap.data.ingest.rosbag import bag_path
+    from riskmap.eval.offline import check_nu
+    from riskmap.export.costmap import check_new_output, export_costmaps
 
+    for nu in args.nu:  # every argument is checked before anything is written
+        try:
+            check_nu(nu)
+        except ValueError:
+            raise ValueError(f"--nu must be CVaR risk levels in [-1, 1], got {nu!r}") from None
+    bag_path(args.bag)
+    check_new_output(Path(args.out), args.bag)
+    if not Path(args.run).exists():
+        raise ValueError(f"--run {str(args.run)!r} does not exist (a run folder or checkpoint)")
     config = _log_config(args)
     if not (config.points_topic and config.odom_topic):
         raise ValueError("costmap needs --points TOPIC and --odom TOPIC (or a --preset)")
