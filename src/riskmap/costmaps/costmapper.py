@@ -5,7 +5,8 @@
 level nu:
 
 - ``LearnedCostmapper``: a trained ensemble (from a checkpoint), features standardized with the
-  training split's statistics, members fused per cell by CVaR_nu;
+  training split's statistics, members anchored (``CostmapNetConfig.anchor``) and fused per cell
+  by CVaR_nu;
 - ``OccupancyCostmapper``: the geometric baseline (nu is ignored: it has no ensemble);
 - ``OracleCostmapper``: the simulator's hidden true cost (evaluation only; ``truth`` required);
 - ``ZeroCostmapper``: an all-zero costmap (goal cost only, knows no terrain): the floor every
@@ -55,7 +56,7 @@ class LearnedCostmapper(Costmapper):
         """From a training checkpoint that carries ``normalization`` (see ``riskmap train``)."""
         if "normalization" not in state:
             raise ValueError(f"{source} holds no normalization statistics")
-        model = CostmapNetConfig(**state["config"]["model"])
+        model = CostmapNetConfig.from_dict(dict(state["config"]["model"]))
         net = build_costmap_net(model, in_channels=len(state["feature_names"]))
         net.load_state_dict(state["net"])
         stats = NormalizationStats(**state["normalization"])

@@ -1,26 +1,50 @@
 """Ensembles of small fully-convolutional costmap networks: E members in one batched forward.
 
-Both kinds keep every parameter per member (outputs partitioned by member, grouped convolutions),
-so members trained on different draws of the data stay independent and can disagree where the
-data did not constrain them; that disagreement is what CVaR reads. (The authors share all but
-the first block between members, which ties the members together.)
+Layouts (``CostmapNetConfig.layout``):
+
+- ``independent`` (default): every parameter per member (outputs partitioned by member, grouped
+  convolutions), so members trained on different draws of the data stay independent and can
+  disagree where the data did not constrain them; that disagreement is what CVaR reads.
+- ``shared`` (resnet kinds only, the authors' layout): a per-member first block (the 3 x 3 stem),
+  the residual block and the head shared by all members, which ties the members together.
+
+Kinds:
 
 - ``linear``: cost_e = w_e . f + b_e per cell (E independent 1 x 1 convolutions).
 - ``resnet``: per member a 3 x 3 stem (C -> H), one residual block (3 x 3, BatchNorm, tanh,
   dropout, 3 x 3, BatchNorm, plus the identity, tanh) and a 1 x 1 head (H -> 1). Padding keeps
   the map's size; the receptive field is 7 x 7 cells (3.5 m at 0.5 m/cell). H = 8 by default:
   the size that keeps a 16-member forward on one 160 x 160 map within the speed target.
-- ``*_sigmoid``: the same with a sigmoid on the output, so costs lie in (0, 1).
+- ``*_sigmoid``: the same with a sigmoid on the output, so raw costs lie in (0, 1).
 
-``forward(features [B, C, nx, ny]) -> [B, E, nx, ny]`` runs all members; ``member(features, e)
--> [B, nx, ny]`` runs one member with its own slice of the weights (16x cheaper), which is what
-training uses (Algorithm 2 draws one member per sample). Both give the same numbers.
+Randomized prior functions (Osband, Aslanides and Cassirer 2018; ``prior_scale`` > 0): each
+member's pre-activation output is its trainable network plus ``prior_scale`` times a fixed,
+untrained network of the same kind (always the independent layout, its own random weights per
+member, never in training mode). Where the data constrains a member the trainable part learns to
+cancel its prior; where it does not, the priors' differences remain, so members disagree there.
+
+Levels (``anchor``): every MPPI sample has T steps and both visitations sum to 1, so a constant
+added to a member's costmap changes no MPPI weight and no IRL gradient: a member's level is never
+trained and keeps its initial value. Fusing members on raw levels makes the level differences,
+not the terrain, the ensemble's spread. ``forward`` therefore returns each member's map *anchored*
+(the scale CVaR fuses and the planner sees): ``median`` subtracts each member's per-map median
+cost; ``reference`` subtracts the member's cost at the reference feature vector (standardized
+features all 0, the training split's mean); ``none`` keeps raw levels (runs trained before this
+option). Anchored costs are relative (0 = the anchor), so they can be negative; the planner's
+solution is unchanged by a constant per map.
+
+``forward(features [B, C, nx, ny]) -> [B, E, nx, ny]`` runs all members, anchored;
+``raw(features)`` the same unanchored; ``member(features, e) -> [B, nx, ny]`` runs one member,
+raw (the training scale), with its own slice of the weights (16x cheaper), which is what training
+uses (Algorithm 2 draws one member per sample). ``raw(features)[:, e]`` equals ``member``.
+``member_blocks()`` says which rows of each trainable parameter belong to which member (for
+per-member optimizer state).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
+from dataclasses import dataclass, fields
+from typing import Any, Literal
 
 import torch
 import torch.nn.functional as F
@@ -28,11 +52,31 @@ from torch import nn
 
 Kind = Literal["linear", "linear_sigmoid", "resnet", "resnet_sigmoid"]
 KINDS: tuple[str, ...] = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
+Layout = Literal["independent", "shared"]
+LAYOUTS: tuple[str, ...] = ("independent", "shared")
+Anchor = Literal["none", "median", "reference"]
+ANCHORS: tuple[str, ...] = ("none", "median", "reference")
+PRIOR_SEED_OFFSET = 7_919
+"""The randomized prior's weights are drawn from torch's generator seeded by
+(the trainer's seed + this), so the prior is a pure function of the run's seed."""
+LEGACY_MODEL_FIELDS: dict[str, Any] = {
+    "layout": "independent",
+    "prior_scale": 0.0,
+    "anchor": "none",
+    "bootstrap": 1.0,
+    "per_member_optimizer": False,
+}
+"""What a checkpoint written before these fields existed was trained with."""
 
 
 @dataclass(frozen=True)
 class CostmapNetConfig:
-    """Which function approximator, and its size."""
+    """Which function approximator, its size, and the ensemble's uncertainty options.
+
+    Defaults (chosen by measurement, README "Ensembles and uncertainty"): the independent
+    layout, levels anchored by the per-map median (``anchor="median"``), randomized priors at
+    ``prior_scale=1.0``, a per-member bootstrap of half the samples and per-member Adam state.
+    """
 
     kind: Kind = "resnet"
     """One of ``KINDS``."""
@@ -42,6 +86,23 @@ class CostmapNetConfig:
     """H, channels per member of the resnet."""
     dropout: float = 0.2
     """Dropout probability inside the residual block (training only)."""
+    layout: Layout = "independent"
+    """One of ``LAYOUTS``: ``independent`` (every weight per member) or ``shared`` (the
+    authors': per-member stem, shared residual block and head; resnet kinds only)."""
+    prior_scale: float = 1.0
+    """Randomized prior functions: member cost = trainable net + prior_scale * a fixed,
+    untrained random net of the same kind (before the sigmoid). 0 turns the prior off; >= 0."""
+    anchor: Anchor = "median"
+    """How each member's level is removed before fusion (one of ``ANCHORS``): ``median`` (its
+    per-map median), ``reference`` (its cost at standardized features 0), ``none`` (raw)."""
+    bootstrap: float = 0.5
+    """Per-member bootstrap (Bootstrapped DQN): each training sample is seen by each member with
+    this probability, drawn once per run from the seed and kept across epochs and resumes (a
+    sample no member drew goes to one member at random). In (0, 1]; 1 = every member sees
+    every sample (a random member per sample and epoch, as before)."""
+    per_member_optimizer: bool = True
+    """Adam state (moments, step count) per member: a step moves only the members of the batch
+    (True); False: one Adam over all weights, so momentum also moves members not drawn."""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -52,47 +113,162 @@ class CostmapNetConfig:
             )
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"layout must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
+        if self.layout == "shared" and not self.kind.startswith("resnet"):
+            raise ValueError(
+                f"layout 'shared' shares the resnet's later blocks; kind {self.kind!r} has one "
+                "block: use layout 'independent'"
+            )
+        if not (isinstance(self.prior_scale, int | float) and 0.0 <= self.prior_scale < 1e6):
+            raise ValueError(f"prior_scale must be a finite number >= 0, got {self.prior_scale}")
+        if self.anchor not in ANCHORS:
+            raise ValueError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
+        if not (isinstance(self.bootstrap, int | float) and 0.0 < self.bootstrap <= 1.0):
+            raise ValueError(
+                f"bootstrap (the fraction of samples each member sees) must be in (0, 1], "
+                f"got {self.bootstrap}"
+            )
 
     @property
     def sigmoid(self) -> bool:
         return self.kind.endswith("_sigmoid")
 
+    @classmethod
+    def from_dict(cls, saved: dict[str, Any]) -> CostmapNetConfig:
+        """A config from ``asdict`` output; fields it lacks (a checkpoint older than them) take
+        ``LEGACY_MODEL_FIELDS``, what such a run was trained with, not today's defaults."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(saved) - names)
+        if unknown:
+            raise ValueError(f"model config has unknown fields {unknown}; known: {sorted(names)}")
+        return cls(**{**LEGACY_MODEL_FIELDS, **saved})
 
-class LinearEnsemble(nn.Module):
-    """E linear costmaps: weight [E, C], bias [E]."""
 
-    def __init__(self, in_channels: int, members: int, sigmoid: bool) -> None:
-        super().__init__()
-        self.num_members = members
-        self.sigmoid = sigmoid
-        bound = 1.0 / in_channels**0.5  # the default init of a 1 x 1 convolution
-        self.weight = nn.Parameter(torch.empty(members, in_channels).uniform_(-bound, bound))
-        self.bias = nn.Parameter(torch.empty(members).uniform_(-bound, bound))
+class _Ensemble(nn.Module):
+    """What every layout shares: activation, the randomized prior and the anchor."""
 
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
-        """features [B, C, nx, ny] -> costmaps [B, E, nx, ny]."""
-        out = torch.einsum("ec,bcxy->bexy", self.weight, features) + self.bias[:, None, None]
+    num_members: int
+    sigmoid: bool
+    receptive_radius: int
+    """Cells from a cell to the farthest feature cell its cost reads."""
+
+    def _setup(self, sigmoid: bool, anchor: str, prior: _Ensemble | None, scale: float) -> None:
+        self.sigmoid, self.anchor, self.prior_scale = sigmoid, anchor, float(scale)
+        self.prior = prior
+        if prior is not None:
+            prior.requires_grad_(False)
+            prior.eval()
+
+    def train(self, mode: bool = True) -> _Ensemble:
+        super().train(mode)
+        if self.prior is not None:
+            self.prior.eval()  # an untrained function: no dropout, fixed BatchNorm statistics
+        return self
+
+    def logits(self, features: torch.Tensor) -> torch.Tensor:
+        """features [B, C, nx, ny] -> the trainable part's pre-activation [B, E, nx, ny]."""
+        raise NotImplementedError
+
+    def member_logits(self, features: torch.Tensor, e: int) -> torch.Tensor:
+        """features [B, C, nx, ny] -> member e's pre-activation [B, nx, ny]."""
+        raise NotImplementedError
+
+    def member_blocks(self) -> dict[str, int | None]:
+        """Trainable parameter name -> rows (along dim 0) per member, or None if shared."""
+        raise NotImplementedError
+
+    def raw(self, features: torch.Tensor) -> torch.Tensor:
+        """features [B, C, nx, ny] -> every member's unanchored costmap [B, E, nx, ny]."""
+        out = self.logits(features)
+        if self.prior is not None:
+            with torch.no_grad():
+                prior = self.prior.logits(features)
+            out = out + self.prior_scale * prior
         return torch.sigmoid(out) if self.sigmoid else out
 
     def member(self, features: torch.Tensor, e: int) -> torch.Tensor:
-        """features [B, C, nx, ny] -> member e's costmap [B, nx, ny]."""
-        out = torch.einsum("c,bcxy->bxy", self.weight[e], features) + self.bias[e]
+        """features [B, C, nx, ny] -> member e's unanchored costmap [B, nx, ny] (training)."""
+        out = self.member_logits(features, e)
+        if self.prior is not None:
+            with torch.no_grad():
+                prior = self.prior.member_logits(features, e)
+            out = out + self.prior_scale * prior
         return torch.sigmoid(out) if self.sigmoid else out
 
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """features [B, C, nx, ny] -> every member's anchored costmap [B, E, nx, ny]."""
+        return self.anchored(self.raw(features))
 
-class ResNetEnsemble(nn.Module):
-    """E small residual FCNs, each with its own weights (see the module docstring)."""
+    def anchored(self, members: torch.Tensor) -> torch.Tensor:
+        """Raw member costmaps [B, E, nx, ny] -> with each member's level removed (``anchor``)."""
+        if self.anchor == "median":
+            return members - members.flatten(2).median(dim=2).values[:, :, None, None]
+        if self.anchor == "reference":
+            size = 2 * self.receptive_radius + 1
+            zeros = members.new_zeros((1, self._in_channels, size, size))
+            reference = self.raw(zeros)[0, :, self.receptive_radius, self.receptive_radius]
+            return members - reference[None, :, None, None]  # [E] per member
+        return members
+
+    @property
+    def _in_channels(self) -> int:
+        raise NotImplementedError
+
+
+class LinearEnsemble(_Ensemble):
+    """E linear costmaps: weight [E, C], bias [E]."""
+
+    receptive_radius = 0
 
     def __init__(
-        self, in_channels: int, members: int, hidden: int, dropout: float, sigmoid: bool
+        self,
+        in_channels: int,
+        members: int,
+        sigmoid: bool,
+        anchor: str = "none",
+        prior: LinearEnsemble | None = None,
+        prior_scale: float = 0.0,
     ) -> None:
         super().__init__()
-        self.num_members, self.hidden, self.sigmoid, self.dropout = (
-            members,
-            hidden,
-            sigmoid,
-            dropout,
-        )
+        self.num_members = members
+        bound = 1.0 / in_channels**0.5  # the default init of a 1 x 1 convolution
+        self.weight = nn.Parameter(torch.empty(members, in_channels).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(members).uniform_(-bound, bound))
+        self._setup(sigmoid, anchor, prior, prior_scale)
+
+    @property
+    def _in_channels(self) -> int:
+        return int(self.weight.shape[1])
+
+    def logits(self, features: torch.Tensor) -> torch.Tensor:
+        return torch.einsum("ec,bcxy->bexy", self.weight, features) + self.bias[:, None, None]
+
+    def member_logits(self, features: torch.Tensor, e: int) -> torch.Tensor:
+        return torch.einsum("c,bcxy->bxy", self.weight[e], features) + self.bias[e]
+
+    def member_blocks(self) -> dict[str, int | None]:
+        return {"weight": 1, "bias": 1}
+
+
+class ResNetEnsemble(_Ensemble):
+    """E small residual FCNs, each with its own weights (see the module docstring)."""
+
+    receptive_radius = 3
+
+    def __init__(
+        self,
+        in_channels: int,
+        members: int,
+        hidden: int,
+        dropout: float,
+        sigmoid: bool,
+        anchor: str = "none",
+        prior: ResNetEnsemble | None = None,
+        prior_scale: float = 0.0,
+    ) -> None:
+        super().__init__()
+        self.num_members, self.hidden, self.dropout = members, hidden, dropout
         width = members * hidden
         self.stem = nn.Conv2d(in_channels, width, 3, padding=1)
         self.conv1 = nn.Conv2d(width, width, 3, padding=1, groups=members)
@@ -100,39 +276,91 @@ class ResNetEnsemble(nn.Module):
         self.conv2 = nn.Conv2d(width, width, 3, padding=1, groups=members)
         self.norm2 = nn.BatchNorm2d(width)
         self.head = nn.Conv2d(width, members, 1, groups=members)
+        self._setup(sigmoid, anchor, prior, prior_scale)
 
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
-        """features [B, C, nx, ny] -> costmaps [B, E, nx, ny]."""
+    @property
+    def _in_channels(self) -> int:
+        return int(self.stem.weight.shape[1])
+
+    def logits(self, features: torch.Tensor) -> torch.Tensor:
         h = torch.tanh(self.stem(features))  # [B, E*H, nx, ny], member e in channels e*H ...
         r = torch.tanh(self.norm1(self.conv1(h)))
         r = F.dropout(r, self.dropout, self.training)
         h = torch.tanh(h + self.norm2(self.conv2(r)))
-        out = self.head(h)
-        return torch.sigmoid(out) if self.sigmoid else out
+        return self.head(h)  # [B, E, nx, ny]
 
-    def member(self, features: torch.Tensor, e: int) -> torch.Tensor:
-        """features [B, C, nx, ny] -> member e's costmap [B, nx, ny], with its weights only."""
+    def member_logits(self, features: torch.Tensor, e: int) -> torch.Tensor:
         rows = slice(e * self.hidden, (e + 1) * self.hidden)
         h = torch.tanh(_conv_rows(self.stem, features, rows))
-        r = torch.tanh(self._norm(self.norm1, _conv_rows(self.conv1, h, rows), rows))
+        r = torch.tanh(_norm_rows(self.norm1, _conv_rows(self.conv1, h, rows), rows, self.training))
         r = F.dropout(r, self.dropout, self.training)
-        h = torch.tanh(h + self._norm(self.norm2, _conv_rows(self.conv2, r, rows), rows))
-        out = _conv_rows(self.head, h, slice(e, e + 1))[:, 0]
-        return torch.sigmoid(out) if self.sigmoid else out
-
-    def _norm(self, norm: nn.BatchNorm2d, x: torch.Tensor, rows: slice) -> torch.Tensor:
-        """BatchNorm of one member's channels; running statistics update in place (views)."""
-        assert norm.running_mean is not None and norm.running_var is not None
-        return F.batch_norm(
-            x,
-            norm.running_mean[rows],
-            norm.running_var[rows],
-            norm.weight[rows],
-            norm.bias[rows],
-            self.training,
-            norm.momentum or 0.1,
-            norm.eps,
+        h = torch.tanh(
+            h + _norm_rows(self.norm2, _conv_rows(self.conv2, r, rows), rows, self.training)
         )
+        return _conv_rows(self.head, h, slice(e, e + 1))[:, 0]
+
+    def member_blocks(self) -> dict[str, int | None]:
+        blocks: dict[str, int | None] = {}
+        for name, _ in self.named_parameters():
+            if not name.startswith("prior."):
+                blocks[name] = 1 if name.startswith("head.") else self.hidden
+        return blocks
+
+
+class SharedResNetEnsemble(_Ensemble):
+    """The authors' layout: a per-member 3 x 3 stem (C -> H each), then one residual block and a
+    1 x 1 head shared by every member (applied to each member's H channels)."""
+
+    receptive_radius = 3
+
+    def __init__(
+        self,
+        in_channels: int,
+        members: int,
+        hidden: int,
+        dropout: float,
+        sigmoid: bool,
+        anchor: str = "none",
+        prior: ResNetEnsemble | None = None,
+        prior_scale: float = 0.0,
+    ) -> None:
+        super().__init__()
+        self.num_members, self.hidden, self.dropout = members, hidden, dropout
+        self.stem = nn.Conv2d(in_channels, members * hidden, 3, padding=1)
+        self.conv1 = nn.Conv2d(hidden, hidden, 3, padding=1)
+        self.norm1 = nn.BatchNorm2d(hidden)
+        self.conv2 = nn.Conv2d(hidden, hidden, 3, padding=1)
+        self.norm2 = nn.BatchNorm2d(hidden)
+        self.head = nn.Conv2d(hidden, 1, 1)
+        self._setup(sigmoid, anchor, prior, prior_scale)
+
+    @property
+    def _in_channels(self) -> int:
+        return int(self.stem.weight.shape[1])
+
+    def _trunk(self, h: torch.Tensor) -> torch.Tensor:
+        """Stem activations [N, H, nx, ny] -> pre-activation costs [N, nx, ny]."""
+        r = torch.tanh(self.norm1(self.conv1(h)))
+        r = F.dropout(r, self.dropout, self.training)
+        h = torch.tanh(h + self.norm2(self.conv2(r)))
+        return self.head(h)[:, 0]
+
+    def logits(self, features: torch.Tensor) -> torch.Tensor:
+        B, _, nx, ny = features.shape
+        h = torch.tanh(self.stem(features))  # [B, E*H, nx, ny]
+        h = h.reshape(B * self.num_members, self.hidden, nx, ny)  # [B*E, H, nx, ny]
+        return self._trunk(h).reshape(B, self.num_members, nx, ny)
+
+    def member_logits(self, features: torch.Tensor, e: int) -> torch.Tensor:
+        rows = slice(e * self.hidden, (e + 1) * self.hidden)
+        return self._trunk(torch.tanh(_conv_rows(self.stem, features, rows)))
+
+    def member_blocks(self) -> dict[str, int | None]:
+        return {
+            name: (self.hidden if name.startswith("stem.") else None)
+            for name, _ in self.named_parameters()
+            if not name.startswith("prior.")
+        }
 
 
 def _conv_rows(conv: nn.Conv2d, x: torch.Tensor, rows: slice) -> torch.Tensor:
@@ -142,16 +370,58 @@ def _conv_rows(conv: nn.Conv2d, x: torch.Tensor, rows: slice) -> torch.Tensor:
     return F.conv2d(x, conv.weight[rows], conv.bias[rows], padding=padding)
 
 
-CostmapEnsemble = LinearEnsemble | ResNetEnsemble
-"""Any of the ensembles: ``forward`` -> [B, E, nx, ny], ``member(features, e)`` -> [B, nx, ny]."""
+def _norm_rows(norm: nn.BatchNorm2d, x: torch.Tensor, rows: slice, training: bool) -> torch.Tensor:
+    """BatchNorm of one member's channels; running statistics update in place (views)."""
+    assert norm.running_mean is not None and norm.running_var is not None
+    return F.batch_norm(
+        x,
+        norm.running_mean[rows],
+        norm.running_var[rows],
+        norm.weight[rows],
+        norm.bias[rows],
+        training,
+        norm.momentum or 0.1,
+        norm.eps,
+    )
 
 
-def build_costmap_net(config: CostmapNetConfig, in_channels: int) -> CostmapEnsemble:
-    """The ensemble a config names, for maps of ``in_channels`` feature layers."""
+CostmapEnsemble = LinearEnsemble | ResNetEnsemble | SharedResNetEnsemble
+"""Any of the ensembles: ``forward`` -> anchored [B, E, nx, ny], ``raw`` -> unanchored,
+``member(features, e)`` -> raw [B, nx, ny]."""
+
+
+def build_costmap_net(
+    config: CostmapNetConfig, in_channels: int, prior_seed: int = 0
+) -> CostmapEnsemble:
+    """The ensemble a config names, for maps of ``in_channels`` feature layers.
+
+    prior_seed: seeds the randomized prior's weights (``prior_scale`` > 0) from their own
+    generator, leaving torch's global one as it was; a checkpoint stores the prior's weights.
+    """
     if in_channels < 1:
         raise ValueError(f"in_channels must be >= 1, got {in_channels}")
+    prior: Any = None
+    if config.prior_scale > 0:
+        with torch.random.fork_rng():
+            torch.manual_seed(prior_seed + PRIOR_SEED_OFFSET)
+            prior = _build(config, in_channels, layout="independent", anchor="none", prior=None)
+    return _build(config, in_channels, config.layout, config.anchor, prior)
+
+
+def _build(
+    config: CostmapNetConfig, in_channels: int, layout: str, anchor: str, prior: Any
+) -> CostmapEnsemble:
+    scale = config.prior_scale
     if config.kind.startswith("linear"):
-        return LinearEnsemble(in_channels, config.members, config.sigmoid)
-    return ResNetEnsemble(
-        in_channels, config.members, config.hidden, config.dropout, config.sigmoid
+        return LinearEnsemble(in_channels, config.members, config.sigmoid, anchor, prior, scale)
+    cls = ResNetEnsemble if layout == "independent" else SharedResNetEnsemble
+    return cls(
+        in_channels,
+        config.members,
+        config.hidden,
+        config.dropout,
+        config.sigmoid,
+        anchor,
+        prior,
+        scale,
     )

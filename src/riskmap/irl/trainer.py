@@ -10,6 +10,13 @@ Maps of different samples have different origins, so every problem is solved in 
 frame (positions minus the map origin, grid origin (0, 0)): MPPI is translation invariant, and
 one batched solve then serves samples from anywhere in the world.
 
+Members and data (``CostmapNetConfig``): with ``bootstrap`` < 1 each member owns a fixed,
+seeded subset of the training samples (``bootstrap_mask``: each sample in each member's subset
+with probability ``bootstrap``, drawn once from (seed, N, E) and stored in the checkpoint), and a
+sample trains one member drawn among its owners each epoch; with ``bootstrap`` = 1 any member.
+With ``per_member_optimizer`` the Adam state is per member (``riskmap.irl.optim.MemberAdam``).
+The randomized prior's weights come from the seed too and live in the checkpoint.
+
 Reproducibility: the member draws and the sample order of epoch n come from a generator seeded by
 (seed, n), MPPI's noise by (seed, n, step) and torch's (dropout) by (seed, n); a checkpoint is
 written at the end of each epoch, so resuming from it replays the next epochs exactly as an
@@ -32,9 +39,13 @@ from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.eval.metrics import modified_hausdorff
 from riskmap.grid import GridSpec
+from riskmap.irl.optim import MemberAdam
 from riskmap.irl.value_iteration import expected_visitation, soft_value_iteration
 from riskmap.irl.visitation import maxent_costmap_gradient, state_visitation
 from riskmap.mppi import MPPI, MPPIConfig
+
+BOOTSTRAP_SEED_TAG = 5_801
+"""The bootstrap mask is drawn from ``np.random.default_rng([seed, BOOTSTRAP_SEED_TAG])``."""
 
 Sample = dict[str, Any]
 """One training item: ``features`` float32 [C, nx, ny] (standardized), ``expert`` [T, 5] world
@@ -106,10 +117,50 @@ class Trainer:
         self.config = config
         self.feature_names = tuple(feature_names)
         torch.manual_seed(config.seed)
-        self.net = build_costmap_net(config.model, in_channels=len(self.feature_names))
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
+        self.net = build_costmap_net(
+            config.model, in_channels=len(self.feature_names), prior_seed=config.seed
+        )
+        trainable = [p for p in self.net.parameters() if p.requires_grad]
+        self.optimizer: MemberAdam | torch.optim.Adam = (
+            MemberAdam(self.net, lr=config.learning_rate)
+            if config.model.per_member_optimizer
+            else torch.optim.Adam(trainable, lr=config.learning_rate)
+        )
         self.solver = MPPI(config.mppi, seed=config.seed)
         self.epoch = 0
+        self.bootstrap: np.ndarray | None = None
+        """[N, E] bool: which members own which training samples (None until the first epoch
+        or with ``bootstrap`` = 1)."""
+
+    def bootstrap_mask(self, num_samples: int) -> np.ndarray | None:
+        """The run's fixed member ownership of samples [N, E] bool (None: every member owns
+        every sample). Drawn on first use, then the same for every epoch and resume."""
+        if self.bootstrap is None and self.config.model.bootstrap >= 1.0:
+            return None
+        if self.bootstrap is None:
+            self.bootstrap = draw_bootstrap(
+                num_samples,
+                self.config.model.members,
+                self.config.model.bootstrap,
+                self.config.seed,
+            )
+        if self.bootstrap.shape[0] != num_samples:
+            raise ValueError(
+                f"the run's bootstrap covers {self.bootstrap.shape[0]} training samples, but the "
+                f"training split has {num_samples}: resume on the split the run started on"
+            )
+        return self.bootstrap
+
+    def set_bootstrap(self, mask: np.ndarray) -> None:
+        """Fix which members own which samples, mask [N, E] bool (each sample >= 1 owner)."""
+        mask = np.asarray(mask, dtype=bool)
+        E = self.config.model.members
+        if mask.ndim != 2 or mask.shape[1] != E or not mask.any(axis=1).all():
+            raise ValueError(
+                f"bootstrap mask must be bool [N, {E}] with an owner for every sample, got "
+                f"shape {mask.shape}"
+            )
+        self.bootstrap = mask.copy()
 
     def train_epoch(
         self, samples: Samples, on_step: Callable[[StepMetrics], None] | None = None
@@ -119,10 +170,15 @@ class Trainer:
         torch.manual_seed(self.config.seed * 100_003 + self.epoch)
         order = rng.permutation(len(samples))
         size = self.config.batch_size
+        mask = self.bootstrap_mask(len(samples))
         metrics = []
         for step, first in enumerate(range(0, len(order), size)):
-            batch = [samples[int(i)] for i in order[first : first + size]]
-            members = rng.integers(0, self.config.model.members, size=len(batch))
+            chosen = order[first : first + size]
+            batch = [samples[int(i)] for i in chosen]
+            if mask is None:
+                members = rng.integers(0, self.config.model.members, size=len(batch))
+            else:
+                members = np.array([_draw_owner(mask[int(i)], rng) for i in chosen], dtype=np.int64)
             result = self.train_step(batch, members, mppi_seed=self._mppi_seed(step))
             metrics.append(result)
             if on_step is not None:
@@ -157,7 +213,10 @@ class Trainer:
         costmaps.backward(gradient=gradient)
         if self.config.grad_clip is not None:
             torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.config.grad_clip)
-        self.optimizer.step()
+        if isinstance(self.optimizer, MemberAdam):
+            self.optimizer.step([int(e) for e in members])
+        else:
+            self.optimizer.step()
         mismatch = 0.5 * (d_expert - d_learner).abs().sum(dim=(1, 2)).mean()
         return StepMetrics(float(mismatch), ess, time.perf_counter() - start, len(batch))
 
@@ -187,6 +246,7 @@ class Trainer:
             "feature_names": list(self.feature_names),
             "net": self.net.state_dict(),
             "optimizer": self.optimizer.state_dict(),
+            "bootstrap": None if self.bootstrap is None else torch.from_numpy(self.bootstrap),
         }
 
     def load_state_dict(self, state: dict[str, Any], source: str = "checkpoint") -> None:
@@ -202,12 +262,48 @@ class Trainer:
                 f"{source} was trained on features {list(names)} ({len(names)}), but these "
                 f"features are {list(self.feature_names)} ({len(self.feature_names)})"
             )
+        saved = CostmapNetConfig.from_dict(dict(state.get("config", {}).get("model", {})))
+        check_same_model(saved, self.config.model, source)
         self.net.load_state_dict(state["net"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.epoch = int(state["epoch"])
+        mask = state.get("bootstrap")
+        self.bootstrap = None if mask is None else np.asarray(mask, dtype=bool)
 
     def _mppi_seed(self, step: int) -> int:
         return (self.config.seed * 1_000_003 + self.epoch) * 10_007 + step
+
+
+def check_same_model(saved: CostmapNetConfig, now: CostmapNetConfig, source: str) -> None:
+    """ValueError naming every model field (``model.<field>``) that differs."""
+    differing = [
+        f"model.{k}: saved {v!r}, now {getattr(now, k)!r}"
+        for k, v in asdict(saved).items()
+        if getattr(now, k) != v
+    ]
+    if differing:
+        raise ValueError(
+            f"{source} was trained with other ensemble options; resume with the same ones "
+            f"({'; '.join(differing)})"
+        )
+
+
+def draw_bootstrap(num_samples: int, members: int, fraction: float, seed: int) -> np.ndarray:
+    """Member ownership of samples [N, E] bool: each entry True with probability ``fraction``
+    (seeded by (seed, ``BOOTSTRAP_SEED_TAG``)); a sample no member drew gets one at random."""
+    if not 0.0 < fraction <= 1.0:
+        raise ValueError(f"bootstrap fraction must be in (0, 1], got {fraction}")
+    rng = np.random.default_rng([seed, BOOTSTRAP_SEED_TAG])
+    mask = rng.random((num_samples, members)) < fraction
+    orphans = np.flatnonzero(~mask.any(axis=1))
+    mask[orphans, rng.integers(0, members, size=len(orphans))] = True
+    return mask
+
+
+def _draw_owner(owners: np.ndarray, rng: np.random.Generator) -> int:
+    """One member among a sample's owners (bool [E]), uniformly."""
+    candidates = np.flatnonzero(owners)
+    return int(candidates[rng.integers(0, len(candidates))])
 
 
 def _value_iteration_visitation(
