@@ -51,6 +51,7 @@ def add_commands(commands: Any) -> None:
         choices=("mppi", "vi"),
         help="inner solve: mppi (ours) or vi (the value-iteration baseline)",
     )
+    _add_ensemble_options(train)
     train.add_argument("--epochs", type=int, default=50)
     train.add_argument("--batch-size", type=int, default=12)
     train.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
@@ -60,6 +61,29 @@ def add_commands(commands: Any) -> None:
         "--resume", action="store_true", help="continue the run in --out (if it has begun)"
     )
     train.set_defaults(handler=_train)
+
+
+def _add_ensemble_options(train: Any) -> None:
+    """The ensemble's uncertainty options (``CostmapNetConfig``; unset: its defaults)."""
+    train.add_argument("--layout", default=None, help="independent or shared (the authors')")
+    train.add_argument("--prior-scale", type=float, default=None, help="randomized prior, >= 0")
+    train.add_argument("--anchor", default=None, help="member levels: median, reference or none")
+    train.add_argument("--bootstrap", type=float, default=None, help="share of samples per member")
+    train.add_argument(
+        "--optimizer", default=None, choices=("member", "shared"), help="Adam state per member"
+    )
+
+
+def _ensemble_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The model fields the flags set (the others keep ``CostmapNetConfig``'s defaults)."""
+    chosen = {
+        "layout": args.layout,
+        "prior_scale": args.prior_scale,
+        "anchor": args.anchor,
+        "bootstrap": args.bootstrap,
+        "per_member_optimizer": None if args.optimizer is None else args.optimizer == "member",
+    }
+    return {k: v for k, v in chosen.items() if v is not None}
 
 
 def add_report_commands(commands: Any) -> None:
@@ -156,7 +180,7 @@ def _train(args: argparse.Namespace) -> int:
     data = DrivingDataset(args.data)
     horizon = data.manifest.horizon_steps
     config = TrainConfig(
-        model=CostmapNetConfig(kind=args.model, members=args.ensemble),
+        model=CostmapNetConfig(kind=args.model, members=args.ensemble, **_ensemble_options(args)),
         mppi=MPPIConfig.irl().with_(horizon=horizon),
         epochs=args.epochs,
         batch_size=args.batch_size,
@@ -232,8 +256,13 @@ def _check_same_config(state: dict[str, Any], config: Any, path: Path) -> None:
     """Resume only with the flags the run started with (``--epochs`` may grow)."""
     from dataclasses import asdict
 
+    from riskmap.costmaps.networks import LEGACY_MODEL_FIELDS
+
     saved = {k: v for k, v in state.get("config", {}).items() if k != "epochs"}
     now = {k: v for k, v in asdict(config).items() if k != "epochs"}
+    if isinstance(saved.get("model"), dict):  # name the model's field, older runs' defaults
+        saved |= {f"model.{k}": v for k, v in (LEGACY_MODEL_FIELDS | saved.pop("model")).items()}
+        now |= {f"model.{k}": v for k, v in now.pop("model").items()}
     differing = sorted(k for k in saved.keys() | now.keys() if saved.get(k) != now.get(k))
     if differing:
         details = "; ".join(f"{k}: saved {saved.get(k)!r}, now {now.get(k)!r}" for k in differing)

@@ -7,7 +7,6 @@ import torch
 from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import KINDS, CostmapNetConfig, build_costmap_net
 
-
 CASES = [(kind, "independent", 0.0) for kind in KINDS] + [
     ("resnet", "shared", 0.0),
     ("resnet_sigmoid", "independent", 1.5),

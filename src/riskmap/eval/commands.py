@@ -112,6 +112,12 @@ def _evaluate(args: argparse.Namespace) -> int:
         costmapper, test, args.nu, mppi_config=mppi, batch_size=args.batch_size, seed=args.seed
     )
     data = result.to_json()
+    if args.method == "learned":  # where the split has truth: does the spread follow the data?
+        from riskmap.eval.uncertainty import split_uncertainty
+
+        uncertainty = split_uncertainty(costmapper, Path(args.data))
+        if uncertainty is not None:
+            data["uncertainty"] = uncertainty
     if args.method == "occupancy_fixed":  # the same costmapper as occupancy, another Table I row
         data["method"] = args.method
     data["settings"] = data["settings"] | extra | {"model": extra.get("model", args.method)}

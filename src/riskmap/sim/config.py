@@ -329,3 +329,17 @@ class LidarConfig:
     def tiny(cls) -> LidarConfig:
         """A coarse lidar for tests: 32 beams, 360 columns (1 deg), 60 m range."""
         return cls(azimuth_steps=360, max_range_m=60.0)
+
+
+RUBBLE = 15
+"""Class id of rubble, the novel terrain: no training preset contains it, only worlds made with
+``--world novel`` (``riskmap.sim.novel``). Kept apart from the regular ids (0, 1, ...) so classes
+added to ``CLASS_NAMES`` never collide with it."""
+NOVEL_CLASS = RUBBLE
+"""The class uncertainty metrics treat as unseen in training (``riskmap.eval.uncertainty``)."""
+
+
+def terrain_class_names() -> dict[int, str]:
+    """Class id -> name of every terrain class a truth file's ``terrain`` may hold, the novel one
+    included."""
+    return {**dict(enumerate(CLASS_NAMES)), RUBBLE: "rubble"}
