@@ -29,6 +29,12 @@ def add_commands(commands: Any) -> None:
     simulate.add_argument("--preset", default="demo", help="tiny, demo or paper")
     simulate.add_argument("--seed", type=int, default=0, help="dataset seed (integer >= 0)")
     simulate.add_argument("--split", default="train", choices=("train", "test"))
+    simulate.add_argument(
+        "--world",
+        default="standard",
+        choices=("standard", "novel"),
+        help="novel: test worlds with rubble, a terrain no training split holds",
+    )
     simulate.set_defaults(handler=_simulate)
 
     dataset = commands.add_parser("dataset", help="inspect a dataset split folder")
@@ -144,6 +150,7 @@ def _simulate(args: argparse.Namespace) -> int:
             seed=args.seed,
             progress=advance,
             settings_extra={"preset": args.preset},
+            world=args.world,
         )
     print(
         f"{args.split}: {report.samples_written} samples written, "

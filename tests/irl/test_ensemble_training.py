@@ -111,7 +111,7 @@ def test_the_bootstrap_is_fixed_across_epochs_and_a_resume(tmp_path) -> None:
         drawn.append([])
         resumed.train_epoch(samples)  # type: ignore[arg-type]
     assert drawn == uninterrupted
-    with pytest.raises(ValueError, match="bootstrap covers 20 training samples.*has 19"):
+    with pytest.raises(ValueError, match=r"bootstrap covers 20 training samples.*has 19"):
         resumed.train_epoch(samples[:19])  # type: ignore[arg-type]
 
 

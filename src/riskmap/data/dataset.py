@@ -44,7 +44,8 @@ class DrivingDataset(Dataset[dict[str, Any]]):
     - ``sample_id`` (str), ``source`` (str), ``time_s`` (float)
     - ``expert_z``: float64 tensor [T] [m], only if the sample stores it
     - ``truth_cost`` float32 tensor [nx, ny] and ``truth_lethal`` bool tensor [nx, ny], only if
-      with_truth (ValueError naming the file if it is missing)
+      with_truth (ValueError naming the file if it is missing); ``truth_terrain`` uint8 tensor
+      [nx, ny] (class ids) as well where the truth file holds it
 
     A missing or damaged sample file raises ValueError naming it when the item is read.
     """
@@ -128,6 +129,8 @@ class DrivingDataset(Dataset[dict[str, Any]]):
                 )
             item["truth_cost"] = torch.from_numpy(truth.cost)
             item["truth_lethal"] = torch.from_numpy(truth.lethal)
+            if truth.terrain is not None:
+                item["truth_terrain"] = torch.from_numpy(truth.terrain)
         return item
 
     def infos(self) -> Iterator[dict[str, Any]]:
@@ -143,6 +146,7 @@ STACKED_KEYS: tuple[str, ...] = (
     "expert_z",
     "truth_cost",
     "truth_lethal",
+    "truth_terrain",
 )
 """Item keys whose tensors ``collate`` stacks along a new first axis B."""
 

@@ -34,8 +34,9 @@ source           str []                  where it came from ("sim:seed=12", a ba
 expert_z         float64 [T] (optional)  ground height under each expert state [m, world z]
 ===============  ======================  ==========================================================
 
-Truth ``.npz`` members: ``cost`` float32 [nx, ny] (finite true traversal cost per cell) and
-``lethal`` bool [nx, ny], over the sample's grid.
+Truth ``.npz`` members: ``cost`` float32 [nx, ny] (finite true traversal cost per cell),
+``lethal`` bool [nx, ny] and, optionally, ``terrain`` uint8 [nx, ny] (terrain class ids, names in
+``riskmap.sim.config.terrain_class_names``; 255 outside the site), over the sample's grid.
 """
 
 from __future__ import annotations
@@ -192,6 +193,8 @@ class Truth:
     """float32 [nx, ny] true traversal cost per cell (dimensionless); finite."""
     lethal: np.ndarray
     """bool [nx, ny]: cells the vehicle must never enter."""
+    terrain: np.ndarray | None = None
+    """uint8 [nx, ny] terrain class id per cell, or None (splits written before it existed)."""
 
     def __post_init__(self) -> None:
         cost = np.asarray(self.cost)
@@ -208,6 +211,13 @@ class Truth:
             )
         object.__setattr__(self, "cost", cost.astype(np.float32, copy=False))
         object.__setattr__(self, "lethal", lethal)
+        if self.terrain is not None:
+            terrain = np.asarray(self.terrain)
+            if terrain.dtype != np.uint8 or terrain.shape != cost.shape:
+                raise ValueError(
+                    f"terrain must be a uint8 array of cost's shape {list(cost.shape)}, got "
+                    f"{terrain.dtype} {list(terrain.shape)}"
+                )
 
 
 # --- the manifest -------------------------------------------------------------------------------
@@ -433,7 +443,8 @@ def save_sample(file: IO[bytes], sample: Sample, features_dtype: str = "float16"
 
 def save_truth(file: IO[bytes], truth: Truth) -> None:
     """Write ``truth`` as a compressed ``.npz`` to the open binary ``file``."""
-    np.savez_compressed(file, allow_pickle=False, cost=truth.cost, lethal=truth.lethal)
+    extra = {} if truth.terrain is None else {"terrain": truth.terrain}
+    np.savez_compressed(file, allow_pickle=False, cost=truth.cost, lethal=truth.lethal, **extra)
 
 
 _READ_ERRORS = (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile, zlib.error)
@@ -523,7 +534,8 @@ def load_truth(path: str | Path) -> Truth:
         raise ValueError(f"truth file {str(path)!r} does not exist")
     try:
         with np.load(path, allow_pickle=False) as npz:
-            return Truth(cost=npz["cost"], lethal=npz["lethal"])
+            terrain = npz["terrain"] if "terrain" in npz.files else None
+            return Truth(cost=npz["cost"], lethal=npz["lethal"], terrain=terrain)
     except _READ_ERRORS as error:
         raise ValueError(
             f"truth file {str(path)!r} is damaged or truncated ({type(error).__name__}: "

@@ -13,7 +13,8 @@ each seed-0 learned run beside the map's height layer and the true cost, with ea
 on it; the CVaR spread of those runs over the test split (appendix figures); the expert's runs
 over their world and the dataset-difficulty figure; Table III with the paper's claims checked,
 per course every method's closed-loop route over the world, and where those routes part, each
-method's costmap there (the paper's Fig. 4 and Fig. 5, left column).
+method's costmap there (the paper's Fig. 4 and Fig. 5, left column); per seed-0 learned run, the
+scene's member std beside its terrain class and true cost (``riskmap.report.uncertainty``).
 """
 
 from __future__ import annotations
@@ -190,8 +191,32 @@ def _scene_section(root: Path, out: Path) -> str:
     fig.savefig(figure, dpi=100)
     plt.close(fig)
     spread = _cvar_spread_figure(learned, data, out)
-    body = f'<img src="{figure.name}" alt="scene">' + spread
+    body = f'<img src="{figure.name}" alt="scene">' + spread + _member_spread(learned, item, out)
     return _section("Costmaps by risk level (one test scene)", body)
+
+
+def _member_spread(learned: list[tuple[str, Any]], item: dict[str, Any], out: Path) -> str:
+    """Per learned run, the scene's member std beside its terrain class and true cost."""
+    from riskmap.report.uncertainty import plot_member_spread
+
+    images = []
+    features = torch.as_tensor(item["features"])[None]
+    terrain = item.get("truth_terrain")
+    for name, mapper in learned:
+        with torch.no_grad():
+            members = mapper.net(mapper.stats.apply(features))[0].numpy()  # [E, nx, ny]
+        if members.shape[0] < 2:
+            continue
+        path = plot_member_spread(
+            members,
+            np.asarray(item["truth_cost"]),
+            None if terrain is None else np.asarray(terrain),
+            out / f"member_spread_{name}.png",
+            item["grid"].resolution,
+            title=f"{name}: where the members disagree, test sample {item['sample_id']}",
+        )
+        images.append(f'<img src="{path.name}" alt="member spread {html.escape(name)}">')
+    return "".join(images)
 
 
 def _cvar_spread_figure(learned: list[tuple[str, Any]], data: Any, out: Path) -> str:

@@ -162,11 +162,28 @@ def simulate(
     seed: int = 0,
     progress: Callable[[float], None] | None = None,
     settings_extra: dict[str, Any] | None = None,
+    world: str = "standard",
 ) -> SimulationReport:
-    """Generate (or resume) one split into ``out``; returns the report. progress(seconds driven)."""
+    """Generate (or resume) one split into ``out``; returns the report. progress(seconds driven).
+
+    world: ``"standard"`` (the preset's worlds) or ``"novel"`` (with rubble, a class no training
+    split holds: ``riskmap.sim.novel``; test splits only). The manifest's settings name it and
+    list the terrain classes; truth files carry each cell's class (``terrain``).
+    """
+    from riskmap.sim.config import terrain_class_names
+    from riskmap.sim.novel import WORLD_VARIANTS
+
+    variant = world  # the loop below names each generated World ``world``
     if split not in SPLITS:
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+    if world not in WORLD_VARIANTS:
+        raise ValueError(f"world must be one of {', '.join(WORLD_VARIANTS)}, got {world!r}")
+    if world == "novel" and split != "test":
+        raise ValueError("--world novel makes test splits only: training never sees its rubble")
+    classes = {str(k): v for k, v in terrain_class_names().items()}
     settings = {"simulation": _jsonable(asdict(config)), "seed": seed, **(settings_extra or {})}
+    if world != "standard":  # a standard split's settings (and fingerprint) stay as they were
+        settings |= {"world": world, "terrain_classes": classes}
     writer = DatasetWriter(
         out,
         split,
@@ -184,7 +201,7 @@ def simulate(
         w_seed = world_seed(seed, split, run_index // config.runs_per_world)
         if w_seed not in worlds:
             worlds.clear()  # one world in memory at a time
-            worlds[w_seed] = _world_and_plan(w_seed, config.world)
+            worlds[w_seed] = _world_and_plan(w_seed, config.world, variant)
             report.worlds.append(w_seed)
         world, plan_grid, cost, lethal = worlds[w_seed]
         rng = np.random.default_rng([seed, SPLITS.index(split), run_index])
@@ -205,9 +222,11 @@ def simulate(
 
 
 def _world_and_plan(
-    seed: int, config: WorldConfig
+    seed: int, config: WorldConfig, variant: str = "standard"
 ) -> tuple[World, GridSpec, np.ndarray, np.ndarray]:
-    world = World.generate(seed, config)
+    from riskmap.sim.novel import make_variant
+
+    world = make_variant(World.generate(seed, config), variant)
     x0, x1, y0, _ = world.extent
     n = round((x1 - x0) / PLAN_RESOLUTION_M)
     plan_grid = GridSpec(origin=(x0, y0), resolution=PLAN_RESOLUTION_M, shape=(n, n))
@@ -273,6 +292,7 @@ def _write_run(
 ) -> None:
     """Scan along the run and write its samples that are not on disk yet."""
     from riskmap.data.format import Sample, Truth
+    from riskmap.sim.novel import terrain_ids
 
     states = run.states
     every = round(config.sample_every_s * config.lidar_hz)
@@ -302,7 +322,8 @@ def _write_run(
             time_s=t * config.expert.dt,
             expert_z=world.height_at(inside),
         )
-        writer.write(sample, Truth(cost=cost, lethal=lethal))
+        terrain = terrain_ids(world, features.grid)
+        writer.write(sample, Truth(cost=cost, lethal=lethal, terrain=terrain))
         report.samples_written += 1
 
 

@@ -14,6 +14,7 @@ tall grass         ``tall_grass_cost[0] + (tall_grass_cost[1] - tall_grass_cost[
                    (default 0.3 to 1.5; risk in [0, 1] is the world's hidden per-cell field, only
                    partly visible in the grass's height and density; mean about 0.9)
 bush               2.5 (passable, but it scratches, hides the ground and slows the vehicle)
+rubble             1.8 (``--world novel`` test worlds only: ``riskmap.sim.novel``)
 + slope            ``SLOPE_COST * (slope / SLOPE_LIMIT_RAD)^2`` (slope [rad] over
                    ``SLOPE_BASELINE_M``; +2 just below the limit): low ground can still be risky
 + near a rock      ``ROCK_NEAR_COST`` within ``ROCK_NEAR_M`` of a rock's lethal footprint
@@ -48,6 +49,7 @@ CLASS_COST: dict[int, float] = {
     cfg.LOW_GRASS: 0.20,
     cfg.TALL_GRASS: 0.0,  # set per cell from the hidden risk
     cfg.BUSH: 2.5,
+    cfg.RUBBLE: 1.8,  # riskmap.sim.novel.RUBBLE_COST; only in --world novel test worlds
 }
 """Base cost per terrain class (tall grass: see the table in the module docstring)."""
 SLOPE_COST = 2.0

@@ -1,0 +1,107 @@
+"""Figure of where an ensemble disagrees: member std beside terrain class and true cost.
+
+``plot_member_spread(members, truth_cost, terrain, out)`` draws one scene in three panels (terrain
+class with the novel class named, the hidden true cost, the members' std on the scale the planner
+fuses them) with the interior frame the uncertainty metrics use outlined. Matplotlib's Agg
+backend, imported here only.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from riskmap.report.navigation import agg_pyplot, save_figure
+from riskmap.report.world import CLASS_COLOURS
+
+NOVEL_COLOUR = "#d7301f"
+"""Display colour of the novel terrain class (rubble)."""
+OTHER_COLOUR = "#808080"
+"""Display colour of a class id without its own colour (outside the site, future classes)."""
+
+
+def plot_member_spread(
+    members: np.ndarray,
+    truth_cost: np.ndarray,
+    terrain: np.ndarray | None,
+    out: str | Path,
+    resolution_m: float,
+    title: str = "",
+    border: int = 10,
+) -> Path:
+    """members: [E, nx, ny] anchored member costmaps; truth_cost: [nx, ny]; terrain: uint8 class
+    ids [nx, ny] or None (a split made before truth carried terrain); resolution_m [m/cell]."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch, Rectangle
+
+    from riskmap.sim.config import NOVEL_CLASS, terrain_class_names
+
+    plt = agg_pyplot()
+    members = np.asarray(members, dtype=np.float64)
+    nx, ny = truth_cost.shape
+    extent = (0.0, nx * resolution_m, 0.0, ny * resolution_m)
+    fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.3))
+    names = terrain_class_names()
+    if terrain is not None:
+        ids = sorted(int(c) for c in np.unique(terrain))
+        colours = [_class_colour(c) for c in ids]
+        index = np.searchsorted(ids, np.asarray(terrain, dtype=np.int64))
+        axes[0].imshow(
+            index.T,
+            origin="lower",
+            extent=extent,
+            cmap=ListedColormap(colours),
+            vmin=-0.5,
+            vmax=len(ids) - 0.5,
+            interpolation="nearest",
+        )
+        handles = [
+            Patch(
+                color=colour,
+                label=names.get(c, "outside" if c == 255 else f"class {c}")
+                + (" (novel)" if c == NOVEL_CLASS else ""),
+            )
+            for c, colour in zip(ids, colours, strict=True)
+        ]
+        axes[0].legend(handles=handles, fontsize=7, loc="upper left", framealpha=0.8)
+        axes[0].set_title("terrain class (truth)", fontsize=10)
+    else:
+        axes[0].text(0.5, 0.5, "no terrain in this split's truth", ha="center", va="center")
+        axes[0].set_title("terrain class", fontsize=10)
+    shown = axes[1].imshow(np.asarray(truth_cost).T, origin="lower", extent=extent, cmap="magma")
+    fig.colorbar(shown, ax=axes[1], fraction=0.046, pad=0.02)
+    axes[1].set_title("true cost (hidden)", fontsize=10)
+    std = members.std(axis=0)
+    shown = axes[2].imshow(std.T, origin="lower", extent=extent, cmap="viridis")
+    fig.colorbar(shown, ax=axes[2], fraction=0.046, pad=0.02)
+    axes[2].set_title(f"member std (E = {members.shape[0]}, anchored)", fontsize=10)
+    frame = border * resolution_m
+    for ax in axes:
+        ax.add_patch(
+            Rectangle(
+                (frame, frame),
+                extent[1] - 2 * frame,
+                extent[3] - 2 * frame,
+                fill=False,
+                ec="white",
+                ls="--",
+                lw=0.8,
+            )
+        )
+        ax.set_xticks([])
+        ax.set_yticks([])
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return save_figure(fig, out)
+
+
+def _class_colour(class_id: int) -> Any:
+    from riskmap.sim.config import NOVEL_CLASS
+
+    if class_id == NOVEL_CLASS:
+        return NOVEL_COLOUR
+    if 0 <= class_id < len(CLASS_COLOURS):
+        return CLASS_COLOURS[class_id]
+    return OTHER_COLOUR
