@@ -150,7 +150,7 @@ def _simulate(args: argparse.Namespace) -> int:
             seed=args.seed,
             progress=advance,
             settings_extra={"preset": args.preset},
-            world=args.world,
+            variant=args.world,
         )
     print(
         f"{args.split}: {report.samples_written} samples written, "

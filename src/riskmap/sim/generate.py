@@ -162,28 +162,27 @@ def simulate(
     seed: int = 0,
     progress: Callable[[float], None] | None = None,
     settings_extra: dict[str, Any] | None = None,
-    world: str = "standard",
+    variant: str = "standard",
 ) -> SimulationReport:
     """Generate (or resume) one split into ``out``; returns the report. progress(seconds driven).
 
-    world: ``"standard"`` (the preset's worlds) or ``"novel"`` (with rubble, a class no training
+    variant: ``"standard"`` (the preset's worlds) or ``"novel"`` (with rubble, a class no training
     split holds: ``riskmap.sim.novel``; test splits only). The manifest's settings name it and
     list the terrain classes; truth files carry each cell's class (``terrain``).
     """
     from riskmap.sim.config import terrain_class_names
     from riskmap.sim.novel import WORLD_VARIANTS
 
-    variant = world  # the loop below names each generated World ``world``
     if split not in SPLITS:
         raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
-    if world not in WORLD_VARIANTS:
-        raise ValueError(f"world must be one of {', '.join(WORLD_VARIANTS)}, got {world!r}")
-    if world == "novel" and split != "test":
+    if variant not in WORLD_VARIANTS:
+        raise ValueError(f"world must be one of {', '.join(WORLD_VARIANTS)}, got {variant!r}")
+    if variant == "novel" and split != "test":
         raise ValueError("--world novel makes test splits only: training never sees its rubble")
     classes = {str(k): v for k, v in terrain_class_names().items()}
     settings = {"simulation": _jsonable(asdict(config)), "seed": seed, **(settings_extra or {})}
-    if world != "standard":  # a standard split's settings (and fingerprint) stay as they were
-        settings |= {"world": world, "terrain_classes": classes}
+    if variant != "standard":  # a standard split's settings (and fingerprint) stay as they were
+        settings |= {"world": variant, "terrain_classes": classes}
     writer = DatasetWriter(
         out,
         split,

@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-from scipy import ndimage
 
 from riskmap.grid import GridSpec
 from riskmap.sim import config as cfg
@@ -60,12 +59,9 @@ def add_rubble(world: World, share: float = RUBBLE_SHARE) -> World:
     rubble = off_trail & (patch > np.quantile(patch[off_trail], 1.0 - share))  # [n, n] cells
     stones = RUBBLE_RELIEF_M * np.abs(terrain.smooth_field(rng, n, res, RUBBLE_STONE_M, 2.0))
     stones = np.pad(stones, ((0, 1), (0, 1)), mode="wrap")  # [n + 1, n + 1] vertices
-    corners = np.zeros((n + 1, n + 1), dtype=bool)  # vertices of rubble cells
-    corners[:-1, :-1] |= rubble
-    corners[1:, :-1] |= rubble
-    corners[:-1, 1:] |= rubble
-    corners[1:, 1:] |= rubble
-    inner = ndimage.binary_erosion(corners, iterations=1, border_value=0)  # edge vertices stay
+    padded = np.pad(rubble, 1, constant_values=False)  # [n + 2, n + 2]
+    # a vertex rises only where all four cells around it are rubble: no other cell changes shape
+    inner = padded[:-1, :-1] & padded[1:, :-1] & padded[:-1, 1:] & padded[1:, 1:]  # [n + 1, n + 1]
     classes = world.classes.copy()
     classes[rubble] = cfg.RUBBLE
     veg_height = world.veg_height.copy()
