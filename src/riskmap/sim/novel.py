@@ -30,11 +30,12 @@ RUBBLE_SHARE = 0.15
 """Share of the site's off-trail area that becomes rubble."""
 RUBBLE_PATCH_M = 30.0
 """Corner wavelength of the field whose highest part is rubble [m] (patches of ~10-20 m)."""
-RUBBLE_STONE_M = 1.0
-"""Corner wavelength of the rubble's bumps [m] (stones of about half a metre)."""
-RUBBLE_RELIEF_M = 0.12
-"""Scale of the bumps [m]: heights 0.12 |N(0, 1)| above the ground (about 0.1 m mean, 0.3 m at
-the 99th percentile), under the lethal slope almost everywhere."""
+RUBBLE_STONE_M = 0.5
+"""Corner wavelength of the rubble's bumps [m] (stones of a quarter to half a metre)."""
+RUBBLE_RELIEF_M = 0.25
+"""Scale of the bumps [m]: heights 0.25 |N(0, 1)| above the ground (0.2 m mean, 0.64 m at the
+99th percentile; a 0.5 m cell spans 0.44 m of height on average, other ground 0.10 m); about 9%
+of rubble cells are steeper than the slope limit (lethal)."""
 RUBBLE_COST = 1.8
 """Hidden true cost of a rubble cell (between tall grass's mean and a bush)."""
 RUBBLE_SEED_TAG = 31_337
