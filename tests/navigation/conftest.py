@@ -44,14 +44,15 @@ def tiny_course() -> TinyCourse:
 
 def _state() -> dict:
     torch.manual_seed(0)
-    model = CostmapNetConfig(kind="linear", members=4)
+    saved = {"kind": "linear", "members": 4, "hidden": 8, "dropout": 0.2}  # an older checkpoint's
+    model = CostmapNetConfig.from_dict(saved)  # what it was trained with: no prior, raw levels
     net = build_costmap_net(model, in_channels=len(FEATURE_NAMES))
     stats = NormalizationStats(
         feature_names=FEATURE_NAMES, mean=(0.0,) * 12, std=(1.0,) * 12, num_samples=1
     )
     return {
         "format": CHECKPOINT_FORMAT,
-        "config": {"model": {"kind": "linear", "members": 4, "hidden": 8, "dropout": 0.2}},
+        "config": {"model": saved},
         "feature_names": list(FEATURE_NAMES),
         "net": net.state_dict(),
         "normalization": stats.to_json(),

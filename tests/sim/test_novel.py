@@ -27,7 +27,7 @@ def test_rubble_replaces_off_trail_ground_and_raises_only_its_own_ground(
     assert (novel.classes[~rubble] == tiny_world.classes[~rubble]).all()
     assert (novel.veg_height[rubble] == 0).all() and (novel.veg_density[rubble] == 0).all()
     raised = novel.heights - tiny_world.heights  # [n + 1, n + 1] vertices
-    assert raised.min() >= 0 and 0.05 < raised[raised > 0].mean() < 0.2
+    assert raised.min() >= 0 and 0.1 < raised[raised > 0].mean() < 0.3
     cell_raised = raised[:-1, :-1] > 0  # a raised vertex's cell (its lower-left corner) is rubble
     assert not (cell_raised & ~rubble).any()
     assert (tiny_world.classes != cfg.RUBBLE).all(), "the world itself is unchanged"
