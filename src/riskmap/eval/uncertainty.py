@@ -137,6 +137,8 @@ def uncertainty_metrics(
 
     if not dataset.with_truth:
         raise ValueError("uncertainty metrics need the split's truth (with_truth=True)")
+    if len(dataset) == 0:
+        raise ValueError(f"split {str(dataset.root)!r} holds no samples")
     keys = ("std", "mean", "high", "low")
     pooled: dict[str, list[np.ndarray]] = {k: [] for k in (*keys, "truth", "lethal", "terrain")}
     has_terrain = True

@@ -37,6 +37,7 @@ def plot_member_spread(
     from matplotlib.patches import Patch, Rectangle
 
     from riskmap.sim.config import NOVEL_CLASS, terrain_class_names
+    from riskmap.sim.novel import OUTSIDE_ID
 
     plt = agg_pyplot()
     members = np.asarray(members, dtype=np.float64)
@@ -60,7 +61,7 @@ def plot_member_spread(
         handles = [
             Patch(
                 color=colour,
-                label=names.get(c, "outside" if c == 255 else f"class {c}")
+                label=names.get(c, "outside" if c == OUTSIDE_ID else f"class {c}").replace("_", " ")
                 + (" (novel)" if c == NOVEL_CLASS else ""),
             )
             for c, colour in zip(ids, colours, strict=True)
