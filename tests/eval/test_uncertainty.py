@@ -74,3 +74,22 @@ def test_member_summary_by_hand() -> None:
     # CVaR 0.9 of 4 atoms: the top 0.4 atoms = the max; CVaR -0.9 the min
     assert summary["high"][0, 0] == pytest.approx(10.0)
     assert summary["low"][0, 0] == pytest.approx(0.0)
+
+
+@pytest.mark.parametrize("with_terrain", [True, False])
+def test_the_member_spread_figure_is_written(tmp_path, with_terrain: bool) -> None:
+    from riskmap.report.uncertainty import plot_member_spread
+
+    rng = np.random.default_rng(0)
+    terrain = np.zeros((30, 30), dtype=np.uint8)
+    terrain[10:20, 10:20] = NOVEL
+    terrain[:, :3] = 255
+    out = plot_member_spread(
+        rng.normal(size=(4, 30, 30)),
+        rng.uniform(0, 3, (30, 30)),
+        terrain if with_terrain else None,
+        tmp_path / "spread.png",
+        resolution_m=0.5,
+        title="test",
+    )
+    assert out.is_file() and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -71,3 +71,23 @@ def test_evaluating_an_ensemble_reports_its_uncertainty(
             assert block["spread_novel_over_familiar"] is None and block["novel_cells"] == 0
         else:
             assert block["novel_cells"] > 0 and block["spread_novel_over_familiar"] > 0
+
+
+def test_train_flags_set_the_ensemble_options_and_resume_checks_them(
+    tiny: TinyWorld, tmp_path: Path, capsys
+) -> None:
+    from riskmap.costmaps.checkpoint import load_checkpoint
+
+    run = tmp_path / "run"
+    base = ["train", "--data", str(tiny.train), "--model", "linear", "--ensemble", "2"]
+    flags = ["--prior-scale", "0.5", "--bootstrap", "0.75", "--anchor", "reference"]
+    assert main([*base, *flags, "--epochs", "1", "--out", str(run)]) == 0
+    state = load_checkpoint(run / "checkpoint.pt")
+    model = state["config"]["model"]
+    assert (model["prior_scale"], model["bootstrap"], model["anchor"]) == (0.5, 0.75, "reference")
+    assert state["bootstrap"] is not None and state["bootstrap"].shape[1] == 2
+    other = ["--prior-scale", "0.5", "--bootstrap", "0.25", "--anchor", "reference"]
+    assert main([*base, *other, "--epochs", "2", "--out", str(run), "--resume"]) != 0
+    assert "model.bootstrap: saved 0.75, now 0.25" in capsys.readouterr().err
+    assert main([*base, "--prior-scale", "-1", "--epochs", "1", "--out", str(tmp_path / "b")]) != 0
+    assert "prior_scale must be a finite number >= 0, got -1.0" in capsys.readouterr().err
