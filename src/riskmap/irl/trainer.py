@@ -222,7 +222,8 @@ class Trainer:
 
     @torch.no_grad()
     def costmaps(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
-        """CVaR_nu of the ensemble: features [B, C, nx, ny] (standardized) -> [B, nx, ny]."""
+        """CVaR_nu of the anchored members: features [B, C, nx, ny] (standardized) ->
+        [B, nx, ny]."""
         self.net.eval()
         ensemble = self.net(features)  # [B, E, nx, ny]
         return torch.stack([torch.as_tensor(cvar(e, nu)) for e in ensemble])
