@@ -73,9 +73,12 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {
 class CostmapNetConfig:
     """Which function approximator, its size, and the ensemble's uncertainty options.
 
-    Defaults (chosen by measurement, README "Ensembles and uncertainty"): the independent
-    layout, levels anchored by the per-map median (``anchor="median"``), randomized priors at
-    ``prior_scale=1.0``, a per-member bootstrap of half the samples and per-member Adam state.
+    Defaults (measured in the README's "Ensembles and uncertainty"): the independent layout;
+    levels anchored by the per-map median (``anchor="median"``: on one trained ensemble it raised
+    cvar_reshape from 0.91 with raw levels to 1.32, ``reference`` gave 0.83); randomized priors at
+    ``prior_scale=1.0``, a per-member bootstrap of half the samples and per-member Adam state
+    (Osband et al.'s and Bootstrapped DQN's settings: on the uninformative demonstrations they
+    were measured on they neither helped nor cost anything, nu = 0 MHD within 0.01 m).
     """
 
     kind: Kind = "resnet"
