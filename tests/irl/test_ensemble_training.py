@@ -140,8 +140,8 @@ def _novel_world() -> list[dict]:
 def test_members_on_disjoint_data_disagree_more_where_neither_saw_data() -> None:
     """Seeded (seed 0). Not a property of every seed in this toy: the trail-grass gap is not
     pinned by these few MaxEnt steps, so over seeds 0-4 the unseen value's disagreement exceeds
-    the seen one's in 2 of 5 (prior 1). It checks the mechanism end to end: a disjoint fixed
-    bootstrap, priors, and a rubble weight no gradient reaches."""
+    the seen one's in 1 of 5 (prior 1; 2 of 5 without it). It checks the mechanism end to end:
+    a disjoint fixed bootstrap, priors, and a rubble weight no gradient reaches."""
     names = (*NAMES, "rubble")
     data = _novel_world()
     config = dataclasses.replace(
