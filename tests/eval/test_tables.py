@@ -57,6 +57,7 @@ def test_rows_are_mean_and_sample_std_over_seeds() -> None:
     table = table_one(_paper_like(), nu=0.0)
     rows = {row["method"]: row for row in table["rows"]}
     assert [row["method"] for row in table["rows"]] == [
+        "zero",
         "occupancy",
         "occupancy_fixed",
         "linear",
@@ -64,6 +65,7 @@ def test_rows_are_mean_and_sample_std_over_seeds() -> None:
         "resnet",
         "resnet_sigmoid",
         "oracle",
+        "supervised",
     ]
     assert rows["linear"]["mean_m"] == pytest.approx(1.1)
     assert rows["linear"]["std_m"] == pytest.approx(0.1)  # ddof 1 over 1.0, 1.2, 1.1
@@ -146,10 +148,11 @@ def test_table_two_measures_value_iteration_runs_when_present() -> None:
 
 def test_markdown_shows_every_row_the_results_and_the_papers_figures() -> None:
     markdown = render_markdown(build_tables(_paper_like(), []))
-    assert "| linear | 1.100 +- 0.100 | 3 | 2 |" in markdown
-    assert "| resnet | 1.500 +- n/a | 1 |" in markdown
-    assert "| linear_sigmoid | not evaluated | 0 |" in markdown
-    assert "| oracle | 0.500 +- n/a | 1 |" in markdown
+    assert "| linear | 1.100 +- 0.100 | [" in markdown and "| 3 | 2 |" in markdown
+    assert "| resnet | 1.500 +- n/a | [1.400, 1.600] | 1 |" in markdown  # 1.4 and 1.6
+    assert "| linear_sigmoid | not evaluated | - | 0 |" in markdown
+    assert "| oracle (true cost) | 0.500 +- n/a | [0.400, 0.600] | 1 |" in markdown
+    assert "| supervised (ceiling, sees the truth) | not evaluated |" in markdown
     assert "44%" in markdown and "0.3 s" in markdown and "2.0 s" in markdown
     assert "MHD reduction 45.0%" in markdown
 
@@ -174,3 +177,93 @@ def test_a_run_without_an_evaluation_at_nu_gets_a_note() -> None:
     assert notes == [
         "run runs/b has no evaluation at nu = 0: run riskmap evaluate --run runs/b --nu 0"
     ]
+
+
+def _per_sample(method: str, values: list[float], model: str | None = None, seed: int = 0):
+    evaluation = _evaluation(method, float(sum(values) / len(values)), model, seed=seed)
+    evaluation["per_sample"] = [
+        {"sample_id": f"s{i:02d}", "mhd_m": v} for i, v in enumerate(values)
+    ]
+    evaluation["n"] = len(values)
+    return evaluation
+
+
+def test_rows_carry_a_bootstrap_interval_around_their_mean() -> None:
+    values = [1.0 + 0.1 * (i % 5) for i in range(20)]  # mean 1.2
+    table = table_one([_per_sample("zero", values)])
+    row = {r["method"]: r for r in table["rows"]}["zero"]
+    low, high = row["ci95_m"]
+    assert low < 1.2 < high and high - low < 0.2
+    assert row["ci_over"] == "test samples" and row["label"] == "zero (floor: goal cost only)"
+
+
+def test_an_identical_learned_and_occupancy_result_claims_no_improvement() -> None:
+    values = [1.0 + 0.1 * (i % 5) for i in range(20)]
+    table = table_one(
+        [_per_sample("occupancy", values), _per_sample("learned", values, "resnet_sigmoid")]
+    )
+    (pair,) = table["paired"]
+    assert (pair["method"], pair["reference"]) == ("resnet_sigmoid", "occupancy")
+    assert pair["difference_m"] == 0.0 and pair["claim"] == "no claim"
+    out = results(table)
+    assert out["claims"] == {"resnet_sigmoid vs occupancy": "no claim"}
+    assert out["target_met"] is False
+    assert any("no improvement is claimed" in s for s in out["statements"])
+    assert "no improvement is claimed" in render_markdown(build_tables(
+        [_per_sample("occupancy", values), _per_sample("learned", values, "resnet_sigmoid")], []
+    ))
+
+
+def test_a_large_reduction_whose_paired_ci_holds_zero_misses_the_target() -> None:
+    occupancy = [2.0, 0.1, 2.0, 0.1, 2.0, 0.1]  # mean 1.05
+    learned = [0.1, 2.0, 0.1, 0.1, 0.1, 0.1]  # mean 2.5 / 6: -60%, sample by sample noisy
+    out = results(
+        table_one([_per_sample("occupancy", occupancy), _per_sample("learned", learned, "linear")])
+    )
+    assert out["reduction_vs_occupancy"] == pytest.approx(1 - (2.5 / 6) / 1.05)
+    assert out["claims"]["linear vs occupancy"] == "no claim"
+    assert out["target_met"] is False and "CI holds 0" in out["statements"][0]
+
+
+def test_results_state_headroom_and_the_zero_to_oracle_gap_closed() -> None:
+    evaluations = [
+        _per_sample("zero", [1.0, 1.2, 1.1, 1.3]),  # 1.15
+        _per_sample("oracle", [0.5, 0.6, 0.5, 0.7]),  # 0.575
+        _per_sample("occupancy", [2.0, 2.2, 2.1, 2.3]),
+        _per_sample("learned", [0.7, 0.8, 0.8, 0.9], "resnet"),  # 0.8
+    ]
+    out = results(table_one(evaluations))
+    assert out["headroom_zero_over_oracle"] == pytest.approx(1.15 / 0.575)
+    assert out["gap_closed_zero_to_oracle"] == pytest.approx((1.15 - 0.8) / (1.15 - 0.575))
+    assert out["claims"]["resnet vs zero"] == "improvement"
+    assert any(s.startswith("headroom") and "2.00x" in s for s in out["statements"])
+
+
+def test_several_seeds_widen_the_interval_over_seeds_and_samples() -> None:
+    base = [1.0 + 0.05 * (i % 4) for i in range(12)]
+    one = table_one([_per_sample("learned", base, "linear")])
+    spread = table_one(
+        [
+            _per_sample("learned", [v + shift for v in base], "linear", seed=s)
+            for s, shift in enumerate((-0.3, 0.0, 0.3))
+        ]
+    )
+    row_one = {r["method"]: r for r in one["rows"]}["linear"]
+    row_three = {r["method"]: r for r in spread["rows"]}["linear"]
+    assert row_three["ci_over"] == "training seeds and test samples"
+    width = lambda row: row["ci95_m"][1] - row["ci95_m"][0]  # noqa: E731
+    assert width(row_three) > 2 * width(row_one)
+
+
+def test_truth_metrics_reach_the_rows_and_the_results() -> None:
+    learned = _per_sample("learned", [1.0, 1.1, 1.2], "resnet_sigmoid")
+    learned["truth"] = {"spearman": 0.4, "auroc_lethal": 0.9}
+    ceiling = _per_sample("supervised", [0.9, 1.0, 1.1])
+    ceiling["truth"] = {"spearman": 0.8, "auroc_lethal": 0.95}
+    occupancy = _per_sample("occupancy", [2.0, 2.1, 2.2])
+    table = table_one([learned, ceiling, occupancy])
+    rows = {r["method"]: r for r in table["rows"]}
+    assert rows["supervised"]["truth"] == {"spearman": 0.8, "auroc_lethal": 0.95}
+    assert [p["reference"] for p in table["paired"]] == ["occupancy"]  # never vs supervised
+    statements = results(table)["statements"]
+    assert any("0.50x the ceiling's Spearman" in s for s in statements)

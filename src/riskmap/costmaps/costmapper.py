@@ -62,10 +62,16 @@ class LearnedCostmapper(Costmapper):
         return cls(net, stats, name=model.kind)
 
     @torch.no_grad()
+    def members(self, features: torch.Tensor) -> torch.Tensor:
+        """Each member's costmap, on the scale the planner uses: raw [B, C, nx, ny] ->
+        [B, E, nx, ny]."""
+        return self.net(self.stats.apply(features))
+
+    @torch.no_grad()
     def costmap(
         self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
     ) -> torch.Tensor:
-        ensemble = self.net(self.stats.apply(features))  # [B, E, nx, ny]
+        ensemble = self.members(features)  # [B, E, nx, ny]
         return torch.stack([torch.as_tensor(cvar(members, nu)) for members in ensemble])
 
 

@@ -6,7 +6,11 @@
   ``RUN/eval_learned_nu<nu>.json``.
 - ``riskmap evaluate --method occupancy --data TEST --out DIR [--train TRAIN]``: the baseline with
   its threshold fit on TRAIN (default: the ``train`` folder beside TEST); writes
-  ``DIR/eval_occupancy_nu<nu>.json``. ``--method oracle`` likewise, on the hidden true cost.
+  ``DIR/eval_occupancy_nu<nu>.json``. ``--method oracle`` likewise, on the hidden true cost;
+  ``--method zero`` on an all-zero costmap (the floor); ``--method supervised`` on a per-cell
+  regressor fit on TRAIN's truth (the ceiling of the features; ``riskmap.costmaps.supervised``).
+  Where TEST has truth, the JSON gains ``truth`` (``--truth-metrics`` requires it);
+  ``--save-costmaps DIR`` writes each sample's costmap to ``DIR/<sample_id>.npz``.
 - ``riskmap table --runs PATH... [--out DIR]``: Tables I and II from run folders, evaluation
   folders and evaluation JSON files; prints Markdown, writes ``DIR/table.md`` and
   ``DIR/table.json``.
@@ -31,7 +35,7 @@ CONFIG_NAME = "config.yaml"
 """A run's resolved configuration."""
 EVAL_PATTERN = "eval_*.json"
 """Evaluation files in a run or evaluation folder."""
-METHODS = ("learned", "occupancy", "occupancy_fixed", "oracle")
+METHODS = ("learned", "occupancy", "occupancy_fixed", "oracle", "zero", "supervised")
 """What ``evaluate --method`` accepts."""
 DEFAULT_ALGO = "maxent_mppi"
 """A run's ``algo`` when its config names none: ours (MaxEnt IRL with MPPI)."""
@@ -48,7 +52,9 @@ def add_eval_commands(commands: Any) -> None:
         default="learned",
         choices=METHODS,
         help="learned (needs --run), occupancy (threshold fit on --train), occupancy_fixed (the "
-        "authors' 0.5 m), oracle (default learned)",
+        "authors' 0.5 m), oracle (the true cost), zero (all-zero costmap: the floor), supervised "
+        "(per-cell ridge fit on --train's true cost: the ceiling, sees the truth) (default "
+        "learned)",
     )
     evaluate.add_argument("--run", type=Path, default=None, help="a run folder (learned)")
     evaluate.add_argument(
@@ -62,8 +68,22 @@ def add_eval_commands(commands: Any) -> None:
         "--train",
         type=Path,
         default=None,
-        help="training split the occupancy threshold is fit "
+        help="training split the occupancy threshold or the supervised ceiling is fit "
         "on (default: the 'train' folder beside --data)",
+    )
+    evaluate.add_argument(
+        "--save-costmaps",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write each test sample's costmap to DIR/<sample_id>.npz (cost, ensemble members, "
+        "grid origin and resolution); not inside a dataset folder",
+    )
+    evaluate.add_argument(
+        "--truth-metrics",
+        action="store_true",
+        help="require the quality against the truth (Spearman, lethal AUROC); without it they "
+        "are computed wherever the test split has truth",
     )
     evaluate.add_argument("--samples", type=int, default=2048, help="MPPI samples K")
     evaluate.add_argument("--iterations", type=int, default=10, help="MPPI iterations")
@@ -96,7 +116,16 @@ def _evaluate(args: argparse.Namespace) -> int:
     torch.set_num_threads(min(os.cpu_count() or 1, 2))
     _check_flag_nu(args.nu, check_nu)
     out_dir = _output_folder(args)
-    test = _open_test(Path(args.data), with_truth=args.method == "oracle")
+    has_truth = _has_truth(Path(args.data))
+    if args.truth_metrics and not has_truth:
+        raise ValueError(
+            f"--truth-metrics: test folder {args.data} has no truth files (truth/<sample_id>.npz); "
+            f"only simulated splits carry the hidden truth (riskmap simulate)"
+        )
+    if args.method == "oracle" and not has_truth:
+        raise ValueError(f"--method oracle needs the true cost; test folder {args.data} has none")
+    costmaps_dir = _costmaps_folder(args.save_costmaps) if args.save_costmaps else None
+    test = _open_test(Path(args.data), with_truth=has_truth)
     mppi = MPPIConfig.irl().with_(num_samples=args.samples, iterations=args.iterations)
     if args.method == "learned":
         costmapper, extra = _learned(Path(args.run), test)
@@ -104,17 +133,32 @@ def _evaluate(args: argparse.Namespace) -> int:
         costmapper, extra = _occupancy(args, test)
     elif args.method == "occupancy_fixed":
         costmapper, extra = _occupancy_fixed()
+    elif args.method == "supervised":
+        costmapper, extra = _supervised(args, test)
+    elif args.method == "zero":
+        from riskmap.costmaps.costmapper import ZeroCostmapper
+
+        costmapper, extra = ZeroCostmapper(), {}
     else:
         from riskmap.costmaps.costmapper import OracleCostmapper
 
         costmapper, extra = OracleCostmapper(), {}
+    sink = _costmap_writer(costmaps_dir, test) if costmaps_dir is not None else None
     result = evaluate(
-        costmapper, test, args.nu, mppi_config=mppi, batch_size=args.batch_size, seed=args.seed
+        costmapper,
+        test,
+        args.nu,
+        mppi_config=mppi,
+        batch_size=args.batch_size,
+        seed=args.seed,
+        on_costmaps=sink,
     )
     data = result.to_json()
     if args.method == "occupancy_fixed":  # the same costmapper as occupancy, another Table I row
         data["method"] = args.method
     data["settings"] = data["settings"] | extra | {"model": extra.get("model", args.method)}
+    if costmaps_dir is not None:
+        data["settings"]["costmaps_saved_to"] = str(costmaps_dir)
     path = out_dir / evaluation_filename(args.method, args.nu)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(path, json.dumps(data, indent=2) + "\n")
@@ -150,11 +194,14 @@ def summary_of(evaluation: dict[str, Any]) -> dict[str, Any]:
         "mean_mhd_m": evaluation["mean"],
         "std_mhd_m": evaluation["std"],
         "n": evaluation["n"],
+        "ci95_mhd_m": evaluation.get("ci95_m"),
         "seconds": evaluation.get("seconds"),
         "mppi_samples": settings.get("mppi", {}).get("num_samples"),
     }
     if "height_threshold_m" in settings:
         summary["height_threshold_m"] = settings["height_threshold_m"]
+    if evaluation.get("truth") is not None:
+        summary["truth"] = evaluation["truth"]
     summary["per_sample_mhd_m"] = {
         row["sample_id"]: round(float(row["mhd_m"]), 4) for row in evaluation["per_sample"]
     }
@@ -240,22 +287,21 @@ def _learned(run: Path, test: Any) -> tuple[Any, dict[str, Any]]:
     return costmapper, provenance
 
 
-def _occupancy(args: argparse.Namespace, test: Any) -> tuple[Any, dict[str, Any]]:
-    from dataclasses import asdict
-
-    from riskmap.costmaps.costmapper import OccupancyCostmapper
+def _training_split(
+    args: argparse.Namespace, test: Any, purpose: str, with_truth: bool = False
+) -> tuple[Any, Path]:
+    """The --train split (default: 'train' beside --data), checked against the test split."""
     from riskmap.data.dataset import DrivingDataset
-    from riskmap.eval.offline import fit_occupancy_config
 
     data = Path(args.data)
     train_dir = Path(args.train) if args.train is not None else data.parent / "train"
     if train_dir.resolve() == data.resolve():
         raise ValueError(
-            f"--train {train_dir} is the test folder itself; the occupancy threshold is fit on "
+            f"--train {train_dir} is the test folder itself; the {purpose} is fit on "
             f"the training split only"
         )
     try:
-        train = DrivingDataset(train_dir, normalize=False)
+        train = DrivingDataset(train_dir, normalize=False, with_truth=with_truth)
     except ValueError as error:
         hint = (
             ""
@@ -263,18 +309,62 @@ def _occupancy(args: argparse.Namespace, test: Any) -> tuple[Any, dict[str, Any]
             else " (--train defaults to a 'train' folder beside --data)"
         )
         raise ValueError(
-            f"cannot read the training split for the occupancy fit: {error}{hint}"
+            f"cannot read the training split for the {purpose}: {error}{hint}"
         ) from error
     if list(train.manifest.feature_names) != list(test.manifest.feature_names):
         raise ValueError(
             f"training folder {train_dir} has features {list(train.manifest.feature_names)}; "
             f"test folder {data} has {list(test.manifest.feature_names)}"
         )
+    return train, train_dir
+
+
+def _occupancy(args: argparse.Namespace, test: Any) -> tuple[Any, dict[str, Any]]:
+    from dataclasses import asdict
+
+    from riskmap.costmaps.costmapper import OccupancyCostmapper
+    from riskmap.eval.offline import fit_occupancy_config
+
+    train, train_dir = _training_split(args, test, "occupancy fit")
     config = fit_occupancy_config(train)
     return OccupancyCostmapper(config), {
         "occupancy": asdict(config),
         "height_threshold_m": config.height_threshold_m,
         "threshold_fit_on": str(train_dir),
+    }
+
+
+def _supervised(args: argparse.Namespace, test: Any) -> tuple[Any, dict[str, Any]]:
+    """The supervised ceiling, fit on the training split's truth (``fit_supervised``)."""
+    from dataclasses import asdict
+
+    from riskmap.costmaps.supervised import fit_supervised
+    from riskmap.data.normalization import NormalizationStats
+    from riskmap.eval.tables import SUPERVISED_LABEL
+
+    train_dir = Path(args.train) if args.train is not None else Path(args.data).parent / "train"
+    if train_dir.is_dir() and not _has_truth(train_dir):
+        raise ValueError(
+            f"--method supervised fits on the training split's true cost; {train_dir} has no "
+            f"truth files (truth/<sample_id>.npz)"
+        )
+    train, train_dir = _training_split(args, test, "supervised ceiling", with_truth=True)
+    if train.manifest.split != "train":
+        raise ValueError(
+            f"the supervised ceiling is fit on a training split; {train_dir} is a "
+            f"{train.manifest.split!r} split"
+        )
+    pairs = []
+    for i in range(len(train)):
+        sample = train[i]
+        pairs.append((sample["features"], sample["truth_cost"]))
+    costmapper = fit_supervised(pairs, NormalizationStats.load(train_dir))
+    return costmapper, {
+        "label": SUPERVISED_LABEL,
+        "supervised": asdict(costmapper.config),
+        "supervised_weights": [float(w) for w in costmapper.weights],
+        "fit_on": str(train_dir),
+        "fit_samples": len(pairs),
     }
 
 
@@ -305,6 +395,68 @@ def _open_test(data: Path, with_truth: bool) -> Any:
     if len(test) == 0:
         raise ValueError(f"test folder {data} holds no samples")
     return test
+
+
+def _has_truth(data: Path) -> bool:
+    """Whether a split folder holds a truth file for every sample (simulated splits do)."""
+    from riskmap.data.format import list_sample_ids, truth_path
+
+    try:
+        ids = list_sample_ids(data)
+    except ValueError:
+        return False
+    return bool(ids) and all(truth_path(data, sample_id).is_file() for sample_id in ids)
+
+
+def _costmaps_folder(folder: Path) -> Path:
+    """--save-costmaps DIR, refused if it is a file or lies in a dataset folder."""
+    from riskmap.data.format import MANIFEST_FILE
+
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"--save-costmaps {folder} is a file; pass a folder for the costmaps")
+    for parent in (folder.resolve(), *folder.resolve().parents):
+        if (parent / MANIFEST_FILE).is_file():
+            raise ValueError(
+                f"--save-costmaps {folder} lies in the dataset folder {parent} (it holds "
+                f"{MANIFEST_FILE}); costmaps go to a folder of their own"
+            )
+    return folder
+
+
+def _costmap_writer(folder: Path, test: Any) -> Any:
+    """An ``on_costmaps`` sink writing ``folder/<sample_id>.npz`` atomically; refuses (before
+    any solve) a folder that already holds a costmap of one of the test samples."""
+    import io
+
+    import numpy as np
+
+    from riskmap.io import write_atomic
+
+    existing = [i for i in test.sample_ids if (folder / f"{i}.npz").exists()]
+    if existing:
+        raise ValueError(
+            f"--save-costmaps {folder} already holds costmaps of {len(existing)} of these test "
+            f"samples (e.g. {existing[0]}.npz); pass another folder or remove them"
+        )
+    folder.mkdir(parents=True, exist_ok=True)
+
+    def write(samples: Any, costmaps: Any, members: Any) -> None:
+        for b, sample in enumerate(samples):
+            grid = sample["grid"]
+            arrays = {
+                "cost": costmaps[b].numpy().astype(np.float32),  # [nx, ny]
+                "grid_origin": np.asarray(grid.origin, dtype=np.float64),  # [2] [m]
+                "grid_resolution": np.float64(grid.resolution),  # [m/cell]
+            }
+            if members is not None:
+                arrays["members"] = members[b].numpy().astype(np.float16)  # [E, nx, ny]
+            buffer = io.BytesIO()
+            np.savez(buffer, allow_pickle=False, **arrays)
+            data = buffer.getvalue()
+            write_atomic(folder / f"{sample['sample_id']}.npz", lambda f, d=data: f.write(d))
+
+    return write
 
 
 def _output_folder(args: argparse.Namespace) -> Path:

@@ -10,6 +10,10 @@ an evaluation is reproducible.
 
 The occupancy baseline's height threshold is fit on a *training* split only
 (``fit_occupancy_config``): the test split never chooses anything.
+
+Where the dataset carries the hidden truth (``with_truth``), each sample also gets the costmap's
+quality against it (``riskmap.eval.statistics``: Spearman correlation with the true cost over
+interior non-lethal cells, AUROC of lethal cells), and the result their means (``truth``).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import hashlib
 import json
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -28,6 +33,13 @@ from riskmap.costmaps.costmapper import Costmapper, LearnedCostmapper, Occupancy
 from riskmap.costmaps.occupancy import DIFF, OccupancyConfig, fit_height_threshold
 from riskmap.data.dataset import DrivingDataset
 from riskmap.eval.metrics import modified_hausdorff
+from riskmap.eval.statistics import (
+    TRUTH_BORDER_CELLS,
+    bootstrap_mean_ci,
+    mean_defined,
+    truth_auroc_lethal,
+    truth_spearman,
+)
 from riskmap.irl.trainer import _local_problems
 from riskmap.mppi import MPPI, MPPIConfig
 
@@ -36,6 +48,9 @@ EVALUATION_FORMAT = 1
 
 BATCH_SEED_STRIDE = 1_000_003
 """Solve seed of batch j under evaluation seed s: s * BATCH_SEED_STRIDE + j."""
+
+CostmapSink = Callable[[Sequence[dict[str, Any]], torch.Tensor, torch.Tensor | None], None]
+"""``on_costmaps(samples, costmaps [B, nx, ny], members [B, E, nx, ny] or None)``."""
 
 
 @dataclass(frozen=True)
@@ -59,20 +74,31 @@ class EvaluationResult:
     settings: dict[str, Any] = field(default_factory=dict)
     """What made it: the MPPI config, batch size, seed, data folder and fingerprint, and (added
     by the command) the run, model kind and occupancy threshold."""
+    ci95_m: tuple[float | None, float | None] | None = None
+    """95% bootstrap interval of the mean MHD over the samples [m] (``bootstrap_mean_ci``);
+    bounds None for one sample."""
+    truth: dict[str, Any] | None = None
+    """Quality against the hidden truth, where the split has it: ``spearman`` and
+    ``auroc_lethal`` (means over the samples where each is defined, None where none is), the
+    counts ``spearman_samples``, ``auroc_samples`` and the ``border_cells`` left out."""
 
     def to_json(self) -> dict[str, Any]:
-        """Plain JSON data (``from_json`` reads it back)."""
-        return {
+        """Plain JSON data (``from_json`` reads it back); ``truth`` only where it was measured."""
+        data: dict[str, Any] = {
             "format": EVALUATION_FORMAT,
             "method": self.method,
             "nu": self.nu,
             "mean": self.mean,
             "std": self.std,
             "n": self.n,
+            "ci95_m": list(self.ci95_m) if self.ci95_m is not None else None,
             "seconds": self.seconds,
             "settings": self.settings,
-            "per_sample": [dict(row) for row in self.per_sample],
         }
+        if self.truth is not None:
+            data["truth"] = dict(self.truth)
+        data["per_sample"] = [dict(row) for row in self.per_sample]
+        return data
 
     @classmethod
     def from_json(cls, data: dict[str, Any], source: str = "evaluation") -> EvaluationResult:
@@ -89,6 +115,8 @@ class EvaluationResult:
             n=int(data["n"]),
             seconds=float(data.get("seconds", 0.0)),
             settings=dict(data.get("settings", {})),
+            ci95_m=tuple(data["ci95_m"]) if data.get("ci95_m") is not None else None,
+            truth=dict(data["truth"]) if data.get("truth") is not None else None,
         )
 
 
@@ -99,6 +127,8 @@ def evaluate(
     mppi_config: MPPIConfig | None = None,
     batch_size: int = 8,
     seed: int = 0,
+    on_costmaps: CostmapSink | None = None,
+    truth_border: int = TRUTH_BORDER_CELLS,
 ) -> EvaluationResult:
     """MHD [m] between the expert and the lowest-cost MPPI sample on each sample's costmap.
 
@@ -109,6 +139,9 @@ def evaluate(
     dataset's ``horizon_steps`` T.
     batch_size: problems B per MPPI call. seed: batch j is solved with seed
     ``seed * BATCH_SEED_STRIDE + j``.
+    on_costmaps: called per batch with (the batch's samples, the evaluated costmaps [B, nx, ny],
+    each member's costmap [B, E, nx, ny] for a ``LearnedCostmapper``, else None); e.g. to save them.
+    truth_border: cells left out on each side by the truth metrics (if ``dataset.with_truth``).
     """
     check_nu(nu)
     if batch_size < 1:
@@ -137,14 +170,27 @@ def evaluate(
             else None
         )
         costmaps = costmapper.costmap(features, nu, truth=truth)  # [B, nx, ny]
+        if on_costmaps is not None:
+            members = (
+                costmapper.members(features)  # [B, E, nx, ny]
+                if isinstance(costmapper, LearnedCostmapper)
+                else None
+            )
+            on_costmaps(batch, costmaps, members)
         grid, x0, goal, expert = _local_problems(batch)
         solution = solver.solve(x0, goal, costmaps, grid, seed=seed * BATCH_SEED_STRIDE + j)
         best = solution.best_trajectory  # [B, T, 5]
         for b, sample in enumerate(batch):
             mhd = modified_hausdorff(best[b], expert[b])
-            rows.append({"sample_id": sample["sample_id"], "mhd_m": mhd})
+            row: dict[str, Any] = {"sample_id": sample["sample_id"], "mhd_m": mhd}
+            if truth is not None:
+                cost, lethal = costmaps[b].numpy(), sample["truth_lethal"].numpy()
+                row["spearman"] = truth_spearman(cost, truth[b].numpy(), lethal, truth_border)
+                row["auroc_lethal"] = truth_auroc_lethal(cost, lethal, truth_border)
+            rows.append(row)
     seconds = time.perf_counter() - start
     values = np.array([row["mhd_m"] for row in rows], dtype=np.float64)
+    interval = bootstrap_mean_ci(values)
     settings = {
         "mppi": json.loads(json.dumps(asdict(config))),
         "batch_size": batch_size,
@@ -166,7 +212,21 @@ def evaluate(
         n=len(rows),
         seconds=seconds,
         settings=settings,
+        ci95_m=(interval.low, interval.high),
+        truth=_truth_summary(rows, truth_border) if dataset.with_truth else None,
     )
+
+
+def _truth_summary(rows: Sequence[dict[str, Any]], border: int) -> dict[str, Any]:
+    spearman, spearman_samples = mean_defined([row["spearman"] for row in rows])
+    auroc, auroc_samples = mean_defined([row["auroc_lethal"] for row in rows])
+    return {
+        "spearman": spearman,
+        "auroc_lethal": auroc,
+        "spearman_samples": spearman_samples,
+        "auroc_samples": auroc_samples,
+        "border_cells": border,
+    }
 
 
 def expert_cell_diffs(dataset: DrivingDataset) -> np.ndarray:

@@ -10,6 +10,10 @@ Inputs are plain dicts:
   is ``"vi"`` for the value-iteration baseline, anything else (default ``"maxent_mppi"``) ours.
 
 Spreads across seeds are sample standard deviations (ddof 1); a row with one seed has none.
+Every Table I row also has a 95% bootstrap interval of its mean MHD (over training seeds and test
+samples, ``riskmap.eval.statistics``), and each learned row a paired difference against the zero
+costmap and the occupancy baselines on the same sample ids: an improvement is claimed only where
+that interval excludes 0.
 """
 
 from __future__ import annotations
@@ -21,7 +25,16 @@ from typing import Any
 
 import numpy as np
 
+from riskmap.eval.statistics import (
+    CONFIDENCE,
+    Interval,
+    bootstrap_mean_ci,
+    improvement_claim,
+    paired_difference_ci,
+)
+
 TABLE_ONE_ROWS: tuple[str, ...] = (
+    "zero",
     "occupancy",
     "occupancy_fixed",
     "linear",
@@ -29,9 +42,25 @@ TABLE_ONE_ROWS: tuple[str, ...] = (
     "resnet",
     "resnet_sigmoid",
     "oracle",
+    "supervised",
 )
-"""Table I's rows, in the paper's order (the oracle last, as the ceiling): occupancy is riskmap's
-baseline (threshold fit on the training split), occupancy_fixed the authors' (0.5 m)."""
+"""Table I's rows: the zero costmap (the floor) first, then the paper's order, the oracle and the
+supervised ceiling last: occupancy is riskmap's baseline (threshold fit on the training split),
+occupancy_fixed the authors' (0.5 m)."""
+
+SUPERVISED_LABEL = "supervised (ceiling, sees the truth)"
+"""How the supervised row (``riskmap.costmaps.supervised``) is named everywhere: fit on the
+training split's true cost, which IRL never sees, it is a ceiling, never a competitor."""
+
+ROW_LABELS: dict[str, str] = {
+    "zero": "zero (floor: goal cost only)",
+    "oracle": "oracle (true cost)",
+    "supervised": SUPERVISED_LABEL,
+}
+"""How a row is named in Markdown and the report where it is not its method."""
+
+PAIRED_REFERENCES: tuple[str, ...] = ("zero", "occupancy", "occupancy_fixed")
+"""The rows every learned row is compared with, paired on the test samples."""
 
 LEARNED_ROWS: tuple[str, ...] = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
 """The IRL approximators among ``TABLE_ONE_ROWS``."""
@@ -62,12 +91,17 @@ NU_TOLERANCE = 1e-9
 """Two risk levels closer than this are the same."""
 
 
-def table_one(evaluations: Sequence[dict[str, Any]], nu: float = 0.0) -> dict[str, Any]:
-    """Table I: per method, the mean +- std over seeds of each evaluation's mean MHD [m].
+def table_one(
+    evaluations: Sequence[dict[str, Any]], nu: float = 0.0, seed: int = 0
+) -> dict[str, Any]:
+    """Table I: per method, the mean +- std over seeds of each evaluation's mean MHD [m], its 95%
+    bootstrap interval, and (``paired``) each learned row's paired difference to the zero and
+    occupancy rows.
 
     Learned evaluations are grouped by ``settings["model"]`` and kept only at risk level ``nu``;
-    occupancy and oracle (which ignore nu) are kept at ``nu`` if any are, else at any nu.
-    ValueError if the kept evaluations were made on different test splits.
+    the other methods (which ignore nu) are kept at ``nu`` if any are, else at any nu.
+    ValueError if the kept evaluations were made on different test splits. seed: of the
+    bootstrap generator.
     """
     groups: dict[str, list[dict[str, Any]]] = {row: [] for row in TABLE_ONE_ROWS}
     notes: list[str] = []
@@ -85,8 +119,15 @@ def table_one(evaluations: Sequence[dict[str, Any]], nu: float = 0.0) -> dict[st
                 notes.append(f"{key}: {dropped} evaluation(s) at another nu than {nu:g} left out")
             groups[key] = at_nu
     _check_same_test_split([e for members in groups.values() for e in members])
-    rows = [_table_one_row(key, groups[key]) for key in TABLE_ONE_ROWS]
-    return {"nu": nu, "rows": rows, "notes": notes}
+    ids = _common_sample_ids([e for members in groups.values() for e in members], notes)
+    rows = [_table_one_row(key, groups[key], ids, seed) for key in TABLE_ONE_ROWS]
+    paired = [
+        _paired_row(key, reference, groups[key], groups[reference], ids, seed)
+        for key in LEARNED_ROWS
+        for reference in PAIRED_REFERENCES
+        if groups[key] and groups[reference]
+    ]
+    return {"nu": nu, "rows": rows, "paired": paired, "level": CONFIDENCE, "notes": notes}
 
 
 def table_two(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -124,6 +165,8 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
     learned = [rows[k] for k in LEARNED_ROWS if rows[k]["mean_m"] is not None]
     occupancy = rows["occupancy"]["mean_m"]
     oracle = rows["oracle"]["mean_m"]
+    zero = rows["zero"]["mean_m"] if "zero" in rows else None
+    paired = {(p["method"], p["reference"]): p for p in table_1.get("paired", [])}
     out: dict[str, Any] = {
         "best_method": None,
         "best_mean_m": None,
@@ -133,9 +176,21 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
         "gap_closed": None,
         "paper_reduction": PAPER_MHD_REDUCTION,
         "target_met": None,
+        "zero_mean_m": zero,
+        "headroom_zero_over_oracle": (
+            zero / oracle if zero is not None and oracle is not None and oracle > 0 else None
+        ),
+        "gap_closed_zero_to_oracle": None,
+        "claims": {},
         "statements": [],
     }
     statements: list[str] = out["statements"]
+    if zero is not None and oracle is not None:
+        ratio = out["headroom_zero_over_oracle"]
+        statements.append(
+            f"headroom: the zero costmap (goal cost only) {zero:.3f} m vs the oracle "
+            f"{oracle:.3f} m" + (f" ({ratio:.2f}x)" if ratio is not None else "")
+        )
     if not learned or occupancy is None:
         missing = [
             name
@@ -149,22 +204,39 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
         return out
     best = min(learned, key=lambda row: row["mean_m"])
     out["best_method"], out["best_mean_m"] = best["method"], best["mean_m"]
+    for key, pair in paired.items():
+        out["claims"][f"{key[0]} vs {key[1]}"] = pair["claim"]
     if occupancy <= 0:
         statements.append(f"occupancy's mean MHD is {occupancy:.3f} m: no reduction to compute")
         return out
     reduction = 1.0 - best["mean_m"] / occupancy
     out["reduction_vs_occupancy"] = reduction
-    out["target_met"] = reduction >= PAPER_MHD_REDUCTION
-    verdict = (
-        "meets"
-        if out["target_met"]
-        else f"MISSES (short by {100 * (PAPER_MHD_REDUCTION - reduction):.1f} points)"
-    )
+    versus = paired.get((best["method"], "occupancy"))
+    significant = versus is None or versus["claim"] == "improvement"
+    out["target_met"] = reduction >= PAPER_MHD_REDUCTION and significant
+    if reduction < PAPER_MHD_REDUCTION:
+        verdict = f"MISSES (short by {100 * (PAPER_MHD_REDUCTION - reduction):.1f} points)"
+    elif not significant:
+        verdict = "MISSES (its paired 95% CI holds 0)"
+    else:
+        verdict = "meets"
     statements.append(
         f"best IRL approximator: {best['method']} at {best['mean_m']:.3f} m vs occupancy "
         f"{occupancy:.3f} m: MHD reduction {100 * reduction:.1f}%, which {verdict} the paper's "
         f">= {100 * PAPER_MHD_REDUCTION:.0f}% target ({_seeds_phrase(best)})"
     )
+    for reference in PAIRED_REFERENCES:
+        pair = paired.get((best["method"], reference))
+        if pair is not None:
+            statements.append(paired_statement(pair))
+    if zero is not None and oracle is not None and zero - oracle > 0:
+        closed = (zero - best["mean_m"]) / (zero - oracle)
+        out["gap_closed_zero_to_oracle"] = closed
+        statements.append(
+            f"{best['method']} closes {100 * closed:.0f}% of the zero-to-oracle gap "
+            f"({zero:.3f} m -> {oracle:.3f} m)"
+        )
+    statements += _truth_statements(rows, best)
     fixed = rows["occupancy_fixed"]["mean_m"]
     out["occupancy_fixed_mean_m"] = fixed
     out["reduction_vs_occupancy_fixed"] = None
@@ -185,7 +257,7 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
         gap = (occupancy - best["mean_m"]) / (occupancy - oracle)
         out["gap_closed"] = gap
         statements.append(
-            f"it closes {100 * gap:.0f}% of the occupancy-to-oracle gap "
+            f"{best['method']} closes {100 * gap:.0f}% of the occupancy-to-oracle gap "
             f"({occupancy:.3f} m -> oracle {oracle:.3f} m)"
         )
         if gap > 1.0:
@@ -197,6 +269,26 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
                 "ceiling"
             )
     return out
+
+
+def paired_statement(pair: dict[str, Any]) -> str:
+    """One paired comparison in words; an improvement only where its interval excludes 0."""
+    low, high = pair["ci95_m"]
+    interval = f"[{low:+.3f}, {high:+.3f}]" if low is not None else "[n/a]"
+    head = (
+        f"{pair['method']} - {row_label(pair['reference'])}: {pair['difference_m']:+.3f} m, "
+        f"paired 95% CI {interval} over {pair['samples']} test samples"
+    )
+    if pair["claim"] == "improvement":
+        return f"{head}: an improvement (the CI excludes 0)"
+    if pair["claim"] == "worse":
+        return f"{head}: worse (the CI excludes 0)"
+    return f"{head}: the CI holds 0, so no improvement is claimed"
+
+
+def row_label(method: str) -> str:
+    """A row's name in Markdown and the report (``ROW_LABELS``, else the method)."""
+    return ROW_LABELS.get(method, method)
 
 
 def build_tables(
@@ -237,28 +329,44 @@ def render_markdown(tables: dict[str, Any]) -> str:
     lines = [
         f"## Table I: MHD to the expert on the test split (nu = {first['nu']:g})",
         "",
-        "| method | MHD [m], mean +- std over seeds | seeds | test samples | "
-        "per-sample std [m] | paper [m] |",
-        "|---|---|---|---|---|---|",
+        "| method | MHD [m], mean +- std over seeds | 95% CI [m] | seeds | test samples | "
+        "per-sample std [m] | truth Spearman | lethal AUROC | paper [m] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in first["rows"]:
         paper = PAPER_TABLE_ONE_MHD_M.get(row["method"])
         paper_cell = f"{paper[0]:.3f} +- {paper[1]:.3f}" if paper else "-"
+        label = row_label(row["method"])
         if row["mean_m"] is None:
-            lines.append(f"| {row['method']} | not evaluated | 0 | - | - | {paper_cell} |")
+            lines.append(f"| {label} | not evaluated | - | 0 | - | - | - | - | {paper_cell} |")
             continue
         spread = f"{row['std_m']:.3f}" if row["std_m"] is not None else "n/a"
+        low, high = row["ci95_m"]
+        interval = f"[{low:.3f}, {high:.3f}]" if low is not None else "n/a"
+        truth = row.get("truth") or {}
         lines.append(
-            f"| {row['method']} | {row['mean_m']:.3f} +- {spread} | {row['seeds']} | "
-            f"{row['samples']} | {row['per_sample_std_m']:.3f} | {paper_cell} |"
+            f"| {label} | {row['mean_m']:.3f} +- {spread} | {interval} | {row['seeds']} | "
+            f"{row['samples']} | {row['per_sample_std_m']:.3f} | "
+            f"{_number(truth.get('spearman'))} | {_number(truth.get('auroc_lethal'))} | "
+            f"{paper_cell} |"
         )
     lines += [
         "",
         "Paper (Table I, real ATV data, no oracle row): the best IRL approximator (resnet "
         "sigmoid, 1.794 m) reduces MHD by 44% vs occupancy (3.220 m). Seeds are "
-        "training seeds for the learned rows and evaluation files for occupancy and oracle; "
-        "the std over seeds is n/a with one seed.",
+        "training seeds for the learned rows and evaluation files for the others; "
+        "the std over seeds is n/a with one seed. The 95% CI is a bootstrap over training "
+        "seeds and test samples. Truth columns: mean over test samples of the Spearman "
+        "correlation of cost with the true cost (interior non-lethal cells) and of the AUROC of "
+        "lethal cells; '-' where undefined (a constant costmap) or not measured. The supervised "
+        "row is fit on the training split's true cost, which IRL never sees: a ceiling of what "
+        "one cell's features say, not a competitor.",
         *(f"- {note}" for note in first["notes"]),
+        "",
+        "### Paired differences (learned minus reference, same test samples)",
+        "",
+        *(f"- {paired_statement(pair)}" for pair in first.get("paired", [])),
+        *(["- none: no learned row beside a zero or occupancy row"] if not first.get("paired") else []),
         "",
         "### Results",
         "",
@@ -317,20 +425,115 @@ def run_seconds_per_sample(run: dict[str, Any]) -> float | None:
     return float(np.mean(kept)) / 1e3
 
 
-def _table_one_row(method: str, members: list[dict[str, Any]]) -> dict[str, Any]:
+def _table_one_row(
+    method: str, members: list[dict[str, Any]], ids: list[str] | None, seed: int
+) -> dict[str, Any]:
     means = [float(e["mean"]) for e in members]
     seeds = [e.get("settings", {}).get("train_seed") for e in members]
+    interval = bootstrap_mean_ci(_mhd_matrix(members, ids), seed=seed) if members else None
+    truths = [e["truth"] for e in members if e.get("truth")]
     return {
         "method": method,
+        "label": row_label(method),
         "mean_m": float(np.mean(means)) if means else None,
         "std_m": float(np.std(means, ddof=1)) if len(means) > 1 else None,
+        "ci95_m": [interval.low, interval.high] if interval is not None else [None, None],
+        "ci_over": (
+            "training seeds and test samples" if len(members) > 1 else "test samples"
+        ),
         "seeds": len(means),
         "train_seeds": seeds if method in LEARNED_ROWS else [],
         "per_seed_mean_m": means,
         "samples": int(members[0]["n"]) if members else 0,
         "per_sample_std_m": float(np.mean([float(e["std"]) for e in members])) if means else None,
+        "truth": {key: _mean_of(truths, key) for key in ("spearman", "auroc_lethal")}
+        if truths
+        else None,
         "sources": [_source(e) for e in members],
     }
+
+
+def _paired_row(
+    method: str,
+    reference: str,
+    members: list[dict[str, Any]],
+    references: list[dict[str, Any]],
+    ids: list[str] | None,
+    seed: int,
+) -> dict[str, Any]:
+    interval: Interval = paired_difference_ci(
+        _mhd_matrix(members, ids), _mhd_matrix(references, ids), seed=seed
+    )
+    return {
+        "method": method,
+        "reference": reference,
+        "difference_m": interval.estimate,
+        "ci95_m": [interval.low, interval.high],
+        "samples": interval.samples,
+        "seeds": len(members),
+        "claim": improvement_claim(interval),
+    }
+
+
+def _common_sample_ids(evaluations: list[dict[str, Any]], notes: list[str]) -> list[str] | None:
+    """The sample ids every evaluation holds, sorted (None: an evaluation has no per_sample)."""
+    sets = [
+        {str(row["sample_id"]) for row in e.get("per_sample", [])}
+        for e in evaluations
+        if e.get("per_sample")
+    ]
+    if not sets or len(sets) < len(evaluations):
+        return None
+    common = set.intersection(*sets)
+    if any(len(s) != len(common) for s in sets):
+        notes.append(
+            f"the evaluations hold different test samples; intervals and paired differences "
+            f"use the {len(common)} they share"
+        )
+    return sorted(common)
+
+
+def _mhd_matrix(members: list[dict[str, Any]], ids: list[str] | None) -> np.ndarray:
+    """[S, N]: each evaluation's per-sample MHD [m] in the order of ids (or its mean only)."""
+    if ids is None or not ids:
+        return np.array([[float(e["mean"])] for e in members])  # [S, 1]: no sample spread
+    rows = []
+    for evaluation in members:
+        by_id = {str(r["sample_id"]): float(r["mhd_m"]) for r in evaluation["per_sample"]}
+        rows.append([by_id[i] for i in ids])
+    return np.array(rows)  # [S, N]
+
+
+def _mean_of(truths: list[dict[str, Any]], key: str) -> float | None:
+    values = [float(t[key]) for t in truths if t.get(key) is not None]
+    return float(np.mean(values)) if values else None
+
+
+def _truth_statements(rows: dict[str, dict[str, Any]], best: dict[str, Any]) -> list[str]:
+    """The best learned row's truth metrics beside occupancy's and the supervised ceiling's."""
+    truth = best.get("truth") or {}
+    if truth.get("spearman") is None and truth.get("auroc_lethal") is None:
+        return []
+    parts = [
+        f"{best['method']} against the truth: Spearman {_number(truth.get('spearman'))}, "
+        f"lethal AUROC {_number(truth.get('auroc_lethal'))}"
+    ]
+    for key in ("occupancy", "supervised"):
+        other = rows.get(key, {}).get("truth") or {}
+        if other:
+            parts.append(
+                f"{row_label(key)}: Spearman {_number(other.get('spearman'))}, lethal AUROC "
+                f"{_number(other.get('auroc_lethal'))}"
+            )
+    ceiling = (rows.get("supervised", {}).get("truth") or {}).get("spearman")
+    statement = "; ".join(parts)
+    if ceiling and truth.get("spearman") is not None:
+        statement += f" ({truth['spearman'] / ceiling:.2f}x the ceiling's Spearman)"
+    return [statement]
+
+
+def _number(value: float | None) -> str:
+    return f"{value:.3f}" if value is not None else "-"
 
 
 def _table_two_row(
@@ -390,10 +593,15 @@ __all__ = [
     "PAPER_MHD_REDUCTION",
     "PAPER_SECONDS_PER_SAMPLE",
     "PAPER_TABLE_ONE_MHD_M",
+    "PAIRED_REFERENCES",
+    "ROW_LABELS",
+    "SUPERVISED_LABEL",
     "TABLE_ONE_ROWS",
     "build_tables",
+    "paired_statement",
     "render_markdown",
     "results",
+    "row_label",
     "row_of",
     "run_seconds_per_sample",
     "table_one",

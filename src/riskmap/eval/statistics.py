@@ -1,0 +1,256 @@
+"""Statistics of Table I as pure functions: bootstrap confidence intervals of a mean MHD, paired
+differences between two methods on the same test samples, and the quality of a costmap against
+the hidden truth (Spearman correlation, AUROC of lethal cells).
+
+Every bootstrap takes an explicit ``seed`` (``numpy.random.default_rng(seed)``), so a table is
+reproducible. Intervals are percentile bootstrap intervals (Efron and Tibshirani 1993, ch. 13):
+the ``(1 - level) / 2`` and ``(1 + level) / 2`` quantiles of the resampled statistic.
+
+Results of one method are a matrix ``values [S, N]``: S evaluations (training seeds of one
+approximator, or one row for a baseline) over the same N test samples, in one sample order. The
+resampling draws seeds and samples independently with replacement (a two-level bootstrap); the
+statistic is the mean of the resampled matrix. With S = 1 it is the plain bootstrap over samples.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+CONFIDENCE = 0.95
+"""Level of every interval Table I shows."""
+BOOTSTRAP_RESAMPLES = 2000
+"""Bootstrap resamples per interval."""
+BOOTSTRAP_SEED = 0
+"""Default seed of the bootstrap generator."""
+TRUTH_BORDER_CELLS = 10
+"""Cells left out on each side of a map by the truth metrics (the normalization's border)."""
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A statistic and its bootstrap confidence interval."""
+
+    estimate: float
+    """The statistic on the data itself (a mean MHD [m], or a mean difference [m])."""
+    low: float | None
+    """Lower bound; None when there is too little data to resample (N < 2)."""
+    high: float | None
+    """Upper bound; None when N < 2."""
+    level: float
+    """Confidence level, e.g. 0.95."""
+    seeds: int
+    """S, evaluations (training seeds) resampled."""
+    samples: int
+    """N, test samples resampled."""
+
+    def excludes_zero(self) -> bool:
+        """True where the whole interval lies on one side of 0 (a bound of exactly 0 does not)."""
+        if self.low is None or self.high is None:
+            return False
+        return self.high < 0.0 or self.low > 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON data."""
+        return {
+            "estimate": self.estimate,
+            "low": self.low,
+            "high": self.high,
+            "level": self.level,
+            "seeds": self.seeds,
+            "samples": self.samples,
+        }
+
+
+def bootstrap_mean_ci(
+    values: np.ndarray | Sequence[float] | Sequence[Sequence[float]],
+    level: float = CONFIDENCE,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> Interval:
+    """Mean of values [N] (or [S, N]: seeds x samples) with its bootstrap interval.
+
+    [S, N] draws S seeds and N samples with replacement per resample (the same sample columns for
+    every drawn seed: they are evaluations of the same test samples).
+    """
+    matrix = _matrix(values, "values")
+    _check_level(level, resamples)
+    rng = np.random.default_rng(seed)
+    estimate = float(matrix.mean())
+    seeds, samples = matrix.shape
+    if samples < 2:
+        return Interval(estimate, None, None, level, seeds, samples)
+    rows = rng.integers(0, seeds, size=(resamples, seeds))  # [R, S]
+    columns = rng.integers(0, samples, size=(resamples, samples))  # [R, N]
+    draws = _resampled_means(matrix, rows, columns)  # [R]
+    low, high = _quantiles(draws, level)
+    return Interval(estimate, low, high, level, seeds, samples)
+
+
+def paired_difference_ci(
+    a: np.ndarray | Sequence[float] | Sequence[Sequence[float]],
+    b: np.ndarray | Sequence[float] | Sequence[Sequence[float]],
+    level: float = CONFIDENCE,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> Interval:
+    """mean(a) - mean(b) with a paired bootstrap interval.
+
+    a: [N] or [S_a, N], b: [N] or [S_b, N], column j of both the same test sample. Each resample
+    draws one set of N sample columns for both (the pairing) and seeds of a and of b
+    independently. A negative difference of MHDs is an improvement of a over b.
+    """
+    first, second = _matrix(a, "a"), _matrix(b, "b")
+    if first.shape[1] != second.shape[1]:
+        raise ValueError(
+            f"a and b must hold the same test samples (columns); got {first.shape[1]} and "
+            f"{second.shape[1]}"
+        )
+    _check_level(level, resamples)
+    rng = np.random.default_rng(seed)
+    estimate = float(first.mean() - second.mean())
+    samples = first.shape[1]
+    seeds = max(first.shape[0], second.shape[0])
+    if samples < 2:
+        return Interval(estimate, None, None, level, seeds, samples)
+    rows_a = rng.integers(0, first.shape[0], size=(resamples, first.shape[0]))  # [R, S_a]
+    rows_b = rng.integers(0, second.shape[0], size=(resamples, second.shape[0]))  # [R, S_b]
+    columns = rng.integers(0, samples, size=(resamples, samples))  # [R, N]
+    draws = _resampled_means(first, rows_a, columns) - _resampled_means(second, rows_b, columns)
+    low, high = _quantiles(draws, level)
+    return Interval(estimate, low, high, level, seeds, samples)
+
+
+def improvement_claim(difference: Interval) -> str:
+    """What a paired MHD difference (method minus reference) lets one say.
+
+    ``"improvement"`` where the interval lies below 0, ``"worse"`` where it lies above, and
+    ``"no claim"`` where it holds 0 (or could not be computed).
+    """
+    if not difference.excludes_zero():
+        return "no claim"
+    return "improvement" if difference.estimate < 0 else "worse"
+
+
+def interior_mask(shape: tuple[int, int], border: int = TRUTH_BORDER_CELLS) -> np.ndarray:
+    """bool [nx, ny]: True away from the ``border``-cell frame of the map."""
+    nx, ny = shape
+    if border < 0 or 2 * border >= min(nx, ny):
+        raise ValueError(
+            f"border must be in [0, {(min(nx, ny) - 1) // 2}] cells for a {nx} x {ny} map, "
+            f"got {border}"
+        )
+    mask = np.zeros((nx, ny), dtype=bool)
+    mask[border : nx - border, border : ny - border] = True
+    return mask
+
+
+def truth_spearman(
+    cost: np.ndarray, truth_cost: np.ndarray, lethal: np.ndarray, border: int = TRUTH_BORDER_CELLS
+) -> float | None:
+    """Spearman rank correlation between a costmap and the true cost, over interior non-lethal
+    cells.
+
+    cost, truth_cost: float [nx, ny]; lethal: bool [nx, ny]. None where it is undefined (fewer
+    than 2 cells, or either map constant over them, as the zero costmap is).
+    """
+    from scipy.stats import spearmanr
+
+    cells = _interior(cost, truth_cost, lethal, border) & ~np.asarray(lethal, dtype=bool)
+    x = np.asarray(cost, dtype=np.float64)[cells]
+    y = np.asarray(truth_cost, dtype=np.float64)[cells]
+    if x.size < 2 or np.ptp(x) == 0.0 or np.ptp(y) == 0.0:
+        return None
+    return float(spearmanr(x, y).statistic)
+
+
+def truth_auroc_lethal(
+    cost: np.ndarray, lethal: np.ndarray, border: int = TRUTH_BORDER_CELLS
+) -> float | None:
+    """AUROC of the cost as a score of lethal cells against the other interior cells.
+
+    The Mann-Whitney statistic U / (n_lethal n_other) with average ranks (a tie counts one half):
+    the chance that a random lethal cell costs more than a random other one. cost: float [nx, ny];
+    lethal: bool [nx, ny]. None where the interior holds no lethal cell or no other cell.
+    """
+    from scipy.stats import rankdata
+
+    cells = _interior(cost, cost, lethal, border)
+    scores = np.asarray(cost, dtype=np.float64)[cells]
+    positive = np.asarray(lethal, dtype=bool)[cells]
+    n_pos, n_neg = int(positive.sum()), int((~positive).sum())
+    if n_pos == 0 or n_neg == 0:
+        return None
+    ranks = rankdata(scores)  # average ranks, 1-based
+    u = ranks[positive].sum() - n_pos * (n_pos + 1) / 2.0
+    return float(u / (n_pos * n_neg))
+
+
+def mean_defined(values: Sequence[float | None]) -> tuple[float | None, int]:
+    """(mean of the values that are not None, how many there were); (None, 0) for none."""
+    kept = [float(v) for v in values if v is not None]
+    return (float(np.mean(kept)) if kept else None), len(kept)
+
+
+def _interior(
+    cost: np.ndarray, truth_cost: np.ndarray, lethal: np.ndarray, border: int
+) -> np.ndarray:
+    shapes = {np.shape(cost), np.shape(truth_cost), np.shape(lethal)}
+    if len(shapes) != 1 or len(np.shape(cost)) != 2:
+        raise ValueError(
+            f"cost, truth cost and lethal must be maps [nx, ny] of one shape; got "
+            f"{[np.shape(cost), np.shape(truth_cost), np.shape(lethal)]}"
+        )
+    if not np.all(np.isfinite(cost)):
+        raise ValueError("cost holds non-finite values")
+    nx, ny = np.shape(cost)
+    return interior_mask((nx, ny), border)
+
+
+def _matrix(values: Any, name: str) -> np.ndarray:
+    matrix = np.asarray(values, dtype=np.float64)
+    if matrix.ndim == 1:
+        matrix = matrix[None, :]
+    if matrix.ndim != 2 or matrix.shape[0] < 1 or matrix.shape[1] < 1:
+        raise ValueError(f"{name} must be [N] or [S, N] with S, N >= 1, got {matrix.shape}")
+    if not np.all(np.isfinite(matrix)):
+        raise ValueError(f"{name} holds non-finite values")
+    return matrix
+
+
+def _check_level(level: float, resamples: int) -> None:
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    if resamples < 1:
+        raise ValueError(f"resamples must be >= 1, got {resamples!r}")
+
+
+def _resampled_means(matrix: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """matrix [S, N], rows [R, S], columns [R, N] -> [R]: the mean of each resampled matrix."""
+    picked = matrix[rows]  # [R, S, N]
+    picked = np.take_along_axis(picked, columns[:, None, :], axis=2)  # [R, S, N]
+    return picked.mean(axis=(1, 2))
+
+
+def _quantiles(draws: np.ndarray, level: float) -> tuple[float, float]:
+    low, high = np.quantile(draws, [(1.0 - level) / 2.0, (1.0 + level) / 2.0])
+    return float(low), float(high)
+
+
+__all__ = [
+    "BOOTSTRAP_RESAMPLES",
+    "BOOTSTRAP_SEED",
+    "CONFIDENCE",
+    "TRUTH_BORDER_CELLS",
+    "Interval",
+    "bootstrap_mean_ci",
+    "improvement_claim",
+    "interior_mask",
+    "mean_defined",
+    "paired_difference_ci",
+    "truth_auroc_lethal",
+    "truth_spearman",
+]
