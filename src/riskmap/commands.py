@@ -29,6 +29,14 @@ def add_commands(commands: Any) -> None:
     simulate.add_argument("--preset", default="demo", help="tiny, demo or paper")
     simulate.add_argument("--seed", type=int, default=0, help="dataset seed (integer >= 0)")
     simulate.add_argument("--split", default="train", choices=("train", "test"))
+    simulate.add_argument(
+        "--driving-s",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="accepted driving time of the split [s] (default: the preset's); e.g. a small "
+        "validation split: --split test --seed 1 --driving-s 30",
+    )
     simulate.set_defaults(handler=_simulate)
 
     dataset = commands.add_parser("dataset", help="inspect a dataset split folder")
@@ -56,6 +64,15 @@ def add_commands(commands: Any) -> None:
     train.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--out", required=True, type=Path, help="the run's folder")
+    train.add_argument(
+        "--val-data",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="validation split for the logged validation MHD, of worlds disjoint from --data "
+        "(e.g. riskmap simulate --split test --seed 1); without it the log says it validates "
+        "on training samples",
+    )
     train.add_argument(
         "--resume", action="store_true", help="continue the run in --out (if it has begun)"
     )
@@ -107,6 +124,13 @@ def _simulate(args: argparse.Namespace) -> int:
     config = SimulationConfig.from_preset(args.preset)
     if args.seed < 0:
         raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.driving_s is not None:
+        import math
+        from dataclasses import replace
+
+        if not (math.isfinite(args.driving_s) and args.driving_s > 0):
+            raise ValueError(f"--driving-s must be a time > 0 [s], got {args.driving_s}")
+        config = replace(config, driving_s=config.driving_s | {args.split: args.driving_s})
     total = config.driving_s[args.split]
     with tqdm(total=total, unit="s", desc=f"simulate {args.split}", leave=True) as bar:
 
@@ -164,6 +188,7 @@ def _train(args: argparse.Namespace) -> int:
         seed=args.seed,
         algo=args.algo,
     )
+    validation, validation_on = _validation_samples(args, data, config.validation_samples)
     run = Path(args.out)
     checkpoint = run / CHECKPOINT_NAME
     if checkpoint.exists() and not args.resume:
@@ -190,7 +215,8 @@ def _train(args: argparse.Namespace) -> int:
             "mismatch": sum(m.mismatch * m.samples for m in steps) / len(samples),
             "ess": _mean_or_none([m.ess for m in steps], [m.samples for m in steps]),
             "ms_per_sample": 1e3 * sum(m.seconds for m in steps) / len(samples),
-            "validation_mhd_m": trainer.validation_mhd(samples),
+            "validation_mhd_m": trainer.validation_mhd(validation),
+            "validation_on": validation_on,
         }
         state = trainer.state_dict() | {
             "normalization": data.stats.to_json() if data.stats is not None else None,
@@ -200,13 +226,61 @@ def _train(args: argparse.Namespace) -> int:
         _append_jsonl(run / LOG_NAME, entry)
         if scalars is not None:
             for name, value in entry.items():
-                if name != "epoch" and value is not None:
+                if name != "epoch" and isinstance(value, int | float):
                     scalars.add_scalar(f"train/{name}", value, trainer.epoch)
             scalars.flush()
         print(json.dumps(entry))
     if scalars is not None:
         scalars.close()
     return 0
+
+
+def _validation_samples(args: argparse.Namespace, train: Any, count: int) -> tuple[list[Any], str]:
+    """(count validation samples spread evenly over the split, what they are, for the log).
+
+    With --val-data: that split, standardized with the training statistics; refused if it is
+    the training folder, has other features, or shares a world with it (by the splits'
+    simulate reports, where both have one) or a sample id. Without: the first training
+    samples, and the log says so.
+    """
+    import numpy as np
+
+    from riskmap.data.dataset import DrivingDataset
+
+    if args.val_data is None:
+        chosen = [train[i] for i in range(min(count, len(train)))]
+        return chosen, f"training samples ({len(chosen)}; no --val-data: not held out)"
+    val_dir, train_dir = Path(args.val_data), Path(args.data)
+    if val_dir.resolve() == train_dir.resolve():
+        raise ValueError(f"--val-data {val_dir} is the training folder; pass a held-out split")
+    try:
+        val = DrivingDataset(val_dir, stats=train.stats)
+    except ValueError as error:
+        raise ValueError(f"cannot read --val-data {val_dir}: {error}") from error
+    if len(val) == 0:
+        raise ValueError(f"--val-data {val_dir} holds no samples")
+    shared_worlds = sorted(set(_worlds(val_dir)) & set(_worlds(train_dir)))
+    shared_ids = sorted(set(val.sample_ids) & set(train.sample_ids))
+    if shared_worlds or shared_ids:
+        raise ValueError(
+            f"--val-data {val_dir} shares worlds {shared_worlds} / samples {shared_ids[:3]} with "
+            f"the training split {train_dir}; simulate it at another --seed or --split"
+        )
+    picks = np.unique(np.linspace(0, len(val) - 1, min(count, len(val))).round().astype(int))
+    chosen = [val[int(i)] for i in picks]
+    worlds = _worlds(val_dir)
+    where = f", worlds {worlds}" if worlds else ""
+    return chosen, f"{val_dir} ({len(chosen)} of {len(val)} samples{where}; held out)"
+
+
+def _worlds(split: Path) -> list[int]:
+    """World seeds a simulated split was made in (its simulate_report.json), else []."""
+    from riskmap.sim.generate import REPORT_FILE
+
+    path = split / REPORT_FILE
+    if not path.is_file():
+        return []
+    return [int(w) for w in json.loads(path.read_text(encoding="utf-8")).get("worlds", [])]
 
 
 def _tensorboard(folder: Path, first_step: int) -> Any:

@@ -9,9 +9,10 @@ that exists is whole), and the cheap steps (evaluate, tables, report) are recomp
 The folder it fills (``riskmap report`` reads the same layout)::
 
     OUT/data/train, OUT/data/test        dataset splits (riskmap simulate)
+    OUT/data/val                         a small validation split of other worlds (train --val-data)
     OUT/runs/<model>[-seed<s>]/          IRL runs (seed 0 has no suffix), with their evaluations
     OUT/runs/<model>_vi/                 the value-iteration baseline (Table II)
-    OUT/baselines/                       occupancy and oracle evaluations
+    OUT/baselines/                       zero, occupancy, oracle and supervised evaluations
     OUT/navigation/nav_*.json            closed-loop drives (riskmap navigate), one per method
     OUT/tables/                          Tables I, II (table.md/json) and III (nav_table.json)
     OUT/report/index.html                the report
@@ -25,13 +26,23 @@ from pathlib import Path
 NAV_NUS: tuple[float, ...] = (-0.9, 0.0, 0.9)
 """Risk levels the learned costmap drives the course at (the paper's Table III)."""
 
+VAL_SEED = 1
+"""Dataset seed of the validation split: a held-out ("test" kind, odd world seeds) split at
+another seed than the test split's 0, so its worlds are neither training nor test worlds."""
+
+BASELINES: tuple[str, ...] = ("zero", "occupancy", "occupancy_fixed", "oracle", "supervised")
+"""``evaluate --method`` rows beside the learned runs: the zero floor, both occupancy baselines,
+the oracle, and the supervised ceiling (fit on the training split's truth)."""
+
 
 @dataclass(frozen=True)
 class PipelinePlan:
     """The size of every stage of one experiment."""
 
     data_preset: str
-    """``riskmap simulate --preset`` for both splits."""
+    """``riskmap simulate --preset`` for every split."""
+    val_driving_s: float
+    """Driving time of the validation split [s] (``simulate --driving-s``): a few samples."""
     models: tuple[str, ...]
     """Approximators trained by IRL (Table I rows)."""
     train_seeds: tuple[int, ...]
@@ -55,6 +66,7 @@ class PipelinePlan:
 PLANS: dict[str, PipelinePlan] = {
     "tiny": PipelinePlan(
         data_preset="tiny",
+        val_driving_s=8.0,
         models=("resnet_sigmoid", "linear"),
         train_seeds=(0,),
         epochs=2,
@@ -67,6 +79,7 @@ PLANS: dict[str, PipelinePlan] = {
     ),
     "demo": PipelinePlan(
         data_preset="demo",
+        val_driving_s=20.0,
         models=("resnet_sigmoid", "linear"),
         train_seeds=(0,),
         epochs=5,
@@ -79,6 +92,7 @@ PLANS: dict[str, PipelinePlan] = {
     ),
     "paper": PipelinePlan(
         data_preset="paper",
+        val_driving_s=120.0,
         models=("linear", "linear_sigmoid", "resnet", "resnet_sigmoid"),
         train_seeds=(0, 1, 2),
         epochs=10,
@@ -102,7 +116,8 @@ def pipeline_steps(plan: PipelinePlan, out: Path) -> list[list[str]]:
     """Every `riskmap` command of the experiment, in order (argv lists without ``riskmap``)."""
     data, runs, baselines = out / "data", out / "runs", out / "baselines"
     train, test, navigation = data / "train", data / "test", out / "navigation"
-    size = ["--ensemble", str(plan.ensemble), "--resume"]
+    val = data / "val"
+    size = ["--ensemble", str(plan.ensemble), "--val-data", str(val), "--resume"]
     learned = [
         (model, seed, runs / run_name(model, seed))
         for model in plan.models
@@ -112,6 +127,10 @@ def pipeline_steps(plan: PipelinePlan, out: Path) -> list[list[str]]:
     steps: list[list[str]] = [
         ["simulate", "--out", str(train), "--preset", plan.data_preset],
         ["simulate", "--out", str(test), "--preset", plan.data_preset, "--split", "test"],
+        [
+            *("simulate", "--out", str(val), "--preset", plan.data_preset, "--split", "test"),
+            *("--seed", str(VAL_SEED), "--driving-s", f"{plan.val_driving_s:g}"),
+        ],
         ["dataset", "stats", str(train)],
     ]
     for model, seed, run in learned:
@@ -120,8 +139,11 @@ def pipeline_steps(plan: PipelinePlan, out: Path) -> list[list[str]]:
     options = ["--model", plan.vi_model, "--algo", "vi", "--epochs", str(plan.vi_epochs)]
     steps.append(["train", "--data", str(train), *options, *size, "--out", str(vi_run)])
     steps += [["evaluate", "--run", str(run), "--data", str(test)] for _, _, run in learned]
-    for method in ("occupancy", "occupancy_fixed", "oracle"):
-        steps.append(["evaluate", "--method", method, "--data", str(test), "--out", str(baselines)])
+    for method in BASELINES:
+        fit = ["--train", str(train)] if method in ("occupancy", "supervised") else []
+        steps.append(
+            ["evaluate", "--method", method, "--data", str(test), *fit, "--out", str(baselines)]
+        )
     tables = ["table", "--runs", *(str(run) for _, _, run in learned), str(vi_run)]
     steps.append([*tables, str(baselines), "--out", str(out / "tables")])
     steps += _navigation_steps(plan, train, runs / run_name(plan.nav_model, 0), navigation)

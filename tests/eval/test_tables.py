@@ -209,9 +209,11 @@ def test_an_identical_learned_and_occupancy_result_claims_no_improvement() -> No
     assert out["claims"] == {"resnet_sigmoid vs occupancy": "no claim"}
     assert out["target_met"] is False
     assert any("no improvement is claimed" in s for s in out["statements"])
-    assert "no improvement is claimed" in render_markdown(build_tables(
-        [_per_sample("occupancy", values), _per_sample("learned", values, "resnet_sigmoid")], []
-    ))
+    assert "no improvement is claimed" in render_markdown(
+        build_tables(
+            [_per_sample("occupancy", values), _per_sample("learned", values, "resnet_sigmoid")], []
+        )
+    )
 
 
 def test_a_large_reduction_whose_paired_ci_holds_zero_misses_the_target() -> None:

@@ -24,6 +24,7 @@ import torch
 from riskmap.costmaps.costmapper import Costmapper
 from riskmap.data.normalization import NormalizationStats
 
+
 @dataclass(frozen=True)
 class SupervisedConfig:
     """The per-cell ridge regression of the supervised ceiling."""

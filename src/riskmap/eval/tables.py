@@ -366,7 +366,7 @@ def render_markdown(tables: dict[str, Any]) -> str:
         "### Paired differences (learned minus reference, same test samples)",
         "",
         *(f"- {paired_statement(pair)}" for pair in first.get("paired", [])),
-        *(["- none: no learned row beside a zero or occupancy row"] if not first.get("paired") else []),
+        *([] if first.get("paired") else ["- none: no learned row beside a zero or occupancy row"]),
         "",
         "### Results",
         "",
@@ -438,9 +438,7 @@ def _table_one_row(
         "mean_m": float(np.mean(means)) if means else None,
         "std_m": float(np.std(means, ddof=1)) if len(means) > 1 else None,
         "ci95_m": [interval.low, interval.high] if interval is not None else [None, None],
-        "ci_over": (
-            "training seeds and test samples" if len(members) > 1 else "test samples"
-        ),
+        "ci_over": ("training seeds and test samples" if len(members) > 1 else "test samples"),
         "seeds": len(means),
         "train_seeds": seeds if method in LEARNED_ROWS else [],
         "per_seed_mean_m": means,
@@ -590,10 +588,10 @@ def _yes(flag: bool) -> str:
 
 __all__ = [
     "LEARNED_ROWS",
+    "PAIRED_REFERENCES",
     "PAPER_MHD_REDUCTION",
     "PAPER_SECONDS_PER_SAMPLE",
     "PAPER_TABLE_ONE_MHD_M",
-    "PAIRED_REFERENCES",
     "ROW_LABELS",
     "SUPERVISED_LABEL",
     "TABLE_ONE_ROWS",

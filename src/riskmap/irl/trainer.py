@@ -66,7 +66,8 @@ class TrainConfig:
     grad_clip: float | None = None
     """Clip the parameters' gradient norm to this (None: no clipping, as at ICRA)."""
     validation_samples: int = 8
-    """Samples of the training set on which the learner's MHD is measured each epoch."""
+    """Samples on which the learner's MHD is measured each epoch (``riskmap train`` takes them
+    from ``--val-data``, a split of other worlds, else from the training set)."""
     seed: int = 0
     """Seeds the initialization, member draws, sample order and MPPI noise."""
     algo: Literal["mppi", "vi"] = "mppi"
