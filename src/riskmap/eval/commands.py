@@ -453,8 +453,16 @@ def _costmap_writer(folder: Path, test: Any) -> Any:
                 arrays["members"] = members[b].numpy().astype(np.float16)  # [E, nx, ny]
             buffer = io.BytesIO()
             np.savez(buffer, allow_pickle=False, **arrays)
-            data = buffer.getvalue()
-            write_atomic(folder / f"{sample['sample_id']}.npz", lambda f, d=data: f.write(d))
+            write_atomic(folder / f"{sample['sample_id']}.npz", _writer_of(buffer.getvalue()))
+
+    return write
+
+
+def _writer_of(data: bytes) -> Any:
+    """A ``write_atomic`` callback writing these bytes."""
+
+    def write(handle: Any) -> None:
+        handle.write(data)
 
     return write
 

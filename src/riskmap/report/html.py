@@ -83,25 +83,48 @@ def _tables_section(root: Path, out: Path) -> str:
     )
     rows = [r for r in tables["table_1"]["rows"] if r.get("mean_m") is not None]
     figure = out / "table1.png"
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig, ax = plt.subplots(figsize=(8, 3.6))
     names = [r["method"] for r in rows]
     means = [r["mean_m"] for r in rows]
-    spread = [
-        (r.get("per_sample_std_m") or 0.0) / math.sqrt(max(r.get("samples") or 1, 1)) for r in rows
-    ]
-    colours = [
-        "#999999" if n.startswith("occupancy") else "#2a9d8f" if n == "oracle" else "#e76f51"
-        for n in names
-    ]
-    ax.bar(names, means, yerr=spread, color=colours, capsize=4)
+    spread = np.array([_interval_bars(r) for r in rows]).T.reshape(2, len(rows))  # [2, rows]
+    colours = [_TABLE_ONE_COLOURS.get(n, _TABLE_ONE_COLOURS["learned"]) for n in names]
+    labels = [_TABLE_ONE_SHORT.get(n, n) for n in names]
+    ax.bar(labels, means, yerr=spread, color=colours, capsize=4)
+    ax.tick_params(axis="x", labelrotation=20, labelsize=8)
     ax.set_ylabel("MHD to the expert [m]")
-    ax.set_title("Table I: MHD on the test split (error bars: standard error over samples)")
+    ax.set_title("Table I: MHD on the test split (error bars: 95% bootstrap CI)")
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     fig.savefig(figure, dpi=110)
     plt.close(fig)
     body = f'<img src="{figure.name}" alt="Table I">' + f"<pre>{html.escape(markdown)}</pre>"
     return _section("Tables I and II", body)
+
+
+_TABLE_ONE_COLOURS: dict[str, str] = {
+    "zero": "#555555",
+    "occupancy": "#999999",
+    "occupancy_fixed": "#bbbbbb",
+    "oracle": "#2a9d8f",
+    "supervised": "#8ab17d",
+    "learned": "#e76f51",
+}
+"""Bar colours of Table I: controls in greys and greens, IRL approximators in orange."""
+
+_TABLE_ONE_SHORT: dict[str, str] = {
+    "zero": "zero (floor)",
+    "supervised": "supervised (ceiling,\nsees the truth)",
+}
+"""Bar labels where the row's full label is too long for the axis."""
+
+
+def _interval_bars(row: dict[str, Any]) -> tuple[float, float]:
+    """(below, above) the mean [m] of a row's 95% CI; the standard error where it has none."""
+    low, high = (row.get("ci95_m") or [None, None])[:2]
+    if low is None or high is None:
+        error = (row.get("per_sample_std_m") or 0.0) / math.sqrt(max(row.get("samples") or 1, 1))
+        return error, error
+    return max(row["mean_m"] - low, 0.0), max(high - row["mean_m"], 0.0)
 
 
 def _training_section(root: Path, out: Path) -> str:
@@ -115,7 +138,9 @@ def _training_section(root: Path, out: Path) -> str:
         epochs = [e["epoch"] for e in entries]
         for ax, key in zip(axes, ("mismatch", "validation_mhd_m", "ms_per_sample"), strict=True):
             ax.plot(epochs, [e.get(key) for e in entries], marker="o", label=name)
-    titles = ("visitation mismatch 0.5|D_E - D_L|", "validation MHD [m]", "ms per sample")
+    held_out = all("held out" in str(e.get("validation_on", "")) for v in logs.values() for e in v)
+    where = "held-out worlds" if held_out else "some on training samples"
+    titles = ("visitation mismatch 0.5|D_E - D_L|", f"validation MHD [m] ({where})", "ms/sample")
     for ax, title in zip(axes, titles, strict=True):
         ax.set_title(title)
         ax.set_xlabel("epoch")
@@ -124,7 +149,10 @@ def _training_section(root: Path, out: Path) -> str:
     fig.tight_layout()
     fig.savefig(figure, dpi=110)
     plt.close(fig)
-    return _section("Training curves", f'<img src="{figure.name}" alt="training curves">')
+    used = sorted({str(e.get("validation_on", "not recorded")) for v in logs.values() for e in v})
+    text = "".join(f"<li>validation: {html.escape(u)}</li>" for u in used)
+    body = f'<img src="{figure.name}" alt="training curves"><ul>{text}</ul>'
+    return _section("Training curves", body)
 
 
 def _scene_section(root: Path, out: Path) -> str:
