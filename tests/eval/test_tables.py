@@ -269,3 +269,18 @@ def test_truth_metrics_reach_the_rows_and_the_results() -> None:
     assert [p["reference"] for p in table["paired"]] == ["occupancy"]  # never vs supervised
     statements = results(table)["statements"]
     assert any("0.50x the ceiling's Spearman" in s for s in statements)
+
+
+def test_a_learner_no_better_than_the_floor_is_said_so() -> None:
+    zero = [0.5, 0.6, 0.7, 0.8]
+    evaluations = [
+        _per_sample("zero", zero),
+        _per_sample("oracle", [0.6, 0.7, 0.8, 0.9]),  # worse than zero: no headroom
+        _per_sample("occupancy", [2.0, 2.2, 2.1, 2.3]),
+        _per_sample("learned", zero, "resnet_sigmoid"),
+    ]
+    out = results(table_one(evaluations))
+    assert out["beats_floor"] is False and out["claims"]["resnet_sigmoid vs zero"] == "no claim"
+    assert any("not shown better than the zero costmap" in s for s in out["statements"])
+    assert any("no headroom" in s for s in out["statements"])
+    assert out["gap_closed_zero_to_oracle"] is None

@@ -117,6 +117,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     _check_flag_nu(args.nu, check_nu)
     out_dir = _output_folder(args)
     has_truth = _has_truth(Path(args.data))
+    test = _open_test(Path(args.data), with_truth=has_truth)
     if args.truth_metrics and not has_truth:
         raise ValueError(
             f"--truth-metrics: test folder {args.data} has no truth files (truth/<sample_id>.npz); "
@@ -125,7 +126,6 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.method == "oracle" and not has_truth:
         raise ValueError(f"--method oracle needs the true cost; test folder {args.data} has none")
     costmaps_dir = _costmaps_folder(args.save_costmaps) if args.save_costmaps else None
-    test = _open_test(Path(args.data), with_truth=has_truth)
     mppi = MPPIConfig.irl().with_(num_samples=args.samples, iterations=args.iterations)
     if args.method == "learned":
         costmapper, extra = _learned(Path(args.run), test)

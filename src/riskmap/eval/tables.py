@@ -229,12 +229,24 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
         pair = paired.get((best["method"], reference))
         if pair is not None:
             statements.append(paired_statement(pair))
+    floor = paired.get((best["method"], "zero"))
+    out["beats_floor"] = None if floor is None else floor["claim"] == "improvement"
+    if floor is not None and not out["beats_floor"]:
+        statements.append(
+            f"{best['method']} is not shown better than the zero costmap (the floor, which knows "
+            f"no terrain): what it gains over occupancy is not evidence of learned terrain cost"
+        )
     if zero is not None and oracle is not None and zero - oracle > 0:
         closed = (zero - best["mean_m"]) / (zero - oracle)
         out["gap_closed_zero_to_oracle"] = closed
         statements.append(
             f"{best['method']} closes {100 * closed:.0f}% of the zero-to-oracle gap "
             f"({zero:.3f} m -> {oracle:.3f} m)"
+        )
+    elif zero is not None and oracle is not None:
+        statements.append(
+            f"the oracle ({oracle:.3f} m) is not better than the zero costmap ({zero:.3f} m): "
+            f"this split leaves no headroom, the zero-to-oracle gap closed is undefined"
         )
     statements += _truth_statements(rows, best)
     fixed = rows["occupancy_fixed"]["mean_m"]
