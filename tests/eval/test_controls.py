@@ -58,7 +58,7 @@ def test_the_supervised_fit_recovers_a_cost_its_features_express() -> None:
         raw = torch.from_numpy(rng.normal(0.0, 1.0, size=(3, 24, 24)).astype(np.float32))
         z = stats.apply(raw).double()
         pairs.append((raw, 1.0 + 2.0 * z[0] - z[1] * z[2]))
-    config = SupervisedConfig(ridge=0.0, border_cells=2, cell_stride=1)
+    config = SupervisedConfig(kind="ridge", ridge=0.0, border_cells=2, cell_stride=1)
     mapper = fit_supervised(pairs, stats, config)
     # terms: 1, z0, z1, z2, z0z0, z0z1, z0z2, z1z1, z1z2, z2z2
     expected = [1.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0]
@@ -68,6 +68,15 @@ def test_the_supervised_fit_recovers_a_cost_its_features_express() -> None:
     assert polynomial_terms(torch.zeros(5, 3), 1).shape == (5, 4)
     with pytest.raises(ValueError, match="degree"):
         SupervisedConfig(degree=3)
+    with pytest.raises(ValueError, match="kind"):
+        SupervisedConfig(kind="forest")
+    # the default per-cell MLP learns the same cost closely, and again from its seed
+    mlp = SupervisedConfig(border_cells=2, cell_stride=1, steps=400, batch_cells=1024)
+    first, again = fit_supervised(pairs, stats, mlp), fit_supervised(pairs, stats, mlp)
+    target = pairs[1][1].clamp_min(0.0).float()[2:-2, 2:-2]
+    fitted = first.costmap(pairs[1][0][None])[0][2:-2, 2:-2]
+    assert float(((fitted - target) ** 2).mean()) < 0.05 * float(target.var())
+    assert torch.equal(fitted, again.costmap(pairs[1][0][None])[0][2:-2, 2:-2])
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +113,7 @@ def test_evaluations_carry_their_interval_and_truth_metrics(controls: dict[str, 
     supervised = json.loads(controls["supervised"].read_text())
     assert supervised["settings"]["label"] == SUPERVISED_LABEL
     assert supervised["settings"]["fit_samples"] > 0
-    assert len(supervised["settings"]["supervised_weights"]) == 1 + 12 + 78
+    assert supervised["settings"]["supervised"]["kind"] == "mlp"
 
 
 def test_saved_costmaps_are_the_evaluated_ones_with_members_for_ensembles(

@@ -4,14 +4,18 @@ IRL never sees the truth; this does, so it is no competitor of the learned costm
 much of the true cost the features of one cell can express: Table I's "supervised (ceiling, sees
 the truth)" row (``riskmap.eval.tables.SUPERVISED_LABEL``).
 
-The model: ridge regression of the true cost on a degree-2 polynomial of the standardized
-features of the cell (1, x_i, x_i x_j for i <= j: 91 terms for 12 layers), fit in closed form,
-    w = (X^T X + ridge * M * I')^{-1} X^T y,
-over the interior cells (``border_cells`` left out, every ``cell_stride``-th cell) of every
-training sample, with M the number of cells and I' the identity without the intercept. It is
-deterministic (no seed) and takes seconds. Degree 2 lets it express interactions such as tall
-*and* dense (grass) against tall and sparse (an obstacle) that a linear model cannot; it sees no
-neighbouring cells, unlike the resnet approximators.
+Training cells are the interior cells (``border_cells`` left out, every ``cell_stride``-th cell)
+of every training sample; the input is the cell's standardized features (the training split's
+statistics), the target its true cost (lethal cells included, at their cost). Two kinds:
+
+- ``"mlp"`` (the default): a per-cell multilayer perceptron (C -> hidden -> hidden -> 1, ReLU)
+  trained with an MSE loss by Adam on minibatches of cells drawn from a seeded generator: the
+  same input as the networks, no neighbours, as flexible as one cell's features allow. On the
+  demo split it ranks cells better than ridge (Spearman 0.38 vs 0.32 over 49 test samples), so
+  ridge would understate the ceiling. Deterministic for a seed (fit on one thread); seconds.
+- ``"ridge"``: ridge regression on a degree-2 polynomial of the features (1, x_i, x_i x_j for
+  i <= j: 91 terms for 12 layers) in closed form, w = (X^T X + ridge * M * I')^{-1} X^T y, with M
+  the number of cells and I' the identity without the intercept. No seed.
 """
 
 from __future__ import annotations
@@ -24,11 +28,26 @@ import torch
 from riskmap.costmaps.costmapper import Costmapper
 from riskmap.data.normalization import NormalizationStats
 
+SUPERVISED_KINDS = ("mlp", "ridge")
+"""What ``SupervisedConfig.kind`` accepts."""
+
 
 @dataclass(frozen=True)
 class SupervisedConfig:
-    """The per-cell ridge regression of the supervised ceiling."""
+    """The per-cell regressor of the supervised ceiling."""
 
+    kind: str = "mlp"
+    """``"mlp"`` (per-cell perceptron, MSE) or ``"ridge"`` (closed-form polynomial ridge)."""
+    hidden: int = 32
+    """Units of each of the MLP's two hidden layers."""
+    steps: int = 600
+    """Adam steps of the MLP."""
+    batch_cells: int = 8192
+    """Cells per MLP step, drawn with replacement from the training cells."""
+    learning_rate: float = 1e-2
+    """Adam's step size for the MLP."""
+    seed: int = 0
+    """Seeds the MLP's initialization and minibatches."""
     degree: int = 2
     """Polynomial degree of the standardized features: 1 (linear) or 2 (with products)."""
     ridge: float = 1e-3
@@ -39,6 +58,13 @@ class SupervisedConfig:
     """Every cell_stride-th cell along each axis is a training cell [cells]."""
 
     def __post_init__(self) -> None:
+        if self.kind not in SUPERVISED_KINDS:
+            raise ValueError(f"kind must be one of {SUPERVISED_KINDS}, got {self.kind!r}")
+        if min(self.hidden, self.steps, self.batch_cells) < 1 or not self.learning_rate > 0:
+            raise ValueError(
+                f"hidden, steps, batch_cells must be >= 1 and learning_rate > 0, got "
+                f"{self.hidden}, {self.steps}, {self.batch_cells}, {self.learning_rate}"
+            )
         if self.degree not in (1, 2):
             raise ValueError(f"degree must be 1 or 2, got {self.degree!r}")
         if not self.ridge >= 0.0:
@@ -66,17 +92,31 @@ class SupervisedCostmapper(Costmapper):
     name = "supervised"
 
     def __init__(
-        self, weights: np.ndarray, stats: NormalizationStats, config: SupervisedConfig
+        self,
+        stats: NormalizationStats,
+        config: SupervisedConfig,
+        weights: np.ndarray | None = None,
+        mlp: torch.nn.Module | None = None,
     ) -> None:
-        self.weights = torch.as_tensor(np.asarray(weights, dtype=np.float64))  # [M]
+        if (weights is None) == (mlp is None):
+            raise ValueError("SupervisedCostmapper needs exactly one of weights (ridge) or mlp")
+        self.weights = (
+            torch.as_tensor(np.asarray(weights, dtype=np.float64)) if weights is not None else None
+        )  # [M]
+        self.mlp = mlp.eval() if mlp is not None else None
         self.stats = stats
         self.config = config
 
+    @torch.no_grad()
     def costmap(
         self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
     ) -> torch.Tensor:
-        x = self.stats.apply(features).to(torch.float64).permute(0, 2, 3, 1)  # [B, nx, ny, C]
-        cost = polynomial_terms(x, self.config.degree) @ self.weights  # [B, nx, ny]
+        x = self.stats.apply(features).permute(0, 2, 3, 1)  # [B, nx, ny, C]
+        if self.mlp is not None:
+            cost = self.mlp(x)[..., 0]  # [B, nx, ny]
+        else:
+            assert self.weights is not None
+            cost = polynomial_terms(x.double(), self.config.degree) @ self.weights  # [B, nx, ny]
         return cost.clamp_min(0.0).to(torch.float32)
 
 
@@ -90,32 +130,76 @@ def fit_supervised(
     ValueError for no samples or maps too small for the border.
     """
     config = config or SupervisedConfig()
+    x, y = _training_cells(samples, stats, config)  # [N, C], [N]
+    if config.kind == "mlp":
+        return SupervisedCostmapper(stats, config, mlp=_fit_mlp(x, y, config))
+    terms = polynomial_terms(x.double(), config.degree)  # [N, M]
+    gram = terms.T @ terms  # [M, M]
+    penalty = torch.eye(gram.shape[0], dtype=torch.float64) * config.ridge * terms.shape[0]
+    penalty[0, 0] = 0.0  # the intercept
+    weights = torch.linalg.solve(gram + penalty, terms.T @ y.double())  # [M]
+    return SupervisedCostmapper(stats, config, weights=weights.numpy())
+
+
+def _training_cells(
+    samples: list[tuple[torch.Tensor, torch.Tensor]],
+    stats: NormalizationStats,
+    config: SupervisedConfig,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(standardized features [N, C], true cost [N]) of the training cells, float32."""
     if not samples:
         raise ValueError("fit_supervised needs at least one (features, truth cost) pair")
-    gram: torch.Tensor | None = None
-    moment: torch.Tensor | None = None
-    cells = 0
     b, s = config.border_cells, config.cell_stride
+    inputs, targets = [], []
     for features, truth in samples:
         _, nx, ny = features.shape
         if 2 * b >= min(nx, ny):
             raise ValueError(f"a {nx} x {ny} map has no interior inside a {b}-cell border")
-        x = stats.apply(features[None])[0].to(torch.float64)  # [C, nx, ny]
-        x = x[:, b : nx - b : s, b : ny - b : s].reshape(x.shape[0], -1).T  # [N, C]
-        y = torch.as_tensor(truth, dtype=torch.float64)[b : nx - b : s, b : ny - b : s]
-        terms = polynomial_terms(x, config.degree)  # [N, M]
-        gram = terms.T @ terms if gram is None else gram + terms.T @ terms  # [M, M]
-        part = terms.T @ y.reshape(-1)  # [M]
-        moment = part if moment is None else moment + part
-        cells += terms.shape[0]
-    assert gram is not None and moment is not None
-    penalty = torch.eye(gram.shape[0], dtype=torch.float64) * config.ridge * cells
-    penalty[0, 0] = 0.0  # the intercept
-    weights = torch.linalg.solve(gram + penalty, moment)  # [M]
-    return SupervisedCostmapper(weights.numpy(), stats, config)
+        x = stats.apply(features[None])[0]  # [C, nx, ny]
+        inputs.append(x[:, b : nx - b : s, b : ny - b : s].reshape(x.shape[0], -1).T)  # [N_i, C]
+        cost = torch.as_tensor(truth, dtype=torch.float32)
+        targets.append(cost[b : nx - b : s, b : ny - b : s].reshape(-1))  # [N_i]
+    return torch.cat(inputs), torch.cat(targets)
+
+
+def _fit_mlp(x: torch.Tensor, y: torch.Tensor, config: SupervisedConfig) -> torch.nn.Module:
+    """The per-cell MLP trained with MSE: x [N, C], y [N].
+
+    On one torch thread (restored after): its matrices are small, so a second thread only
+    contends (9x slower measured on a loaded 2-core machine), and the fit does not depend on the
+    caller's thread count.
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _train_mlp(x, y, config)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train_mlp(x: torch.Tensor, y: torch.Tensor, config: SupervisedConfig) -> torch.nn.Module:
+    generator = torch.Generator().manual_seed(config.seed)
+    torch.manual_seed(config.seed)
+    hidden = config.hidden
+    mlp = torch.nn.Sequential(
+        torch.nn.Linear(x.shape[1], hidden),
+        torch.nn.ReLU(),
+        torch.nn.Linear(hidden, hidden),
+        torch.nn.ReLU(),
+        torch.nn.Linear(hidden, 1),
+    )
+    optimizer = torch.optim.Adam(mlp.parameters(), lr=config.learning_rate)
+    for _ in range(config.steps):
+        rows = torch.randint(0, x.shape[0], (config.batch_cells,), generator=generator)
+        loss = ((mlp(x[rows])[:, 0] - y[rows]) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    return mlp
 
 
 __all__ = [
+    "SUPERVISED_KINDS",
     "SupervisedConfig",
     "SupervisedCostmapper",
     "fit_supervised",

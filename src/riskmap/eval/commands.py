@@ -362,7 +362,9 @@ def _supervised(args: argparse.Namespace, test: Any) -> tuple[Any, dict[str, Any
     return costmapper, {
         "label": SUPERVISED_LABEL,
         "supervised": asdict(costmapper.config),
-        "supervised_weights": [float(w) for w in costmapper.weights],
+        "supervised_weights": (
+            [float(w) for w in costmapper.weights] if costmapper.weights is not None else None
+        ),
         "fit_on": str(train_dir),
         "fit_samples": len(pairs),
     }
