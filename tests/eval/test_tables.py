@@ -239,6 +239,21 @@ def test_results_state_headroom_and_the_zero_to_oracle_gap_closed() -> None:
     assert out["gap_closed_zero_to_oracle"] == pytest.approx((1.15 - 0.8) / (1.15 - 0.575))
     assert out["claims"]["resnet vs zero"] == "improvement"
     assert any(s.startswith("headroom") and "2.00x" in s for s in out["statements"])
+    assert any("zero - oracle +0.575 m, paired 95% CI [+" in s for s in out["statements"])
+
+
+def test_a_headroom_within_noise_computes_no_gap_closed() -> None:
+    evaluations = [
+        _per_sample("zero", [1.0, 0.2, 1.1, 0.3]),  # 0.65
+        _per_sample("oracle", [0.2, 1.0, 0.3, 1.0]),  # 0.625: lower, but not sample by sample
+        _per_sample("occupancy", [2.0, 2.2, 2.1, 2.3]),
+        _per_sample("learned", [0.7, 0.6, 0.8, 0.5], "resnet"),
+    ]
+    table = table_one(evaluations)
+    assert table["headroom"]["claim"] == "no claim"
+    out = results(table)
+    assert out["gap_closed_zero_to_oracle"] is None
+    assert any("not measurably better" in s for s in out["statements"])
 
 
 def test_several_seeds_widen_the_interval_over_seeds_and_samples() -> None:

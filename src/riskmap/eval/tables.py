@@ -127,7 +127,19 @@ def table_one(
         for reference in PAIRED_REFERENCES
         if groups[key] and groups[reference]
     ]
-    return {"nu": nu, "rows": rows, "paired": paired, "level": CONFIDENCE, "notes": notes}
+    headroom = (
+        _paired_row("zero", "oracle", groups["zero"], groups["oracle"], ids, seed)
+        if groups["zero"] and groups["oracle"]
+        else None
+    )
+    return {
+        "nu": nu,
+        "rows": rows,
+        "paired": paired,
+        "headroom": headroom,
+        "level": CONFIDENCE,
+        "notes": notes,
+    }
 
 
 def table_two(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -185,11 +197,14 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
         "statements": [],
     }
     statements: list[str] = out["statements"]
+    headroom = table_1.get("headroom")
     if zero is not None and oracle is not None:
         ratio = out["headroom_zero_over_oracle"]
         statements.append(
             f"headroom: the zero costmap (goal cost only) {zero:.3f} m vs the oracle "
-            f"{oracle:.3f} m" + (f" ({ratio:.2f}x)" if ratio is not None else "")
+            f"{oracle:.3f} m"
+            + (f" ({ratio:.2f}x)" if ratio is not None else "")
+            + (f"; {_interval_phrase(headroom)}" if headroom is not None else "")
         )
     if not learned or occupancy is None:
         missing = [
@@ -236,7 +251,8 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
             f"{best['method']} is not shown better than the zero costmap (the floor, which knows "
             f"no terrain): what it gains over occupancy is not evidence of learned terrain cost"
         )
-    if zero is not None and oracle is not None and zero - oracle > 0:
+    measurable = headroom is None or headroom["claim"] == "worse"  # zero worse than oracle
+    if zero is not None and oracle is not None and zero - oracle > 0 and measurable:
         closed = (zero - best["mean_m"]) / (zero - oracle)
         out["gap_closed_zero_to_oracle"] = closed
         statements.append(
@@ -245,8 +261,9 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
         )
     elif zero is not None and oracle is not None:
         statements.append(
-            f"the oracle ({oracle:.3f} m) is not better than the zero costmap ({zero:.3f} m): "
-            f"this split leaves no headroom, the zero-to-oracle gap closed is undefined"
+            f"the oracle ({oracle:.3f} m) is not measurably better than the zero costmap "
+            f"({zero:.3f} m): this split leaves no headroom, so the share of the zero-to-oracle "
+            f"gap closed is not computed"
         )
     statements += _truth_statements(rows, best)
     fixed = rows["occupancy_fixed"]["mean_m"]
@@ -296,6 +313,12 @@ def paired_statement(pair: dict[str, Any]) -> str:
     if pair["claim"] == "worse":
         return f"{head}: worse (the CI excludes 0)"
     return f"{head}: the CI holds 0, so no improvement is claimed"
+
+
+def _interval_phrase(pair: dict[str, Any]) -> str:
+    low, high = pair["ci95_m"]
+    interval = f"[{low:+.3f}, {high:+.3f}]" if low is not None else "[n/a]"
+    return f"zero - oracle {pair['difference_m']:+.3f} m, paired 95% CI {interval}"
 
 
 def row_label(method: str) -> str:
