@@ -53,7 +53,7 @@ def add_eval_commands(commands: Any) -> None:
         choices=METHODS,
         help="learned (needs --run), occupancy (threshold fit on --train), occupancy_fixed (the "
         "authors' 0.5 m), oracle (the true cost), zero (all-zero costmap: the floor), supervised "
-        "(per-cell ridge fit on --train's true cost: the ceiling, sees the truth) (default "
+        "(per-cell regressor fit on --train's true cost: the ceiling, sees the truth) (default "
         "learned)",
     )
     evaluate.add_argument("--run", type=Path, default=None, help="a run folder (learned)")
@@ -325,7 +325,7 @@ def _occupancy(args: argparse.Namespace, test: Any) -> tuple[Any, dict[str, Any]
     from riskmap.costmaps.costmapper import OccupancyCostmapper
     from riskmap.eval.offline import fit_occupancy_config
 
-    train, train_dir = _training_split(args, test, "occupancy fit")
+    train, train_dir = _training_split(args, test, "occupancy threshold")
     config = fit_occupancy_config(train)
     return OccupancyCostmapper(config), {
         "occupancy": asdict(config),
