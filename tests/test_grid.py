@@ -95,3 +95,24 @@ def test_bad_point_shape_is_refused(grid: GridSpec) -> None:
         grid.world_to_cell(np.zeros((5, 3)))
     with pytest.raises(ValueError, match="costmap"):
         grid.check_array(np.zeros((40, 21)), "costmap")
+
+
+def test_float32_points_far_out_are_located_in_float64() -> None:
+    """The origin is never rounded to the points' dtype: a float32 point exactly at 4e6 m lies
+    0.1 m below a grid whose origin is 4e6 + 0.1 m (float32 would round the origin to 4e6)."""
+    grid = GridSpec(origin=(4e6 + 0.1, 0.0), resolution=0.5, shape=(4, 4))
+    xy = np.array([[4e6, 0.3], [4e6 + 0.5, 0.3]], dtype=np.float32)
+    expected = [[-1, 0], [0, 0]]
+    np.testing.assert_array_equal(grid.world_to_cell(xy), expected)
+    np.testing.assert_array_equal(grid.world_to_cell(torch.from_numpy(xy)).numpy(), expected)
+
+
+def test_local_grid_is_the_same_cells_at_the_origin() -> None:
+    grid = GridSpec(origin=(5e5 - 20.0, 4e6 - 20.0), resolution=0.5, shape=(80, 80))
+    local = grid.local()
+    assert local == GridSpec(origin=(0.0, 0.0), resolution=0.5, shape=(80, 80))
+    assert local.local() is local
+    xy = np.array([[5e5 + 0.3, 4e6 - 7.9]])
+    np.testing.assert_array_equal(
+        grid.world_to_cell(xy), local.world_to_cell(xy - np.array(grid.origin))
+    )

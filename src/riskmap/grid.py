@@ -13,18 +13,70 @@ Conventions (settled here, tested in ``tests/test_grid.py``, followed everywhere
 
 Code that cannot call these methods (the fused numba MPPI kernel) mirrors ``world_to_cell`` from
 the scalars of ``GridSpec.params`` and is tested against it.
+
+Large coordinates. ``origin`` is kept in float64, and ``world_to_cell`` subtracts it in float64
+whatever the dtype of the points (NumPy promotes; torch tensors of lower precision are raised to
+float64 for the subtraction when the origin is not (0, 0)), so a cell is exact for world points at
+UTM-sized coordinates (4e6 m: float64 spacing 4.7e-10 m). Points that were *stored* in float32 at
+such coordinates are another matter: float32's spacing is 2^(e - 23) m for |x| in [2^e, 2^(e+1)),
+0.25 m at 4e6 m, so they were rounded before riskmap saw them and no code can undo it. Below
+``FLOAT32_EXACT_LIMIT_M`` from the frame's origin float32 positions are within 1 mm;
+``warn_if_float32_far`` says so where float32 positions arrive farther out. The mapper and the
+planner re-centre on a local origin in float64 at their boundary (``mapping.features``,
+``mppi.solver``) and never round a world position to float32 themselves.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any, TypeVar
 
 import numpy as np
 import torch
 
 ArrayT = TypeVar("ArrayT", np.ndarray, torch.Tensor)
+
+FLOAT32_EXACT_LIMIT_M = 16384.0
+"""Distance from a frame's origin [m] (2^14) below which a float32 position is within 1 mm of the
+true one (half float32's spacing there, 2^-9 m ~ 2 mm); beyond it float32 positions warn."""
+
+
+_NARROW_FLOATS = (
+    np.dtype(np.float32),
+    np.dtype(np.float16),
+    torch.float32,
+    torch.float16,
+    torch.bfloat16,
+)
+"""Floating dtypes narrower than float64 (float32 or less precise)."""
+
+
+def float32_spacing_m(distance_m: float) -> float:
+    """The spacing [m] of float32 numbers at ``distance_m`` from zero (0.25 m at 4e6 m)."""
+    return float(np.spacing(np.float32(abs(distance_m))))
+
+
+def warn_if_float32_far(name: str, dtype: Any, distance_m: float) -> None:
+    """Warn (RuntimeWarning) when float32 (or narrower) positions lie beyond FLOAT32_EXACT_LIMIT_M.
+
+    dtype: the positions' dtype (NumPy or torch); distance_m: how far [m] they lie from the frame's
+    origin (e.g. a pose's |x|, |y|). Such positions were rounded to float32's spacing before they
+    reached riskmap; the warning names the loss and the remedy (float64, or a local frame).
+    """
+    if dtype not in _NARROW_FLOATS:
+        return
+    if not abs(distance_m) > FLOAT32_EXACT_LIMIT_M:
+        return
+    warnings.warn(
+        f"{name} are float32 at {abs(distance_m):.3g} m from their frame's origin, where float32 "
+        f"positions are {float32_spacing_m(distance_m):.3g} m apart: they lost that precision "
+        "before riskmap saw them. Pass float64, or positions relative to a local origin",
+        RuntimeWarning,
+        stacklevel=3,
+    )
 
 
 @dataclass(frozen=True)
@@ -68,6 +120,16 @@ class GridSpec:
         origin = (center[0] - nx * resolution / 2.0, center[1] - ny * resolution / 2.0)
         return cls(origin=origin, resolution=resolution, shape=(nx, ny))
 
+    def local(self) -> GridSpec:
+        """The same cells in the grid's own frame: origin (0, 0) (world xy minus ``origin``)."""
+        return self._local_grid
+
+    @cached_property
+    def _local_grid(self) -> GridSpec:  # built once per grid: planners ask for it every solve
+        if self.origin == (0.0, 0.0):
+            return self
+        return GridSpec(origin=(0.0, 0.0), resolution=self.resolution, shape=self.shape)
+
     @property
     def size_m(self) -> tuple[float, float]:
         """Extent along x and y [m]."""
@@ -96,9 +158,12 @@ class GridSpec:
         """
         _check_last_dim(xy, "xy")
         if isinstance(xy, torch.Tensor):
-            origin_t = torch.tensor(self.origin, dtype=xy.dtype, device=xy.device)
-            return torch.floor((xy - origin_t) / self.resolution).to(torch.int64)
-        origin_np = np.asarray(self.origin)
+            if self.origin == (0.0, 0.0):  # a grid's own frame: nothing to subtract
+                return torch.floor(xy / self.resolution).to(torch.int64)
+            origin_t = torch.tensor(self.origin, dtype=torch.float64, device=xy.device)
+            local = xy.to(torch.float64) - origin_t  # float64: the origin is never rounded
+            return torch.floor(local / self.resolution).to(torch.int64)
+        origin_np = np.asarray(self.origin, dtype=np.float64)
         return np.floor((np.asarray(xy) - origin_np) / self.resolution).astype(np.int64)
 
     def cell_in_bounds(self, ij: ArrayT) -> ArrayT:

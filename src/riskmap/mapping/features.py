@@ -17,6 +17,11 @@ Conventions
   vehicle's z (``pose[2]``), as the authors do, so a map does not change when the whole scene and
   the pose are lifted together. Points more than ``MapConfig.max_height`` above or below it are
   outside the map, like points outside its xy extent.
+- **Coordinates.** Every point coordinate is taken to float64 and measured from the map's grid
+  in float64 (``cells``), so the same scene gives the same map at any offset (UTM-sized
+  coordinates included) for float64 points, and for float32 points stored relative to a nearby
+  ``origin`` (``build_features(..., origin=)``). float32 world coordinates far from zero were
+  rounded before they reached riskmap (0.25 m at 4e6 m); that is not recoverable, and they warn.
 - **Overhang band.** A point is *in the band* of its cell when ``z < terrain + k_overhang``
   (Table I's ``p_z < t_z + k_overhang``; Algorithm 4 writes ``X[i, j, 2]``, which is not yet
   computed there, so we read it as the terrain).
@@ -54,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from riskmap.grid import GridSpec
+from riskmap.grid import GridSpec, warn_if_float32_far
 from riskmap.mapping import cells, terrain
 
 FEATURE_NAMES: tuple[str, ...] = (
@@ -203,26 +208,42 @@ def map_grid(config: MapConfig, pose: Any) -> GridSpec:
     return GridSpec.centered(center=center, size_m=config.size_m, resolution=res)
 
 
-def build_features(points: Any, pose: Any, config: MapConfig) -> Features:
+def build_features(
+    points: Any, pose: Any, config: MapConfig, origin: Any = (0.0, 0.0, 0.0)
+) -> Features:
     """Build the 12-layer feature map of registered ``points`` around ``pose``.
 
-    points: [N, C] world-frame x, y, z [m] (C >= 3; further columns such as intensity are
-    ignored), float32 or float64. Points with a NaN or inf coordinate are dropped and counted
-    (``Features.n_nonfinite``); points outside the map are ignored; N = 0 gives an all-unknown map.
-    pose: [4] vehicle (x [m], y [m], z [m], yaw [rad]); yaw is unused (the map is axis-aligned).
+    points: [N, C] x, y, z [m] in world axes, relative to ``origin`` (C >= 3; further columns such
+    as intensity are ignored), float32 or float64. Points with a NaN or inf coordinate are dropped
+    and counted (``Features.n_nonfinite``); points outside the map are ignored; N = 0 gives an
+    all-unknown map.
+    pose: [4] vehicle (x [m], y [m], z [m], yaw [rad]) in the world frame; yaw is unused (the map
+    is axis-aligned).
     config: the map's size, resolution and filters.
-    Returns ``Features`` with data float32 [12, nx, ny]. See the module docstring for the grid,
-    height and layer conventions.
+    origin: [3] world xyz [m] (float64) of the points' frame: a float32 cloud at UTM-sized
+    coordinates keeps its precision when it is stored relative to a nearby origin and the
+    origin is given here. The default (0, 0, 0): the points are world coordinates.
+    Returns ``Features`` with data float32 [12, nx, ny] on a world-frame grid (identical for the
+    same scene at any offset: every coordinate is taken to float64 and re-centred on the grid
+    before any rounding). float32 points farther than ``grid.FLOAT32_EXACT_LIMIT_M`` from their
+    frame's origin are already rounded to float32's spacing (0.25 m at 4e6 m) and warn. See the
+    module docstring for the grid, height and layer conventions.
     """
     pts = check_points(points)
     p = check_pose(pose)
+    o = _check_origin(origin)
     grid = map_grid(config, p)
     nx, ny = grid.shape
-    z_ref = p[2]
+    warn_if_float32_far(
+        "points", pts.dtype, max(abs(p[0] - o[0]), abs(p[1] - o[1]), abs(p[2] - o[2]))
+    )
+    # The grid and the vehicle's z in the points' frame, in float64 (exact for a nearby origin).
+    params = (grid.origin[0] - o[0], grid.origin[1] - o[1], grid.resolution, nx, ny)
+    z_ref = p[2] - o[2]
 
     # Pass 1 over points: cell ids, counts, min/max height.
     cell_of, count, z_min, z_max, n_nonfinite = cells.column_min_max(
-        pts, grid.params, z_ref, config.max_height
+        pts, params, z_ref, config.max_height
     )
     known = count > 0  # [M]
 
@@ -238,7 +259,7 @@ def build_features(points: Any, pose: Any, config: MapConfig) -> Features:
     # Pass 2 over points: band moments and band max, below terrain + k_overhang.
     z_base = np.where(known, z_min, 0.0)
     moments, band_max = cells.band_moments(
-        pts, cell_of, grid.params, z_ref, z_base, terr_flat + config.k_overhang
+        pts, cell_of, params, z_ref, z_base, terr_flat + config.k_overhang
     )
     n_band = moments[:, 0]
     in_band = n_band > 0
@@ -300,6 +321,17 @@ def check_pose(pose: Any) -> tuple[float, float, float, float]:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"pose must be finite, got {arr.tolist()}")
     return (float(arr[0]), float(arr[1]), float(arr[2]), float(arr[3]))
+
+
+def _check_origin(origin: Any) -> tuple[float, float, float]:
+    """Validate the points' frame origin [3] (x [m], y [m], z [m]); three Python floats."""
+    try:
+        arr = np.asarray(origin, dtype=np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"origin must be 3 numbers (x, y, z) [m], got {origin!r}") from error
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"origin must be 3 finite numbers (x, y, z) [m], got {origin!r}")
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 def _check_positive(name: str, value: float) -> None:

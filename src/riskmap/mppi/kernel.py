@@ -362,3 +362,18 @@ def solve_kernel(
             for task in numba.prange(T * 2):
                 t, j = task // 2, task % 2
                 u_nom[b, t, j] = _weighted_mean(weights[b], u_samples[b, t, j])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def shift_positions(states, ox, oy):
+    """Add (ox, oy) [m] to the x and y rows of states [B, T, 5, K] in place (map -> world frame).
+
+    Run once per solve after ``solve_kernel``, outside it; one sweep over B * T * 2 * K values.
+    """
+    B, T, _, K = states.shape
+    for b in range(B):
+        for t in range(T):
+            for k in range(K):
+                states[b, t, 0, k] += ox
+            for k in range(K):
+                states[b, t, 1, k] += oy

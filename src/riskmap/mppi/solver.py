@@ -14,6 +14,18 @@ give the same solution (to floating-point rounding; tested in float64):
 
 Each solve draws fresh noise: the instance counts its solves, and the noise of solve n is a
 function of (seed, n). ``solve(..., seed=s)`` uses (s, 0) instead, so a seed reproduces a solve.
+
+Coordinates: every solve runs in the grid's own frame (``GridSpec.local``). Each backend, once
+per solve and outside the kernel, subtracts ``grid.origin`` from x0's x, y and the goal in
+float64 before casting them to the solve's dtype, solves on the grid at origin (0, 0), and adds
+the origin back to the result. So a problem at UTM-sized coordinates (4e6 m) gives the controls,
+costs and weights of the same problem near 0 (bitwise, when the shifted inputs are exact in
+float64), in float32 as in float64, and the plan (``trajectory``, ``best_trajectory``) comes back
+in float64, exact in the world frame at any offset. Not recoverable: x0 or goal handed in as
+float32 at such offsets were rounded to float32's spacing (0.25 m at 4e6 m) before the solver
+saw them (they warn, ``grid.warn_if_float32_far``); and the ``samples``, returned in the solve's
+dtype, have their world positions rounded once to it (0.25 m at 4e6 m in float32; training
+solves on grids at origin (0, 0), where nothing is added or rounded).
 """
 
 from __future__ import annotations
@@ -24,7 +36,7 @@ from typing import Any, Literal
 import numpy as np
 import torch
 
-from riskmap.grid import GridSpec
+from riskmap.grid import GridSpec, warn_if_float32_far
 from riskmap.mppi import kernel
 from riskmap.mppi.config import STEER_STATE_LIMIT_RAD, MPPIConfig
 from riskmap.mppi.cost import default_out_of_map_cost, trajectory_cost
@@ -53,9 +65,11 @@ class MPPISolution:
     controls: Array
     """[B, T, 2] nominal controls (v_target [m/s], delta_target [rad]) after the last update."""
     trajectory: Array
-    """[B, T, 5] rollout of ``controls`` from x0 (the plan)."""
+    """[B, T, 5] rollout of ``controls`` from x0 (the plan), world frame, float64 whatever the
+    solve's dtype (exact world positions at any offset)."""
     samples: Array
-    """[B, K, T, 5] sampled trajectories of the last iteration (may be a strided view)."""
+    """[B, K, T, 5] sampled trajectories of the last iteration (may be a strided view), world
+    frame, in the solve's dtype (world positions rounded once to it)."""
     sample_controls: Array
     """[B, K, T, 2] their controls (may be a strided view)."""
     costs: Array
@@ -63,7 +77,7 @@ class MPPISolution:
     weights: Array
     """[B, K] their normalized weights (each row sums to 1)."""
     best_trajectory: Array
-    """[B, T, 5] the lowest-cost sample of the last iteration."""
+    """[B, T, 5] the lowest-cost sample of the last iteration, world frame, float64."""
     best_cost: Array
     """[B] its cost."""
     ess: Array
@@ -137,7 +151,7 @@ class MPPI:
         else:
             out_of_map = torch.full((x0_t.shape[0],), self.config.out_of_map_cost)
         run = self._solve_numba if self.backend == "numba" else self._solve_torch
-        solution = run(x0_t, goal_t, costmap_t, grid, u_init, keys, out_of_map.to(x0_t.dtype))
+        solution = run(x0_t, goal_t, costmap_t, grid, u_init, keys, out_of_map.to(costmap_t.dtype))
         return _to_numpy(solution) if as_numpy else solution
 
     def _initial_controls(self, x0: torch.Tensor, warm_start: MPPISolution | None) -> torch.Tensor:
@@ -149,7 +163,7 @@ class MPPI:
                     f"warm_start has controls of shape {tuple(shifted.shape)}; expected "
                     f"[B, T, 2] = {(B, T, CONTROL_DIM)} for this solve"
                 )
-            return shifted.to(dtype=x0.dtype, device=x0.device)
+            return shifted.to(dtype=self._torch_dtype, device=x0.device)
         model = self.config.model
         hold = torch.stack(
             [
@@ -157,7 +171,7 @@ class MPPI:
                 x0[:, DELTA].clamp(-model.steer_limit, model.steer_limit),
             ],
             dim=-1,
-        )  # [B, 2]
+        ).to(self._torch_dtype)  # [B, 2]
         return hold[:, None, :].expand(B, T, CONTROL_DIM).contiguous()
 
     def _solve_numba(
@@ -172,8 +186,9 @@ class MPPI:
     ) -> MPPISolution:
         cfg, dtype = self.config, self._np_dtype
         B, K, T = x0.shape[0], cfg.num_samples, cfg.horizon
-        x0_np = np.ascontiguousarray(x0.cpu().numpy(), dtype=dtype)
-        goal_np = np.ascontiguousarray(goal.cpu().numpy(), dtype=dtype)
+        shift = _origin_shift(grid)  # re-centre in float64, then cast: the kernel sees map frame
+        x0_np = np.ascontiguousarray(x0.cpu().numpy() - shift, dtype=dtype)
+        goal_np = np.ascontiguousarray(goal.cpu().numpy() - shift[:2], dtype=dtype)
         costmap_np = np.ascontiguousarray(costmap.cpu().numpy(), dtype=dtype).reshape(B, -1)
         u_nom = np.array(u_init.cpu().numpy(), dtype=dtype, order="C")
         u_samples = np.empty((B, T, CONTROL_DIM, K), dtype=dtype)
@@ -186,7 +201,7 @@ class MPPI:
             x0_np,
             goal_np,
             costmap_np,
-            np.array(grid.params, dtype=dtype),
+            np.array(grid.local().params, dtype=dtype),
             np.ascontiguousarray(out_of_map.cpu().numpy(), dtype=dtype),
             self._params,
             self._noise,
@@ -208,15 +223,18 @@ class MPPI:
         samples = states.transpose(0, 3, 1, 2)  # [B, T, 5, K] -> [B, K, T, 5]
         best = np.argmin(costs, axis=1)
         rows = np.arange(B)
+        best_trajectory = samples[rows, best] + shift  # [B, T, 5] float64, world frame
+        if grid.origin != (0.0, 0.0):  # samples back to the world, in place, in the solve's dtype
+            kernel.shift_positions(states, dtype(shift[0]), dtype(shift[1]))
         return _to_torch(
             MPPISolution(
                 controls=u_nom,
-                trajectory=trajectory,
+                trajectory=trajectory + shift,  # float64, world frame
                 samples=samples,
                 sample_controls=u_samples.transpose(0, 3, 1, 2),
                 costs=costs,
                 weights=weights,
-                best_trajectory=np.ascontiguousarray(samples[rows, best]),
+                best_trajectory=best_trajectory,
                 best_cost=costs[rows, best],
                 ess=ess,
                 temperature=lambdas,
@@ -234,7 +252,11 @@ class MPPI:
         out_of_map: torch.Tensor,
     ) -> MPPISolution:
         cfg, device, dtype = self.config, self.device, self._torch_dtype
-        x0, goal, costmap = (a.to(device=device, dtype=dtype) for a in (x0, goal, costmap))
+        shift = torch.from_numpy(_origin_shift(grid)).to(device)  # float64 [5]
+        x0 = (x0.to(device) - shift).to(dtype)  # re-centred in float64, then cast
+        goal = (goal.to(device) - shift[:2]).to(dtype)
+        costmap = costmap.to(device=device, dtype=dtype)
+        world_grid, grid = grid, grid.local()
         u_nom = u_init.to(device=device, dtype=dtype)
         out_of_map = out_of_map.to(device=device, dtype=dtype)
         coefficients = torch.as_tensor(self._noise, device=device)
@@ -255,14 +277,17 @@ class MPPI:
             u_nom = torch.einsum("bk,bktu->btu", weights, controls)
         best = costs.argmin(dim=1)
         rows = torch.arange(B, device=device)
+        best_trajectory = states[rows, best].to(torch.float64) + shift  # [B, T, 5], world frame
+        if world_grid.origin != (0.0, 0.0):  # samples back to the world, in the solve's dtype
+            states[..., :2] += shift[:2].to(dtype)
         return MPPISolution(
             controls=u_nom,
-            trajectory=rollout(x0, u_nom, cfg.dt, cfg.model),
+            trajectory=rollout(x0, u_nom, cfg.dt, cfg.model).to(torch.float64) + shift,
             samples=states,
             sample_controls=controls,
             costs=costs,
             weights=weights,
-            best_trajectory=states[rows, best],
+            best_trajectory=best_trajectory,
             best_cost=costs[rows, best],
             ess=effective_sample_size(weights),
             temperature=lambdas,
@@ -272,7 +297,9 @@ class MPPI:
 def _validated(
     x0: Array, goal: Array, costmap: Array, grid: GridSpec, dtype: torch.dtype
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Check shapes, dtypes and finiteness; return float tensors of ``dtype`` (on x0's device)."""
+    """Check shapes, dtypes and finiteness; return x0 and goal as float64 (world positions keep
+    their precision until a backend re-centres them) and the costmap as ``dtype``, all on x0's
+    device."""
     if not isinstance(grid, GridSpec):
         raise ValueError(f"grid must be a riskmap.GridSpec, got {type(grid).__name__}")
     x0_t = _float_tensor(x0, "x0")
@@ -284,6 +311,9 @@ def _validated(
     if B < 1:
         raise ValueError("x0 holds no problem: B must be >= 1")
     goal_t = _float_tensor(goal, "goal")
+    far = max(abs(grid.origin[0]), abs(grid.origin[1]))
+    warn_if_float32_far("x0 positions", x0_t.dtype, far)
+    warn_if_float32_far("goal positions", goal_t.dtype, far)
     if tuple(goal_t.shape) != (B, 2):
         raise ValueError(f"goal must have shape [B, 2] = {(B, 2)}, got {tuple(goal_t.shape)}")
     costmap_t = _float_tensor(costmap, "costmap")
@@ -308,10 +338,15 @@ def _validated(
         )
     device = x0_t.device
     return (
-        x0_t.to(dtype),
-        goal_t.to(device=device, dtype=dtype),
+        x0_t.to(torch.float64),
+        goal_t.to(device=device, dtype=torch.float64),
         costmap_t.to(device=device, dtype=dtype),
     )
+
+
+def _origin_shift(grid: GridSpec) -> np.ndarray:
+    """float64 [5] (ox, oy, 0, 0, 0): a world state minus this is the state in the grid's frame."""
+    return np.array((*grid.origin, 0.0, 0.0, 0.0))
 
 
 def _float_tensor(value: Array, name: str) -> torch.Tensor:
