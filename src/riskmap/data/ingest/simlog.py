@@ -89,10 +89,13 @@ def write_sim_bag(
     tf_static: bool = True,
     steer: bool = True,
     steps: range | None = None,
+    offset: tuple[float, float] = (0.0, 0.0),
 ) -> Path:
     """Write ``log`` as a bag of ``kind`` (``"ros1"``, ``"sqlite3"``, ``"mcap"``); return its path.
 
     tf_static: record the sensor-to-base transform on /tf_static (else the reader must be told).
+    offset: (x, y) [m] added to every odometry position (the world moved, e.g. to UTM-sized
+    coordinates); the clouds, in the sensor frame, are unchanged.
     """
     from riskmap.data.ingest.bagwriter import LogWriter
 
@@ -108,7 +111,8 @@ def write_sim_bag(
             rate = (states[min(k + 1, len(states) - 1)][2] - states[max(k - 1, 0)][2]) / (2 * dt)
             bag.odometry(
                 ODOM_TOPIC, log.stamp(k), ODOM_FRAME, BASE_FRAME,
-                (s[0], s[1], scan.pose[2]), quat_from_yaw(s[2]), s[3], rate,
+                (s[0] + offset[0], s[1] + offset[1], scan.pose[2]), quat_from_yaw(s[2]), s[3],
+                rate,
             )  # fmt: skip
             if steer:
                 bag.float64(STEER_TOPIC, log.stamp(k), float(s[4]))
@@ -120,10 +124,12 @@ def write_sim_bag(
     return Path(path)
 
 
-def write_sim_kitti(path: str | Path, log: SimLog) -> Path:
+def write_sim_kitti(
+    path: str | Path, log: SimLog, offset: tuple[float, float] = (0.0, 0.0)
+) -> Path:
     """Write ``log`` as a KITTI odometry folder: velodyne/NNNNNN.bin (float32 x, y, z,
-    intensity, sensor frame), poses.txt (sensor pose, 3 x 4 row-major), calib.txt (Tr = identity)
-    and times.txt [s]."""
+    intensity, sensor frame), poses.txt (sensor pose, 3 x 4 row-major, 17 digits, plus
+    ``offset`` (x, y) [m]), calib.txt (Tr = identity) and times.txt [s]."""
     root = Path(path)
     (root / "velodyne").mkdir(parents=True, exist_ok=True)
     rows, times = [], []
@@ -134,7 +140,11 @@ def write_sim_kitti(path: str | Path, log: SimLog) -> Path:
         yaw = scan.pose[3]
         c, s = np.cos(yaw), np.sin(yaw)
         m = np.array(
-            [[c, -s, 0, scan.pose[0]], [s, c, 0, scan.pose[1]], [0, 0, 1, scan.pose[2] + mount]]
+            [
+                [c, -s, 0, scan.pose[0] + offset[0]],
+                [s, c, 0, scan.pose[1] + offset[1]],
+                [0, 0, 1, scan.pose[2] + mount],
+            ]
         )
         rows.append(" ".join(f"{v:.17g}" for v in m.ravel()))
         times.append(f"{k * log.config.expert.dt:.9f}")
