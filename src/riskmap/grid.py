@@ -39,6 +39,10 @@ import torch
 
 ArrayT = TypeVar("ArrayT", np.ndarray, torch.Tensor)
 
+MAX_WORLD_COORDINATE_M = 1e9
+"""Largest |coordinate| [m] of a grid origin or a pose: float64 resolves 1.2e-7 m there (2.6
+times the Earth-Moon distance: any map frame fits); farther out cells lose their edges."""
+
 FLOAT32_EXACT_LIMIT_M = 16384.0
 """Distance from a frame's origin [m] (2^14) below which a float32 position is within 1 mm of the
 true one (half float32's spacing there, 2^-9 m ~ 2 mm); beyond it float32 positions warn."""
@@ -92,8 +96,11 @@ class GridSpec:
 
     def __post_init__(self) -> None:
         origin = tuple(float(v) for v in self.origin)
-        if len(origin) != 2 or not all(math.isfinite(v) for v in origin):
-            raise ValueError(f"origin must be two finite numbers [m], got {self.origin!r}")
+        if len(origin) != 2 or not all(abs(v) <= MAX_WORLD_COORDINATE_M for v in origin):
+            raise ValueError(
+                f"origin must be two finite numbers within +-{MAX_WORLD_COORDINATE_M:g} m, got "
+                f"{self.origin!r}"
+            )
         resolution = float(self.resolution)
         if not (math.isfinite(resolution) and resolution > 0):
             raise ValueError(f"resolution must be a finite number > 0 [m/cell], got {resolution}")

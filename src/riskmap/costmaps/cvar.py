@@ -41,6 +41,7 @@ def cvar(costmaps: torch.Tensor | np.ndarray, nu: float) -> torch.Tensor | np.nd
     _check_nu(nu)
     if costmaps.ndim < 1 or costmaps.shape[0] < 1:
         raise ValueError(f"costmaps must have shape [E, ...] with E >= 1, got {costmaps.shape}")
+    _check_finite(costmaps)
     weights = tail_weights(int(costmaps.shape[0]), nu)
     if isinstance(costmaps, torch.Tensor):
         ordered = torch.sort(costmaps, dim=0).values
@@ -52,3 +53,17 @@ def cvar(costmaps: torch.Tensor | np.ndarray, nu: float) -> torch.Tensor | np.nd
 def _check_nu(nu: float) -> None:
     if not (isinstance(nu, int | float) and math.isfinite(nu) and -1.0 <= nu <= 1.0):
         raise ValueError(f"nu (the CVaR risk level) must be a number in [-1, 1], got {nu!r}")
+
+
+def _check_finite(costmaps: torch.Tensor | np.ndarray) -> None:
+    """ValueError unless every member's cost is finite (a zero tail weight times inf is NaN)."""
+    if isinstance(costmaps, torch.Tensor):
+        bad = int((~torch.isfinite(costmaps.detach())).sum())
+    else:
+        bad = int((~np.isfinite(costmaps)).sum())
+    if bad:
+        raise ValueError(
+            f"costmaps must be finite; they hold {bad} NaN/inf value(s) of "
+            f"{int(np.prod(costmaps.shape))} "
+            "(a member's cost per cell must be a number)"
+        )

@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from riskmap.grid import GridSpec, warn_if_float32_far
+from riskmap.grid import MAX_WORLD_COORDINATE_M, GridSpec, warn_if_float32_far
 from riskmap.mapping import cells, terrain
 
 FEATURE_NAMES: tuple[str, ...] = (
@@ -320,6 +320,10 @@ def check_pose(pose: Any) -> tuple[float, float, float, float]:
         raise ValueError(f"pose must have shape [4] (x, y, z, yaw), got {list(arr.shape)}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"pose must be finite, got {arr.tolist()}")
+    if np.any(np.abs(arr[:3]) > MAX_WORLD_COORDINATE_M):
+        raise ValueError(
+            f"pose x, y, z must lie within +-{MAX_WORLD_COORDINATE_M:g} m, got {arr[:3].tolist()}"
+        )
     return (float(arr[0]), float(arr[1]), float(arr[2]), float(arr[3]))
 
 

@@ -152,6 +152,7 @@ class MPPI:
             out_of_map = torch.full((x0_t.shape[0],), self.config.out_of_map_cost)
         run = self._solve_numba if self.backend == "numba" else self._solve_torch
         solution = run(x0_t, goal_t, costmap_t, grid, u_init, keys, out_of_map.to(costmap_t.dtype))
+        _check_finite_solution(solution, x0_t, costmap_t)
         return _to_numpy(solution) if as_numpy else solution
 
     def _initial_controls(self, x0: torch.Tensor, warm_start: MPPISolution | None) -> torch.Tensor:
@@ -371,3 +372,20 @@ def _to_torch(solution: MPPISolution) -> MPPISolution:
 def _to_numpy(solution: MPPISolution) -> MPPISolution:
     fields = {name: value.detach().cpu().numpy() for name, value in vars(solution).items()}
     return MPPISolution(**fields)
+
+
+def _check_finite_solution(solution: MPPISolution, x0: torch.Tensor, costmap: torch.Tensor) -> None:
+    """ValueError instead of a NaN plan: the costs, controls and plan must all be finite.
+
+    Costs sum T cell costs and a goal distance, so a NaN or inf anywhere in a rollout reaches
+    them; the checks touch [B, K] and [B, T, .] values only (not the samples).
+    """
+    for name in ("costs", "controls", "trajectory", "weights"):
+        if not bool(torch.isfinite(getattr(solution, name)).all()):
+            raise ValueError(
+                f"the solve produced non-finite {name}: x0 (|v| up to "
+                f"{float(x0[:, V].abs().max()):.3g} m/s) or costmap (|cost| up to "
+                f"{float(costmap.abs().max()):.3g}) is beyond what the solve's dtype can roll out "
+                "and sum over the horizon; expected speeds of a vehicle and costs whose sum over "
+                "T steps is finite"
+            )
