@@ -43,6 +43,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import tokenize
 import zipfile
 import zlib
 from collections.abc import Callable
@@ -436,8 +437,21 @@ def save_truth(file: IO[bytes], truth: Truth) -> None:
     np.savez_compressed(file, allow_pickle=False, cost=truth.cost, lethal=truth.lethal)
 
 
-_READ_ERRORS = (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile, zlib.error)
-"""What a missing, truncated or tampered ``.npz`` raises inside NumPy and zipfile."""
+_READ_ERRORS = (
+    OSError,
+    EOFError,
+    ValueError,
+    KeyError,
+    TypeError,
+    zipfile.BadZipFile,
+    zlib.error,
+    SyntaxError,  # a damaged .npy header (NumPy parses it with tokenize and ast.literal_eval)
+    tokenize.TokenError,
+    OverflowError,
+    MemoryError,  # a damaged shape asking for a huge array
+)
+"""What a missing, truncated or tampered ``.npz`` raises inside NumPy and zipfile (byte-flip
+fuzzing in ``tests/fuzz/test_fuzz_reader.py`` found the last four)."""
 
 
 def load_sample(path: str | Path) -> Sample:
