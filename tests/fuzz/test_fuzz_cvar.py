@@ -32,6 +32,7 @@ def _as(x: np.ndarray, library: str) -> np.ndarray | torch.Tensor:
 
 @given(costmaps=members, nu_a=nu, nu_b=nu, library=st.sampled_from(["numpy", "torch"]))
 @example(np.array([1.0, np.inf]), -1.0, 0.0, "numpy")  # 0 * inf was NaN: now refused
+@example(np.array([5e-324, 5e-324]), 0.0, -1.0, "numpy")  # the mean of subnormals rounds to 0
 def test_cvar_is_bounded_and_monotone_or_refused(
     costmaps: np.ndarray, nu_a: float, nu_b: float, library: str
 ) -> None:
@@ -51,7 +52,8 @@ def test_cvar_is_bounded_and_monotone_or_refused(
     assert np.isfinite(costmaps).all() and costmaps.shape[0] >= 1
     c = costmaps.astype(np.float64)
     scale = np.abs(c).max(axis=0) if c.size else 0.0
-    tol = 1e-6 * scale if costmaps.dtype == np.float32 else 1e-12 * scale
+    relative = 1e-6 if costmaps.dtype == np.float32 else 1e-12
+    tol = relative * scale + 1e-300  # weights times subnormal members round to 0
     assert low.shape == costmaps.shape[1:]
     assert np.all(low >= c.min(axis=0) - tol) and np.all(low <= c.max(axis=0) + tol)
     assert np.all(high >= c.min(axis=0) - tol) and np.all(high <= c.max(axis=0) + tol)
