@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import torch
 from hypothesis import example, given
 from hypothesis import strategies as st
@@ -30,6 +31,7 @@ def _as(x: np.ndarray, library: str) -> np.ndarray | torch.Tensor:
     return torch.from_numpy(x) if library == "torch" else x
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered in cast:RuntimeWarning")  # 1e300 -> f32
 @given(costmaps=members, nu_a=nu, nu_b=nu, library=st.sampled_from(["numpy", "torch"]))
 @example(np.array([1.0, np.inf]), -1.0, 0.0, "numpy")  # 0 * inf was NaN: now refused
 @example(np.array([5e-324, 5e-324]), 0.0, -1.0, "numpy")  # the mean of subnormals rounds to 0
