@@ -50,11 +50,6 @@ def cvar(costmaps: torch.Tensor | np.ndarray, nu: float) -> torch.Tensor | np.nd
     return np.tensordot(weights, np.sort(np.asarray(costmaps), axis=0), axes=1)
 
 
-def _check_nu(nu: float) -> None:
-    if not (isinstance(nu, int | float) and math.isfinite(nu) and -1.0 <= nu <= 1.0):
-        raise ValueError(f"nu (the CVaR risk level) must be a number in [-1, 1], got {nu!r}")
-
-
 def _check_finite(costmaps: torch.Tensor | np.ndarray) -> None:
     """ValueError unless every member's cost is finite (a zero tail weight times inf is NaN)."""
     if isinstance(costmaps, torch.Tensor):
@@ -67,3 +62,8 @@ def _check_finite(costmaps: torch.Tensor | np.ndarray) -> None:
             f"{int(np.prod(costmaps.shape))} "
             "(a member's cost per cell must be a number)"
         )
+
+
+def _check_nu(nu: float) -> None:
+    if not (isinstance(nu, int | float) and math.isfinite(nu) and -1.0 <= nu <= 1.0):
+        raise ValueError(f"nu (the CVaR risk level) must be a number in [-1, 1], got {nu!r}")

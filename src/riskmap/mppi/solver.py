@@ -140,6 +140,7 @@ class MPPI:
         """
         as_numpy = not isinstance(x0, torch.Tensor)
         x0_t, goal_t, costmap_t = _validated(x0, goal, costmap, grid, self._torch_dtype)
+        _check_cost_range(costmap_t, self.config.horizon, self._torch_dtype)
         u_init = self._initial_controls(x0_t, warm_start)
         if seed is None:
             keys = iteration_keys(self.seed, self._solves, self.config.iterations)
@@ -151,8 +152,8 @@ class MPPI:
         else:
             out_of_map = torch.full((x0_t.shape[0],), self.config.out_of_map_cost)
         run = self._solve_numba if self.backend == "numba" else self._solve_torch
-        solution = run(x0_t, goal_t, costmap_t, grid, u_init, keys, out_of_map.to(costmap_t.dtype))
-        _check_finite_solution(solution, x0_t, costmap_t)
+        solution = run(x0_t, goal_t, costmap_t, grid, u_init, keys, out_of_map.to(x0_t.dtype))
+        _check_finite_solution(solution)
         return _to_numpy(solution) if as_numpy else solution
 
     def _initial_controls(self, x0: torch.Tensor, warm_start: MPPISolution | None) -> torch.Tensor:
@@ -331,6 +332,7 @@ def _validated(
                 f"{name} must be finite; it holds {int(bad.sum())} NaN/inf value(s), the first "
                 f"at index {where}"
             )
+    _check_speed(x0_t)
     steer = x0_t[:, DELTA].abs().max()
     if float(steer) > STEER_STATE_LIMIT_RAD:
         raise ValueError(
@@ -343,6 +345,46 @@ def _validated(
         goal_t.to(device=device, dtype=torch.float64),
         costmap_t.to(device=device, dtype=dtype),
     )
+
+
+STATE_SPEED_LIMIT_MPS = 100.0
+"""|v| of an initial state beyond this [m/s] is refused: no ground vehicle drives 360 km/h, and
+at 1e4 m/s the rollouts overflow float32 into NaN plans."""
+COST_HEADROOM = 4.0
+"""A trajectory's cost sums T + 1 terms of at most max |costmap| each; costmaps beyond
+finfo(dtype).max / (COST_HEADROOM (T + 1)) are refused so the sum (and the weights) stay finite."""
+
+
+def _check_speed(x0: torch.Tensor) -> None:
+    """ValueError for an initial speed so large the rollouts would overflow into NaN."""
+    speed = float(x0[:, V].abs().max())
+    if speed > STATE_SPEED_LIMIT_MPS:
+        raise ValueError(
+            f"x0 speed (column 3) must lie within +-{STATE_SPEED_LIMIT_MPS:g} m/s, got |v| = "
+            f"{speed:.6g} m/s"
+        )
+
+
+def _check_cost_range(costmap: torch.Tensor, horizon: int, dtype: torch.dtype) -> None:
+    """ValueError if |costmap| is so large that summing it over the horizon overflows dtype."""
+    limit = torch.finfo(dtype).max / (COST_HEADROOM * (horizon + 1))
+    peak = float(costmap.abs().max()) if costmap.numel() else 0.0
+    if peak > limit:
+        raise ValueError(
+            f"costmap values must lie within +-{limit:.3g} (the {dtype} range over a horizon of "
+            f"{horizon} steps), got max |cost| = {peak:.3g}; rescale the costmap"
+        )
+
+
+def _check_finite_solution(solution: MPPISolution) -> None:
+    """ValueError if the solve produced NaN or inf despite finite input (never a silent NaN)."""
+    for name in ("trajectory", "best_trajectory", "best_cost", "weights", "ess"):
+        value = torch.as_tensor(getattr(solution, name))
+        if not bool(torch.isfinite(value).all()):
+            raise ValueError(
+                f"MPPI produced a non-finite {name} from finite input: the states or costs "
+                f"overflowed the solver's precision; check x0's speed and the costmap's scale"
+            )
 
 
 def _origin_shift(grid: GridSpec) -> np.ndarray:
@@ -372,20 +414,3 @@ def _to_torch(solution: MPPISolution) -> MPPISolution:
 def _to_numpy(solution: MPPISolution) -> MPPISolution:
     fields = {name: value.detach().cpu().numpy() for name, value in vars(solution).items()}
     return MPPISolution(**fields)
-
-
-def _check_finite_solution(solution: MPPISolution, x0: torch.Tensor, costmap: torch.Tensor) -> None:
-    """ValueError instead of a NaN plan: the costs, controls and plan must all be finite.
-
-    Costs sum T cell costs and a goal distance, so a NaN or inf anywhere in a rollout reaches
-    them; the checks touch [B, K] and [B, T, .] values only (not the samples).
-    """
-    for name in ("costs", "controls", "trajectory", "weights"):
-        if not bool(torch.isfinite(getattr(solution, name)).all()):
-            raise ValueError(
-                f"the solve produced non-finite {name}: x0 (|v| up to "
-                f"{float(x0[:, V].abs().max()):.3g} m/s) or costmap (|cost| up to "
-                f"{float(costmap.abs().max()):.3g}) is beyond what the solve's dtype can roll out "
-                "and sum over the horizon; expected speeds of a vehicle and costs whose sum over "
-                "T steps is finite"
-            )
