@@ -387,11 +387,6 @@ def _check_finite_solution(solution: MPPISolution) -> None:
             )
 
 
-def _origin_shift(grid: GridSpec) -> np.ndarray:
-    """float64 [5] (ox, oy, 0, 0, 0): a world state minus this is the state in the grid's frame."""
-    return np.array((*grid.origin, 0.0, 0.0, 0.0))
-
-
 def _float_tensor(value: Array, name: str) -> torch.Tensor:
     if isinstance(value, np.ndarray):
         if value.dtype.kind != "f":
@@ -404,6 +399,11 @@ def _float_tensor(value: Array, name: str) -> torch.Tensor:
     if not value.is_floating_point():
         raise ValueError(f"{name} must hold floating-point numbers, got dtype {value.dtype}")
     return value
+
+
+def _origin_shift(grid: GridSpec) -> np.ndarray:
+    """float64 [5] (ox, oy, 0, 0, 0): a world state minus this is the state in the grid's frame."""
+    return np.array((*grid.origin, 0.0, 0.0, 0.0))
 
 
 def _to_torch(solution: MPPISolution) -> MPPISolution:
