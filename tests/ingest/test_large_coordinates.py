@@ -25,8 +25,13 @@ OFFSET = (5e5, 4e6)
 
 
 def assert_same_relative(near: list[Sample], far: list[Sample]) -> None:
-    """Same ids, features and velocities; grid, pose and expert positions moved by OFFSET."""
-    assert [s.sample_id for s in near] == [s.sample_id for s in far]
+    """Same stamps, features and velocities; grid, pose and expert positions moved by OFFSET.
+
+    Sample ids end in the cloud's stamp [ns] (what comes before may fingerprint the log, whose
+    bytes differ with the offset)."""
+    assert [s.sample_id.rsplit("-", 1)[1] for s in near] == [
+        s.sample_id.rsplit("-", 1)[1] for s in far
+    ]
     assert len(near) >= 2
     shift = np.array(OFFSET)
     for a, b in zip(near, far, strict=True):
