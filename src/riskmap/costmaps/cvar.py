@@ -51,12 +51,27 @@ def cvar(
         costmaps = _as_array(costmaps)
     if costmaps.ndim < 1 or costmaps.shape[0] < 1:
         raise ValueError(f"costmaps must have shape [E, ...] with E >= 1, got {costmaps.shape}")
+    _check_finite(costmaps)
     weights = tail_weights(int(costmaps.shape[0]), nu)
     if isinstance(costmaps, torch.Tensor):
         ordered = torch.sort(costmaps, dim=0).values
         w = torch.as_tensor(weights, dtype=ordered.dtype, device=ordered.device)
         return torch.tensordot(w, ordered, dims=1)
     return np.tensordot(weights, np.sort(np.asarray(costmaps), axis=0), axes=1)
+
+
+def _check_finite(costmaps: torch.Tensor | np.ndarray) -> None:
+    """ValueError unless every member's cost is finite (a zero tail weight times inf is NaN)."""
+    if isinstance(costmaps, torch.Tensor):
+        bad = int((~torch.isfinite(costmaps.detach())).sum())
+    else:
+        bad = int((~np.isfinite(costmaps)).sum())
+    if bad:
+        raise ValueError(
+            f"costmaps must be finite; they hold {bad} NaN/inf value(s) of "
+            f"{int(np.prod(costmaps.shape))} "
+            "(a member's cost per cell must be a number)"
+        )
 
 
 def _check_nu(nu: float) -> None:
