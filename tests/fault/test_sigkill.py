@@ -176,7 +176,7 @@ from riskmap.cli import main
 from riskmap.pipeline import PipelinePlan, pipeline_steps
 
 plan = PipelinePlan(
-    data_preset="tiny", models=("linear",), train_seeds=(0,), epochs=1, ensemble=2,
+    data_preset="tiny", val_driving_s=8.0, models=("linear",), train_seeds=(0,), epochs=1, ensemble=2,
     vi_model="linear", vi_epochs=1, nav_preset="tiny", nav_model="linear", course_seeds=(1,),
 )
 for step in pipeline_steps(plan, Path(sys.argv[1])):
