@@ -37,6 +37,14 @@ def add_commands(commands: Any) -> None:
     stats = actions.add_parser("stats", help="print counts; write the dataset-difficulty figure")
     stats.add_argument("dir", type=Path, help="a split folder (holding manifest.json)")
     stats.add_argument("--out", type=Path, default=None, help="PNG (default DIR/difficulty.png)")
+    stats.add_argument(
+        "--no-headroom",
+        action="store_true",
+        help="skip the headroom (MHD of the zero costmap and of the oracle: two MPPI evaluations)",
+    )
+    stats.add_argument(
+        "--json", type=Path, default=None, help="also write the counts and measures as JSON here"
+    )
     stats.set_defaults(handler=_dataset_stats)
 
     train = commands.add_parser("train", help="train a costmap ensemble by fast MaxEnt IRL")
@@ -133,12 +141,20 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def _dataset_stats(args: argparse.Namespace) -> int:
     from riskmap.data import dataset_difficulty
+    from riskmap.eval.informativeness import format_informativeness, informativeness
     from riskmap.report.dataset import dataset_stats, format_stats, plot_difficulty
 
-    print(format_stats(dataset_stats(args.dir)))
+    stats = dataset_stats(args.dir)
+    print(format_stats(stats))
+    measures = informativeness(args.dir, with_headroom=not args.no_headroom)
+    print(format_informativeness(measures))
     out = args.out if args.out is not None else Path(args.dir) / "difficulty.png"
     plot_difficulty(dataset_difficulty(args.dir), out)
     print(f"difficulty figure: {out}")
+    if args.json is not None:
+        text = json.dumps({**stats, "informativeness": measures}, indent=2) + "\n"
+        write_text_atomic(args.json, text)
+        print(f"stats JSON: {args.json}")
     return 0
 
 

@@ -158,10 +158,26 @@ def test_far_range_is_sparse_and_occlusion_casts_shadows() -> None:
     assert behind.sum() == 0 and beside.sum() > 0
 
 
+def _grassiest_offset(world: World, reach_m: float = 15.0) -> int:
+    """The ``start`` of ``drive_poses`` (steps of 20 points from the first trail's middle) with
+    the most tall grass within reach_m of its first pose (brush crowds the trails in places)."""
+    line = world.trails[0]
+    mid = len(line) // 2
+    centres = world.grid.cell_centers()
+    tall = world.classes == cfg.TALL_GRASS
+    best, best_count = 0, -1
+    for start in range(-mid + 20, len(line) - mid - 200, 20):
+        p = line[mid + start]
+        count = int((tall & (np.hypot(*(centres - p).transpose(2, 0, 1)) < reach_m)).sum())
+        if count > best_count:
+            best, best_count = start, count
+    return best
+
+
 def test_mapper_diff_fools_on_tall_grass_while_truth_says_passable(tiny_world: World) -> None:
     lidar = Lidar()
     mapper = RollingMapper(MapConfig.paper(), n_scans=5)
-    for i, pose in enumerate(drive_poses(tiny_world, 5)):
+    for i, pose in enumerate(drive_poses(tiny_world, 5, start=_grassiest_offset(tiny_world))):
         scan = lidar.scan(tiny_world, pose, i)
         mapper.add(scan.points, scan.pose)
     features = mapper.features()

@@ -67,10 +67,12 @@ class WorldConfig:
     is zero over this share; in [0, 1)."""
     roughness_m: float = 0.03
     """Standard deviation of the fine ground roughness [m] (wavelengths of a few metres, less)."""
-    class_shares: tuple[float, float, float, float] = (0.25, 0.30, 0.33, 0.12)
-    """Target area shares of dirt, low grass, tall grass and bush off the trails; sum to 1."""
-    patch_size_m: float = 25.0
-    """Typical size of a vegetation patch [m] (the class fields' wavelength)."""
+    class_shares: tuple[float, float, float, float] = (0.25, 0.25, 0.22, 0.28)
+    """Target area shares of dirt, low grass, tall grass and bush off the trails; sum to 1. Bush
+    (true cost 4, passable but worth a detour) is common, so most windows hold a choice."""
+    patch_size_m: float = 35.0
+    """Typical size of a vegetation patch [m] (the class fields' wavelength): bush stands and
+    grass patches of 10-40 m, the scale of a 7.5 s window (25-60 m of driving)."""
     low_grass_height_m: tuple[float, float] = (0.1, 0.2)
     """Range of the low grass's height [m] (a smooth field over it)."""
     tall_grass_height_m: tuple[float, float] = (0.6, 1.5)
@@ -84,8 +86,11 @@ class WorldConfig:
     hides more of the ground and, partly, more risk)."""
     bush_density: float = 5.0
     """Bushes' hit rate inside their volume [1/m] (dense)."""
-    n_trails: int = 4
+    n_trails: int = 6
     """Trails crossing the site from edge to edge (smooth curves); >= 1."""
+    trail_bend_m: float = 6.0
+    """Standard deviation of a trail's local bends [m]: lateral offsets every 30 m along it
+    (``riskmap.sim.world.TRAIL_BEND_SPACING_M``), so trails turn within a window; >= 0."""
     trail_half_width_m: float = 1.75
     """Half of a trail's cleared, flattened width [m]."""
     trail_flatten_m: float = 10.0
@@ -109,7 +114,7 @@ class WorldConfig:
     rock_protrusion_m: tuple[float, float] = (0.3, 0.9)
     """Range of a visible rock's height above the ground [m]; hidden rocks stand 0.25 m to 0.7x
     the grass height."""
-    tall_grass_cost: tuple[float, float] = (0.3, 1.5)
+    tall_grass_cost: tuple[float, float] = (0.3, 2.0)
     """True cost of tall grass at hidden risk 0 and 1 (see ``riskmap.sim.truth``)."""
 
     def __post_init__(self) -> None:
@@ -194,6 +199,12 @@ class WorldConfig:
             "rock_protrusion_m",
             self.rock_protrusion_m,
             f"a range above the vehicle's clearance {ROCK_CLEARANCE_M} m",
+        )
+        _check(
+            _finite(self.trail_bend_m) and self.trail_bend_m >= 0,
+            "trail_bend_m",
+            self.trail_bend_m,
+            "a finite length >= 0 [m]",
         )
         for name in ("low_grass_density", "bush_density"):
             value = getattr(self, name)

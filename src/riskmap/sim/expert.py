@@ -4,15 +4,19 @@ The expert must not share the learner's solver (riskmap's MPPI), so a learner ca
 reproducing its optimiser. It works like a careful human with a map:
 
 1. **Route** (``plan_route``): the cheapest 8-connected path over the planning grid from start to
-   goal, minimising sum over the path of (1 + route_cost) per metre, where route_cost is the true
-   cost times a smooth log-normal "taste" field drawn per run (so when two routes cost about the
-   same, runs pick either). Lethal cells, grown by ``lethal_margin_m``, are impassable. Dijkstra
-   runs in scipy's compiled ``csgraph``. The path is resampled every metre and smoothed by a
-   moving average (kept only if it stays off the grown lethal cells).
-2. **Speed** (``speed_profile``): per point, v_terrain = v_min + (v_max - v_min) exp(-cost /
-   speed_cost_scale) (fast on trails and open ground, slower in grass and on slopes, whose true
-   cost is higher), capped by sqrt(lateral_accel_max / curvature), scaled by a per-run jitter,
-   then limited by forward (accel_max) and backward (brake_max) passes.
+   goal, minimising sum over the path of (length_cost + route_cost) per metre, where route_cost is
+   the true cost times a smooth log-normal "taste" field drawn per run (so when two routes cost
+   about the same, runs pick either). The price of a metre, ``length_cost`` (0.3), is small
+   against the true cost's contrast between classes (trail 0, dirt 0.15, bush 4), so detours
+   around costly ground and onto trails pay within a window. Lethal cells, grown by
+   ``lethal_margin_m``, are impassable. Dijkstra runs in scipy's compiled ``csgraph``. The path is
+   resampled every metre and smoothed by a moving average (kept only if it stays off the grown
+   lethal cells).
+2. **Speed** (``speed_profile``): per point, v_terrain = v_min + (cruise_speed - v_min)
+   exp(-cost / speed_cost_scale) (8 m/s on a straight trail, about 6 on dirt, 5 in low grass,
+   2-4 in tall grass, 2 in bushes and on steep slopes, whose true cost is higher), capped by
+   sqrt(lateral_accel_max / curvature) and by the steer rate, scaled by a per-run jitter, then
+   limited by forward (accel_max) and backward (brake_max) passes.
 3. **Tracking** (``drive``): pure pursuit on the same kinematic bicycle as the planner
    (``riskmap.mppi.model``) at dt, lookahead max(lookahead_min_m, lookahead_time_s v), plus small
    process noise on speed and heading. The run ends at the goal (within ``goal_tolerance_m``),
@@ -49,23 +53,29 @@ class ExpertConfig:
     lethal_margin_m: float = 2.0
     """Lethal cells are grown by this much before routing [m]: half the vehicle's width plus the
     tracking error of pure pursuit with the paper's slow steering (0.2 rad/s; measured <= 2.6 m)."""
-    taste_sigma: float = 0.25
+    length_cost: float = 0.3
+    """Price of a metre of route [cost per metre], added to the true cost: small against the
+    classes' contrast, so the terrain decides the route (1.0 makes nearly straight routes)."""
+    cruise_speed: float = 8.0
+    """Speed on cost-0 ground [m/s] (a straight trail; the paper's trail speeds are 8-10 m/s);
+    in (v_min, v_max] of ``model``."""
+    taste_sigma: float = 0.15
     """Std of the log of the per-run multiplicative route-cost noise."""
     taste_length_m: float = 15.0
     """Correlation length of that noise [m]."""
-    speed_cost_scale: float = 1.0
-    """Cost at which the terrain speed falls to 1/e of the way from v_max to v_min."""
+    speed_cost_scale: float = 0.5
+    """Cost at which the terrain speed falls to 1/e of the way from cruise_speed to v_min."""
     lateral_accel_max: float = 2.5
     """Lateral acceleration limit of the speed profile [m/s^2]."""
-    accel_max: float = 1.5
+    accel_max: float = 2.0
     """Longitudinal acceleration limit of the speed profile [m/s^2]."""
     brake_max: float = 3.0
     """Deceleration limit of the speed profile [m/s^2]."""
     speed_jitter: float = 0.15
     """Per-run speed factor drawn uniformly from [1 - jitter, 1]."""
-    smoothing_m: float = 7.0
+    smoothing_m: float = 11.0
     """Moving-average window of the route [m]."""
-    curvature_scale_m: float = 5.0
+    curvature_scale_m: float = 10.0
     """The speed profile reads the curvature of circles through route points this far apart [m]
     (the tracker does not follow the 1 m wiggles of a grid route; they must not slow it)."""
     lookahead_time_s: float = 1.5
@@ -95,11 +105,17 @@ class ExpertConfig:
             "goal_tolerance_m",
             "max_time_s",
             "taste_length_m",
+            "length_cost",
         )
         for name in positive:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"ExpertConfig.{name} must be a finite number > 0, got {value}")
+        if not self.model.v_min < self.cruise_speed <= self.model.v_max:
+            raise ValueError(
+                f"cruise_speed must be in (v_min, v_max] = ({self.model.v_min}, "
+                f"{self.model.v_max}] m/s, got {self.cruise_speed}"
+            )
         if not 0.0 <= self.speed_jitter < 1.0:
             raise ValueError(f"speed_jitter must be in [0, 1), got {self.speed_jitter}")
 
@@ -141,7 +157,7 @@ def plan_route(
     if blocked[tuple(ij[1])]:
         return None
     taste = np.exp(config.taste_sigma * _smooth_noise(grid, config.taste_length_m, rng))
-    node_cost = 1.0 + np.maximum(cost, 0.0) * taste  # per metre
+    node_cost = config.length_cost + np.maximum(cost, 0.0) * taste  # per metre
     graph = _grid_graph(node_cost, blocked, grid.resolution)
     flat = ij[:, 0] * grid.shape[1] + ij[:, 1]
     distance, predecessors = csgraph.dijkstra(graph, indices=int(flat[0]), return_predecessors=True)
@@ -159,7 +175,8 @@ def speed_profile(
 ) -> np.ndarray:
     """Target speed [M] [m/s] along a route [M, 2] with per-point true cost [M]."""
     model = config.model
-    v = model.v_min + (model.v_max - model.v_min) * np.exp(-route_cost / config.speed_cost_scale)
+    top = config.cruise_speed
+    v = model.v_min + (top - model.v_min) * np.exp(-route_cost / config.speed_cost_scale)
     # Curvature at the scale the vehicle drives (the 1 m wiggles of a grid route do not count).
     curvature = _curvature(route, stride=max(round(config.curvature_scale_m), 1))
     v = np.minimum(v, np.sqrt(config.lateral_accel_max / np.maximum(curvature, 1e-9)))
@@ -168,7 +185,7 @@ def speed_profile(
     arc = np.maximum(np.linalg.norm(np.gradient(route, axis=0), axis=1), 1e-9)
     steer_per_m = np.abs(np.gradient(steer)) / arc
     v = np.minimum(v, model.steer_rate_limit / np.maximum(steer_per_m, 1e-9))
-    v = np.clip(v * jitter, model.v_min, model.v_max)
+    v = np.clip(v * jitter, model.v_min, top)
     step = np.linalg.norm(np.diff(route, axis=0), axis=1)
     for i in range(1, len(v)):  # accelerate no harder than accel_max
         v[i] = min(v[i], math.sqrt(v[i - 1] ** 2 + 2.0 * config.accel_max * step[i - 1]))

@@ -64,6 +64,10 @@ class SimulationConfig:
     """Runs before the next world seed."""
     goal_distance_m: tuple[float, float] = (50.0, 150.0)
     """Range of start-to-goal distances [m]."""
+    trail_run_share: float = 0.5
+    """Share of runs that ride a trail: start and goal on one trail's centre line, the goal
+    ``goal_distance_m`` along it (the rest start anywhere passable, the goal in any direction);
+    in [0, 1]. Riders spend much of their time on trails; a trail's bends are its decisions."""
     edge_margin_m: float = 45.0
     """Starts and goals stay this far inside the site [m] (so the map mostly lies on it)."""
     sample_every_s: float = 1.0
@@ -78,6 +82,8 @@ class SimulationConfig:
     """Scan rate [1/s]."""
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.trail_run_share <= 1.0:
+            raise ValueError(f"trail_run_share must be in [0, 1], got {self.trail_run_share}")
         lo, hi = self.goal_distance_m
         reach = self.world.extent_m - 2.0 * self.edge_margin_m
         if not 0 < lo <= hi:
@@ -225,7 +231,10 @@ def _expert_run(
     report: SimulationReport,
 ) -> ExpertRun | None:
     """One expert drive from a random start to a random goal, or None (counted in report)."""
-    points = _start_and_goal(plan_grid, lethal, config, rng)
+    if rng.uniform() < config.trail_run_share:
+        points = _trail_start_and_goal(world, plan_grid, lethal, config, rng)
+    else:
+        points = _start_and_goal(plan_grid, lethal, config, rng)
     if points is None:
         report.runs_unreachable += 1
         return None
@@ -255,6 +264,37 @@ def _start_and_goal(
         bearing, distance = rng.uniform(-math.pi, math.pi), rng.uniform(lo, hi)
         goal = start + distance * np.array([math.cos(bearing), math.sin(bearing)])
         inside = (x0 + m <= goal[0] <= x1 - m) and (y0 + m <= goal[1] <= y1 - m)
+        ij = grid.world_to_cell(np.stack([start, goal]))
+        if inside and not lethal[ij[:, 0], ij[:, 1]].any():
+            return start, goal
+    return None
+
+
+def _trail_start_and_goal(
+    world: World,
+    grid: GridSpec,
+    lethal: np.ndarray,
+    config: SimulationConfig,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """A start on a random trail's centre line and a goal ``goal_distance_m`` along it (either
+    way), both ``edge_margin_m`` inside the site and off lethal cells; None after
+    ``START_ATTEMPTS`` tries."""
+    x0, x1, y0, y1 = grid.extent
+    m = config.edge_margin_m
+    lo, hi = config.goal_distance_m
+    for _ in range(START_ATTEMPTS):
+        line = world.trails[int(rng.integers(len(world.trails)))]  # [P, 2], ~0.1 m apart
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
+        s0 = rng.uniform(0.0, arc[-1])
+        s1 = s0 + rng.choice([-1.0, 1.0]) * rng.uniform(lo, hi)
+        if not 0.0 <= s1 <= arc[-1]:
+            continue
+        start, goal = (
+            np.array([np.interp(s, arc, line[:, 0]), np.interp(s, arc, line[:, 1])])
+            for s in (s0, s1)
+        )
+        inside = all(x0 + m <= p[0] <= x1 - m and y0 + m <= p[1] <= y1 - m for p in (start, goal))
         ij = grid.world_to_cell(np.stack([start, goal]))
         if inside and not lethal[ij[:, 0], ij[:, 1]].any():
             return start, goal

@@ -7,21 +7,21 @@ Cost table (dimensionless, per cell; the cost of driving across the cell):
 =================  ==============================================================================
 term               value
 =================  ==============================================================================
-trail              0.05
-dirt (open)        0.25
-low grass          0.20
+trail              0.0 (cleared and levelled)
+dirt (open)        0.15
+low grass          0.30
 tall grass         ``tall_grass_cost[0] + (tall_grass_cost[1] - tall_grass_cost[0]) * risk``
-                   (default 0.3 to 1.5; risk in [0, 1] is the world's hidden per-cell field, only
-                   partly visible in the grass's height and density; mean about 0.9)
-bush               2.5 (passable, but it scratches, hides the ground and slows the vehicle)
+                   (default 0.3 to 2.0; risk in [0, 1] is the world's hidden per-cell field, only
+                   partly visible in the grass's height and density; mean about 1.15)
+bush               4.0 (passable, but it scratches, hides the ground and slows the vehicle)
 + slope            ``SLOPE_COST * (slope / SLOPE_LIMIT_RAD)^2`` (slope [rad] over
-                   ``SLOPE_BASELINE_M``; +2 just below the limit): low ground can still be risky
+                   ``SLOPE_BASELINE_M``; +3 just below the limit): low ground can still be risky
 + near a rock      ``ROCK_NEAR_COST`` within ``ROCK_NEAR_M`` of a rock's lethal footprint
 lethal             ``LETHAL_COST`` (10): trunks, rocks taller than the vehicle's clearance,
                    slopes steeper than ``SLOPE_LIMIT_RAD``, and cells outside the site (its fence)
 =================  ==============================================================================
 
-The non-lethal terms add up to at most 2.5 + 2 + 1 = 5.5 < LETHAL_COST, so ``cost == LETHAL_COST``
+The non-lethal terms add up to at most 4 + 3 + 1 = 8 < LETHAL_COST, so ``cost == LETHAL_COST``
 exactly on the lethal mask. Canopies cost nothing (the vehicle drives under them).
 
 Sampling onto a grid: the class and the risk are those of the world cell under each grid cell's
@@ -43,14 +43,17 @@ if TYPE_CHECKING:
     from riskmap.sim.world import World
 
 CLASS_COST: dict[int, float] = {
-    cfg.DIRT: 0.25,
-    cfg.TRAIL: 0.05,
-    cfg.LOW_GRASS: 0.20,
+    cfg.DIRT: 0.15,
+    cfg.TRAIL: 0.0,
+    cfg.LOW_GRASS: 0.30,
     cfg.TALL_GRASS: 0.0,  # set per cell from the hidden risk
-    cfg.BUSH: 2.5,
+    cfg.BUSH: 4.0,
 }
-"""Base cost per terrain class (tall grass: see the table in the module docstring)."""
-SLOPE_COST = 2.0
+"""Base cost per terrain class (tall grass: see the table in the module docstring). The contrast
+between classes is large against the expert's price of a metre (``ExpertConfig.length_cost``), so
+the terrain, not the distance, decides its path within a window (realism traded for signal: a
+human driver's taste is milder and noisier; see the README's simulator section)."""
+SLOPE_COST = 3.0
 """Slope cost just below the slope limit (it grows as (slope / limit)^2)."""
 ROCK_NEAR_M = 1.0
 """Reach of a rock's extra cost beyond its lethal footprint [m]."""

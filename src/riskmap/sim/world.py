@@ -5,12 +5,14 @@
 1. **Terrain**: fractal hills (``riskmap.sim.terrain.hills``: slopes from flat plains to about
    ``max_slope_deg``) plus a few centimetres of fine roughness, on the vertices of the world grid.
 2. **Trails**: ``n_trails`` smooth curves (cubic splines through jittered control points) from
-   edge to edge. Within ``trail_half_width_m`` of a centre line the ground is levelled to the
-   smoothed height of the nearest centre-line point (smooth along) blended with the smoothed
-   terrain (``TRAIL_LEVELLING`` of the cross-slope removed); the levelling fades out by
+   edge to edge, with local bends of ``trail_bend_m`` every ``TRAIL_BEND_SPACING_M``. Within
+   ``trail_half_width_m`` of a centre line the ground is levelled to the smoothed height of the
+   nearest centre-line point (smooth along) blended with the smoothed terrain
+   (``TRAIL_LEVELLING`` of the cross-slope removed); the levelling fades out by
    ``trail_flatten_m``. Trails are clear: no vegetation, trunks or rocks.
 3. **Vegetation classes** per cell from two smooth fields: bushes where a patch field is highest
-   (``class_shares[3]``), then dirt < low grass < tall grass along a second field by the shares
+   (``class_shares[3]``; the field is raised near trails, ``_brush_along_trails``, so brush lines
+   them), then dirt < low grass < tall grass along a second field by the shares
    asked for. Heights and densities vary per cell within the config's ranges from smooth fields.
 4. **Tall grass's hidden risk** in [0, 1] per cell: the normal CDF of a sum of the grass height's
    field (weight 0.45), its density's own field (0.3) and a field the lidar never sees (0.84), so
@@ -58,6 +60,14 @@ HIDDEN_ROCK_MIN_PROTRUSION_M = 0.25
 """A hidden rock stands at least this high [m] (above the vehicle's clearance, so it is lethal)."""
 OUTSIDE = -1
 """Class id ``classes_on`` gives grid cells whose centre lies outside the site."""
+TRAIL_BEND_SPACING_M = 30.0
+"""Spacing of a trail's local bends along it [m] (``WorldConfig.trail_bend_m``): a bend every
+30 m turns the trail within a 7.5 s window at trail speed (8-9 m/s, 60-70 m)."""
+TRAIL_BRUSH_WEIGHT = 1.5
+"""Rise of the bush field at a trail [its standard deviations] (``_brush_along_trails``)."""
+TRAIL_BRUSH_M = 12.0
+"""Distance over which that rise fades [m] (e-folding): brush lines a trail for a few tens of
+metres on each side, so leaving a trail costs and its bends are worth following."""
 TRAIL_LEVELLING = 0.6
 """Share of the terrain's cross-slope a trail removes: its ground is this blend of the nearest
 centre-line height and the smoothed terrain (1 would cut level shelves with steep banks)."""
@@ -265,7 +275,9 @@ def _generate(seed: int, config: WorldConfig) -> World:
 
     # 3. Classes and vegetation.
     patch = config.patch_size_m
-    bush_field = terrain.smooth_field(rng_veg, n, res, patch, order=3.0)
+    bush_field = _brush_along_trails(
+        terrain.smooth_field(rng_veg, n, res, patch, order=3.0), dist_c
+    )
     veg_field = terrain.smooth_field(rng_veg, n, res, 1.5 * patch, order=3.0)
     classes = np.full((n, n), cfg.DIRT, dtype=np.int8)
     off = ~trail
@@ -358,12 +370,31 @@ def _trail_lines(rng: np.random.Generator, config: WorldConfig) -> list[np.ndarr
         lateral = np.clip(lateral, -0.45 * length, 0.45 * length)
         spline = CubicSpline(s, lateral)
         fine = np.linspace(0.0, 1.0, max(2, round(length / 0.1)))
-        a, b = -half + 2.0 * half * fine, np.clip(spline(fine), -half, half)
+        bends = _trail_bends(rng, fine, config)
+        a, b = -half + 2.0 * half * fine, np.clip(spline(fine) + bends, -half, half)
         line = np.column_stack([a, b]) if k % 2 == 0 else np.column_stack([b, a])
         if rng.uniform() < 0.5:
             line = line[::-1]
         lines.append(_densify(line, 0.1))
     return lines
+
+
+def _brush_along_trails(bush_field: np.ndarray, dist_m: np.ndarray) -> np.ndarray:
+    """The bush field [n, n] raised by ``TRAIL_BRUSH_WEIGHT`` (in its standard deviations) near
+    the trails, fading as exp(-distance / TRAIL_BRUSH_M); dist_m [n, n] is each cell's distance
+    to the nearest trail centre line [m]. The bush share is unchanged (it is a quantile of this
+    field); bushes just crowd the trails, which are cut through the brush."""
+    return np.asarray(bush_field + TRAIL_BRUSH_WEIGHT * np.exp(-dist_m / TRAIL_BRUSH_M))
+
+
+def _trail_bends(rng: np.random.Generator, fine: np.ndarray, config: WorldConfig) -> np.ndarray:
+    """Local lateral bends [m] of a trail at the fractions ``fine`` [P] of its length: a cubic
+    spline through offsets N(0, trail_bend_m^2) every ``TRAIL_BEND_SPACING_M`` (0 at both ends),
+    so a trail turns within a sample's window, not only over the whole site."""
+    n_ctrl = max(2, round(config.extent_m / TRAIL_BEND_SPACING_M) + 1)
+    offsets = rng.normal(0.0, config.trail_bend_m, n_ctrl)
+    offsets[[0, -1]] = 0.0
+    return np.asarray(CubicSpline(np.linspace(0.0, 1.0, n_ctrl), offsets)(fine))
 
 
 def _densify(line: np.ndarray, step_m: float) -> np.ndarray:
