@@ -59,6 +59,8 @@ class ExpertConfig:
     cruise_speed: float = 8.0
     """Speed on cost-0 ground [m/s] (a straight trail; the paper's trail speeds are 8-10 m/s);
     in (v_min, v_max] of ``model``."""
+    exposure_weighting: bool = True
+    """Price the true cost per second spent on it rather than per metre (``route_cost``)."""
     taste_sigma: float = 0.15
     """Std of the log of the per-run multiplicative route-cost noise."""
     taste_length_m: float = 15.0
@@ -157,7 +159,7 @@ def plan_route(
     if blocked[tuple(ij[1])]:
         return None
     taste = np.exp(config.taste_sigma * _smooth_noise(grid, config.taste_length_m, rng))
-    node_cost = config.length_cost + np.maximum(cost, 0.0) * taste  # per metre
+    node_cost = config.length_cost + route_cost(np.maximum(cost, 0.0), config) * taste  # per m
     graph = _grid_graph(node_cost, blocked, grid.resolution)
     flat = ij[:, 0] * grid.shape[1] + ij[:, 1]
     distance, predecessors = csgraph.dijkstra(graph, indices=int(flat[0]), return_predecessors=True)
@@ -170,13 +172,34 @@ def plan_route(
     return _smoothed(route, blocked, grid, config.smoothing_m)
 
 
+def terrain_speed(cost: np.ndarray, config: ExpertConfig) -> np.ndarray:
+    """The speed [m/s] the expert picks on ground of true cost [...] (before curvature limits):
+    v_min + (cruise_speed - v_min) exp(-cost / speed_cost_scale)."""
+    v_min = config.model.v_min
+    return np.asarray(
+        v_min + (config.cruise_speed - v_min) * np.exp(-cost / config.speed_cost_scale)
+    )
+
+
+def route_cost(cost: np.ndarray, config: ExpertConfig) -> np.ndarray:
+    """The route's price of a metre on ground of true cost [...], beyond ``length_cost``.
+
+    With ``exposure_weighting`` the cost is paid per second spent on the ground, as the planner
+    that scores it sums cost per step: cost * cruise_speed / terrain_speed(cost), so slow, costly
+    ground weighs more than its cost says; otherwise the cost itself.
+    """
+    if not config.exposure_weighting:
+        return cost
+    return np.asarray(cost * config.cruise_speed / terrain_speed(cost, config))
+
+
 def speed_profile(
-    route: np.ndarray, route_cost: np.ndarray, config: ExpertConfig, jitter: float
+    route: np.ndarray, point_cost: np.ndarray, config: ExpertConfig, jitter: float
 ) -> np.ndarray:
     """Target speed [M] [m/s] along a route [M, 2] with per-point true cost [M]."""
     model = config.model
     top = config.cruise_speed
-    v = model.v_min + (top - model.v_min) * np.exp(-route_cost / config.speed_cost_scale)
+    v = terrain_speed(point_cost, config)
     # Curvature at the scale the vehicle drives (the 1 m wiggles of a grid route do not count).
     curvature = _curvature(route, stride=max(round(config.curvature_scale_m), 1))
     v = np.minimum(v, np.sqrt(config.lateral_accel_max / np.maximum(curvature, 1e-9)))
