@@ -12,11 +12,13 @@ OPEN_COST = 0.1
 GRASS_COST = 1.0
 
 
-def _grass_patch(half_height_m: float) -> tuple[np.ndarray, np.ndarray]:
+def _grass_patch(
+    half_height_m: float, grass_cost: float = GRASS_COST
+) -> tuple[np.ndarray, np.ndarray]:
     """Open ground with a grass patch x in [-10, 10], |y| < half_height_m; no lethal cell."""
     cost = np.full(GRID.shape, OPEN_COST)
     patch = (np.abs(CENTRES[..., 0]) < 10.0) & (np.abs(CENTRES[..., 1]) < half_height_m)
-    cost[patch] = GRASS_COST
+    cost[patch] = grass_cost
     return cost, patch
 
 
@@ -42,7 +44,10 @@ def test_avoids_grass_when_a_cheap_detour_exists() -> None:
 
 
 def test_crosses_grass_when_the_detour_is_long() -> None:
-    cost, patch = _grass_patch(half_height_m=45.0)
+    # Per metre (default config, exposure weighting): open 0.3 + 0.1 * 8 / 6.91 = 0.42, grass
+    # 0.3 + 0.4 * 8 / 4.70 = 0.98. Straight: 60 * 0.42 + 20 * 0.98 = 45; around the 90 m patch
+    # (about 130 m of open ground): 54. Grass of cost 1 (2.8 per metre) would be worth the detour.
+    cost, patch = _grass_patch(half_height_m=45.0, grass_cost=0.4)
     config = ExpertConfig(taste_sigma=0.0)
     route = plan_route(
         GRID,
@@ -94,3 +99,22 @@ def test_unreachable_goal_gives_none() -> None:
         np.random.default_rng(0),
     )
     assert run is None
+
+
+def test_terrain_speed_and_exposure_weighted_route_cost() -> None:
+    from riskmap.sim.expert import route_cost, terrain_speed
+
+    config = ExpertConfig()  # v_min 2, cruise 8 m/s, speed_cost_scale 0.5
+    v = terrain_speed(np.array([0.0, 0.5, 100.0]), config)
+    np.testing.assert_allclose(v, [8.0, 2.0 + 6.0 * np.exp(-1.0), 2.0])
+    # per second on the ground: cost * cruise / speed; per metre without the weighting
+    np.testing.assert_allclose(
+        route_cost(np.array([0.0, 0.5]), config), [0.0, 0.5 * 8.0 / (2.0 + 6.0 * np.exp(-1.0))]
+    )
+    plain = ExpertConfig(exposure_weighting=False)
+    np.testing.assert_allclose(route_cost(np.array([0.0, 0.5]), plain), [0.0, 0.5])
+
+
+def test_cruise_speed_outside_the_model_limits_is_refused() -> None:
+    with pytest.raises(ValueError, match="cruise_speed"):
+        ExpertConfig(cruise_speed=20.0)

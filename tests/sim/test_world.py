@@ -143,3 +143,23 @@ def test_height_at_matches_the_vertices_and_refuses_outside_points(tiny_world: W
     with pytest.raises(ValueError, match="xy must lie inside the world"):
         tiny_world.height_at(np.array([100.0, 0.0]))
     assert math.isfinite(float(tiny_world.height_at(np.array([48.0, 48.0]))))
+
+
+def test_trails_bend_within_a_window_and_brush_lines_them(tiny_world: World) -> None:
+    from riskmap.sim.world import _trail_bends
+
+    fine = np.linspace(0.0, 1.0, 961)
+    flat = _trail_bends(np.random.default_rng(0), fine, WorldConfig.tiny().replace(trail_bend_m=0))
+    assert np.all(flat == 0.0)
+    bends = _trail_bends(np.random.default_rng(0), fine, WorldConfig.tiny())
+    assert abs(bends[0]) < 1e-9 and abs(bends[-1]) < 1e-9 and np.abs(bends).max() > 1.0
+    # bushes crowd the trails: more bush within 8 m of a trail than far from every trail
+    centres = tiny_world.grid.cell_centers()
+    points = np.concatenate(tiny_world.trails)[::10]
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(points).query(centres.reshape(-1, 2))
+    dist = dist.reshape(tiny_world.classes.shape)
+    bush = tiny_world.classes == cfg.BUSH
+    near, far = (dist > 2.5) & (dist < 8.0), dist > 25.0
+    assert bush[near].mean() > 1.5 * bush[far].mean()

@@ -14,7 +14,7 @@ reproducing its optimiser. It works like a careful human with a map:
    lethal cells).
 2. **Speed** (``speed_profile``): per point, v_terrain = v_min + (cruise_speed - v_min)
    exp(-cost / speed_cost_scale) (8 m/s on a straight trail, about 6 on dirt, 5 in low grass,
-   2-4 in tall grass, 2 in bushes and on steep slopes, whose true cost is higher), capped by
+   2-5 in tall grass, 2 in bushes and on steep slopes, whose true cost is higher), capped by
    sqrt(lateral_accel_max / curvature) and by the steer rate, scaled by a per-run jitter, then
    limited by forward (accel_max) and backward (brake_max) passes.
 3. **Tracking** (``drive``): pure pursuit on the same kinematic bicycle as the planner
