@@ -4,7 +4,7 @@ import json
 from pathlib import Path
 
 from riskmap.cli import main
-from riskmap.pipeline import NAV_NUS
+from riskmap.pipeline import NAV_CONTROLS, NAV_NUS
 
 
 def test_tiny_demo_end_to_end(tmp_path: Path, capsys) -> None:
@@ -27,10 +27,11 @@ def test_tiny_demo_end_to_end(tmp_path: Path, capsys) -> None:
     assert (out / "tables" / "table.json").exists()
     drives = sorted(p.name for p in (out / "navigation").glob("nav_*.json"))
     learned = [f"nav_learned_nu{nu:g}_course1.json" for nu in NAV_NUS]
-    baselines = [f"nav_{m}_nu0_course1.json" for m in ("occupancy", "occupancy_fixed", "oracle")]
+    baselines = [f"nav_{m}_nu0_course1.json" for m in NAV_CONTROLS]
     assert drives == sorted([*learned, *baselines])
     table = json.loads((out / "tables" / "nav_table.json").read_text())
     assert {(r["method"], r["nu"]) for r in table["rows"]} == {
+        ("zero", None),
         ("occupancy", None),
         ("occupancy_fixed", None),
         ("oracle", None),

@@ -8,8 +8,11 @@
   route beside it. The occupancy baseline's threshold is fit on the run's training split.
 - ``riskmap navigate --method occupancy --train TRAIN --out DIR``: the baseline, its threshold fit
   on TRAIN (or on the training split of ``--run``); ``--method occupancy_fixed``: the baseline at
-  the authors' fixed 0.5 m lethal height; ``--method oracle``: the true cost. Writes into DIR.
-- ``riskmap nav-table FILES_OR_DIRS... [--out DIR]``: mean and spread per method over courses.
+  the authors' fixed 0.5 m lethal height; ``--method oracle``: the true cost; ``--method zero``:
+  the all-zero costmap (the goal cost only, the floor). Writes into DIR.
+- ``riskmap nav-table FILES_OR_DIRS... [--out DIR]``: Table III, each column's mean with its 95%
+  CI over courses, paired differences against each baseline (``riskmap.eval.nav_table``); drives
+  of different course or stack settings are refused, not mixed.
 
 A course seed is a world seed and must be one no training split used: even seeds are training
 worlds by construction (``riskmap.sim.generate.world_seed``), and so are the worlds of the run's
@@ -27,7 +30,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-NAV_METHODS = ("learned", "occupancy", "occupancy_fixed", "oracle")
+NAV_METHODS = ("learned", "zero", "occupancy", "occupancy_fixed", "oracle")
 """What ``navigate --method`` accepts."""
 NAV_PATTERN = "nav_*.json"
 """Navigation results in a folder."""
@@ -159,7 +162,7 @@ def _navigate(args: argparse.Namespace) -> int:
 
 
 def _nav_table(args: argparse.Namespace) -> int:
-    from riskmap.eval.navigation import navigation_findings, render_markdown, summarize
+    from riskmap.eval.navigation import nav_table, render_markdown
     from riskmap.io import write_text_atomic
 
     files: list[Path] = []
@@ -178,13 +181,15 @@ def _nav_table(args: argparse.Namespace) -> int:
             results.append(json.loads(f.read_text(encoding="utf-8")))
         except (OSError, json.JSONDecodeError) as error:
             raise ValueError(f"cannot read navigation result {f}: {error}") from error
-    rows = summarize(results)
-    findings = navigation_findings(rows)
-    markdown = render_markdown(rows, findings)
+    try:
+        table = nav_table(results)
+    except ValueError as error:
+        raise ValueError(f"{error} (files, in order: {[str(f) for f in files]})") from error
+    markdown = render_markdown(table)
     print(markdown)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        table = {"rows": rows, "findings": findings, "sources": [str(f) for f in files]}
+        table["sources"] = [str(f) for f in files]
         write_text_atomic(args.out / "nav_table.json", json.dumps(table, indent=2) + "\n")
         write_text_atomic(args.out / "nav_table.md", markdown + "\n")
     return 0
@@ -272,6 +277,10 @@ def _costmapper(
         from riskmap.costmaps.costmapper import OracleCostmapper
 
         return OracleCostmapper(), {}
+    if method == "zero":
+        from riskmap.costmaps.costmapper import ZeroCostmapper
+
+        return ZeroCostmapper(), {}
     if method in ("occupancy", "occupancy_fixed"):
         from riskmap.costmaps.costmapper import OccupancyCostmapper
         from riskmap.costmaps.occupancy import OccupancyConfig

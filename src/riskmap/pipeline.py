@@ -23,7 +23,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 NAV_NUS: tuple[float, ...] = (-0.9, 0.0, 0.9)
-"""Risk levels the learned costmap drives the course at (the paper's Table III)."""
+"""Risk levels the learned costmap drives the courses at in the demo (the paper's Table III)."""
+PAPER_NAV_NUS: tuple[float, ...] = (-0.9, -0.5, 0.0, 0.5, 0.9)
+"""Risk levels of ``riskmap reproduce`` (two more, so a trend over nu can be read course by
+course)."""
+NAV_CONTROLS: tuple[str, ...] = ("zero", "occupancy", "occupancy_fixed", "oracle")
+"""Methods every course is driven with beside the learned costmap: the all-zero costmap (the
+floor), both occupancy baselines, and the oracle (the ceiling)."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +55,10 @@ class PipelinePlan:
     nav_model: str
     """The approximator (its seed-0 run) that drives the course at each of ``NAV_NUS``."""
     course_seeds: tuple[int, ...]
-    """Held-out worlds (odd seeds) with one course each (Table III's spread)."""
+    """Held-out worlds (odd seeds) with one course each; every method drives every one, so
+    Table III compares methods course by course."""
+    nav_nus: tuple[float, ...] = NAV_NUS
+    """Risk levels the learned costmap drives each course at."""
 
 
 PLANS: dict[str, PipelinePlan] = {
@@ -75,7 +84,7 @@ PLANS: dict[str, PipelinePlan] = {
         vi_epochs=1,
         nav_preset="demo",
         nav_model="resnet_sigmoid",
-        course_seeds=(1, 3),
+        course_seeds=(1, 3, 5, 7),
     ),
     "paper": PipelinePlan(
         data_preset="paper",
@@ -87,7 +96,8 @@ PLANS: dict[str, PipelinePlan] = {
         vi_epochs=1,
         nav_preset="default",
         nav_model="resnet_sigmoid",
-        course_seeds=(1, 3, 5),
+        course_seeds=(1, 3, 5, 7, 9, 11, 13, 15, 17, 19),
+        nav_nus=PAPER_NAV_NUS,
     ),
 }
 """``riskmap demo --preset tiny|demo`` and ``riskmap reproduce --preset paper``."""
@@ -133,15 +143,17 @@ def pipeline_steps(plan: PipelinePlan, out: Path) -> list[list[str]]:
 def _navigation_steps(
     plan: PipelinePlan, train: Path, nav_run: Path, navigation: Path
 ) -> list[list[str]]:
-    """One drive per method per course: occupancy (threshold fit on train), occupancy at the
-    authors' fixed 0.5 m, the learned run at each of NAV_NUS, and the oracle."""
+    """One drive per method per course, all on the same course seed and MPPI seed: the zero
+    costmap, occupancy (threshold fit on train), occupancy at the authors' fixed 0.5 m, the
+    learned run at each of ``plan.nav_nus``, and the oracle."""
     steps = []
     for course in plan.course_seeds:
-        common = ["--preset", plan.nav_preset, "--course-seed", str(course), "--no-figure"]
-        common += ["--out", str(navigation)]
+        common = ["--preset", plan.nav_preset, "--course-seed", str(course), "--seed", "0"]
+        common += ["--no-figure", "--out", str(navigation)]
+        steps.append(["navigate", "--method", "zero", *common])
         steps.append(["navigate", "--method", "occupancy", "--train", str(train), *common])
         steps.append(["navigate", "--method", "occupancy_fixed", *common])
-        for nu in NAV_NUS:
+        for nu in plan.nav_nus:
             steps.append(["navigate", "--run", str(nav_run), "--nu", f"{nu:g}", *common])
         steps.append(["navigate", "--method", "oracle", *common])
     return steps

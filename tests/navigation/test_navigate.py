@@ -13,6 +13,7 @@ from riskmap.costmaps.costmapper import (
     LearnedCostmapper,
     OccupancyCostmapper,
     OracleCostmapper,
+    ZeroCostmapper,
 )
 from riskmap.eval.navigation import (
     CAUSES,
@@ -26,6 +27,7 @@ from riskmap.eval.navigation import (
 from .conftest import TinyCourse
 
 METHODS = [
+    ("zero", 0.0),
     ("occupancy", 0.0),
     ("learned", -0.9),
     ("learned", 0.0),
@@ -54,6 +56,7 @@ def results(tiny_course: TinyCourse, learned: LearnedCostmapper) -> dict:
         costmapper: Costmapper = {
             "occupancy": OccupancyCostmapper(),
             "oracle": OracleCostmapper(),
+            "zero": ZeroCostmapper(),
             "learned": learned,
         }[method]
         made[(method, nu)] = _drive(tiny_course, costmapper, nu)
@@ -74,6 +77,8 @@ def test_each_method_drives_the_tiny_course(
     assert r.autonomous_distance_m > 0 and r.autonomous_time_s > 0
     assert model.v_min * 0.5 <= r.autonomous_speed_mps <= model.v_max + 1e-6
     assert 0.0 <= r.tall_grass_distance_m <= r.autonomous_distance_m
+    assert 0.0 <= r.hidden_risk_distance_m <= r.autonomous_distance_m
+    assert r.true_cost_integral > 0 and r.min_lethal_distance_m >= 0
     assert all(i.cause in CAUSES for i in r.interventions)
     assert r.segments[-1] == len(r.interventions)  # one autonomous stretch per take-over
     assert r.real_time_factor > 0
@@ -98,6 +103,7 @@ def test_results_write_and_summarize(results: dict, tmp_path: Path) -> None:
     assert len(rows) == len(METHODS)  # learned models differ by nu
     for row in rows:
         assert row["n"] == 1 and row["interventions"]["std"] == 0.0
+        assert row["interventions"]["lo"] is None  # no interval from one course
 
 
 def test_bad_navigation_configs_are_refused() -> None:
@@ -107,42 +113,3 @@ def test_bad_navigation_configs_are_refused() -> None:
         NavigationConfig(map_refresh_hz=3.0, sim_dt=1.0 / 60.0)
     with pytest.raises(ValueError, match="n_scans"):
         NavigationConfig(n_scans=0)
-
-
-def _row(method: str, nu: float | None, interventions: float, grass: float, dist: float) -> dict:
-    def stat(v: float) -> dict:
-        return {"mean": v, "std": 0.0}
-
-    return {
-        "method": method,
-        "nu": nu,
-        "n": 1,
-        "interventions": stat(interventions),
-        "tall_grass_distance_m": stat(grass),
-        "autonomous_distance_m": stat(dist),
-        "autonomous_speed_mps": stat(3.0),
-        "interventions_by_cause": {"obstacle": interventions, "missed_waypoint": 0, "stuck": 0},
-    }
-
-
-def test_findings_check_the_papers_claims_with_their_numbers() -> None:
-    from riskmap.eval.navigation import navigation_findings, render_markdown
-
-    rows = [
-        _row("occupancy", None, 5.0, 0, 0),
-        _row("occupancy_fixed", None, 10.0, 0, 0),
-        _row("learned", -0.9, 4.0, 300.0, 900.0),
-        _row("learned", 0.0, 4.0, 250.0, 950.0),
-        _row("learned", 0.9, 4.0, 200.0, 940.0),
-    ]
-    findings = navigation_findings(rows)
-    fewer = findings["interventions_cvar0_vs_baseline"]
-    assert fewer["occupancy"]["fewer_fraction"] == pytest.approx(0.2)
-    assert not fewer["occupancy"]["met"]
-    assert fewer["occupancy_fixed"]["fewer_fraction"] == pytest.approx(0.6)
-    assert fewer["occupancy_fixed"]["met"]
-    assert findings["tall_grass_falls_with_nu"]["met"]
-    assert not findings["distance_grows_with_nu"]["met"]  # 950 -> 940 falls
-    text = render_markdown(rows, findings)
-    assert "60% fewer" in text and "NOT met" in text
-    assert text.index("fitted") < text.index("0.5 m") < text.index("CVaR -0.9")

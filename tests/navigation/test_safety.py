@@ -5,8 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from riskmap.eval.course import FENCE, NONE, ROCK, TRUNK, HazardMap
-from riskmap.eval.navigation import SafetyConfig, SafetyDriver, first_hazard, passed_waypoint
+from riskmap.eval.course import FENCE, HIDDEN_ROCK, NONE, ROCK, TRUNK, HazardMap
+from riskmap.eval.navigation import (
+    SafetyConfig,
+    SafetyDriver,
+    first_hazard,
+    passed_waypoint,
+    within_reach,
+)
 from riskmap.grid import GridSpec
 
 GRID = GridSpec(origin=(-50.0, -50.0), resolution=0.25, shape=(400, 400))
@@ -67,7 +73,7 @@ def _drive(driver: SafetyDriver, path: np.ndarray, lookahead: int = 3) -> list:
 def test_a_planted_obstacle_fires_once_before_the_vehicle_reaches_it() -> None:
     hazards = _planted((10.0, 0.0))
     waypoints = np.array([[30.0, 0.0]])
-    driver = SafetyDriver(hazards, waypoints, np.zeros(2), SafetyConfig())
+    driver = SafetyDriver(hazards, waypoints, np.zeros(2), SafetyConfig(footprint_m=0.5))
     path = _line((0.0, 0.0), (30.0, 0.0))  # straight through the rock, no teleport
     fired = _drive(driver, path)
     counted = [i for i in fired if i.counted]
@@ -131,3 +137,40 @@ def test_bad_configs_and_waypoints_are_refused() -> None:
         SafetyDriver(hazards, np.zeros((0, 2)), np.zeros(2), SafetyConfig())
     with pytest.raises(ValueError, match="footprint_m"):
         HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), -1.0)
+
+
+def test_a_hidden_rock_the_vehicle_never_reaches_is_not_an_intervention() -> None:
+    # The plan runs over a hidden rock at x = 10, but the vehicle stops short at x = 8: a human
+    # could not have seen it, and the vehicle never touched it.
+    hazards = _planted((10.0, 0.0), kind=HIDDEN_ROCK)
+    driver = SafetyDriver(hazards, np.array([[30.0, 0.0]]), np.zeros(2), SafetyConfig())
+    assert _drive(driver, _line((0.0, 0.0), (8.0, 0.0)), lookahead=20) == []
+
+
+def test_a_hidden_rock_under_the_footprint_is_one_intervention_of_its_own_kind() -> None:
+    hazards = _planted((10.0, 0.0), kind=HIDDEN_ROCK, footprint_m=0.6)
+    driver = SafetyDriver(hazards, np.array([[30.0, 0.0]]), np.zeros(2), SafetyConfig())
+    fired = _drive(driver, _line((0.0, 0.0), (30.0, 0.0)), lookahead=20)
+    counted = [i for i in fired if i.counted]
+    assert [(i.cause, i.hazard) for i in counted] == [("hidden_rock", "hidden_rock")]
+    # On contact, not before: the first path point (0.45 m apart) whose cell centre is within
+    # 0.6 m of the rock cell's centre 10.125, i.e. in the cell from x = 9.5 on.
+    assert 9.5 <= counted[0].vehicle_xy[0] <= 9.5 + 0.45
+
+
+def test_a_visible_rock_beyond_the_reaction_distance_waits() -> None:
+    hazards = _planted((10.0, 0.0), kind=ROCK, footprint_m=0.6)
+    config = SafetyConfig(reaction_m=3.0)
+    driver = SafetyDriver(hazards, np.array([[30.0, 0.0]]), np.zeros(2), config)
+    path = _line((0.0, 0.0), (30.0, 0.0))
+    # The vehicle at x = 5 with a plan reaching x = 14: the rock is 4.4 m off, beyond 3 m.
+    assert driver.observe(0.0, np.array([5.0, 0.0]), path[12:32]) is None
+    got = driver.observe(0.15, np.array([7.0, 0.0]), path[16:36])
+    assert got is not None and got.cause == "obstacle" and got.hazard == "rock"
+
+
+def test_within_reach_keeps_the_path_up_to_the_distance() -> None:
+    path = np.array([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [4.0, 0.0]])
+    kept = within_reach(np.zeros(2), path, reach_m=2.5)
+    assert kept.tolist() == [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]
+    assert within_reach(np.zeros(2), path, reach_m=0.0).tolist() == [[0.0, 0.0]]

@@ -33,10 +33,10 @@ from riskmap.sim.expert import ExpertConfig, plan_route
 from riskmap.sim.truth import discs_on_grid, terrain_slope
 from riskmap.sim.world import World
 
-NONE, TRUNK, ROCK, SLOPE, FENCE = range(5)
-"""Hazard kinds of a cell (``HazardMap``): none, a trunk, a rock above the clearance, a slope past
-the limit, outside the site."""
-HAZARD_NAMES: tuple[str, ...] = ("none", "trunk", "rock", "slope", "fence")
+NONE, TRUNK, ROCK, SLOPE, FENCE, HIDDEN_ROCK = range(6)
+"""Hazard kinds of a cell (``HazardMap``): none, a trunk, a rock above the clearance standing clear
+of the grass, a slope past the limit, outside the site, a rock hidden in tall grass."""
+HAZARD_NAMES: tuple[str, ...] = ("none", "trunk", "rock", "slope", "fence", "hidden_rock")
 """Hazard kind -> name."""
 ROUTE_RESOLUTION_M = 1.0
 """Cell of the route grid over the whole site [m] (as ``riskmap simulate``'s expert)."""
@@ -141,6 +141,9 @@ class HazardMap:
     """int8 [nx, ny]: the kind of the nearest lethal cell if within ``footprint_m``, else NONE."""
     footprint_m: float
     """Radius of the vehicle's footprint around its reference point [m]."""
+    distance: np.ndarray
+    """float32 [nx, ny]: distance [m] from each cell centre to the nearest lethal cell centre
+    (inf when there is none)."""
 
     @classmethod
     def from_kinds(cls, grid: GridSpec, kind: np.ndarray, footprint_m: float) -> HazardMap:
@@ -151,12 +154,14 @@ class HazardMap:
         kind = np.asarray(kind, dtype=np.int8)
         lethal = kind != NONE
         if not lethal.any():
-            return cls(grid, kind, kind.copy(), float(footprint_m))
+            far = np.full(grid.shape, np.inf, dtype=np.float32)
+            return cls(grid, kind, kind.copy(), float(footprint_m), far)
         # Distance [cells] from each cell centre to the nearest lethal cell centre, and which.
         dist, (ni, nj) = ndimage.distance_transform_edt(~lethal, return_indices=True)
-        near = dist * grid.resolution <= footprint_m
+        distance = (dist * grid.resolution).astype(np.float32)  # [m]
+        near = distance <= footprint_m
         danger = np.where(near, kind[ni, nj], NONE).astype(np.int8)
-        return cls(grid, kind, danger, float(footprint_m))
+        return cls(grid, kind, danger, float(footprint_m), distance)
 
     def danger_at(self, xy: np.ndarray) -> np.ndarray:
         """int8 [...]: the hazard a vehicle at points xy [..., 2] [m] touches (FENCE off-grid)."""
@@ -169,11 +174,17 @@ class HazardMap:
 
 def hazard_map(world: World, footprint_m: float) -> HazardMap:
     """The world's lethal cells by kind on its own grid (equal to ``world.truth``'s lethal mask
-    there), grown by ``footprint_m`` [m]. Rock wins over trunk, slope over both where they meet."""
+    there), grown by ``footprint_m`` [m]. Rocks hidden in tall grass (``World.rocks.hidden``) are
+    HIDDEN_ROCK, the others ROCK. A hidden rock wins over a visible one, a rock over a trunk, a
+    slope over all where they meet."""
     grid = world.grid
     kind = np.zeros(grid.shape, dtype=np.int8)
     kind[discs_on_grid(grid, world.trees.xy, world.trees.trunk_radius)] = TRUNK
-    kind[discs_on_grid(grid, world.rocks.xy, world.rocks.lethal_radius)] = ROCK
+    rocks = world.rocks
+    kind[discs_on_grid(grid, rocks.xy[~rocks.hidden], rocks.lethal_radius[~rocks.hidden])] = ROCK
+    kind[discs_on_grid(grid, rocks.xy[rocks.hidden], rocks.lethal_radius[rocks.hidden])] = (
+        HIDDEN_ROCK
+    )
     kind[terrain_slope(world, grid.cell_centers()) > cfg.SLOPE_LIMIT_RAD] = SLOPE
     return HazardMap.from_kinds(grid, kind, footprint_m)
 

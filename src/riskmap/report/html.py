@@ -129,7 +129,11 @@ def _training_section(root: Path, out: Path) -> str:
 
 def _scene_section(root: Path, out: Path) -> str:
     """One test scene: each learned run's costmaps at NUS, the height layer, truth, plans."""
-    from riskmap.costmaps.costmapper import OccupancyCostmapper, OracleCostmapper, load_learned
+    from riskmap.costmaps.costmapper import (
+        OccupancyCostmapper,
+        OracleCostmapper,
+        load_learned,
+    )
     from riskmap.data.dataset import DrivingDataset
     from riskmap.irl.trainer import _local_problems
     from riskmap.mapping.features import FEATURE_INDEX
@@ -243,11 +247,12 @@ def _navigation_section(root: Path, out: Path) -> str:
     """Table III over every course driven, the paper's claims checked, and per course the routes
     of every method over the world (the closed-loop counterpart of the paper's Fig. 4)."""
     from riskmap.eval.navigation import (
+        PAIRED_HEADER,
         PAPER_TABLE_III,
         TABLE_III_HEADER,
         findings_text,
-        navigation_findings,
-        summarize,
+        nav_table,
+        paired_rows,
         table_three,
     )
 
@@ -257,16 +262,20 @@ def _navigation_section(root: Path, out: Path) -> str:
     if not files:
         return _section(title, "<p>Not run yet (<code>riskmap navigate</code>).</p>")
     results = [json.loads(path.read_text(encoding="utf-8")) for path in files]
-    rows = summarize(results)
+    try:
+        table = nav_table(results)
+    except ValueError as error:
+        return _section(title, f"<p>Not comparable: {html.escape(str(error))}</p>")
     paper = "; ".join(
         f"{name}: {d:.0f} m, {v:.2f} m/s, {n}" for name, (d, v, n) in PAPER_TABLE_III.items()
     )
-    findings = "".join(
-        f"<li>{html.escape(line)}</li>" for line in findings_text(navigation_findings(rows))
-    )
+    findings = "".join(f"<li>{html.escape(line)}</li>" for line in findings_text(table["findings"]))
     body = (
-        _html_table(TABLE_III_HEADER, table_three(rows))
-        + "<p>Mean ± std over courses; distance and speed exclude tele-operated moves. "
+        _html_table(TABLE_III_HEADER, table_three(table["rows"]))
+        + "<p>Mean [95% CI] over courses; distance, speed and exposure exclude tele-operated "
+        + "moves.</p>"
+        + _html_table(PAIRED_HEADER, paired_rows(table["paired"]))
+        + "<p>Row minus baseline, course by course: mean [95% paired bootstrap CI]. "
         + f"Paper (real ATV, one 1.6 km course): {html.escape(paper)}.</p>"
         + f"<ul>{findings}</ul>"
         + _course_figures(root, results, out)
@@ -309,7 +318,12 @@ def _scene_figure(
 ) -> str:
     """The paper's Fig. 4 from closed-loop drives: where the routes part, each method's costmap
     there (as the reference drive, IRL at CVaR 0 if present, mapped it) with its own route."""
-    from riskmap.costmaps.costmapper import OccupancyCostmapper, OracleCostmapper, load_learned
+    from riskmap.costmaps.costmapper import (
+        OccupancyCostmapper,
+        OracleCostmapper,
+        ZeroCostmapper,
+        load_learned,
+    )
     from riskmap.costmaps.occupancy import OccupancyConfig
     from riskmap.report.navigation import divergence_point, plot_scene, scene_features
 
@@ -329,6 +343,8 @@ def _scene_figure(
         elif drive["method"] == "oracle":
             mapper = OracleCostmapper()
             truth = torch.from_numpy(world.truth(features.grid)[0][None])
+        elif drive["method"] == "zero":
+            mapper, truth = ZeroCostmapper(), None
         else:
             run = _run_folder(root, Path(settings["run"]))
             if run not in learned:

@@ -25,7 +25,17 @@ from scipy.spatial import cKDTree
 from riskmap.report.world import CLASS_COLOURS
 from riskmap.sim.config import CLASS_NAMES
 
-METHOD_COLOURS: tuple[str, ...] = ("#e41a1c", "#f781bf", "#377eb8", "#984ea3", "#ff7f00", "#000000")
+METHOD_COLOURS: tuple[str, ...] = (
+    "#e41a1c",
+    "#f781bf",
+    "#377eb8",
+    "#984ea3",
+    "#ff7f00",
+    "#000000",
+    "#4daf4a",
+    "#a65628",
+    "#999999",
+)
 """Trajectory colour of the 1st, 2nd, ... result."""
 VIEW_MARGIN_M = 15.0
 """The view extends this far beyond the course and trajectories [m]."""
@@ -36,6 +46,7 @@ DIVERGENCE_CAP_M = 20.0
 by tele-operation does not dominate)."""
 HAZARD_RGBA = (0.85, 0.0, 0.0, 1.0)
 FIXED_LABELS: dict[str, str] = {
+    "zero": "zero costmap",
     "occupancy": "occupancy",
     "occupancy_fixed": "occupancy (0.5 m)",
     "oracle": "oracle",

@@ -1,0 +1,528 @@
+"""The closed loop of Table III: lidar -> mapper -> costmap -> MPPI -> vehicle, watched by a driver.
+
+``navigate(world, course, costmapper, nu, config, seed)`` drives the simulated vehicle through the
+course's waypoints. Every method runs the same stack; only the costmap differs:
+
+- **Clock**: the vehicle is stepped every ``sim_dt`` = 0.05 s, the greatest common step of the
+  lidar's 0.1 s and the MPC's 0.15 s.
+- **Lidar** at 10 Hz -> **mapper**: each 0.1 s slot is one scan at the vehicle's pose (instant,
+  level sensor). The map is refreshed at ``map_refresh_hz`` (2 Hz by default: a feature map, a
+  costmap and, for the oracle, the true cost every 0.5 s) from the last ``n_scans`` slots, every
+  ``scan_skip``-th counted back from the newest (``RollingMapper``). Only slots some refresh
+  uses are ray-cast. Map and costmap take no simulated time (no latency).
+- **Costmap** -> **planner's footprint** -> **MPPI**: the planner scores a trajectory by the cost
+  under its reference point, but the vehicle is ``2 * plan_footprint_m`` wide, so it plans on the
+  costmap's maximum over a disc of ``plan_footprint_m`` around each cell (``footprint_costmap``;
+  the same for every method). MPPI runs the mpc preset (K 512, T 60, dt 0.15 s, 1.5-3.5 m/s),
+  warm-started, goal = the next waypoint, solved every 0.15 s on the latest costmap; its first
+  control is held for 0.15 s (three sim steps), so the warm start's one-step shift is exact.
+- **Vehicle**: the planner's own kinematic bicycle (``rollout_kernel`` at sim_dt, float64), no
+  process noise. A waypoint counts when the vehicle comes within ``reach_m`` (4 m) of it.
+- **Safety driver** (``riskmap.eval.safety``, checked at every solve): a proxy of a human one
+  (what it sees, its reaction distance, the ATV's 1.2 m footprint, the events it counts). An
+  intervention moves the vehicle past the trouble as tele-operation would: for an obstacle, a
+  hidden rock or stuck, ``skip_m`` (10 m) along the safe route on the true cost to the waypoint
+  (``RouteMap.route``) onto a cell clear of hazards, or onto the waypoint if that is nearer; for a
+  missed waypoint, onto the waypoint, facing its next leg's route. The teleport takes no time and
+  its distance is not autonomous. After it the mapper is refilled with scans at the new pose and
+  MPPI starts cold.
+- **Metrics**: interventions by cause (and where), autonomous distance and time, mean speed, the
+  risk exposure along the autonomous path (``riskmap.eval.exposure``: true cost per km, tall
+  grass, hidden-risk cells, closest approach to lethal), waypoints reached, the trajectory every
+  0.1 s, and the wall time per stage with the real-time factor (simulated s per wall s).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import torch
+from scipy import ndimage
+
+from riskmap.costmaps.costmapper import Costmapper, OracleCostmapper
+from riskmap.eval.course import NONE, Course, CourseConfig, HazardMap, RouteMap
+from riskmap.eval.exposure import Exposure, ExposureMap
+from riskmap.eval.nav_results import NavigationResult
+from riskmap.eval.safety import Intervention, SafetyConfig, SafetyDriver
+from riskmap.grid import GridSpec
+from riskmap.mapping.features import MapConfig
+from riskmap.mapping.rolling import RollingMapper
+from riskmap.mppi import MPPI, MPPIConfig
+from riskmap.mppi.model import kernel_params, rollout_kernel
+from riskmap.sim.config import LidarConfig
+from riskmap.sim.lidar import Lidar
+from riskmap.sim.world import World
+
+LOG_EVERY_STEPS = 2
+"""The trajectory is logged every this many sim steps (0.1 s at sim_dt 0.05 s)."""
+SCAN_INDEX_STRIDE = 10_000_000
+"""Scan indices of the run with seed s start at s * this (keys the lidar's random draws)."""
+
+
+@dataclass(frozen=True)
+class NavigationConfig:
+    """The whole closed-loop experiment: course, sensor, map, planner, clock, safety driver."""
+
+    course: CourseConfig = field(default_factory=CourseConfig.default)
+    """The course and its world preset."""
+    lidar: LidarConfig = field(default_factory=LidarConfig.ultrapuck)
+    """The sensor (ultrapuck: the paper's; tiny: 360 columns, a cheaper option)."""
+    map: MapConfig = field(default_factory=MapConfig.paper)
+    """The feature map (80 m at 0.5 m/cell)."""
+    mppi: MPPIConfig = field(default_factory=MPPIConfig.mpc)
+    """The on-board planner (the mpc preset)."""
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    """The safety driver."""
+    oracle_lethal_cost: float = 10.0
+    """The cost the oracle's costmap gives a lethal cell (the true cost's is ``LETHAL_COST``,
+    10); the oracle's other cells are the true cost."""
+    pass_through_goal: bool = True
+    """Give the planner a goal beyond a near waypoint (``planner_goal``): its horizon at its
+    lowest speed covers v_min T dt (13.5 m with the mpc preset), so a waypoint nearer than that
+    is otherwise best reached by circling back to it, which drives past it."""
+    plan_footprint_m: float = 0.6
+    """Radius [m] of the disc the planner takes each cell's costmap maximum over (half the
+    vehicle's width; 0: plan on the costmap as it is)."""
+    lidar_hz: float = 10.0
+    """Scan rate [1/s]."""
+    map_refresh_hz: float = 2.0
+    """Feature map + costmap refreshes per second [1/s]."""
+    n_scans: int = 10
+    """Scan slots the mapper buffers (1 s at 10 Hz)."""
+    scan_skip: int = 2
+    """The paper's point-cloud skip k_p: the map uses every scan_skip-th slot."""
+    sim_dt: float = 0.05
+    """Vehicle integration step [s]; the lidar period and the MPPI dt must be whole multiples."""
+    max_time_s: float = 1800.0
+    """Longest autonomous time before the run stops unfinished [s]."""
+    threads: int | None = 1
+    """CPU threads of numba and torch during the drive (restored after); None leaves them as
+    they are. One: a single MPC problem (K 512) or one costmap is too small to share, and on a
+    busy 2-core machine the parallel kernels' barriers cost 20-50x (measured: an mpc solve 23 ms
+    on 2 threads vs 0.6 ms on 1; an 80 x 80 linear costmap 19 ms vs 0.4 ms)."""
+
+    def __post_init__(self) -> None:
+        for name in ("lidar_hz", "map_refresh_hz", "sim_dt", "max_time_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(
+                    f"NavigationConfig.{name} must be a finite number > 0, got {value}"
+                )
+        if self.threads is not None and (
+            isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 1
+        ):
+            raise ValueError(f"threads must be None or an integer >= 1, got {self.threads!r}")
+        if not (math.isfinite(self.plan_footprint_m) and self.plan_footprint_m >= 0):
+            raise ValueError(
+                f"plan_footprint_m must be a finite number >= 0 [m], got {self.plan_footprint_m}"
+            )
+        for name in ("n_scans", "scan_skip"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"NavigationConfig.{name} must be an integer >= 1, got {value!r}")
+        for name, period in (
+            ("1 / lidar_hz", 1.0 / self.lidar_hz),
+            ("mppi.dt", self.mppi.dt),
+            ("1 / map_refresh_hz", 1.0 / self.map_refresh_hz),
+        ):
+            ratio = period / self.sim_dt
+            if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+                raise ValueError(
+                    f"{name} = {period:g} s must be a whole number of sim steps of {self.sim_dt} s"
+                )
+        slots = (1.0 / self.map_refresh_hz) * self.lidar_hz
+        if abs(slots - round(slots)) > 1e-6:
+            raise ValueError(
+                f"a map refresh every {1 / self.map_refresh_hz:g} s must fall on a lidar scan "
+                f"({1 / self.lidar_hz:g} s apart)"
+            )
+
+    @property
+    def steps_per_scan(self) -> int:
+        return round(1.0 / (self.lidar_hz * self.sim_dt))
+
+    @property
+    def steps_per_control(self) -> int:
+        return round(self.mppi.dt / self.sim_dt)
+
+    @property
+    def slots_per_map(self) -> int:
+        """R, scan slots between map refreshes."""
+        return round(self.lidar_hz / self.map_refresh_hz)
+
+    @property
+    def scans_per_map(self) -> int:
+        """Slots one map uses: ceil(n_scans / scan_skip)."""
+        return -(-self.n_scans // self.scan_skip)
+
+    @classmethod
+    def default(cls) -> NavigationConfig:
+        """The paper's course (1.6 km, 50 m legs) with the ultrapuck lidar, 2 Hz costmaps."""
+        return cls()
+
+    @classmethod
+    def fast(cls) -> NavigationConfig:
+        """The default course with the coarse 360-column lidar (cheaper scans)."""
+        return cls(lidar=LidarConfig.tiny())
+
+    @classmethod
+    def demo(cls) -> NavigationConfig:
+        """``fast`` on a half-length course (16 waypoints, 800 m), for ``riskmap demo``."""
+        return cls(
+            course=replace(CourseConfig.default(), total_length_m=800.0), lidar=LidarConfig.tiny()
+        )
+
+    @classmethod
+    def tiny(cls) -> NavigationConfig:
+        """For tests: the tiny course and lidar, a 40 m map, 4 scan slots, 120 s at most."""
+        return cls(
+            course=CourseConfig.tiny(),
+            lidar=LidarConfig.tiny(),
+            map=replace(MapConfig.paper(), size_m=(40.0, 40.0)),
+            n_scans=4,
+            max_time_s=120.0,
+        )
+
+    @classmethod
+    def from_preset(cls, name: str) -> NavigationConfig:
+        if name not in NAVIGATION_PRESETS:
+            raise ValueError(f"unknown navigation preset {name!r}; valid: {NAVIGATION_PRESETS}")
+        preset: Callable[[], NavigationConfig] = getattr(cls, name)
+        return preset()
+
+
+NAVIGATION_PRESETS: tuple[str, ...] = ("default", "fast", "demo", "tiny")
+"""Names accepted by ``NavigationConfig.from_preset``."""
+
+
+@dataclass(frozen=True)
+class Progress:
+    """What a progress callback sees, once per map refresh."""
+
+    time_s: float
+    """Simulated time [s]."""
+    target: int
+    """Waypoints done so far."""
+    waypoints: int
+    """W."""
+    interventions: int
+    """Counted interventions so far."""
+    wall_s: float
+    """Wall time so far [s]."""
+
+
+def navigate(
+    world: World,
+    course: Course,
+    costmapper: Costmapper,
+    nu: float,
+    config: NavigationConfig,
+    seed: int = 0,
+    hazards: HazardMap | None = None,
+    routes: RouteMap | None = None,
+    progress: Callable[[Progress], None] | None = None,
+) -> NavigationResult:
+    """Drive ``course`` in ``world`` on ``costmapper``'s costmaps at CVaR level ``nu``.
+
+    seed: the MPPI noise and the lidar's scan indices. hazards, routes: the world's
+    ``hazard_map`` (with ``config.safety.footprint_m``) and ``RouteMap`` if already built (a
+    hazard map of another footprint is refused). progress: called once per map refresh.
+    """
+    from riskmap.eval.course import hazard_map
+
+    t0 = time.perf_counter()
+    if hazards is None:
+        hazards = hazard_map(world, config.safety.footprint_m)
+    if abs(hazards.footprint_m - config.safety.footprint_m) > 1e-9:
+        raise ValueError(
+            f"hazards were grown by a {hazards.footprint_m} m footprint; the safety driver's is "
+            f"{config.safety.footprint_m} m (build them with hazard_map(world, "
+            "config.safety.footprint_m))"
+        )
+    if routes is None:
+        routes = RouteMap.of(world)
+    exposure = ExposureMap.of(world, hazards.distance)
+    loop = _Loop(world, course, costmapper, nu, config, seed, hazards, routes, exposure)
+    wall0 = time.perf_counter()
+    loop.stage["setup"] = wall0 - t0
+    with _threads(config.threads):
+        return loop.run(progress, wall0)
+
+
+@contextmanager
+def _threads(n: int | None) -> Iterator[None]:
+    """numba's and torch's thread counts set to n inside the block (unchanged for None)."""
+    if n is None:
+        yield
+        return
+    import numba
+
+    saved = (numba.get_num_threads(), torch.get_num_threads())
+    numba.set_num_threads(min(n, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(saved[0])
+        torch.set_num_threads(saved[1])
+
+
+class _Loop:
+    """The state of one drive (kept out of ``navigate`` so each stage is a short method)."""
+
+    def __init__(
+        self,
+        world: World,
+        course: Course,
+        costmapper: Costmapper,
+        nu: float,
+        config: NavigationConfig,
+        seed: int,
+        hazards: HazardMap,
+        routes: RouteMap,
+        exposure: ExposureMap,
+    ) -> None:
+        self.world, self.course, self.costmapper, self.nu = world, course, costmapper, float(nu)
+        self.config, self.seed, self.hazards, self.routes = config, int(seed), hazards, routes
+        self.lidar = Lidar(config.lidar)
+        self.mppi = MPPI(config.mppi, seed=self.seed)
+        self.params = kernel_params(config.mppi.model, config.sim_dt, np.float64)
+        self.needs_truth = isinstance(costmapper, OracleCostmapper)
+        self.exposure_map = exposure
+        m = config.mppi
+        self.min_travel_m = m.model.v_min * m.horizon * m.dt if config.pass_through_goal else 0.0
+        self.exposure = Exposure()
+        self.slots: deque[tuple[int, np.ndarray | None]] = deque(maxlen=config.n_scans)
+        self.stage = {k: 0.0 for k in ("lidar", "mapping", "costmap", "mppi", "vehicle", "teleop")}
+        v0 = config.mppi.model.v_min
+        self.state = np.array([*course.start, course.start_yaw, v0, 0.0], dtype=np.float64)
+        self.driver = SafetyDriver(hazards, course.waypoints, course.start, config.safety)
+        self.costmap: np.ndarray | None = None  # [1, nx, ny]
+        self.grid: Any = None
+        self.solution: Any = None
+        self.control = np.zeros(2)
+        self.scan_count = 0
+
+    def run(self, progress: Callable[[Progress], None] | None, wall0: float) -> NavigationResult:
+        c = self.config
+        log_t: list[float] = []
+        log_s: list[np.ndarray] = []
+        log_g: list[int] = []
+        segment, teleop = 0, 0.0
+        self._refill(0)
+        self._refresh_map()
+        max_steps = round(c.max_time_s / c.sim_dt)
+        step = 0
+        while step < max_steps and not self.driver.done:
+            t = step * c.sim_dt
+            if step % c.steps_per_scan == 0:
+                slot = step // c.steps_per_scan
+                if step > 0:
+                    self._scan(slot)
+                    if slot % c.slots_per_map == 0:
+                        self._refresh_map()
+                        if progress is not None:
+                            progress(self._progress(t, wall0))
+            if step % c.steps_per_control == 0:
+                predicted = self._solve()
+                intervention = self.driver.observe(t, self.state[:2], predicted)
+                if intervention is not None:
+                    before = self.state[:2].copy()
+                    self._teleport(intervention)
+                    teleop += float(np.linalg.norm(self.state[:2] - before))
+                    segment += 1
+                    self._refill(step // c.steps_per_scan)
+                    self._refresh_map()
+                    self.driver.resume(t, self.state[:2])
+                    if self.driver.done:
+                        break
+                    predicted = self._solve()
+            if step % LOG_EVERY_STEPS == 0:
+                log_t.append(t)
+                log_s.append(self.state.copy())
+                log_g.append(segment)
+            self._step_vehicle()
+            step += 1
+        log_t.append(step * c.sim_dt)
+        log_s.append(self.state.copy())
+        log_g.append(segment)
+        return NavigationResult(
+            method=self.costmapper.name,
+            nu=self.nu,
+            course=self.course,
+            completed=self.driver.done,
+            interventions=list(self.driver.interventions),
+            waypoints_reached=sum(1 for _, _, auto in self.driver.reached if auto),
+            autonomous_distance_m=self.exposure.distance_m,
+            autonomous_time_s=step * c.sim_dt,
+            tall_grass_distance_m=self.exposure.tall_grass_m,
+            hidden_risk_distance_m=self.exposure.hidden_risk_m,
+            true_cost_integral=self.exposure.true_cost_integral,
+            min_lethal_distance_m=self.exposure.min_lethal_m,
+            teleop_distance_m=teleop,
+            wall_s=time.perf_counter() - wall0,
+            stage_wall_s=dict(self.stage),
+            times=np.asarray(log_t),
+            states=np.asarray(log_s),
+            segments=np.asarray(log_g, dtype=np.int32),
+        )
+
+    def _progress(self, t: float, wall0: float) -> Progress:
+        return Progress(
+            time_s=t,
+            target=self.driver.target,
+            waypoints=len(self.course.waypoints),
+            interventions=len(self.driver.counted),
+            wall_s=time.perf_counter() - wall0,
+        )
+
+    def _needed(self, slot: int) -> bool:
+        """Whether a regular map refresh uses scan slot ``slot``."""
+        c = self.config
+        return any((slot + j * c.scan_skip) % c.slots_per_map == 0 for j in range(c.scans_per_map))
+
+    def _scan(self, slot: int) -> None:
+        points = self._cast() if self._needed(slot) else None
+        self.slots.append((slot, points))
+
+    def _cast(self) -> np.ndarray:
+        t0 = time.perf_counter()
+        pose = (self.state[0], self.state[1], None, self.state[2])
+        index = self.seed * SCAN_INDEX_STRIDE + self.scan_count
+        self.scan_count += 1
+        scan = self.lidar.scan(self.world, pose, index=index)
+        self.stage["lidar"] += time.perf_counter() - t0
+        return scan.points
+
+    def _refill(self, slot: int) -> None:
+        """Fill every buffer slot with a scan at the current pose (start, after a teleport)."""
+        self.slots.clear()
+        for k in range(self.config.n_scans):
+            self.slots.append((slot - self.config.n_scans + 1 + k, self._cast()))
+        self.solution = None
+
+    def _refresh_map(self) -> None:
+        c = self.config
+        t0 = time.perf_counter()
+        used = list(self.slots)[::-1][:: c.scan_skip]  # newest first
+        mapper = RollingMapper(c.map, n_scans=len(used), skip=1)
+        z = float(self.world.height_at(self.state[:2]))
+        pose = (self.state[0], self.state[1], z, self.state[2])
+        for _, points in reversed(used):
+            if points is None:
+                raise AssertionError("a map used a scan slot that was not cast")
+            mapper.add(points, pose)
+        features = mapper.features()
+        t1 = time.perf_counter()
+        self.stage["mapping"] += t1 - t0
+        truth = None
+        if self.needs_truth:
+            cost, lethal = self.world.truth(features.grid)
+            walls = np.where(lethal, np.float32(c.oracle_lethal_cost), cost)
+            truth = torch.from_numpy(np.asarray(walls, dtype=np.float32)[None])
+        with torch.no_grad():
+            raw = torch.from_numpy(np.ascontiguousarray(features.data[None], dtype=np.float32))
+            costmap = self.costmapper.costmap(raw, self.nu, truth=truth)
+        costmap_np = np.asarray(costmap.detach().cpu().numpy(), dtype=np.float32)
+        if not np.all(np.isfinite(costmap_np)):
+            raise ValueError(f"the {self.costmapper.name} costmap holds non-finite values")
+        self.costmap = footprint_costmap(costmap_np, features.grid, c.plan_footprint_m)
+        self.grid = features.grid
+        self.stage["costmap"] += time.perf_counter() - t1
+
+    def _solve(self) -> np.ndarray:
+        """Re-plan from the current state; returns the plan's xy [T, 2] [m]."""
+        t0 = time.perf_counter()
+        goal = self.course.waypoints[min(self.driver.target, len(self.course.waypoints) - 1)]
+        goal = planner_goal(goal, self.state[:2], self.min_travel_m)
+        self.solution = self.mppi.solve(
+            self.state[None],
+            goal[None],
+            self.costmap,
+            self.grid,
+            warm_start=self.solution,
+        )
+        self.control = np.asarray(self.solution.controls[0, 0], dtype=np.float64)
+        predicted = np.asarray(self.solution.trajectory[0, :, :2], np.float64)
+        self.stage["mppi"] += time.perf_counter() - t0
+        return predicted
+
+    def _step_vehicle(self) -> None:
+        """One sim step under the held control; its exposure is added."""
+        t0 = time.perf_counter()
+        out = np.empty((1, 1, 5))
+        rollout_kernel(self.state[None], self.control[None, None], self.params, out)
+        self.exposure_map.segment(self.exposure, np.stack([self.state[:2], out[0, 0, :2]]))
+        self.state = out[0, 0].copy()
+        self.stage["vehicle"] += time.perf_counter() - t0
+
+    def _teleport(self, intervention: Intervention) -> None:
+        """Move the vehicle past the trouble (see the module docstring); records the landing."""
+        t0 = time.perf_counter()
+        waypoints, s = self.course.waypoints, self.config.safety
+        if intervention.cause == "missed_waypoint":
+            i = intervention.waypoint
+            landing = waypoints[i]
+            nxt = self.course.routes[i + 1] if i + 1 < len(waypoints) else None
+            yaw = _route_heading(nxt, 0) if nxt is not None else float(self.state[2])
+        else:
+            goal = waypoints[intervention.waypoint]
+            route = self.routes.route(self.state[:2], goal)
+            landing, yaw = goal, float(self.state[2])
+            if route is not None:
+                k = _landing_index(route, self.hazards, s.skip_m)
+                landing, yaw = route[k], _route_heading(route, k)
+        self.state = np.array([landing[0], landing[1], yaw, self.config.mppi.model.v_min, 0.0])
+        self.driver.interventions[-1] = replace(
+            intervention, landing_xy=(float(landing[0]), float(landing[1]))
+        )
+        self.stage["teleop"] += time.perf_counter() - t0
+
+
+def planner_goal(waypoint: np.ndarray, xy: np.ndarray, min_travel_m: float) -> np.ndarray:
+    """The planner's goal [2] [m] for a waypoint [2] seen from the vehicle at xy [2]: the
+    waypoint itself when at least min_travel_m [m] away, else the point min_travel_m from xy on
+    the ray from xy through the waypoint (so the straight plan runs through the waypoint)."""
+    offset = np.asarray(waypoint, np.float64) - np.asarray(xy, np.float64)
+    d = float(np.hypot(offset[0], offset[1]))
+    if d >= min_travel_m or d < 1e-9:
+        return np.asarray(waypoint, np.float64)
+    return np.asarray(xy, np.float64) + offset * (min_travel_m / d)
+
+
+def footprint_costmap(costmap: np.ndarray, grid: GridSpec, radius_m: float) -> np.ndarray:
+    """The costmap [B, nx, ny] on ``grid`` as a vehicle of ``radius_m`` [m] feels it: each cell
+    takes the maximum over the cells whose centres lie within radius_m of its centre (the cell
+    itself only, for radius_m below one cell)."""
+    r = int(radius_m / grid.resolution + 1e-9)
+    if r < 1:
+        return costmap
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    disc = (xx * xx + yy * yy) * grid.resolution**2 <= radius_m**2 + 1e-9
+    return np.stack(
+        [ndimage.maximum_filter(c, footprint=disc, mode="nearest") for c in costmap]
+    ).astype(costmap.dtype)
+
+
+def _landing_index(route: np.ndarray, hazards: HazardMap, skip_m: float) -> int:
+    """The first point of route [M, 2] at least skip_m along it whose footprint is clear of
+    hazards; the route's end (the waypoint) if none."""
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
+    clear = hazards.danger_at(route) == NONE
+    ok = np.flatnonzero((arc >= skip_m) & clear)
+    return int(ok[0]) if len(ok) else len(route) - 1
+
+
+def _route_heading(route: np.ndarray, k: int, ahead: int = 3) -> float:
+    """Heading [rad] of route [M, 2] at point k (toward the point ``ahead`` further)."""
+    j = min(k + ahead, len(route) - 1)
+    i = max(min(k, j - 1), 0)
+    d = route[j] - route[i]
+    return float(math.atan2(d[1], d[0])) if np.any(d) else 0.0

@@ -1,0 +1,152 @@
+"""One drive's result (``NavigationResult``): its metrics, its JSON, and where it is written.
+
+The JSON (``NavigationResult.to_json``, format ``NAVIGATION_FORMAT``) holds the scalar metrics
+(Table III's columns: interventions by cause, autonomous distance and speed, risk exposure), the
+course, every intervention, the trajectory every 0.1 s and the settings it ran with.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from riskmap.eval.course import Course
+from riskmap.eval.safety import CAUSES, Intervention
+from riskmap.io import write_text_atomic
+
+NAVIGATION_FORMAT = 2
+"""Version of the JSON ``write_result`` writes."""
+
+
+@dataclass
+class NavigationResult:
+    """One method's drive over one course."""
+
+    method: str
+    """The costmapper's name (occupancy, oracle, or the learned model kind)."""
+    nu: float
+    """The CVaR risk level given to the costmapper."""
+    course: Course
+    """The course driven."""
+    completed: bool
+    """Whether every waypoint was reached or handled before max_time_s."""
+    interventions: list[Intervention]
+    """Every take-over (``counted`` marks the ones the metric counts)."""
+    waypoints_reached: int
+    """Waypoints reached autonomously."""
+    autonomous_distance_m: float
+    """Distance driven under autonomy [m]."""
+    autonomous_time_s: float
+    """Time under autonomy [s] (teleports take none)."""
+    tall_grass_distance_m: float
+    """Autonomous distance with the vehicle over a tall-grass cell [m]."""
+    hidden_risk_distance_m: float
+    """Autonomous distance over hidden-risk cells [m] (``riskmap.eval.exposure``)."""
+    true_cost_integral: float
+    """The true cost integrated along the autonomous path [cost m]."""
+    min_lethal_distance_m: float
+    """Closest approach of the reference point to a lethal cell centre [m] (inf: none seen)."""
+    teleop_distance_m: float
+    """Straight-line distance of the tele-operated moves [m]."""
+    wall_s: float
+    """Wall time of the drive [s], without the setup (hazard and route maps)."""
+    stage_wall_s: dict[str, float]
+    """Wall time per stage (setup, lidar, mapping, costmap, mppi, vehicle, teleop) [s]."""
+    times: np.ndarray
+    """float64 [N] simulated time of each logged state [s]."""
+    states: np.ndarray
+    """float64 [N, 5] the vehicle's states (x, y, yaw, v, delta), every 0.1 s."""
+    segments: np.ndarray
+    """int32 [N]: autonomous stretch of each state (increments after every intervention)."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    """The resolved config, seeds and provenance (set by the caller)."""
+
+    @property
+    def counted(self) -> int:
+        return sum(1 for i in self.interventions if i.counted)
+
+    @property
+    def by_cause(self) -> dict[str, int]:
+        return {c: sum(1 for i in self.interventions if i.counted and i.cause == c) for c in CAUSES}
+
+    @property
+    def autonomous_speed_mps(self) -> float:
+        return (
+            self.autonomous_distance_m / self.autonomous_time_s if self.autonomous_time_s else 0.0
+        )
+
+    @property
+    def true_cost_per_km(self) -> float:
+        """true_cost_integral per km of autonomous distance [cost]."""
+        d = self.autonomous_distance_m
+        return 1000.0 * self.true_cost_integral / d if d > 0 else 0.0
+
+    @property
+    def distance_per_intervention_m(self) -> float:
+        """Autonomous distance per counted intervention [m] (the whole distance if none)."""
+        return self.autonomous_distance_m / max(self.counted, 1)
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second (> 1: faster than real time)."""
+        return self.autonomous_time_s / self.wall_s if self.wall_s > 0 else math.inf
+
+    def metrics(self) -> dict[str, Any]:
+        """The scalar metrics (Table III's columns and more)."""
+        return {
+            "interventions": self.counted,
+            "interventions_by_cause": self.by_cause,
+            "autonomous_distance_m": self.autonomous_distance_m,
+            "autonomous_speed_mps": self.autonomous_speed_mps,
+            "autonomous_time_s": self.autonomous_time_s,
+            "tall_grass_distance_m": self.tall_grass_distance_m,
+            "hidden_risk_distance_m": self.hidden_risk_distance_m,
+            "true_cost_integral": self.true_cost_integral,
+            "true_cost_per_km": self.true_cost_per_km,
+            "min_lethal_distance_m": (
+                self.min_lethal_distance_m if math.isfinite(self.min_lethal_distance_m) else None
+            ),
+            "distance_per_intervention_m": self.distance_per_intervention_m,
+            "teleop_distance_m": self.teleop_distance_m,
+            "waypoints_reached": self.waypoints_reached,
+            "waypoints": len(self.course.waypoints),
+            "completed": self.completed,
+            "wall_s": self.wall_s,
+            "real_time_factor": self.real_time_factor,
+            "stage_wall_s": self.stage_wall_s,
+        }
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format": NAVIGATION_FORMAT,
+            "method": self.method,
+            "nu": self.nu,
+            "metrics": self.metrics(),
+            "course": self.course.to_json(),
+            "interventions": [asdict(i) for i in self.interventions],
+            "trajectory": {
+                "columns": ["t", "x", "y", "yaw", "v", "delta", "segment"],
+                "rows": [
+                    [round(float(t), 3), *(round(float(v), 4) for v in s), int(g)]
+                    for t, s, g in zip(self.times, self.states, self.segments, strict=True)
+                ],
+            },
+            "settings": self.settings,
+        }
+
+
+def write_result(result: NavigationResult, path: str | Path) -> Path:
+    """Write ``result.to_json()`` to path atomically; returns the path."""
+    path = Path(path)
+    write_text_atomic(path, json.dumps(result.to_json(), indent=1) + "\n")
+    return path
+
+
+def result_filename(method: str, nu: float, course_seed: int) -> str:
+    """``nav_<method>_nu<nu>_course<seed>.json`` (nu as ``%g``)."""
+    return f"nav_{method}_nu{nu:g}_course{course_seed}.json"

@@ -1,0 +1,163 @@
+"""Table III's statistics on hand-made drive JSONs: CIs, paired differences, claims, refusals."""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from riskmap.eval.nav_stats import mean_ci, paired_bootstrap, resolved
+from riskmap.eval.navigation import (
+    check_comparable,
+    findings_text,
+    nav_table,
+    render_markdown,
+    summarize,
+)
+
+
+def _drive(
+    method: str,
+    course: int,
+    interventions: int,
+    nu: float = 0.0,
+    grass: float = 100.0,
+    hidden: float = 50.0,
+    distance: float = 800.0,
+    config: dict | None = None,
+) -> dict[str, Any]:
+    return {
+        "method": method,
+        "nu": nu,
+        "course": {"world_seed": course, "waypoints": [[float(course), 0.0]]},
+        "metrics": {
+            "interventions": interventions,
+            "interventions_by_cause": {"obstacle": interventions},
+            "autonomous_distance_m": distance,
+            "autonomous_speed_mps": 3.0,
+            "true_cost_per_km": 500.0,
+            "tall_grass_distance_m": grass,
+            "hidden_risk_distance_m": hidden,
+            "min_lethal_distance_m": 1.0,
+            "autonomous_time_s": distance / 3.0,
+            "real_time_factor": 5.0,
+        },
+        "settings": {"config": config or {"course": {"total_length_m": 800.0}, "threads": 1}},
+    }
+
+
+def test_mean_ci_is_the_student_t_interval() -> None:
+    got = mean_ci([1.0, 2.0, 3.0])
+    # mean 2, std 1, t(0.975, 2) = 4.302653: half width 4.302653 / sqrt(3) = 2.484138.
+    assert got.mean == 2.0 and got.std == pytest.approx(1.0)
+    assert got.lo == pytest.approx(2.0 - 2.484138, abs=1e-5)
+    assert got.hi == pytest.approx(2.0 + 2.484138, abs=1e-5)
+    one = mean_ci([4.0])
+    assert (one.mean, one.lo, one.hi, one.std) == (4.0, None, None, 0.0)
+
+
+def test_the_paired_ci_of_identical_results_is_zero_and_makes_no_claim() -> None:
+    a = [3.0, 0.0, 7.0, 1.0]
+    diff = paired_bootstrap(a, a)
+    assert (diff.mean, diff.lo, diff.hi) == (0.0, 0.0, 0.0)
+    assert not diff.resolved and diff.relative == 0.0
+    courses = zip((1, 3, 5, 7), a, strict=True)
+    results = [_drive(m, c, n) for c, n in courses for m in ("occupancy", "learned")]
+    findings = nav_table(results)["findings"]
+    r = findings["interventions_cvar0_vs_baseline"]["occupancy"]
+    assert (r["lo"], r["hi"], r["resolved"], r["met"]) == (0.0, 0.0, False, False)
+    text = "\n".join(findings_text(findings))
+    assert "not resolved" in text and "fewer" not in text
+
+
+def test_a_shift_on_every_course_is_resolved_and_stated() -> None:
+    # Learned has 2 fewer interventions than the baseline on each of 4 courses (6, 4, 8, 2).
+    base = [6, 4, 8, 2]
+    results = [_drive("occupancy", c, n) for c, n in zip((1, 3, 5, 7), base, strict=True)]
+    results += [_drive("learned", c, n - 2) for c, n in zip((1, 3, 5, 7), base, strict=True)]
+    r = nav_table(results)["findings"]["interventions_cvar0_vs_baseline"]["occupancy"]
+    assert r["mean"] == -2.0 and r["lo"] == -2.0 and r["hi"] == -2.0 and r["resolved"]
+    assert r["fewer_fraction"] == pytest.approx(8 / 20)  # 12 of 20 left: 40% fewer
+    assert not r["met"]  # the paper's 57% is not reached
+    text = "\n".join(findings_text(nav_table(results)["findings"]))
+    assert "40% fewer interventions" in text and "NOT met" in text
+
+
+def test_a_mixed_difference_is_not_resolved() -> None:
+    diff = paired_bootstrap([0.0, 5.0, 1.0, 6.0], [3.0, 2.0, 4.0, 3.0])  # -3, +3, -3, +3
+    assert diff.mean == 0.0 and diff.lo < 0 < diff.hi and not diff.resolved
+    assert resolved(0.5, 2.0) and resolved(-2.0, -0.1) and not resolved(None, None)
+
+
+def test_summarize_gives_a_ci_per_column_and_orders_rows() -> None:
+    results = [_drive("oracle", c, n) for c, n in ((1, 0), (3, 1))]
+    results += [_drive("zero", c, 9) for c in (1, 3)]
+    results += [_drive("learned", 1, 2, nu=0.9), _drive("learned", 1, 2, nu=-0.9)]
+    rows = summarize(results)
+    assert [(r["method"], r["nu"]) for r in rows] == [
+        ("zero", None),
+        ("learned", -0.9),
+        ("learned", 0.9),
+        ("oracle", None),
+    ]
+    oracle = rows[-1]["interventions"]
+    assert oracle["mean"] == 0.5 and oracle["n"] == 2
+    assert oracle["hi"] - oracle["mean"] == pytest.approx(12.706205 * math.sqrt(0.5) / math.sqrt(2))
+    assert rows[0]["interventions_by_cause"]["obstacle"]["mean"] == 9.0
+    assert rows[0]["interventions_by_cause"]["hidden_rock"]["mean"] == 0.0  # an absent cause
+
+
+def test_trends_over_nu_are_paired_course_by_course() -> None:
+    results = []
+    for course, offset in ((1, 0.0), (3, 400.0), (5, 100.0), (7, 250.0)):  # hard and easy courses
+        for nu, grass in ((-0.9, 300.0), (0.0, 250.0), (0.9, 200.0)):
+            results.append(_drive("learned", course, 2, nu=nu, grass=grass + offset, hidden=60.0))
+    findings = nav_table(results)["findings"]
+    grass = findings["tall_grass_falls_with_nu"]
+    assert grass["met"] and grass["monotone_courses"] == 4
+    assert grass["end_difference"]["mean"] == -100.0 and grass["end_difference"]["hi"] == -100.0
+    hidden = findings["hidden_risk_falls_with_nu"]
+    assert not hidden["met"] and not hidden["end_difference"]["resolved"]  # flat: 0 difference
+    assert "hidden-risk distance falls as nu rises: not resolved" in "\n".join(
+        findings_text(findings)
+    )
+
+
+def test_the_oracle_target_is_checked_with_its_numbers() -> None:
+    results = [_drive("oracle", c, n) for c, n in ((1, 0), (3, 1), (5, 0), (7, 0))]
+    oracle = nav_table(results)["findings"]["oracle"]
+    assert oracle["mean"] == 0.25 and oracle["met"] and oracle["by_cause"]["obstacle"] == 0.25
+    assert "Oracle: 0.25" in render_markdown(nav_table(results))
+
+
+def test_drives_of_different_settings_or_courses_are_refused() -> None:
+    a = _drive("oracle", 1, 0)
+    longer = _drive("zero", 3, 0, config={"course": {"total_length_m": 1600.0}, "threads": 1})
+    with pytest.raises(ValueError, match="different course settings"):
+        check_comparable([a, longer])
+    moved = copy.deepcopy(_drive("zero", 1, 0))
+    moved["course"]["waypoints"] = [[9.0, 9.0]]
+    with pytest.raises(ValueError, match="different waypoints"):
+        check_comparable([a, moved])
+    with pytest.raises(ValueError, match="one drive per method and course"):
+        check_comparable([a, copy.deepcopy(a)])
+    threads = _drive("zero", 1, 0, config={"course": {"total_length_m": 800.0}, "threads": 2})
+    check_comparable([a, threads])  # the thread count does not change what is driven
+
+
+def test_the_markdown_names_every_row_and_its_paired_differences() -> None:
+    results = []
+    for c in (1, 3, 5, 7):
+        results += [_drive(m, c, 6) for m in ("zero", "occupancy", "occupancy_fixed")]
+        results += [_drive("learned", c, 2, nu=nu) for nu in (-0.9, 0.0, 0.9)]
+        results.append(_drive("oracle", c, 0))
+    text = render_markdown(nav_table(results))
+    order = ["Zero costmap", "fitted", "0.5 m", "CVaR -0.9", "CVaR 0)", "CVaR 0.9", "Oracle"]
+    positions = [text.index(name) for name in order]
+    assert positions == sorted(positions)
+    assert "| IRL (CVaR 0) | Baseline (occupancy, fitted) | 4 | -4.0 [-4.0, -4.0]" in text
+    assert "67% fewer interventions" in text and "target met" in text
+    assert np.isfinite(nav_table(results)["paired"][0]["interventions"]["lo"])
