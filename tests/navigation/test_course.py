@@ -72,3 +72,24 @@ def test_hazard_map_without_hazards_is_clear() -> None:
 def test_bad_course_configs_are_refused(changes: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         CourseConfig(**changes)
+
+
+def test_no_waypoint_lies_in_a_bush_and_hidden_rocks_are_their_own_kind(
+    tiny_course: TinyCourse,
+) -> None:
+    from riskmap.eval.course import HIDDEN_ROCK, ROCK, WAYPOINT_EXCLUDED_CLASSES
+    from riskmap.sim.config import WorldConfig
+    from riskmap.sim.truth import discs_on_grid
+    from riskmap.sim.world import World
+
+    world = World.generate(3, WorldConfig.from_preset("tiny"))
+    course = make_course(world, CourseConfig.tiny(), np.random.default_rng(3))
+    ix, iy = world.cells_of(course.waypoints)
+    assert not np.isin(world.classes[ix, iy], WAYPOINT_EXCLUDED_CLASSES).any()
+    rocks, hazards = tiny_course.world.rocks, tiny_course.hazards
+    hidden = discs_on_grid(hazards.grid, rocks.xy[rocks.hidden], rocks.lethal_radius[rocks.hidden])
+    assert rocks.hidden.any() and np.all(hazards.kind[hidden] == HIDDEN_ROCK)
+    assert not np.any(hazards.kind[hidden] == ROCK)
+    # The distance to the nearest lethal cell is 0 on one and grows off it.
+    assert np.all(hazards.distance[hazards.kind != NONE] == 0.0)
+    assert hazards.distance[hazards.kind == NONE].min() >= hazards.grid.resolution - 1e-6

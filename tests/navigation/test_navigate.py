@@ -113,3 +113,22 @@ def test_bad_navigation_configs_are_refused() -> None:
         NavigationConfig(map_refresh_hz=3.0, sim_dt=1.0 / 60.0)
     with pytest.raises(ValueError, match="n_scans"):
         NavigationConfig(n_scans=0)
+    with pytest.raises(ValueError, match="oracle_lethal_cost"):
+        NavigationConfig(oracle_lethal_cost=0.0)
+    with pytest.raises(ValueError, match="plan_footprint_m"):
+        NavigationConfig(plan_footprint_m=-1.0)
+
+
+def test_a_hazard_map_of_another_footprint_is_refused(tiny_course: TinyCourse) -> None:
+    from riskmap.eval.course import hazard_map
+
+    with pytest.raises(ValueError, match="footprint"):
+        navigate(
+            tiny_course.world,
+            tiny_course.course,
+            OracleCostmapper(),
+            0.0,
+            tiny_course.config,
+            hazards=hazard_map(tiny_course.world, 0.1),
+            routes=tiny_course.routes,
+        )

@@ -10,12 +10,16 @@ course's waypoints. Every method runs the same stack; only the costmap differs:
   costmap and, for the oracle, the true cost every 0.5 s) from the last ``n_scans`` slots, every
   ``scan_skip``-th counted back from the newest (``RollingMapper``). Only slots some refresh
   uses are ray-cast. Map and costmap take no simulated time (no latency).
+- **Oracle**: the true cost on the map's cells, lethal cells raised to ``oracle_lethal_cost``
+  (walls: at the true cost's 10 the planner trades a lethal cell for one metre of progress).
 - **Costmap** -> **planner's footprint** -> **MPPI**: the planner scores a trajectory by the cost
-  under its reference point, but the vehicle is ``2 * plan_footprint_m`` wide, so it plans on the
-  costmap's maximum over a disc of ``plan_footprint_m`` around each cell (``footprint_costmap``;
-  the same for every method). MPPI runs the mpc preset (K 512, T 60, dt 0.15 s, 1.5-3.5 m/s),
-  warm-started, goal = the next waypoint, solved every 0.15 s on the latest costmap; its first
-  control is held for 0.15 s (three sim steps), so the warm start's one-step shift is exact.
+  under its reference point, but the vehicle is 1.2 m wide, so it plans on the costmap's maximum
+  over a disc of ``plan_footprint_m`` (its half width plus the map cell's quantization) around
+  each cell (``footprint_costmap``; the same for every method). MPPI runs the mpc preset (K 512,
+  T 60, dt 0.15 s, 1.5-3.5 m/s), warm-started, goal = the next waypoint (moved beyond it when
+  nearer than the plan's shortest reach, ``planner_goal``), solved every 0.15 s on the latest
+  costmap; its first control is held for 0.15 s (three sim steps), so the warm start's one-step
+  shift is exact.
 - **Vehicle**: the planner's own kinematic bicycle (``rollout_kernel`` at sim_dt, float64), no
   process noise. A waypoint counts when the vehicle comes within ``reach_m`` (4 m) of it.
 - **Safety driver** (``riskmap.eval.safety``, checked at every solve): a proxy of a human one
@@ -80,16 +84,20 @@ class NavigationConfig:
     """The on-board planner (the mpc preset)."""
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     """The safety driver."""
-    oracle_lethal_cost: float = 10.0
-    """The cost the oracle's costmap gives a lethal cell (the true cost's is ``LETHAL_COST``,
-    10); the oracle's other cells are the true cost."""
+    oracle_lethal_cost: float = 1000.0
+    """The cost the oracle's costmap gives a lethal cell; its other cells are the true cost. The
+    true cost's own lethal value (``LETHAL_COST``, 10) is one metre of goal progress to the
+    planner (goal weight 10 per m), so on it the oracle cut through slope and trunk cells (most
+    of its interventions, README: Table III); the ceiling knows what is lethal and treats it as a
+    wall."""
     pass_through_goal: bool = True
     """Give the planner a goal beyond a near waypoint (``planner_goal``): its horizon at its
     lowest speed covers v_min T dt (13.5 m with the mpc preset), so a waypoint nearer than that
     is otherwise best reached by circling back to it, which drives past it."""
-    plan_footprint_m: float = 0.6
-    """Radius [m] of the disc the planner takes each cell's costmap maximum over (half the
-    vehicle's width; 0: plan on the costmap as it is)."""
+    plan_footprint_m: float = 1.0
+    """Radius [m] of the disc the planner takes each cell's costmap maximum over (0: plan on the
+    costmap as it is): the safety driver's 0.6 m footprint plus half a 0.5 m map cell's diagonal
+    (0.35 m), the most a lethal world cell (0.25 m) can lie past the map cell that samples it."""
     lidar_hz: float = 10.0
     """Scan rate [1/s]."""
     map_refresh_hz: float = 2.0
@@ -119,6 +127,10 @@ class NavigationConfig:
             isinstance(self.threads, bool) or not isinstance(self.threads, int) or self.threads < 1
         ):
             raise ValueError(f"threads must be None or an integer >= 1, got {self.threads!r}")
+        if not (math.isfinite(self.oracle_lethal_cost) and self.oracle_lethal_cost > 0):
+            raise ValueError(
+                f"oracle_lethal_cost must be a finite number > 0, got {self.oracle_lethal_cost}"
+            )
         if not (math.isfinite(self.plan_footprint_m) and self.plan_footprint_m >= 0):
             raise ValueError(
                 f"plan_footprint_m must be a finite number >= 0 [m], got {self.plan_footprint_m}"

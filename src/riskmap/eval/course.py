@@ -9,13 +9,13 @@
 - ``make_course(world, config, rng)``: a random walk of waypoints ``spacing_m`` apart (the paper:
   50 m, 1.6 km in all). Each next waypoint is the best of ``candidates`` drawn at a random bearing
   within ``max_turn_deg`` of the last leg's, ``spacing_m`` (+- ``spacing_jitter``) away, inside the
-  site by ``edge_margin_m``, on unblocked ground, not within ``revisit_m`` of the last few
-  waypoints, and routable (a route at most ``max_detour`` times the straight distance). "Best"
-  steers the course toward a mix of terrain (``COURSE_MIX``): the straight leg is sampled every
-  metre, each sample counted as trail, open (dirt or low grass), tall grass, bush or slope (steeper
-  than ``SLOPE_MIX_DEG`` on any class but trail), and the candidate whose leg brings the course's
-  shares closest to the mix (L1), plus Gumbel noise of scale ``mix_noise``, wins. So the course
-  crosses trails, open ground, slopes and grass patches, as the paper's did.
+  site by ``edge_margin_m``, on unblocked ground off the bushes, not within ``revisit_m`` of the
+  last few waypoints, and routable (a route at most ``max_detour`` times the straight distance).
+  "Best" steers the course toward a mix of terrain (``COURSE_MIX``): the straight leg is sampled
+  every metre, each sample counted as trail, open (dirt or low grass), tall grass, bush or slope
+  (steeper than ``SLOPE_MIX_DEG`` on any class but trail), and the candidate whose leg brings the
+  course's shares closest to the mix (L1), plus Gumbel noise of scale ``mix_noise``, wins. So the
+  course crosses trails, open ground, slopes and grass patches, as the paper's did.
 """
 
 from __future__ import annotations
@@ -48,6 +48,10 @@ SLOPE_MIX_DEG = 10.0
 """Off-trail ground steeper than this counts as "slope" in the course mix [deg]."""
 START_ATTEMPTS = 200
 """Tries to draw a start on unblocked ground."""
+WAYPOINT_EXCLUDED_CLASSES: tuple[int, ...] = (cfg.BUSH,)
+"""Terrain a waypoint never lies on: inside a bush patch (passable at a cost of 2.5) a planner
+rightly skirts the patch and passes the waypoint more than ``reach_m`` away, as a human course
+setter would not ask."""
 RECENT_WAYPOINTS = 4
 """A new waypoint keeps ``revisit_m`` from this many of the latest waypoints (and the start)."""
 
@@ -383,7 +387,9 @@ def _next_waypoint(
     cand = here + distance[:, None] * np.column_stack([np.cos(bearing), np.sin(bearing)])  # [k, 2]
     inside = np.all((cand >= lo) & (cand <= hi), axis=1)
     far = np.min(np.linalg.norm(cand[:, None] - recent[None], axis=2), axis=1) >= config.revisit_m
-    ok = inside & far & ~routes.is_blocked(cand)
+    ix, iy = world.cells_of(np.clip(cand, lo, hi))
+    open_ground = ~np.isin(world.classes[ix, iy], WAYPOINT_EXCLUDED_CLASSES)
+    ok = inside & far & open_ground & ~routes.is_blocked(cand)
     target = np.asarray(COURSE_MIX)
     scored = []
     for c in np.flatnonzero(ok):

@@ -202,7 +202,7 @@ def paired_comparisons(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]
         for a in sorted(groups, key=lambda g: method_order({"method": g[0], "nu": g[1]})):
             if a == b:
                 continue
-            entry = {"method": a[0], "nu": a[1], "baseline": baseline}
+            entry: dict[str, Any] = {"method": a[0], "nu": a[1], "baseline": baseline}
             entry |= {name: paired(results, a, b, name) for name in PAIRED_METRICS}
             out.append(entry)
     return out
@@ -499,6 +499,7 @@ __all__ = [
     "navigation_findings",
     "paired",
     "paired_comparisons",
+    "paired_rows",
     "render_markdown",
     "summarize",
     "table_three",
