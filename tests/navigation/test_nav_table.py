@@ -158,6 +158,6 @@ def test_the_markdown_names_every_row_and_its_paired_differences() -> None:
     order = ["Zero costmap", "fitted", "0.5 m", "CVaR -0.9", "CVaR 0)", "CVaR 0.9", "Oracle"]
     positions = [text.index(name) for name in order]
     assert positions == sorted(positions)
-    assert "| IRL (CVaR 0) | Baseline (occupancy, fitted) | 4 | -4.0 [-4.0, -4.0]" in text
+    assert "| IRL (CVaR 0) | Baseline (occupancy, fitted) | 4 | -4.00 [-4.00, -4.00]" in text
     assert "67% fewer interventions" in text and "target met" in text
     assert np.isfinite(nav_table(results)["paired"][0]["interventions"]["lo"])

@@ -369,8 +369,8 @@ def table_three(rows: Sequence[dict[str, Any]]) -> list[list[str]]:
             [
                 method_label(r),
                 str(r["n"]),
-                _ci(r["interventions"], 1),
-                " / ".join(f"{causes[c]['mean']:.1f}" for c in CAUSES),
+                _ci(r["interventions"], 2),
+                " / ".join(f"{causes[c]['mean']:.2f}" for c in CAUSES),
                 _ci(r["autonomous_distance_m"], 0),
                 _ci(r["autonomous_speed_mps"], 2),
                 _ci(r["true_cost_per_km"], 0),
@@ -393,7 +393,7 @@ def paired_rows(comparisons: Sequence[dict[str, Any]]) -> list[list[str]]:
                 method_label(c),
                 BASELINES[c["baseline"]],
                 str(first["n"]) if first else "0",
-                *(_ci(c[m], 1 if m == "interventions" else 0) for m in PAIRED_METRICS),
+                *(_ci(c[m], 2 if m == "interventions" else 0) for m in PAIRED_METRICS),
             ]
         )
     return cells
