@@ -34,6 +34,8 @@ NAV_METHODS = ("learned", "zero", "occupancy", "occupancy_fixed", "oracle")
 """What ``navigate --method`` accepts."""
 NAV_PATTERN = "nav_*.json"
 """Navigation results in a folder."""
+NAV_TABLE_FILE = "nav_table.json"
+"""What nav-table writes (matches NAV_PATTERN, so a folder's own table is not read as a drive)."""
 DEFAULT_COURSE_SEED = 1
 """The first test world of dataset seed 0 (odd: never a training world)."""
 _WORLD_OF_SAMPLE = re.compile(r"^w(\d+)-")
@@ -168,7 +170,7 @@ def _nav_table(args: argparse.Namespace) -> int:
     files: list[Path] = []
     for p in args.paths:
         if p.is_dir():
-            files.extend(sorted(p.glob(NAV_PATTERN)))
+            files.extend(f for f in sorted(p.glob(NAV_PATTERN)) if f.name != NAV_TABLE_FILE)
         elif p.is_file():
             files.append(p)
         else:
@@ -190,7 +192,7 @@ def _nav_table(args: argparse.Namespace) -> int:
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         table["sources"] = [str(f) for f in files]
-        write_text_atomic(args.out / "nav_table.json", json.dumps(table, indent=2) + "\n")
+        write_text_atomic(args.out / NAV_TABLE_FILE, json.dumps(table, indent=2) + "\n")
         write_text_atomic(args.out / "nav_table.md", markdown + "\n")
     return 0
 

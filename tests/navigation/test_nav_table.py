@@ -160,4 +160,7 @@ def test_the_markdown_names_every_row_and_its_paired_differences() -> None:
     assert positions == sorted(positions)
     assert "| IRL (CVaR 0) | Baseline (occupancy, fitted) | 4 | -4.00 [-4.00, -4.00]" in text
     assert "67% fewer interventions" in text and "target met" in text
+    pairs = [(c["method"], c["nu"], c["baseline"]) for c in nav_table(results)["paired"]]
+    assert ("zero", None, "occupancy") not in pairs  # each pair of baselines once
+    assert ("occupancy", None, "zero") in pairs and len(pairs) == len(set(pairs)) == 6 + 5 + 4
     assert np.isfinite(nav_table(results)["paired"][0]["interventions"]["lo"])

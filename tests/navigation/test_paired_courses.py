@@ -48,3 +48,12 @@ def test_an_unknown_method_is_refused(capsys: pytest.CaptureFixture[str]) -> Non
     with pytest.raises(SystemExit):
         _main(["navigate", "--method", "lidar_magic", "--preset", "tiny"])
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_nav_table_rerun_into_the_drives_folder_does_not_read_its_own_table(
+    two_methods: Path,
+) -> None:
+    for _ in range(2):  # the second run finds nav_table.json beside the drives
+        assert _main(["nav-table", str(two_methods), "--out", str(two_methods)]) == 0
+    table = json.loads((two_methods / "nav_table.json").read_text())
+    assert {r["method"] for r in table["rows"]} == {"zero", "oracle"}

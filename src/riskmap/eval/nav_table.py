@@ -192,16 +192,18 @@ def paired(
 
 
 def paired_comparisons(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Every (method, nu) against every baseline present, per metric of PAIRED_METRICS."""
+    """Every (method, nu) against every baseline present (a baseline against the ones before it
+    in ``BASELINES`` only), per metric of PAIRED_METRICS."""
     groups = _groups(results)
+    order = list(BASELINES)
     out = []
     for baseline in BASELINES:
         b = (baseline, None)
         if b not in groups:
             continue
         for a in sorted(groups, key=lambda g: method_order({"method": g[0], "nu": g[1]})):
-            if a == b:
-                continue
+            if a == b or (a[0] in BASELINES and order.index(a[0]) < order.index(baseline)):
+                continue  # a baseline is compared with the baselines before it, once
             entry: dict[str, Any] = {"method": a[0], "nu": a[1], "baseline": baseline}
             entry |= {name: paired(results, a, b, name) for name in PAIRED_METRICS}
             out.append(entry)
