@@ -8,8 +8,11 @@
   route beside it. The occupancy baseline's threshold is fit on the run's training split.
 - ``riskmap navigate --method occupancy --train TRAIN --out DIR``: the baseline, its threshold fit
   on TRAIN (or on the training split of ``--run``); ``--method occupancy_fixed``: the baseline at
-  the authors' fixed 0.5 m lethal height; ``--method oracle``: the true cost. Writes into DIR.
-- ``riskmap nav-table FILES_OR_DIRS... [--out DIR]``: mean and spread per method over courses.
+  the authors' fixed 0.5 m lethal height; ``--method oracle``: the true cost; ``--method zero``:
+  the all-zero costmap (the goal cost only, the floor). Writes into DIR.
+- ``riskmap nav-table FILES_OR_DIRS... [--out DIR]``: Table III, each column's mean with its 95%
+  CI over courses, paired differences against each baseline (``riskmap.eval.nav_table``); drives
+  of different course or stack settings are refused, not mixed.
 
 An existing result file is rewritten only when it was made with the same settings (preset, seed,
 navigation config, model or fitted threshold); otherwise it is refused with the differences named.
@@ -30,10 +33,12 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-NAV_METHODS = ("learned", "occupancy", "occupancy_fixed", "oracle")
+NAV_METHODS = ("learned", "zero", "occupancy", "occupancy_fixed", "oracle")
 """What ``navigate --method`` accepts."""
 NAV_PATTERN = "nav_*.json"
 """Navigation results in a folder."""
+NAV_TABLE_FILE = "nav_table.json"
+"""What nav-table writes (matches NAV_PATTERN, so a folder's own table is not read as a drive)."""
 DEFAULT_COURSE_SEED = 1
 """The first test world of dataset seed 0 (odd: never a training world)."""
 _WORLD_OF_SAMPLE = re.compile(r"^w(\d+)-")
@@ -179,13 +184,13 @@ def _navigate(args: argparse.Namespace) -> int:
 
 
 def _nav_table(args: argparse.Namespace) -> int:
-    from riskmap.eval.navigation import navigation_findings, render_markdown, summarize
+    from riskmap.eval.navigation import nav_table, render_markdown
     from riskmap.io import write_text_atomic
 
     files: list[Path] = []
     for p in args.paths:
         if p.is_dir():
-            files.extend(sorted(p.glob(NAV_PATTERN)))
+            files.extend(f for f in sorted(p.glob(NAV_PATTERN)) if f.name != NAV_TABLE_FILE)
         elif p.is_file():
             files.append(p)
         else:
@@ -198,14 +203,16 @@ def _nav_table(args: argparse.Namespace) -> int:
             results.append(json.loads(f.read_text(encoding="utf-8")))
         except (OSError, json.JSONDecodeError) as error:
             raise ValueError(f"cannot read navigation result {f}: {error}") from error
-    rows = summarize(results)
-    findings = navigation_findings(rows)
-    markdown = render_markdown(rows, findings)
+    try:
+        table = nav_table(results)
+    except ValueError as error:
+        raise ValueError(f"{error} (files, in order: {[str(f) for f in files]})") from error
+    markdown = render_markdown(table)
     print(markdown)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        table = {"rows": rows, "findings": findings, "sources": [str(f) for f in files]}
-        write_text_atomic(args.out / "nav_table.json", json.dumps(table, indent=2) + "\n")
+        table["sources"] = [str(f) for f in files]
+        write_text_atomic(args.out / NAV_TABLE_FILE, json.dumps(table, indent=2) + "\n")
         write_text_atomic(args.out / "nav_table.md", markdown + "\n")
     return 0
 
@@ -292,6 +299,10 @@ def _costmapper(
         from riskmap.costmaps.costmapper import OracleCostmapper
 
         return OracleCostmapper(), {}
+    if method == "zero":
+        from riskmap.costmaps.costmapper import ZeroCostmapper
+
+        return ZeroCostmapper(), {}
     if method in ("occupancy", "occupancy_fixed"):
         from riskmap.costmaps.costmapper import OccupancyCostmapper
         from riskmap.costmaps.occupancy import OccupancyConfig
