@@ -11,6 +11,7 @@ from riskmap.costmaps.costmapper import OracleCostmapper, ZeroCostmapper
 from riskmap.data.dataset import DrivingDataset
 from riskmap.eval import informativeness as inf
 from riskmap.eval.offline import evaluate
+from riskmap.eval.statistics import bootstrap_ci
 from riskmap.grid import GridSpec
 
 GRID = GridSpec(origin=(0.0, 0.0), resolution=0.5, shape=(80, 80))  # 40 m x 40 m
@@ -92,8 +93,8 @@ def test_headroom_ratio_and_its_paired_interval() -> None:
 def test_bootstrap_interval_covers_the_mean_and_shrinks_with_n() -> None:
     rng = np.random.default_rng(0)
     small, large = rng.normal(1.0, 1.0, 20), rng.normal(1.0, 1.0, 500)
-    lo_s, hi_s = inf.bootstrap_ci(small)
-    lo_l, hi_l = inf.bootstrap_ci(large)
+    lo_s, hi_s = bootstrap_ci(small)
+    lo_l, hi_l = bootstrap_ci(large)
     assert lo_s <= small.mean() <= hi_s and lo_l <= large.mean() <= hi_l
     assert hi_l - lo_l < hi_s - lo_s
 

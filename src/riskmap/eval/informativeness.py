@@ -19,8 +19,9 @@ Three measures, each over the expert windows of a split (one window per sample: 
   cost only) and of the true cost (``OracleCostmapper``). Their ratio says how much a costmap can
   gain on this split: near 1, no costmap can beat a planner that ignores the terrain.
 
-Intervals are percentile bootstrap 95% intervals over windows (``bootstrap_ci``); the headroom
-ratio's interval resamples the windows paired (the same windows for both methods).
+Intervals are percentile bootstrap 95% intervals over windows
+(``riskmap.eval.statistics.bootstrap_ci``); the headroom ratio's interval resamples the windows
+paired (the same windows for both methods).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from riskmap.eval.statistics import bootstrap_ci
 from riskmap.grid import GridSpec
 
 DECISION_CORRIDOR_M = 2.0
@@ -40,10 +42,6 @@ DECISION_COST_MARGIN = 0.25
 [cost per metre]: the difference between dirt and a trail in ``riskmap.sim.truth``'s table."""
 PATH_SAMPLE_M = 0.1
 """Spacing of the points at which a path's cost is read [m] (finer than a map cell)."""
-BOOTSTRAP_RESAMPLES = 2000
-"""Bootstrap resamples of a 95% interval."""
-BOOTSTRAP_SEED = 0
-"""Seed of the bootstrap's generator (intervals are reproducible)."""
 CHORD_QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 """Quantiles of the chord/path ratio that ``informativeness`` reports."""
 
@@ -106,22 +104,6 @@ def holds_decision(
     if not (np.isfinite(c_path) and np.isfinite(c_chord)):
         return False
     return abs(c_path - c_chord) >= margin
-
-
-def bootstrap_ci(
-    values: np.ndarray, statistic: Any = np.mean, resamples: int = BOOTSTRAP_RESAMPLES
-) -> tuple[float, float]:
-    """Percentile bootstrap 95% interval of ``statistic`` over values [N] (or [N, k], rows
-    resampled together); (nan, nan) for N = 0. Seeded with ``BOOTSTRAP_SEED``."""
-    values = np.asarray(values, dtype=np.float64)
-    n = len(values)
-    if n == 0:
-        return (float("nan"), float("nan"))
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    picks = rng.integers(0, n, size=(resamples, n))  # [R, N]
-    stats = np.array([statistic(values[p]) for p in picks])
-    lo, hi = np.percentile(stats, [2.5, 97.5])
-    return (float(lo), float(hi))
 
 
 def window_measures(samples: Any) -> dict[str, np.ndarray]:

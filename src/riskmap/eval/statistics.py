@@ -90,6 +90,26 @@ def bootstrap_mean_ci(
     return Interval(estimate, low, high, level, seeds, samples)
 
 
+def bootstrap_ci(
+    values: np.ndarray | Sequence[float],
+    statistic: Any = np.mean,
+    level: float = CONFIDENCE,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of any ``statistic`` over values [N] (or [N, k]: rows
+    resampled together, e.g. paired measurements); (nan, nan) for N = 0."""
+    _check_level(level, resamples)
+    data = np.asarray(values, dtype=np.float64)
+    n = len(data)
+    if n == 0:
+        return (float("nan"), float("nan"))
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, n, size=(resamples, n))  # [R, N]
+    draws = np.array([statistic(data[p]) for p in picks])  # [R]
+    return _quantiles(draws, level)
+
+
 def paired_difference_ci(
     a: np.ndarray | Sequence[float] | Sequence[Sequence[float]],
     b: np.ndarray | Sequence[float] | Sequence[Sequence[float]],
@@ -246,6 +266,7 @@ __all__ = [
     "CONFIDENCE",
     "TRUTH_BORDER_CELLS",
     "Interval",
+    "bootstrap_ci",
     "bootstrap_mean_ci",
     "improvement_claim",
     "interior_mask",
