@@ -82,8 +82,9 @@ def test_no_waypoint_lies_in_a_bush_and_hidden_rocks_are_their_own_kind(
     from riskmap.sim.truth import discs_on_grid
     from riskmap.sim.world import World
 
-    world = World.generate(3, WorldConfig.from_preset("tiny"))
-    course = make_course(world, CourseConfig.tiny(), np.random.default_rng(3))
+    # World 5: in the informative simulator's bushier world 3 no tiny course fits (a clear error).
+    world = World.generate(5, WorldConfig.from_preset("tiny"))
+    course = make_course(world, CourseConfig.tiny(), np.random.default_rng(5))
     ix, iy = world.cells_of(course.waypoints)
     assert not np.isin(world.classes[ix, iy], WAYPOINT_EXCLUDED_CLASSES).any()
     rocks, hazards = tiny_course.world.rocks, tiny_course.hazards
