@@ -22,12 +22,11 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-CI_LEVEL = 0.95
-"""Coverage of every interval."""
+from riskmap.eval.statistics import BOOTSTRAP_SEED
+from riskmap.eval.statistics import CONFIDENCE as CI_LEVEL
+
 BOOTSTRAP_SAMPLES = 10_000
-"""Resamples of the courses per paired bootstrap."""
-BOOTSTRAP_SEED = 0
-"""Seed of the bootstrap's resampling (results are reproducible)."""
+"""Resamples of the courses per paired bootstrap (courses are few, so resampling is cheap)."""
 
 
 @dataclass(frozen=True)
