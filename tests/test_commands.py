@@ -11,7 +11,7 @@ from riskmap.cli import main
 from riskmap.costmaps.checkpoint import load_checkpoint
 from riskmap.data.dataset import DrivingDataset
 from riskmap.data.format import list_sample_ids, load_sample, sample_path
-from riskmap.sim.generate import world_seed
+from riskmap.experiments.generate import world_seed
 
 
 @pytest.fixture(scope="module")

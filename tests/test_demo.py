@@ -4,7 +4,7 @@ import json
 from pathlib import Path
 
 from riskmap.cli import main
-from riskmap.pipeline import NAV_CONTROLS, NAV_NUS
+from riskmap.experiments.pipeline import NAV_CONTROLS, NAV_NUS
 
 
 def test_tiny_demo_end_to_end(tmp_path: Path, capsys) -> None:

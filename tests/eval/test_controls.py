@@ -15,10 +15,10 @@ from riskmap.costmaps.costmapper import ZeroCostmapper
 from riskmap.costmaps.supervised import SupervisedConfig, fit_supervised, polynomial_terms
 from riskmap.data.dataset import DrivingDataset
 from riskmap.data.normalization import NormalizationStats
-from riskmap.eval.metrics import modified_hausdorff
 from riskmap.eval.offline import BATCH_SEED_STRIDE, evaluate
 from riskmap.eval.tables import SUPERVISED_LABEL
 from riskmap.irl.trainer import _local_problems
+from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
 
 from .conftest import TinyWorld

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from riskmap.eval.commands import add_eval_commands
+from riskmap.cli.evaluate import add_eval_commands
 
 from .conftest import TinyWorld
 

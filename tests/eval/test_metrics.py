@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from riskmap.eval.metrics import modified_hausdorff
+from riskmap.metrics import modified_hausdorff
 
 
 def test_identical_paths_are_zero() -> None:

@@ -19,7 +19,6 @@ from riskmap.costmaps.costmapper import (
 )
 from riskmap.costmaps.occupancy import fit_height_threshold
 from riskmap.data.dataset import DrivingDataset
-from riskmap.eval.metrics import modified_hausdorff
 from riskmap.eval.offline import (
     BATCH_SEED_STRIDE,
     EvaluationResult,
@@ -28,6 +27,7 @@ from riskmap.eval.offline import (
     fit_occupancy_config,
 )
 from riskmap.irl.trainer import _local_problems
+from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
 
 from .conftest import TinyWorld

@@ -2,8 +2,8 @@
 
 from pathlib import Path
 
-from riskmap.ingest_commands import _training_map
-from riskmap.sim.generate import SimulationConfig
+from riskmap.cli.ingest import _training_map
+from riskmap.experiments.generate import SimulationConfig
 
 
 def test_the_map_of_a_run_is_its_training_splits(tiny) -> None:

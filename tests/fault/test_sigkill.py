@@ -141,8 +141,8 @@ def test_train_killed_and_resumed_gives_the_same_weights(
 @pytest.fixture(scope="module")
 def kitti(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str]]:
     """A KITTI folder of one whole simulated expert run, and the ingest flags for it."""
-    from riskmap.data.ingest.simlog import simulate_log, write_sim_kitti
-    from riskmap.sim.generate import SimulationConfig
+    from riskmap.experiments.generate import SimulationConfig
+    from riskmap.experiments.simlog import simulate_log, write_sim_kitti
 
     log = simulate_log(SimulationConfig.tiny(), seed=0)
     root = write_sim_kitti(tmp_path_factory.mktemp("kitti") / "00", log)
@@ -173,7 +173,7 @@ import sys
 from pathlib import Path
 
 from riskmap.cli import main
-from riskmap.pipeline import PipelinePlan, pipeline_steps
+from riskmap.experiments.pipeline import PipelinePlan, pipeline_steps
 
 plan = PipelinePlan(
     data_preset="tiny", val_driving_s=8.0, models=("linear",), train_seeds=(0,), epochs=1,
@@ -185,8 +185,9 @@ for step in pipeline_steps(plan, Path(sys.argv[1])):
         if main(step) != 0:
             sys.exit(1)
 """
-"""The pipeline reduced to its resumable stages (``riskmap.pipeline``'s steps: both simulate
-splits, train with --resume, evaluate), run as ``run_pipeline`` runs them: in one process."""
+"""The pipeline reduced to its resumable stages (``riskmap.experiments.pipeline``'s steps: both
+simulate splits, train with --resume, evaluate), run as ``run_pipeline`` runs them: in one
+process."""
 
 
 def pipeline_run(out: Path) -> subprocess.Popen[bytes]:

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 
 from riskmap.data.format import Sample, list_sample_ids, load_sample, sample_path
-from riskmap.data.ingest.config import IngestConfig
-from riskmap.data.ingest.simlog import (
+from riskmap.data.writer import DatasetWriter
+from riskmap.experiments.generate import SimulationConfig, SimulationReport, _write_run
+from riskmap.experiments.simlog import (
     ODOM_TOPIC,
     POINTS_TOPIC,
     STEER_TOPIC,
     SimLog,
     simulate_log,
 )
-from riskmap.data.writer import DatasetWriter
-from riskmap.sim.generate import SimulationConfig, SimulationReport, _write_run
+from riskmap.ingest.config import IngestConfig
 from riskmap.sim.lidar import Lidar
 
 STEPS = 60

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from riskmap.data.ingest.pointcloud import CloudLayout
-from riskmap.data.ingest.rosbag import ingest_bag
-from riskmap.data.ingest.simlog import SimLog, write_sim_bag
 from riskmap.data.writer import DatasetWriter
+from riskmap.experiments.simlog import SimLog, write_sim_bag
+from riskmap.ingest.pointcloud import CloudLayout
+from riskmap.ingest.rosbag import ingest_bag
 
 from .conftest import assert_same_as_sim, ingest_config, new_writer, read_split
 
@@ -88,8 +88,8 @@ def test_wrong_type_topic(sim_log: SimLog, tmp_path: Path) -> None:
 
 def test_cloud_before_first_pose_and_out_of_order(sim_log: SimLog, tmp_path: Path) -> None:
     """Odometry written from step 5 and stamps shuffled: early clouds dropped and counted."""
-    from riskmap.data.ingest.bagwriter import LogWriter
-    from riskmap.data.ingest.frames import quat_from_yaw
+    from riskmap.ingest.bagwriter import LogWriter
+    from riskmap.ingest.frames import quat_from_yaw
 
     states = sim_log.run.states
     path = tmp_path / "odd.bag"
@@ -115,8 +115,8 @@ def test_cloud_before_first_pose_and_out_of_order(sim_log: SimLog, tmp_path: Pat
 
 
 def test_time_gap_splits_and_is_reported(sim_log: SimLog, tmp_path: Path) -> None:
-    from riskmap.data.ingest.bagwriter import LogWriter
-    from riskmap.data.ingest.frames import quat_from_yaw
+    from riskmap.ingest.bagwriter import LogWriter
+    from riskmap.ingest.frames import quat_from_yaw
 
     states = sim_log.run.states
     path = tmp_path / "gap.bag"
@@ -136,7 +136,7 @@ def test_time_gap_splits_and_is_reported(sim_log: SimLog, tmp_path: Path) -> Non
 
 
 def test_pointcloud_without_xyz_says_so(sim_log: SimLog, tmp_path: Path) -> None:
-    from riskmap.data.ingest.bagwriter import LogWriter
+    from riskmap.ingest.bagwriter import LogWriter
 
     path = tmp_path / "noxyz.bag"
     with LogWriter(path, "ros1") as bag:

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-from riskmap.data.ingest.rosbag import open_bag
-from riskmap.data.ingest.simlog import ODOM_TOPIC, SimLog, write_sim_bag
+from riskmap.experiments.simlog import ODOM_TOPIC, SimLog, write_sim_bag
 from riskmap.export.gridmap import data_to_layer, layer_to_data, read_gridmap
 from riskmap.grid import GridSpec
+from riskmap.ingest.rosbag import open_bag
 from riskmap.mapping.features import FEATURE_NAMES
 
 from .conftest import ingest_config
@@ -68,8 +68,8 @@ def tiny_checkpoint(path: Path) -> Path:
 def test_costmap_export_reads_back(kind: str, sim_log: SimLog, tmp_path: Path) -> None:
     pytest.importorskip("rosbags")  # riskmap's ros extra
     from riskmap.costmaps.costmapper import load_learned
-    from riskmap.data.ingest.rosbag import ingest_bag
     from riskmap.export.costmap import costmap_layers, export_costmaps
+    from riskmap.ingest.rosbag import ingest_bag
 
     bag = write_sim_bag(tmp_path / ("in.bag" if kind == "ros1" else "in"), kind, sim_log)
     ckpt = tiny_checkpoint(tmp_path / "checkpoint.pt")

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from riskmap.data.ingest.kitti import ingest_kitti
-from riskmap.data.ingest.simlog import SimLog, write_sim_kitti
+from riskmap.experiments.simlog import SimLog, write_sim_kitti
+from riskmap.ingest.kitti import ingest_kitti
 
 from .conftest import ingest_config, new_writer, read_split
 
@@ -35,7 +35,7 @@ def test_kitti_folder_matches_the_simulator(sim_log: SimLog, reference: dict, tm
 
 def run_command(argv: list[str]) -> int:
     """What `riskmap ARGV` does once cli.py registers add_ingest_commands (errors -> 2)."""
-    from riskmap.ingest_commands import add_ingest_commands
+    from riskmap.cli.ingest import add_ingest_commands
 
     parser = argparse.ArgumentParser(prog="riskmap")
     add_ingest_commands(parser.add_subparsers())
@@ -72,7 +72,7 @@ def test_map_command_on_las_and_bin(sim_log: SimLog, tmp_path: Path) -> None:
 
 def test_ingest_command(sim_log: SimLog, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     pytest.importorskip("rosbags")  # riskmap's ros extra
-    from riskmap.data.ingest.simlog import write_sim_bag
+    from riskmap.experiments.simlog import write_sim_bag
 
     bag = write_sim_bag(tmp_path / "drive.bag", "ros1", sim_log)
     common = ["--map-size", "40", "--horizon", "40", "--steer", "/steer"]
@@ -95,7 +95,7 @@ def test_ingest_with_no_sample_says_why(
 ) -> None:
     """--horizon 5000 (500 s) on a 6 s log: exit 2 with the reason, not 0 samples and exit 0."""
     pytest.importorskip("rosbags")  # riskmap's ros extra
-    from riskmap.data.ingest.simlog import write_sim_bag
+    from riskmap.experiments.simlog import write_sim_bag
 
     bag = write_sim_bag(tmp_path / "drive.bag", "ros1", sim_log)
     argv = ["ingest", str(bag), "--out", str(tmp_path / "out"), "--points", "/points"]

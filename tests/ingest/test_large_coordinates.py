@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from riskmap.data.format import Sample
-from riskmap.data.ingest.kitti import ingest_kitti
-from riskmap.data.ingest.pointcloud import CloudLayout
-from riskmap.data.ingest.simlog import SimLog, write_sim_bag, write_sim_kitti
+from riskmap.experiments.simlog import SimLog, write_sim_bag, write_sim_kitti
+from riskmap.ingest.kitti import ingest_kitti
+from riskmap.ingest.pointcloud import CloudLayout
 
 from .conftest import ingest_config, new_writer, read_split
 
@@ -57,7 +57,7 @@ def test_kitti_folder_at_a_utm_offset(sim_log: SimLog, tmp_path: Path) -> None:
 
 def test_bag_at_a_utm_offset(sim_log: SimLog, tmp_path: Path) -> None:
     pytest.importorskip("rosbags")  # riskmap's ros extra
-    from riskmap.data.ingest.rosbag import ingest_bag
+    from riskmap.ingest.rosbag import ingest_bag
 
     config = ingest_config(sim_log)
     out = {}

@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from riskmap.cli import main
-from riskmap.data.ingest.pointcloud import CloudLayout
-from riskmap.data.ingest.rosbag import ingest_bag
-from riskmap.data.ingest.simlog import ODOM_TOPIC, POINTS_TOPIC, SimLog, write_sim_bag
+from riskmap.experiments.simlog import ODOM_TOPIC, POINTS_TOPIC, SimLog, write_sim_bag
+from riskmap.ingest.pointcloud import CloudLayout
+from riskmap.ingest.rosbag import ingest_bag
 
 from .conftest import ingest_config, new_writer, read_split
 from .test_gridmap import tiny_checkpoint
@@ -39,7 +39,7 @@ def test_two_bags_with_one_name_both_ingest(sim_log: SimLog, reference: dict, tm
 
 
 def test_a_folder_with_old_style_ids_is_refused(sim_log: SimLog, tmp_path: Path) -> None:
-    from riskmap.data.ingest.samples import source_prefix
+    from riskmap.ingest.samples import source_prefix
 
     class Writer:
         root = tmp_path

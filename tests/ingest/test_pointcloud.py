@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from riskmap.data.ingest.pointcloud import CloudLayout, decode_pointcloud2, pack_points
+from riskmap.ingest.pointcloud import CloudLayout, decode_pointcloud2, pack_points
 
 
 def message(packed: dict, **changes: object) -> SimpleNamespace:

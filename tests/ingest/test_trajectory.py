@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from riskmap.data.ingest.frames import Transform, chain, quat_from_rpy, quat_from_yaw
-from riskmap.data.ingest.kitti import quat_from_matrix
-from riskmap.data.ingest.trajectory import NS_PER_S, Trajectory
+from riskmap.ingest.frames import Transform, chain, quat_from_rpy, quat_from_yaw
+from riskmap.ingest.kitti import quat_from_matrix
+from riskmap.ingest.trajectory import NS_PER_S, Trajectory
 
 T0 = 1_700_000_000 * NS_PER_S
 

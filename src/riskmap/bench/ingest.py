@@ -42,11 +42,9 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
     import torch
 
-    from riskmap.data.ingest.bagwriter import KINDS
-    from riskmap.data.ingest.config import IngestConfig
-    from riskmap.data.ingest.pointcloud import CloudLayout
-    from riskmap.data.ingest.rosbag import ingest_bag
-    from riskmap.data.ingest.simlog import (
+    from riskmap.data.writer import DatasetWriter
+    from riskmap.experiments.generate import SimulationConfig
+    from riskmap.experiments.simlog import (
         ODOM_TOPIC,
         POINTS_TOPIC,
         STEER_TOPIC,
@@ -54,8 +52,10 @@ def run(args: argparse.Namespace) -> int:
         simulate_log,
         write_sim_bag,
     )  # fmt: skip
-    from riskmap.data.writer import DatasetWriter
-    from riskmap.sim.generate import SimulationConfig
+    from riskmap.ingest.bagwriter import KINDS
+    from riskmap.ingest.config import IngestConfig
+    from riskmap.ingest.pointcloud import CloudLayout
+    from riskmap.ingest.rosbag import ingest_bag
     from riskmap.sim.lidar import Scan
 
     if args.repeats < 1 or args.threads < 1:

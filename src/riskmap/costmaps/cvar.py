@@ -23,7 +23,7 @@ import torch
 
 def tail_weights(num_members: int, nu: float) -> np.ndarray:
     """Weights [E] of the ascending-sorted members whose dot product is CVaR_nu (sum to 1)."""
-    _check_nu(nu)
+    check_nu(nu)
     nu = float(nu)
     if num_members < 1:
         raise ValueError(f"need at least one ensemble member, got {num_members}")
@@ -45,7 +45,7 @@ def cvar(
     tail), < 0 risk-seeking (lower tail), 0 the mean. A nested list (or tuple) of numbers is
     read as a NumPy float64 array and gives a NumPy result.
     """
-    _check_nu(nu)
+    check_nu(nu)
     nu = float(nu)
     if not isinstance(costmaps, torch.Tensor | np.ndarray):
         costmaps = _as_array(costmaps)
@@ -74,7 +74,8 @@ def _check_finite(costmaps: torch.Tensor | np.ndarray) -> None:
         )
 
 
-def _check_nu(nu: float) -> None:
+def check_nu(nu: float) -> None:
+    """ValueError unless nu is a real number (not a bool) in [-1, 1]; the one check of nu."""
     is_real = isinstance(nu, numbers.Real) and not isinstance(nu, bool | np.bool_)
     if not (is_real and math.isfinite(nu) and -1.0 <= nu <= 1.0):
         raise ValueError(f"nu (the CVaR risk level) must be a number in [-1, 1], got {nu!r}")

@@ -1,5 +1,5 @@
 """Evaluation: trajectory metrics (and, as they land, the offline tables and closed loop)."""
 
-from riskmap.eval.metrics import modified_hausdorff
+from riskmap.metrics import modified_hausdorff
 
 __all__ = ["modified_hausdorff"]

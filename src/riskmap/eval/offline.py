@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -30,9 +29,9 @@ import numpy as np
 import torch
 
 from riskmap.costmaps.costmapper import Costmapper, LearnedCostmapper, OccupancyCostmapper
+from riskmap.costmaps.cvar import check_nu
 from riskmap.costmaps.occupancy import DIFF, OccupancyConfig, fit_height_threshold
 from riskmap.data.dataset import DrivingDataset
-from riskmap.eval.metrics import modified_hausdorff
 from riskmap.eval.statistics import (
     TRUTH_BORDER_CELLS,
     bootstrap_mean_ci,
@@ -41,6 +40,7 @@ from riskmap.eval.statistics import (
     truth_spearman,
 )
 from riskmap.irl.trainer import _local_problems
+from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
 
 EVALUATION_FORMAT = 1
@@ -270,12 +270,6 @@ def fit_occupancy_config(
     return OccupancyConfig(height_threshold_m=threshold)
 
 
-def check_nu(nu: float) -> None:
-    """ValueError unless nu is a finite number in [-1, 1]."""
-    if not (isinstance(nu, int | float) and math.isfinite(nu) and -1.0 <= nu <= 1.0):
-        raise ValueError(f"nu (the CVaR risk level) must be a number in [-1, 1], got {nu!r}")
-
-
 def check_features(costmapper: Costmapper, dataset: DrivingDataset) -> None:
     """ValueError if the dataset's feature layers are not the ones the costmapper reads."""
     names = tuple(dataset.manifest.feature_names)
@@ -319,7 +313,6 @@ __all__ = [
     "EVALUATION_FORMAT",
     "EvaluationResult",
     "check_features",
-    "check_nu",
     "data_fingerprint",
     "evaluate",
     "expert_cell_diffs",

@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from riskmap.data.ingest.config import IngestConfig
-from riskmap.data.ingest.rosbag import ODOMETRY, bag_path, ingest_bag, open_bag, safe_messages
-from riskmap.data.ingest.samples import IngestReport
 from riskmap.export.gridmap import GRIDMAP, gridmap_message, register_gridmap
+from riskmap.ingest.config import IngestConfig
+from riskmap.ingest.rosbag import ODOMETRY, bag_path, ingest_bag, open_bag, safe_messages
+from riskmap.ingest.samples import IngestReport
 from riskmap.mapping.features import FEATURE_INDEX, FEATURE_NAMES, HEIGHT_LAYERS, Features
 
 COSTMAP_TOPIC = "/riskmap/costmap"
@@ -98,7 +98,7 @@ def export_costmaps(
     its folder does not, or a nu is outside [-1, 1].
     """
     from riskmap.costmaps.costmapper import load_learned
-    from riskmap.eval.offline import check_nu
+    from riskmap.costmaps.cvar import check_nu
 
     out = Path(out)
     check_new_output(out, bag)
@@ -141,7 +141,7 @@ def _write_export(
     topic: str,
     report: ExportReport,
 ) -> None:
-    from riskmap.data.ingest.bagwriter import LogWriter
+    from riskmap.ingest.bagwriter import LogWriter
 
     with LogWriter(out, kind) as writer:
         register_gridmap(writer.typestore, kind == "ros1")
@@ -167,7 +167,7 @@ def _copy_odometry(bag: str | Path, config: IngestConfig, writer: Any, report: E
     with open_bag(bag) as reader:
         info = reader.topics.get(config.odom_topic)
         if info is None or info.msgtype != ODOMETRY:
-            from riskmap.data.ingest.rosbag import connections_of
+            from riskmap.ingest.rosbag import connections_of
 
             connections_of(reader, config.odom_topic, (ODOMETRY,), "--odom", bag)
         for _, t, msg in safe_messages(reader, list(info.connections), scratch, "odometry"):

@@ -37,11 +37,11 @@ import torch
 from riskmap.costmaps.checkpoint import CHECKPOINT_FORMAT
 from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
-from riskmap.eval.metrics import modified_hausdorff
 from riskmap.grid import GridSpec
 from riskmap.irl.optim import MemberAdam
 from riskmap.irl.value_iteration import expected_visitation, soft_value_iteration
 from riskmap.irl.visitation import maxent_costmap_gradient, state_visitation
+from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
 
 BOOTSTRAP_SEED_TAG = 5_801

@@ -49,7 +49,7 @@ def expert_runs(split: Any) -> tuple[int, dict[int, np.ndarray]] | None:
 
 def plot_expert_runs(split: Any, out: str | Path) -> Path | None:
     """Draw the expert's runs of the first world of ``split`` into the PNG ``out``."""
-    from riskmap.sim.generate import SimulationConfig
+    from riskmap.experiments.generate import SimulationConfig
     from riskmap.sim.world import World
 
     found = expert_runs(split)

@@ -67,8 +67,9 @@ def _runs(root: Path) -> list[Path]:
 
 
 def _seed_zero_runs(root: Path) -> list[Path]:
-    """The runs of training seed 0 (``riskmap.pipeline.run_name``: no ``-seed`` suffix), so the
-    costmap figures keep one row per approximator however many seeds were trained."""
+    """The runs of training seed 0 (``riskmap.experiments.pipeline.run_name``: no ``-seed``
+    suffix), so the costmap figures keep one row per approximator however many seeds were
+    trained."""
     return [run for run in _runs(root) if "-seed" not in run.name]
 
 

@@ -1,6 +1,6 @@
 """ROS 1 and ROS 2 (sqlite3, mcap) bags in, through the pure-Python ``rosbags`` library.
 
-The adapter between bags and ``riskmap.data.ingest.samples``: it lists and checks topics, reads
+The adapter between bags and ``riskmap.ingest.samples``: it lists and checks topics, reads
 nav_msgs/Odometry (and an optional steer topic, and /tf_static) into a ``Trajectory`` in a first
 pass, then streams the PointCloud2 messages in a second. A bag that cannot be read to its end
 (truncated, corrupt chunk) gives what was readable and the report says where it stopped.
@@ -17,10 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from riskmap.data.ingest.config import IngestConfig
-from riskmap.data.ingest.frames import Transform, chain
-from riskmap.data.ingest.pointcloud import decode_pointcloud2
-from riskmap.data.ingest.samples import (
+from riskmap.data.writer import DatasetWriter
+from riskmap.ingest.config import IngestConfig
+from riskmap.ingest.frames import Transform, chain
+from riskmap.ingest.pointcloud import decode_pointcloud2
+from riskmap.ingest.samples import (
     IngestReport,
     TimedCloud,
     apply_fixes,
@@ -28,8 +29,7 @@ from riskmap.data.ingest.samples import (
     source_fingerprint,
     source_prefix,
 )
-from riskmap.data.ingest.trajectory import NS_PER_S, Trajectory
-from riskmap.data.writer import DatasetWriter
+from riskmap.ingest.trajectory import NS_PER_S, Trajectory
 from riskmap.mapping.features import Features
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"

@@ -206,11 +206,11 @@ def simulate(
         w_seed = world_seed(seed, split, run_index // config.runs_per_world)
         if w_seed not in worlds:
             worlds.clear()  # one world in memory at a time
-            worlds[w_seed] = _world_and_plan(w_seed, config.world, variant)
+            worlds[w_seed] = world_and_plan(w_seed, config.world, variant)
             report.worlds.append(w_seed)
         world, plan_grid, cost, lethal = worlds[w_seed]
         rng = np.random.default_rng([seed, SPLITS.index(split), run_index])
-        run = _expert_run(world, plan_grid, cost, lethal, config, rng, report)
+        run = expert_run(world, plan_grid, cost, lethal, config, rng, report)
         if run is not None:
             duration = (len(run.states) - 1) * config.expert.dt
             _write_run(writer, existing, world, lidar, run, run_index, config, report)
@@ -226,9 +226,11 @@ def simulate(
     return report
 
 
-def _world_and_plan(
+def world_and_plan(
     seed: int, config: WorldConfig, variant: str = "standard"
 ) -> tuple[World, GridSpec, np.ndarray, np.ndarray]:
+    """(world, planning grid at PLAN_RESOLUTION_M over the whole world, true cost [nx, ny],
+    lethal mask [nx, ny]) of world ``seed`` in ``variant`` (standard or novel)."""
     from riskmap.sim.novel import make_variant
 
     world = make_variant(World.generate(seed, config), variant)
@@ -239,7 +241,7 @@ def _world_and_plan(
     return world, plan_grid, cost, lethal
 
 
-def _expert_run(
+def expert_run(
     world: World,
     plan_grid: GridSpec,
     cost: np.ndarray,

@@ -6,7 +6,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-from riskmap.data.ingest.frames import Transform
+from riskmap.ingest.frames import Transform
 from riskmap.mapping.features import MapConfig
 
 PRESETS = ("default", "tartandrive2", "rellis3d")

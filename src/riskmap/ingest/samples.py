@@ -1,4 +1,4 @@
-"""Registered scans + a trajectory -> dataset samples, mirroring ``riskmap.sim.generate``.
+"""Registered scans + a trajectory -> dataset samples, mirroring ``riskmap.experiments.generate``.
 
 The simulator scans at every expert state (10 Hz), maps with ``RollingMapper(map, n_scans,
 scan_skip)`` semantics (the newest scan and every skip-th before it) and writes a sample every
@@ -35,10 +35,10 @@ from typing import Any
 import numpy as np
 
 from riskmap.data.format import Sample
-from riskmap.data.ingest.config import IngestConfig
-from riskmap.data.ingest.frames import Transform, quat_to_matrix
-from riskmap.data.ingest.trajectory import NS_PER_S, Trajectory
 from riskmap.data.writer import DatasetWriter
+from riskmap.ingest.config import IngestConfig
+from riskmap.ingest.frames import Transform, quat_to_matrix
+from riskmap.ingest.trajectory import NS_PER_S, Trajectory
 from riskmap.mapping.features import FEATURE_NAMES, Features
 from riskmap.mapping.rolling import RollingMapper
 

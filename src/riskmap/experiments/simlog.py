@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from riskmap.data.ingest.frames import Transform, quat_from_yaw
-from riskmap.data.ingest.pointcloud import CloudLayout
+from riskmap.experiments.generate import SimulationConfig, SimulationReport
+from riskmap.ingest.frames import Transform, quat_from_yaw
+from riskmap.ingest.pointcloud import CloudLayout
 from riskmap.sim.expert import ExpertRun
-from riskmap.sim.generate import SimulationConfig, SimulationReport
 from riskmap.sim.lidar import Lidar, Scan
 from riskmap.sim.world import World
 
@@ -59,15 +59,15 @@ class SimLog:
 def simulate_log(config: SimulationConfig, seed: int = 0, max_steps: int | None = None) -> SimLog:
     """The first accepted run of split ``train`` (runs as ``simulate`` draws them), scanned at
     every state (at most ``max_steps`` states kept)."""
-    from riskmap.sim import generate
+    from riskmap.experiments import generate
 
     report = SimulationReport()
     w_seed = generate.world_seed(seed, "train", 0)
-    world, plan_grid, cost, lethal = generate._world_and_plan(w_seed, config.world)
+    world, plan_grid, cost, lethal = generate.world_and_plan(w_seed, config.world)
     lidar = Lidar(config.lidar)
     for run_index in range(config.runs_per_world):
         rng = np.random.default_rng([seed, 0, run_index])
-        run = generate._expert_run(world, plan_grid, cost, lethal, config, rng, report)
+        run = generate.expert_run(world, plan_grid, cost, lethal, config, rng, report)
         if run is None:
             continue
         if max_steps is not None:
@@ -97,7 +97,7 @@ def write_sim_bag(
     offset: (x, y) [m] added to every odometry position (the world moved, e.g. to UTM-sized
     coordinates); the clouds, in the sensor frame, are unchanged.
     """
-    from riskmap.data.ingest.bagwriter import LogWriter
+    from riskmap.ingest.bagwriter import LogWriter
 
     layout = layout or CloudLayout(xyz_type="f8")
     states = log.run.states

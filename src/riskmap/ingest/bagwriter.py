@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from riskmap.data.ingest.frames import Transform
-from riskmap.data.ingest.pointcloud import CloudLayout, pack_points
-from riskmap.data.ingest.rosbag import require_rosbags
-from riskmap.data.ingest.trajectory import NS_PER_S
+from riskmap.ingest.frames import Transform
+from riskmap.ingest.pointcloud import CloudLayout, pack_points
+from riskmap.ingest.rosbag import require_rosbags
+from riskmap.ingest.trajectory import NS_PER_S
 
 KINDS = ("ros1", "sqlite3", "mcap")
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"

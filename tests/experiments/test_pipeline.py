@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from riskmap.cli import build_parser
-from riskmap.pipeline import (
+from riskmap.experiments.pipeline import (
     NAV_CONTROLS,
     PAPER_NAV_NUS,
     PLANS,

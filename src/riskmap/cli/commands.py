@@ -152,8 +152,8 @@ def _report(args: argparse.Namespace) -> int:
 
 def _demo(args: argparse.Namespace) -> int:
     """Every step through ``riskmap.cli.main``, so each is exactly the command a user would type;
-    rerunning resumes (see ``riskmap.pipeline``)."""
-    from riskmap.pipeline import PLANS, run_pipeline
+    rerunning resumes (see ``riskmap.experiments.pipeline``)."""
+    from riskmap.experiments.pipeline import PLANS, run_pipeline
 
     return run_pipeline(PLANS[args.preset], Path(args.out))
 
@@ -161,7 +161,7 @@ def _demo(args: argparse.Namespace) -> int:
 def _simulate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from riskmap.sim.generate import SimulationConfig, simulate
+    from riskmap.experiments.generate import SimulationConfig, simulate
 
     config = SimulationConfig.from_preset(args.preset)
     if args.seed < 0:
@@ -353,7 +353,7 @@ def _validation_samples(args: argparse.Namespace, train: Any, count: int) -> tup
 
 def _worlds(split: Path) -> list[int]:
     """World seeds a simulated split was made in (its simulate_report.json), else []."""
-    from riskmap.sim.generate import REPORT_FILE
+    from riskmap.experiments.generate import REPORT_FILE
 
     path = split / REPORT_FILE
     if not path.is_file():

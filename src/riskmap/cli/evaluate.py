@@ -113,7 +113,8 @@ def add_eval_commands(commands: Any) -> None:
 def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
-    from riskmap.eval.offline import check_nu, evaluate
+    from riskmap.costmaps.cvar import check_nu
+    from riskmap.eval.offline import evaluate
     from riskmap.mppi import MPPIConfig
 
     torch.set_num_threads(min(os.cpu_count() or 1, 2))
@@ -213,7 +214,7 @@ def _evaluation_settings(
 
 
 def _table(args: argparse.Namespace) -> int:
-    from riskmap.eval.offline import check_nu
+    from riskmap.costmaps.cvar import check_nu
     from riskmap.eval.tables import build_tables, render_markdown
 
     _check_flag_nu(args.nu, check_nu)

@@ -18,8 +18,8 @@ An existing result file is rewritten only when it was made with the same setting
 navigation config, model or fitted threshold); otherwise it is refused with the differences named.
 
 A course seed is a world seed and must be one no training split used: even seeds are training
-worlds by construction (``riskmap.sim.generate.world_seed``), and so are the worlds of the run's
-training split; both are refused unless ``--force``.
+worlds by construction (``riskmap.experiments.generate.world_seed``), and so are the worlds of
+the run's training split; both are refused unless ``--force``.
 """
 
 from __future__ import annotations
@@ -96,6 +96,7 @@ def _navigate(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
+    from riskmap.costmaps.cvar import check_nu
     from riskmap.eval.course import RouteMap, hazard_map, make_course
     from riskmap.eval.navigation import (
         NavigationConfig,
@@ -104,7 +105,6 @@ def _navigate(args: argparse.Namespace) -> int:
         result_filename,
         write_result,
     )
-    from riskmap.eval.offline import check_nu
     from riskmap.sim.config import WorldConfig
     from riskmap.sim.world import World
 

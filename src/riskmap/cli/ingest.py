@@ -118,8 +118,8 @@ def _bytes(n: float) -> str:
 
 
 def _log_config(args: argparse.Namespace, needs_cloud_topic: bool = True) -> Any:
-    from riskmap.data.ingest.config import IngestConfig
-    from riskmap.data.ingest.frames import Transform
+    from riskmap.ingest.config import IngestConfig
+    from riskmap.ingest.frames import Transform
 
     config = IngestConfig.from_preset(args.preset)
     changes: dict[str, Any] = {"map": _map_config(args, config.map)}
@@ -143,9 +143,9 @@ def _log_config(args: argparse.Namespace, needs_cloud_topic: bool = True) -> Any
 def _ingest(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from riskmap.data.ingest.kitti import ingest_kitti, is_kitti_folder
-    from riskmap.data.ingest.rosbag import ingest_bag
     from riskmap.data.writer import DatasetWriter
+    from riskmap.ingest.kitti import ingest_kitti, is_kitti_folder
+    from riskmap.ingest.rosbag import ingest_bag
 
     config = _log_config(args)
     bags = [p for p in args.logs if not is_kitti_folder(p)]
@@ -208,9 +208,10 @@ def _append_report(path: Path, entry: dict[str, Any]) -> None:
 
 
 def _map(args: argparse.Namespace) -> int:
-    from riskmap.data.ingest.mapfile import map_file, plot_features, save_features
+    from riskmap.ingest.mapfile import map_file, save_features
     from riskmap.io import check_output_file
     from riskmap.mapping.features import MapConfig
+    from riskmap.report.features import plot_features
 
     config = _map_config(args, MapConfig.paper())
     pose = tuple(_numbers(args.pose, 4, "--pose")) if args.pose else None
@@ -247,9 +248,9 @@ def _training_map(run: Path) -> dict[str, Any] | None:
 def _costmap(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from riskmap.data.ingest.rosbag import bag_path
-    from riskmap.eval.offline import check_nu
+    from riskmap.costmaps.cvar import check_nu
     from riskmap.export.costmap import check_new_output, export_costmaps
+    from riskmap.ingest.rosbag import bag_path
 
     for nu in args.nu:  # every argument is checked before anything is written
         try:

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
+from riskmap.experiments.generate import SimulationConfig, _trail_start_and_goal, world_and_plan
 from riskmap.sim import World
-from riskmap.sim.generate import SimulationConfig, _trail_start_and_goal, _world_and_plan
 
 
 def test_trail_rides_start_and_end_on_one_trail() -> None:
     config = SimulationConfig.tiny()
-    world, grid, _, lethal = _world_and_plan(1, config.world)
+    world, grid, _, lethal = world_and_plan(1, config.world)
     points = np.concatenate(world.trails)  # [P, 2], 0.1 m apart
     _, hi = config.goal_distance_m
     for seed in range(5):

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from riskmap.data.ingest.frames import normalize_quat, slerp, yaw_from_quat
+from riskmap.ingest.frames import normalize_quat, slerp, yaw_from_quat
 
 NS_PER_S = 1_000_000_000
 

@@ -23,9 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from riskmap.data.ingest.config import IngestConfig
-from riskmap.data.ingest.frames import Transform
-from riskmap.data.ingest.samples import (
+from riskmap.data.writer import DatasetWriter
+from riskmap.ingest.config import IngestConfig
+from riskmap.ingest.frames import Transform
+from riskmap.ingest.samples import (
     IngestReport,
     TimedCloud,
     apply_fixes,
@@ -33,8 +34,7 @@ from riskmap.data.ingest.samples import (
     source_fingerprint,
     source_prefix,
 )
-from riskmap.data.ingest.trajectory import NS_PER_S, Trajectory
-from riskmap.data.writer import DatasetWriter
+from riskmap.ingest.trajectory import NS_PER_S, Trajectory
 
 KITTI_HZ = 10.0
 """Scan rate assumed when times.txt is missing [1/s]."""

@@ -8,10 +8,10 @@ import sys
 from collections.abc import Sequence
 
 import riskmap
-from riskmap.commands import add_commands, add_report_commands
-from riskmap.eval.commands import add_eval_commands
-from riskmap.ingest_commands import add_ingest_commands
-from riskmap.nav_commands import add_nav_commands
+from riskmap.cli.commands import add_commands, add_report_commands
+from riskmap.cli.evaluate import add_eval_commands
+from riskmap.cli.ingest import add_ingest_commands
+from riskmap.cli.navigate import add_nav_commands
 
 BENCHMARKS = {
     "mppi": ("riskmap.bench.mppi", "time MPPI solves (irl and mpc presets) against pytorch-mppi"),

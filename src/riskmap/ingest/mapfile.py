@@ -38,7 +38,7 @@ def read_points(path: str | Path) -> np.ndarray:
             raise ValueError(f"cannot read {str(p)!r}: {type(error).__name__}: {error}") from error
         return np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
     if suffix == ".bin":
-        from riskmap.data.ingest.kitti import read_bin
+        from riskmap.ingest.kitti import read_bin
 
         return read_bin(p)[:, :3].astype(np.float64)
     if suffix == ".npy":
@@ -92,22 +92,3 @@ def save_features(path: str | Path, features: Features) -> None:
         "n_points": np.asarray(features.n_points),
     }
     write_atomic(Path(path), lambda f: np.savez_compressed(f, allow_pickle=False, **arrays))
-
-
-def plot_features(path: str | Path, features: Features, title: str = "") -> None:
-    """A PNG of the 12 layers (3 x 4 panels, x right, y up, world metres)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    x0, x1, y0, y1 = features.grid.extent
-    fig, axes = plt.subplots(3, 4, figsize=(16, 11), constrained_layout=True)
-    for ax, name, layer in zip(axes.ravel(), FEATURE_NAMES, features.data, strict=True):
-        im = ax.imshow(layer.T, origin="lower", extent=(x0, x1, y0, y1), cmap="viridis")
-        ax.set_title(name)
-        fig.colorbar(im, ax=ax, shrink=0.8)
-    if title:
-        fig.suptitle(title)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
