@@ -1,7 +1,7 @@
 """Write small ROS 1 / ROS 2 (sqlite3, mcap) bags of clouds and odometry with rosbags' writers.
 
 For tests, benchmarks and the GridMap export: ``LogWriter(path, kind)`` opens a bag of ``kind``
-``"ros1"``, ``"sqlite3"`` or ``"mcap"`` and writes PointCloud2, Odometry, Float64 steer and
+``"ros1"``, ``"sqlite3"`` or ``"mcap"`` and writes PointCloud2, Odometry, Float64 steer, /tf and
 /tf_static messages built from NumPy data, or any message of a registered type.
 """
 
@@ -163,7 +163,18 @@ class LogWriter:
         )
 
     def tf_static(self, stamp: int, transforms: list[tuple[str, str, Transform]]) -> None:
-        """transforms: (parent, child, child-to-parent) each."""
+        """transforms: (parent, child, child-to-parent) each, on /tf_static at ``stamp`` [ns]."""
+        self.write("/tf_static", TF_MESSAGE, self._tf_message(stamp, transforms), stamp)
+
+    def tf(
+        self, stamp: int, transforms: list[tuple[str, str, Transform]], log_ns: int | None = None
+    ) -> None:
+        """transforms: (parent, child, child-to-parent) each, valid at ``stamp`` [ns], on /tf
+        (a moving edge: one message per sample, as a tf broadcaster sends them)."""
+        msg = self._tf_message(stamp, transforms)
+        self.write("/tf", TF_MESSAGE, msg, stamp if log_ns is None else log_ns)
+
+    def _tf_message(self, stamp: int, transforms: list[tuple[str, str, Transform]]) -> Any:
         T = self.types
         items = [
             T["geometry_msgs/msg/TransformStamped"](
@@ -176,9 +187,4 @@ class LogWriter:
             )
             for parent, child, tf in transforms
         ]
-        self.write(
-            "/tf_static",
-            "tf2_msgs/msg/TFMessage",
-            T["tf2_msgs/msg/TFMessage"](transforms=items),
-            stamp,
-        )
+        return T[TF_MESSAGE](transforms=items)

@@ -3,12 +3,18 @@
 Quaternions are (x, y, z, w), as ROS stores them; rotations act on column vectors; frames follow
 REP-103 (x forward, y left, z up). ``Transform(translation, rotation)`` maps points given in a
 child frame into its parent frame: ``p_parent = R p_child + t``.
+
+A tf tree (``TransformTree``) holds the fixed edges of /tf_static and the moving edges of /tf; a
+moving edge (``TransformSeries``) is interpolated in time as tf2 does it: translation linear,
+rotation slerped between the two samples around the query stamp, never extrapolated (a stamp
+before the first sample or after the last has no transform), and, as riskmap's odometry, not
+across a gap between samples longer than ``max_gap_ns``.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -157,7 +163,7 @@ class Transform:
         return np.asarray(points, dtype=np.float64) @ r.T + np.asarray(self.translation)
 
 
-def chain(edges: dict[str, tuple[str, Transform]], parent: str, child: str) -> Transform | None:
+def chain(edges: Mapping[str, tuple[str, Transform]], parent: str, child: str) -> Transform | None:
     """The transform from ``child`` into ``parent`` through a static tree, or None.
 
     edges: child frame -> (its parent frame, child-to-parent transform), as /tf_static holds them.
@@ -183,3 +189,153 @@ def chain(edges: dict[str, tuple[str, Transform]], parent: str, child: str) -> T
         if frame in from_child:
             return parent_to_frame.inverse().compose(from_child[frame])
     return None
+
+
+@dataclass(frozen=True, eq=False)
+class TransformSeries:
+    """One moving edge of a tf tree: child-to-parent transforms sampled at stamps."""
+
+    parent: str
+    """The parent frame (header.frame_id)."""
+    stamps_ns: np.ndarray
+    """int64 [M] sample stamps [ns], strictly increasing."""
+    translation: np.ndarray
+    """float64 [M, 3] t [m] of each sample."""
+    rotation: np.ndarray
+    """float64 [M, 4] unit quaternions (x, y, z, w) of each sample."""
+    max_gap_ns: int
+    """No interpolation between two samples farther apart than this [ns]."""
+
+    @classmethod
+    def from_samples(
+        cls,
+        parent: str,
+        stamps_ns: Iterable[int],
+        translation: Iterable[Iterable[float]],
+        rotation: Iterable[Iterable[float]],
+        max_gap_ns: int,
+    ) -> TransformSeries:
+        """Samples in any order: sorted by stamp, the first of a repeated stamp kept.
+
+        stamps_ns: [M] int; translation: [M, 3] [m]; rotation: [M, 4] (x, y, z, w), normalized
+        here (ValueError on a zero or non-finite one); M >= 1.
+        """
+        stamps = np.asarray(list(stamps_ns), dtype=np.int64)
+        m = stamps.shape[0]
+        if m == 0:
+            raise ValueError(f"a /tf edge to {parent!r} needs at least one sample, got none")
+        t = np.asarray(list(translation), dtype=np.float64).reshape(m, 3)
+        if not np.all(np.isfinite(t)):
+            raise ValueError(f"the /tf edge to {parent!r} has a non-finite translation [m]")
+        q = normalize_quat(np.asarray(list(rotation), dtype=np.float64).reshape(m, 4))
+        order = np.argsort(stamps, kind="stable")
+        stamps = stamps[order]
+        keep = np.concatenate([[True], np.diff(stamps) > 0])
+        idx = order[keep]
+        return cls(parent, stamps[keep], t[idx], q[idx], int(max_gap_ns))
+
+    def at(self, stamp_ns: int) -> Transform | None:
+        """The child-to-parent transform at ``stamp_ns`` [ns], or None where it is not known
+        (before the first sample, after the last, or inside a gap longer than ``max_gap_ns``).
+
+        Between samples k and k+1, with f = (stamp - t_k) / (t_k+1 - t_k): translation
+        (1 - f) t_k + f t_k+1, rotation slerp(q_k, q_k+1, f); at a sample, that sample exactly.
+        """
+        stamps = self.stamps_ns
+        k = int(np.searchsorted(stamps, stamp_ns, side="right")) - 1
+        if k < 0:
+            return None
+        if stamps[k] == stamp_ns:
+            return Transform(tuple(self.translation[k]), tuple(self.rotation[k]))
+        if k + 1 >= len(stamps) or int(stamps[k + 1] - stamps[k]) > self.max_gap_ns:
+            return None
+        f = float(stamp_ns - int(stamps[k])) / float(int(stamps[k + 1]) - int(stamps[k]))
+        t = (1.0 - f) * self.translation[k] + f * self.translation[k + 1]
+        q = slerp(self.rotation[k : k + 1], self.rotation[k + 1 : k + 2], np.array([f]))[0]
+        return Transform(tuple(t.tolist()), tuple(q.tolist()))
+
+
+class TransformTree:
+    """The frames of a log: fixed edges (/tf_static) and moving ones (/tf), child -> parent.
+
+    A child on both keeps its moving edge (the later, as tf2 would have it).
+    """
+
+    def __init__(
+        self,
+        static: Mapping[str, tuple[str, Transform]],
+        dynamic: Mapping[str, TransformSeries],
+    ) -> None:
+        self.static = {c: e for c, e in static.items() if c not in dynamic}
+        self.dynamic = dict(dynamic)
+
+    def frames(self, which: str = "all") -> list[str]:
+        """Sorted frame names of the ``"static"`` edges, the ``"dynamic"`` ones, or ``"all"``."""
+        if which not in ("static", "dynamic", "all"):
+            raise ValueError(f"which must be 'static', 'dynamic' or 'all', got {which!r}")
+        names: set[str] = set()
+        if which in ("static", "all"):
+            names |= set(self.static) | {p for p, _ in self.static.values()}
+        if which in ("dynamic", "all"):
+            names |= set(self.dynamic) | {s.parent for s in self.dynamic.values()}
+        return sorted(names)
+
+    def static_chain(self, parent: str, child: str) -> Transform | None:
+        """``chain`` through the fixed edges only (the same at every stamp), or None."""
+        return chain(self.static, parent, child)
+
+    def connects(self, parent: str, child: str) -> bool:
+        """True when some path of fixed and moving edges joins the two frames."""
+        return chain(_Linked(self), parent, child) is not None
+
+    def lookup(self, parent: str, child: str, stamp_ns: int) -> Transform | None:
+        """The transform from ``child`` into ``parent`` at ``stamp_ns`` [ns], or None when they
+        are not joined or a moving edge on the path has no transform at that stamp."""
+        return chain(_EdgesAt(self, int(stamp_ns)), parent, child)
+
+
+class _EdgesAt(Mapping[str, tuple[str, Transform]]):
+    """The tree's edges at one stamp, moving ones evaluated lazily (only those walked)."""
+
+    def __init__(self, tree: TransformTree, stamp_ns: int) -> None:
+        self.tree, self.stamp_ns = tree, stamp_ns
+        self._done: dict[str, tuple[str, Transform] | None] = {}
+
+    def _get(self, child: str) -> tuple[str, Transform] | None:
+        if child in self.tree.static:
+            return self.tree.static[child]
+        series = self.tree.dynamic.get(child)
+        if series is None:
+            return None
+        if child not in self._done:
+            tf = series.at(self.stamp_ns)
+            self._done[child] = None if tf is None else (series.parent, tf)
+        return self._done[child]
+
+    def __contains__(self, child: object) -> bool:
+        return isinstance(child, str) and self._get(child) is not None
+
+    def __getitem__(self, child: str) -> tuple[str, Transform]:
+        edge = self._get(child)
+        if edge is None:
+            raise KeyError(child)
+        return edge
+
+    def __iter__(self) -> Iterator[str]:
+        return iter([*self.tree.static, *self.tree.dynamic])
+
+    def __len__(self) -> int:
+        return len(self.tree.static) + len(self.tree.dynamic)
+
+
+class _Linked(_EdgesAt):
+    """Every edge present (moving ones as identity): for connectivity only."""
+
+    def __init__(self, tree: TransformTree) -> None:
+        super().__init__(tree, 0)
+
+    def _get(self, child: str) -> tuple[str, Transform] | None:
+        if child in self.tree.static:
+            return self.tree.static[child]
+        series = self.tree.dynamic.get(child)
+        return None if series is None else (series.parent, Transform())

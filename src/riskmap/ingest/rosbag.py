@@ -1,8 +1,9 @@
 """ROS 1 and ROS 2 (sqlite3, mcap) bags in, through the pure-Python ``rosbags`` library.
 
 The adapter between bags and ``riskmap.ingest.samples``: it lists and checks topics, reads
-nav_msgs/Odometry (and an optional steer topic, and /tf_static) into a ``Trajectory`` in a first
-pass, then streams the PointCloud2 messages in a second. A bag that cannot be read to its end
+nav_msgs/Odometry (and an optional steer topic) into a ``Trajectory`` and /tf_static and /tf into a
+``TransformTree`` in a first pass, then streams the PointCloud2 messages in a second, each brought
+to the odometry through the tree at its stamp. A bag that cannot be read to its end
 (truncated, corrupt chunk) gives what was readable and the report says where it stopped.
 ``rosbags`` is imported here only (install riskmap's ``ros`` extra).
 """
@@ -19,7 +20,7 @@ import numpy as np
 
 from riskmap.data.writer import DatasetWriter
 from riskmap.ingest.config import IngestConfig
-from riskmap.ingest.frames import Transform, chain
+from riskmap.ingest.frames import Transform, TransformSeries, TransformTree
 from riskmap.ingest.pointcloud import decode_pointcloud2
 from riskmap.ingest.samples import (
     IngestReport,
@@ -36,6 +37,7 @@ POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 ODOMETRY = "nav_msgs/msg/Odometry"
 STEER_TYPES = ("std_msgs/msg/Float32", "std_msgs/msg/Float64")
 TF_STATIC = "/tf_static"
+TF = "/tf"
 TF_TYPE = "tf2_msgs/msg/TFMessage"
 
 
@@ -208,53 +210,122 @@ def read_odometry(
     return OdometryLog(trajectory, frame.lstrip("/"), child.lstrip("/"))
 
 
+def _tf_messages(reader: Any, topic: str, report: IngestReport) -> Iterator[Any]:
+    """Each geometry_msgs/TransformStamped on ``topic`` (none if the bag has no such topic)."""
+    info = reader.topics.get(topic)
+    if info is None or info.msgtype != TF_TYPE:
+        return
+    for _, _, msg in safe_messages(reader, list(info.connections), report, topic.lstrip("/")):
+        yield from msg.transforms
+
+
 def read_tf_static(reader: Any, report: IngestReport) -> dict[str, tuple[str, Transform]]:
     """child frame -> (parent frame, child-to-parent transform) from /tf_static (if present)."""
-    info = reader.topics.get(TF_STATIC)
-    if info is None or info.msgtype != TF_TYPE:
-        return {}
     edges: dict[str, tuple[str, Transform]] = {}
-    for _, _, msg in safe_messages(reader, list(info.connections), report, "tf_static"):
-        for tf in msg.transforms:
-            t, r = tf.transform.translation, tf.transform.rotation
-            edges[tf.child_frame_id.lstrip("/")] = (
-                tf.header.frame_id.lstrip("/"),
-                Transform((t.x, t.y, t.z), (r.x, r.y, r.z, r.w)),
-            )
+    for tf in _tf_messages(reader, TF_STATIC, report):
+        t, r = tf.transform.translation, tf.transform.rotation
+        edges[tf.child_frame_id.lstrip("/")] = (
+            tf.header.frame_id.lstrip("/"),
+            Transform((t.x, t.y, t.z), (r.x, r.y, r.z, r.w)),
+        )
     return edges
 
 
-class FrameResolver:
-    """Cloud frame -> the transform into the base frame (None: already in the odometry frame)."""
-
-    def __init__(
-        self, odom: OdometryLog, config: IngestConfig, edges: dict[str, tuple[str, Transform]]
-    ) -> None:
-        self.odom, self.config, self.edges = odom, config, edges
-        self._cache: dict[str, Transform | None] = {}
-
-    def __call__(self, frame: str) -> Transform | None:
-        frame = frame.lstrip("/")
-        if frame not in self._cache:
-            self._cache[frame] = self._resolve(frame)
-        return self._cache[frame]
-
-    def _resolve(self, frame: str) -> Transform | None:
-        if self.config.sensor_to_base is not None:
-            return self.config.sensor_to_base
-        if frame and frame == self.odom.frame:
-            return None
-        if not frame or frame == self.odom.child_frame:
-            return Transform()
-        found = chain(self.edges, self.odom.child_frame, frame)
-        if found is None:
+def read_tf(reader: Any, report: IngestReport, max_gap_s: float) -> TransformTree:
+    """The bag's tf tree: /tf_static's fixed edges and /tf's moving ones (by header stamp),
+    interpolated in time (``TransformSeries``; no interpolation across gaps over ``max_gap_s``)."""
+    samples: dict[str, tuple[str, list[int], list[tuple], list[tuple]]] = {}
+    for tf in _tf_messages(reader, TF, report):
+        child, parent = tf.child_frame_id.lstrip("/"), tf.header.frame_id.lstrip("/")
+        t, r = tf.transform.translation, tf.transform.rotation
+        entry = samples.setdefault(child, (parent, [], [], []))
+        if entry[0] != parent:
             raise ValueError(
-                f"no transform from the cloud's frame {frame!r} to the odometry's child frame "
-                f"{self.odom.child_frame!r}: /tf_static does not link them (frames there: "
-                f"{sorted(set(self.edges) | {p for p, _ in self.edges.values()})}); pass "
-                "--sensor-to-base x,y,z,roll,pitch,yaw"
+                f"/tf gives frame {child!r} two parents, {entry[0]!r} and {parent!r}; a tf tree "
+                "has one parent per frame"
             )
-        return found
+        entry[1].append(stamp_ns(tf.header))
+        entry[2].append((t.x, t.y, t.z))
+        entry[3].append((r.x, r.y, r.z, r.w))
+    gap_ns = round(max_gap_s * NS_PER_S)
+    dynamic = {
+        child: TransformSeries.from_samples(parent, st, tr, rot, gap_ns)
+        for child, (parent, st, tr, rot) in samples.items()
+    }
+    return TransformTree(read_tf_static(reader, report), dynamic)
+
+
+class FrameResolver:
+    """A cloud's frame and stamp -> how its points reach the odometry frame (a ``TimedCloud``).
+
+    In order: ``IngestConfig.sensor_to_base`` if given; no transform for a cloud in the odometry
+    frame; identity in the odometry's child (base) frame or with no frame; else the tf tree's path
+    to the base frame, or failing that to the odometry frame, fixed (looked up once per frame) or
+    through moving /tf edges (looked up at every cloud's stamp).
+    """
+
+    def __init__(self, odom: OdometryLog, config: IngestConfig, tree: TransformTree) -> None:
+        self.odom, self.config, self.tree = odom, config, tree
+        self._plans: dict[str, tuple[str, Transform | None]] = {}
+
+    def cloud(self, stamp: int, points: np.ndarray, frame: str) -> TimedCloud:
+        """The ``TimedCloud`` of points [N, 3] (float64, in ``frame``) stamped ``stamp`` [ns]."""
+        frame = frame.lstrip("/")
+        if frame not in self._plans:
+            self._plans[frame] = self._plan(frame)
+        target, fixed = self._plans[frame]
+        if target == "base":
+            return TimedCloud(stamp, points, fixed)
+        if target == "odom":  # a fixed path into the odometry frame (None: already there)
+            return TimedCloud(stamp, points if fixed is None else fixed.apply(points), None)
+        parent = self.odom.child_frame if target == "moving base" else self.odom.frame
+        found = self.tree.lookup(parent, frame, stamp)
+        if found is None:
+            why = f"no /tf from {frame!r} to {parent!r} at {stamp / NS_PER_S:.3f} s"
+            return TimedCloud(stamp, points, None, missing_transform=why)
+        if target == "moving base":
+            return TimedCloud(stamp, points, found)
+        return TimedCloud(stamp, found.apply(points), None)
+
+    def _plan(self, frame: str) -> tuple[str, Transform | None]:
+        """("base" | "odom", fixed transform) or ("moving base" | "moving odom", None)."""
+        base, odom = self.odom.child_frame, self.odom.frame
+        if self.config.sensor_to_base is not None:
+            return "base", self.config.sensor_to_base
+        if frame and frame == odom:
+            return "odom", None
+        if not frame or frame == base:
+            return "base", Transform()
+        for target, parent in (("base", base), ("odom", odom)):
+            fixed = self.tree.static_chain(parent, frame) if parent else None
+            if fixed is not None:
+                return target, fixed
+        for target, parent in (("moving base", base), ("moving odom", odom)):
+            if parent and self.tree.connects(parent, frame):
+                return target, None
+        raise ValueError(
+            f"no transform from the cloud's frame {frame!r} to the odometry's child frame "
+            f"{base!r} or its frame {odom!r}: /tf and /tf_static do not link them (frames on "
+            f"/tf: {self.tree.frames('dynamic')}; on /tf_static: {self.tree.frames('static')}); "
+            "pass --sensor-to-base x,y,z,roll,pitch,yaw"
+        )
+
+
+def bag_clouds(
+    reader: Any, config: IngestConfig, report: IngestReport, frames: FrameResolver, path: Any = ""
+) -> Iterator[TimedCloud]:
+    """The bag's PointCloud2 messages on ``config.points_topic``, decoded (non-finite points
+    dropped and counted) and resolved to the odometry (``FrameResolver``), in bag order."""
+    clouds = connections_of(reader, config.points_topic, (POINTCLOUD2,), "--points", path)
+    noted = False
+    for _, _, msg in safe_messages(reader, clouds, report, "point cloud"):
+        decoded = decode_pointcloud2(msg, config.points_topic)
+        report.points_dropped_nonfinite += decoded.dropped
+        cloud = frames.cloud(stamp_ns(msg.header), decoded.points, msg.header.frame_id)
+        if cloud.missing_transform and not noted:
+            report.notes.append(f"first cloud without a transform: {cloud.missing_transform}")
+            noted = True
+        yield cloud
 
 
 def _bag_fingerprint(path: str | Path) -> str:
@@ -282,19 +353,11 @@ def ingest_bag(
     with open_bag(path) as reader:
         clouds = connections_of(reader, config.points_topic, (POINTCLOUD2,), "--points", path)
         odom = read_odometry(reader, config, report, path)
-        frames = FrameResolver(odom, config, read_tf_static(reader, report))
+        frames = FrameResolver(odom, config, read_tf(reader, report, config.max_gap_s))
         if on_total is not None:
             on_total(sum(c.msgcount for c in clouds))
-
-        def stream() -> Iterator[TimedCloud]:
-            for _, _, msg in safe_messages(reader, clouds, report, "point cloud"):
-                decoded = decode_pointcloud2(msg, config.points_topic)
-                report.points_dropped_nonfinite += decoded.dropped
-                to_base = frames(msg.header.frame_id)
-                yield TimedCloud(stamp_ns(msg.header), decoded.points, to_base)
-
         ingest_clouds(
-            stream(),
+            bag_clouds(reader, config, report, frames, path),
             odom.trajectory,
             writer,
             config,

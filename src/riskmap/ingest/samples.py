@@ -60,6 +60,9 @@ class TimedCloud:
     """float64 [N, 3] in the cloud's frame [m]."""
     to_base: Transform | None
     """Cloud frame -> base frame; None when the points are already in the odometry frame."""
+    missing_transform: str = ""
+    """Empty, or why the cloud's frame has no transform at its stamp (the cloud is dropped and
+    counted in ``IngestReport.clouds_without_transform``)."""
 
 
 @dataclass
@@ -74,6 +77,9 @@ class IngestReport:
     clouds_after_last_pose: int = 0
     clouds_in_gaps: int = 0
     clouds_undecodable: int = 0
+    clouds_without_transform: int = 0
+    """Clouds dropped because a moving /tf edge on their frame's path had no transform at the
+    cloud's stamp (before its first sample, after its last, or in a gap)."""
     points_dropped_nonfinite: int = 0
     odom_messages: int = 0
     odom_out_of_order: int = 0
@@ -110,6 +116,7 @@ class IngestReport:
             (self.clouds_after_last_pose, "clouds dropped: after the last odometry message"),
             (self.clouds_in_gaps, "clouds dropped: inside an odometry gap"),
             (self.clouds_undecodable, "clouds dropped: could not be decoded"),
+            (self.clouds_without_transform, "clouds dropped: no /tf transform at their stamp"),
             (self.odom_out_of_order, "odometry messages out of stamp order (sorted)"),
             (self.odom_duplicates, "odometry messages with a repeated stamp (first kept)"),
             (self.windows_incomplete, "sample times skipped: expert window not fully covered"),
@@ -199,6 +206,9 @@ def ingest_clouds(
         if progress is not None:
             progress(1)
         stamp = int(cloud.stamp_ns)
+        if cloud.missing_transform:
+            report.clouds_without_transform += 1
+            continue
         if prev_stamp is not None and stamp <= prev_stamp:
             report.clouds_out_of_order += 1
             continue
