@@ -46,6 +46,10 @@ def add_ingest_commands(commands: Any) -> None:
         "--format", default=None, choices=("ros1", "sqlite3", "mcap"), help="default: input's"
     )
     costmap.add_argument("--topic", default="/riskmap/costmap", help="GridMap topic")
+    costmap.add_argument(
+        "--occupancy-grid", nargs="?", const="", default=None, metavar="COST_LAYER",
+        help="also write nav_msgs/OccupancyGrid of a cost layer (default: the first --nu's)",
+    )  # fmt: skip
     _add_log_options(costmap)
     costmap.set_defaults(handler=_costmap)
 
@@ -272,6 +276,7 @@ def _costmap(args: argparse.Namespace) -> int:
     report = export_costmaps(
         checkpoint, args.bag, args.out, config, list(args.nu),
         with_features=args.features, kind=args.format, topic=args.topic,
+        occupancy_layer=args.occupancy_grid,
     )  # fmt: skip
     if report.ingest is not None:
         for line in report.ingest.warnings():

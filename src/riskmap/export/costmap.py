@@ -4,9 +4,13 @@ Maps are built as ``riskmap ingest`` builds them (``IngestConfig``: every ``samp
 the first full map); each becomes one grid_map_msgs/GridMap stamped with its cloud's stamp, in the
 odometry frame, with layers ``cost_nu_<nu>`` (CVaR_nu over the ensemble, for each requested nu),
 ``cost_mean`` and ``cost_std`` (ensemble mean and population std), and on request the 12 feature
-layers (heights turned back into the frame's z by adding the vehicle's z, NaN where unknown).
-The output bag (ROS 1 or ROS 2, default the input's kind) also holds the input's odometry, so it
-replays and shows in RViz on its own.
+layers (heights turned back into the frame's z by adding the vehicle's z). Every layer but
+``unknown`` is NaN where the map is unknown (the feature map's ``unknown`` layer): grid_map's
+"no data". On request (``occupancy_layer``) one cost layer is also written as a
+nav_msgs/OccupancyGrid (``riskmap.export.occupancy``) on ``<topic>/occupancy_grid``.
+The output bag (ROS 1 or ROS 2, default the input's kind) also holds the input's odometry, its
+/tf_static and /tf, and, where the input's /tf lacks it, the odometry's own transform (odometry
+frame -> child frame at every odometry stamp) on /tf, so it replays and shows in RViz on its own.
 
 The output path must not exist: every argument is checked first, the bag is written under a
 fresh temporary name in the output's folder and moved into place only when it is whole. An
@@ -27,12 +31,26 @@ import numpy as np
 import torch
 
 from riskmap.export.gridmap import GRIDMAP, gridmap_message, register_gridmap
+from riskmap.export.occupancy import OCCUPANCY_GRID, occupancy_message, occupancy_values
 from riskmap.ingest.config import IngestConfig
-from riskmap.ingest.rosbag import ODOMETRY, bag_path, ingest_bag, open_bag, safe_messages
+from riskmap.ingest.frames import Transform
+from riskmap.ingest.rosbag import (
+    ODOMETRY,
+    TF,
+    TF_STATIC,
+    TF_TYPE,
+    bag_path,
+    ingest_bag,
+    open_bag,
+    safe_messages,
+    stamp_ns,
+)
 from riskmap.ingest.samples import IngestReport
 from riskmap.mapping.features import FEATURE_INDEX, FEATURE_NAMES, HEIGHT_LAYERS, Features
 
 COSTMAP_TOPIC = "/riskmap/costmap"
+OCCUPANCY_SUFFIX = "/occupancy_grid"
+"""The OccupancyGrid's topic is the GridMap topic followed by this."""
 
 
 def cost_layer_name(nu: float) -> str:
@@ -51,31 +69,61 @@ def bag_kind(path: str | Path) -> str:
 def costmap_layers(
     costmapper: Any, features: Features, nus: list[float], with_features: bool, z: float
 ) -> dict[str, np.ndarray]:
-    """Layers of one map: costs at each nu, ensemble mean and std, features optionally."""
+    """Layers of one map, float32 [nx, ny] each: costs at each nu, ensemble mean and std,
+    features optionally; NaN where the map is unknown (except the ``unknown`` layer itself)."""
     from riskmap.costmaps.cvar import cvar
 
     x = torch.from_numpy(features.data[None].astype(np.float32))  # [1, C, nx, ny]
     with torch.no_grad():
         members = costmapper.net(costmapper.stats.apply(x))[0]  # [E, nx, ny]
-    layers = {cost_layer_name(nu): np.asarray(cvar(members, nu), np.float32) for nu in nus}
-    layers["cost_mean"] = members.mean(dim=0).numpy().astype(np.float32)
-    layers["cost_std"] = members.std(dim=0, unbiased=False).numpy().astype(np.float32)
+    unknown = features.data[FEATURE_INDEX["unknown"]] > 0.5  # [nx, ny]
+    nan = np.float32(np.nan)
+    costs = {cost_layer_name(nu): np.asarray(cvar(members, nu), np.float32) for nu in nus}
+    costs["cost_mean"] = members.mean(dim=0).numpy().astype(np.float32)
+    costs["cost_std"] = members.std(dim=0, unbiased=False).numpy().astype(np.float32)
+    layers = {name: np.where(unknown, nan, layer) for name, layer in costs.items()}
     if with_features:
-        unknown = features.data[FEATURE_INDEX["unknown"]] > 0.5
         for name in FEATURE_NAMES:
             layer = features.data[FEATURE_INDEX[name]].astype(np.float32)
             if name in HEIGHT_LAYERS:
                 layer = layer + np.float32(z)
             if name != "unknown":
-                layer = np.where(unknown, np.float32(np.nan), layer)
+                layer = np.where(unknown, nan, layer)
             layers[name] = layer
     return layers
+
+
+def cost_layers(nus: list[float]) -> list[str]:
+    """The layers of an export that are costs (an OccupancyGrid may show one of them)."""
+    return [cost_layer_name(nu) for nu in nus] + ["cost_mean"]
+
+
+def check_occupancy_layer(layer: str | None, nus: list[float]) -> str | None:
+    """The cost layer an OccupancyGrid is made of: ``layer``, or with ``""`` the first nu's;
+    None: no OccupancyGrid. ValueError when ``layer`` is not a cost layer of this export."""
+    if layer is None:
+        return None
+    names = cost_layers(nus)
+    chosen = layer or names[0]
+    if chosen not in names:
+        raise ValueError(
+            f"--occupancy-grid needs a cost layer of this export, one of {names} (the --nu "
+            f"levels and cost_mean); {layer!r} is not one (cost_std and the features are not "
+            "costs; add its nu to --nu)"
+        )
+    return chosen
 
 
 @dataclass
 class ExportReport:
     maps: int = 0
     odometry_copied: int = 0
+    tf_copied: int = 0
+    """TFMessages copied from the input's /tf and /tf_static."""
+    tf_from_odometry: int = 0
+    """Odometry transforms written to /tf (0 when the input's /tf holds that edge)."""
+    occupancy_grids: int = 0
+    occupancy_layer: str = ""
     layers: list[str] = field(default_factory=list)
     kind: str = ""
     ingest: IngestReport | None = None
@@ -91,11 +139,16 @@ def export_costmaps(
     with_features: bool = False,
     kind: str | None = None,
     topic: str = COSTMAP_TOPIC,
+    occupancy_layer: str | None = None,
+    occupancy_range: tuple[float, float] | None = None,
 ) -> ExportReport:
-    """Write ``out`` (a new bag of ``kind``): GridMaps of the ensemble over ``bag`` + its odometry.
+    """Write ``out`` (a new bag of ``kind``): GridMaps of the ensemble over ``bag`` + its odometry
+    and tf.
 
+    occupancy_layer: None (no OccupancyGrid), a cost layer's name, or ``""`` for the first nu's;
+    occupancy_range: the costs (lo, hi) shown as 0 and 100, None: each map's known min and max.
     ValueError, before anything is written, if ``out`` exists (it is never replaced or deleted),
-    its folder does not, or a nu is outside [-1, 1].
+    its folder does not, a nu is outside [-1, 1], or ``occupancy_layer`` is not a cost layer.
     """
     from riskmap.costmaps.costmapper import load_learned
     from riskmap.costmaps.cvar import check_nu
@@ -104,13 +157,17 @@ def export_costmaps(
     check_new_output(out, bag)
     for nu in nus:
         check_nu(nu)
+    occupancy = check_occupancy_layer(occupancy_layer, nus)
     costmapper = load_learned(checkpoint)
     kind = kind or bag_kind(bag)
-    report = ExportReport(kind=kind)
+    report = ExportReport(kind=kind, occupancy_layer=occupancy or "")
+    grids = _Occupancy(occupancy, occupancy_range, topic + OCCUPANCY_SUFFIX)
     staging = Path(tempfile.mkdtemp(prefix=".tmp-costmap-", dir=out.parent))
     try:
         staged = staging / out.name
-        _write_export(costmapper, bag, staged, config, nus, with_features, kind, topic, report)
+        _write_export(
+            costmapper, bag, staged, config, nus, with_features, kind, topic, grids, report
+        )
         check_new_output(out, bag)  # nothing appeared there meanwhile
         os.rename(staged, out)
     finally:
@@ -139,29 +196,77 @@ def _write_export(
     with_features: bool,
     kind: str,
     topic: str,
+    grids: _Occupancy,
     report: ExportReport,
 ) -> None:
     from riskmap.ingest.bagwriter import LogWriter
 
+    ros1 = kind == "ros1"
     with LogWriter(out, kind) as writer:
-        register_gridmap(writer.typestore, kind == "ros1")
-        frame = _copy_odometry(bag, config, writer, report)
+        register_gridmap(writer.typestore, ros1)
+        edges = _copy_tf(bag, writer, report)
+        frame = _copy_odometry(bag, config, writer, report, edges)
 
         def on_map(stamp: int, features: Features) -> None:
             layers = costmap_layers(costmapper, features, nus, with_features, features.pose[2])
             msg = gridmap_message(
-                writer.typestore, kind == "ros1", features.grid, layers, stamp, frame,
-                ("cost_mean",),
-            )  # fmt: skip
+                writer.typestore, ros1, features.grid, layers, stamp, frame, ("cost_mean",)
+            )
             writer.write(topic, GRIDMAP, msg, stamp)
             report.maps += 1
             report.layers = list(layers)
+            if grids.layer is not None:
+                unknown = features.data[FEATURE_INDEX["unknown"]] > 0.5
+                values = occupancy_values(layers[grids.layer], unknown, grids.cost_range)
+                grid_msg = occupancy_message(
+                    writer.typestore, ros1, features.grid, values, stamp, frame
+                )
+                writer.write(grids.topic, OCCUPANCY_GRID, grid_msg, stamp)
+                report.occupancy_grids += 1
 
         report.ingest = ingest_bag(bag, None, config, on_map=on_map, require_window=False)
 
 
-def _copy_odometry(bag: str | Path, config: IngestConfig, writer: Any, report: ExportReport) -> str:
-    """Copy the input's odometry topic into ``writer``; return its frame (the maps' frame)."""
+@dataclass(frozen=True)
+class _Occupancy:
+    """What OccupancyGrid an export writes (layer None: none)."""
+
+    layer: str | None
+    cost_range: tuple[float, float] | None
+    topic: str
+
+
+def _copy_tf(bag: str | Path, writer: Any, report: ExportReport) -> set[tuple[str, str]]:
+    """Copy the input's /tf_static and /tf into ``writer``; return their (parent, child) edges."""
+    edges: set[tuple[str, str]] = set()
+    scratch = IngestReport()
+    with open_bag(bag) as reader:
+        for topic in (TF_STATIC, TF):
+            info = reader.topics.get(topic)
+            if info is None or info.msgtype != TF_TYPE:
+                continue
+            for _, t, msg in safe_messages(reader, list(info.connections), scratch, topic):
+                items = []
+                for tf in msg.transforms:
+                    tr, r = tf.transform.translation, tf.transform.rotation
+                    parent, child = tf.header.frame_id, tf.child_frame_id
+                    edges.add((parent.lstrip("/"), child.lstrip("/")))
+                    transform = Transform((tr.x, tr.y, tr.z), (r.x, r.y, r.z, r.w))
+                    items.append((stamp_ns(tf.header), parent, child, transform))
+                writer.tf_stamped(topic, items, t)
+                report.tf_copied += 1
+    return edges
+
+
+def _copy_odometry(
+    bag: str | Path,
+    config: IngestConfig,
+    writer: Any,
+    report: ExportReport,
+    tf_edges: set[tuple[str, str]],
+) -> str:
+    """Copy the input's odometry topic into ``writer`` and, unless ``tf_edges`` holds it, its
+    transform (frame -> child frame) onto /tf; return its frame (the maps' frame)."""
     frame = ""
     scratch = IngestReport()
     with open_bag(bag) as reader:
@@ -172,11 +277,16 @@ def _copy_odometry(bag: str | Path, config: IngestConfig, writer: Any, report: E
             connections_of(reader, config.odom_topic, (ODOMETRY,), "--odom", bag)
         for _, t, msg in safe_messages(reader, list(info.connections), scratch, "odometry"):
             p, o, tw = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist
-            stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+            stamp = stamp_ns(msg.header)
+            parent, child = msg.header.frame_id, msg.child_frame_id
             writer.odometry(
-                config.odom_topic, stamp, msg.header.frame_id, msg.child_frame_id,
-                (p.x, p.y, p.z), (o.x, o.y, o.z, o.w), tw.linear.x, tw.angular.z, log_ns=t,
+                config.odom_topic, stamp, parent, child, (p.x, p.y, p.z), (o.x, o.y, o.z, o.w),
+                tw.linear.x, tw.angular.z, log_ns=t,
             )  # fmt: skip
+            if (parent.lstrip("/"), child.lstrip("/")) not in tf_edges:
+                pose = Transform((p.x, p.y, p.z), (o.x, o.y, o.z, o.w))
+                writer.tf(stamp, [(parent, child, pose)], log_ns=t)
+                report.tf_from_odometry += 1
             frame = frame or msg.header.frame_id
             report.odometry_copied += 1
     return frame or "odom"

@@ -164,17 +164,21 @@ class LogWriter:
 
     def tf_static(self, stamp: int, transforms: list[tuple[str, str, Transform]]) -> None:
         """transforms: (parent, child, child-to-parent) each, on /tf_static at ``stamp`` [ns]."""
-        self.write("/tf_static", TF_MESSAGE, self._tf_message(stamp, transforms), stamp)
+        self.tf_stamped("/tf_static", [(stamp, *t) for t in transforms], stamp)
 
     def tf(
         self, stamp: int, transforms: list[tuple[str, str, Transform]], log_ns: int | None = None
     ) -> None:
         """transforms: (parent, child, child-to-parent) each, valid at ``stamp`` [ns], on /tf
         (a moving edge: one message per sample, as a tf broadcaster sends them)."""
-        msg = self._tf_message(stamp, transforms)
-        self.write("/tf", TF_MESSAGE, msg, stamp if log_ns is None else log_ns)
+        log = stamp if log_ns is None else log_ns
+        self.tf_stamped("/tf", [(stamp, *t) for t in transforms], log)
 
-    def _tf_message(self, stamp: int, transforms: list[tuple[str, str, Transform]]) -> Any:
+    def tf_stamped(
+        self, topic: str, transforms: list[tuple[int, str, str, Transform]], log_ns: int
+    ) -> None:
+        """One tf2_msgs/TFMessage on ``topic`` (/tf or /tf_static) at log time ``log_ns``:
+        (stamp [ns], parent, child, child-to-parent) per transform."""
         T = self.types
         items = [
             T["geometry_msgs/msg/TransformStamped"](
@@ -185,6 +189,6 @@ class LogWriter:
                     rotation=T["geometry_msgs/msg/Quaternion"](*tf.rotation),
                 ),
             )
-            for parent, child, tf in transforms
+            for stamp, parent, child, tf in transforms
         ]
-        return T[TF_MESSAGE](transforms=items)
+        self.write(topic, TF_MESSAGE, T[TF_MESSAGE](transforms=items), log_ns)
