@@ -80,3 +80,27 @@ def test_missing_field_and_short_data() -> None:
         decode_pointcloud2(no_z, "/points")
     with pytest.raises(ValueError, match="holds 100 bytes"):
         decode_pointcloud2(message(packed, data=packed["data"][:100]))
+
+
+def test_organized_cloud_packs_rows_and_keeps_nan_slots() -> None:
+    """pack_points(height=4): 4 rows of 12, row r column c at r * 12 + c; NaN points (missing
+    returns) are packed and dropped by the decoder, in row-major order."""
+    pts = POINTS[:48].copy()
+    pts[[5, 30], 0] = np.nan
+    packed = pack_points(pts, layout=CloudLayout("f8"), height=4)
+    assert (packed["height"], packed["width"]) == (4, 12)
+    assert packed["row_step"] == 12 * packed["point_step"]
+    cloud = decode_pointcloud2(message(packed))
+    assert cloud.dropped == 2
+    np.testing.assert_array_equal(cloud.points, np.delete(pts, [5, 30], axis=0))
+    with pytest.raises(ValueError, match="do not fill 5 rows"):
+        pack_points(pts, height=5)
+
+
+def test_rotate_translate_is_the_plain_expression_bit_for_bit() -> None:
+    from riskmap.ingest.frames import quat_from_rpy, quat_to_matrix, rotate_translate
+
+    pts = np.random.default_rng(1).uniform(-60, 60, size=(5000, 3))
+    r = quat_to_matrix(np.array(quat_from_rpy(0.02, -0.03, 2.1)))
+    t = np.array([5.1e5, 4.2e6, 12.25])
+    np.testing.assert_array_equal(rotate_translate(pts, r, t), pts @ r.T + t)

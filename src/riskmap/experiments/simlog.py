@@ -45,6 +45,23 @@ class SimLog:
     def stamp(self, step: int) -> int:
         return START_NS + step * round(self.config.expert.dt * 1e9)
 
+    def organized_points(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """Scan ``step`` as a real spinning lidar's organized cloud: (points [B * A, 3] [m] in
+        the sensor frame, intensity float32 [B * A]), row = beam (0 lowest), column = azimuth
+        step, so point ``ring * A + column``; NaN points (intensity 0) where a ray hit nothing.
+        B = ``n_beams``, A = ``azimuth_steps`` (32 x 1800 = 57 600 for the default lidar)."""
+        scan, lidar = self.scans[step], self.config.lidar
+        beams, steps = lidar.n_beams, lidar.azimuth_steps
+        column, ring = np.divmod(scan.ray.astype(np.int64), beams)
+        slot = ring * steps + column  # [N] row-major position in the organized cloud
+        if len(np.unique(slot)) != len(slot):
+            raise ValueError(f"scan {step} has more than one return on a ray")
+        points = np.full((beams * steps, 3), np.nan)
+        intensity = np.zeros(beams * steps, dtype=np.float32)
+        points[slot] = self.sensor_points(step)
+        intensity[slot] = scan.intensity
+        return points, intensity
+
     def sensor_points(self, step: int) -> np.ndarray:
         """Scan ``step``'s points [N, 3] in the sensor frame [m]."""
         scan = self.scans[step]
@@ -90,10 +107,13 @@ def write_sim_bag(
     steer: bool = True,
     steps: range | None = None,
     offset: tuple[float, float] = (0.0, 0.0),
+    organized: bool = False,
 ) -> Path:
     """Write ``log`` as a bag of ``kind`` (``"ros1"``, ``"sqlite3"``, ``"mcap"``); return its path.
 
     tf_static: record the sensor-to-base transform on /tf_static (else the reader must be told).
+    organized: write each scan as the lidar's full n_beams x azimuth_steps organized cloud, NaN
+    where a ray hit nothing (``SimLog.organized_points``); else only the returns, in one row.
     offset: (x, y) [m] added to every odometry position (the world moved, e.g. to UTM-sized
     coordinates); the clouds, in the sensor frame, are unchanged.
     """
@@ -116,7 +136,13 @@ def write_sim_bag(
             )  # fmt: skip
             if steer:
                 bag.float64(STEER_TOPIC, log.stamp(k), float(s[4]))
-            if k in steps:
+            if k in steps and organized:
+                points, intensity = log.organized_points(k)
+                bag.pointcloud(
+                    POINTS_TOPIC, log.stamp(k), SENSOR_FRAME, points, intensity, layout,
+                    height=log.config.lidar.n_beams,
+                )  # fmt: skip
+            elif k in steps:
                 bag.pointcloud(
                     POINTS_TOPIC, log.stamp(k), SENSOR_FRAME, log.sensor_points(k),
                     scan.intensity, layout,

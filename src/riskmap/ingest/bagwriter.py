@@ -109,8 +109,10 @@ class LogWriter:
         points: np.ndarray,
         intensity: np.ndarray | None = None,
         layout: CloudLayout | None = None,
+        height: int = 1,
     ) -> None:
-        packed = pack_points(points, intensity, layout)
+        """points [N, 3] [m] in ``frame`` (``height`` > 1: organized, NaN = no return)."""
+        packed = pack_points(points, intensity, layout, height)
         field_type = self.types["sensor_msgs/msg/PointField"]
         fields = [
             field_type(name=n, offset=o, datatype=d, count=c) for n, o, d, c in packed["fields"]
@@ -124,7 +126,7 @@ class LogWriter:
             point_step=packed["point_step"],
             row_step=packed["row_step"],
             data=packed["data"],
-            is_dense=True,
+            is_dense=bool(np.isfinite(points).all()),
         )
         self.write(topic, "sensor_msgs/msg/PointCloud2", msg, stamp)
 

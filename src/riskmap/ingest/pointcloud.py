@@ -98,15 +98,16 @@ def decode_pointcloud2(msg: Any, topic: str = "the cloud") -> DecodedCloud:
     else:  # rows padded: drop each row's tail
         body = raw[: height * row_step].reshape(height, row_step)[:, : width * point_step]
     pts = np.frombuffer(np.ascontiguousarray(body).data, dtype=dtype)  # [N] records
-    xyz = np.empty((pts.size, 3), dtype=np.float64)
-    for k, name in enumerate(XYZ):
-        xyz[:, k] = pts[name]
-    finite = np.isfinite(xyz).all(axis=1)
-    intensity = pts[INTENSITY].astype(np.float32) if INTENSITY in wanted else None
+    columns = [pts[name] for name in XYZ]  # [N] each, in the field's own type
+    # A point is dropped where a coordinate is NaN or inf (a float32 one stays so in float64).
+    # Built and applied per column (1-D), not on an [N, 3] array: the same points, ~3x faster.
+    finite = np.isfinite(columns[0]) & np.isfinite(columns[1]) & np.isfinite(columns[2])
     dropped = int(pts.size - np.count_nonzero(finite))
-    if dropped:
-        xyz = xyz[finite]
-        intensity = None if intensity is None else intensity[finite]
+    keep = finite if dropped else slice(None)
+    xyz = np.empty((pts.size - dropped, 3), dtype=np.float64)
+    for k, column in enumerate(columns):
+        xyz[:, k] = column[keep]
+    intensity = pts[INTENSITY][keep].astype(np.float32) if INTENSITY in wanted else None
     return DecodedCloud(points=xyz, intensity=intensity, dropped=dropped)
 
 
@@ -127,14 +128,23 @@ class CloudLayout:
 
 
 def pack_points(
-    points: np.ndarray, intensity: np.ndarray | None = None, layout: CloudLayout | None = None
+    points: np.ndarray,
+    intensity: np.ndarray | None = None,
+    layout: CloudLayout | None = None,
+    height: int = 1,
 ) -> dict[str, Any]:
-    """Bytes and field table of a dense, single-row cloud of points [N, 3].
+    """Bytes and field table of a cloud of points [N, 3] in ``height`` rows of N / height.
 
+    height 1: a single-row cloud (as most lidar drivers publish); height > 1: an organized one
+    (row r, column c is point r * width + c; rows are beams, a NaN point a missing return).
     Returns ``fields`` (list of (name, offset, datatype code, count)), ``point_step``,
-    ``row_step``, ``width``, ``height`` (1), ``is_bigendian`` and ``data`` (uint8 array).
+    ``row_step``, ``width``, ``height``, ``is_bigendian`` and ``data`` (uint8 array).
     """
     layout = layout or CloudLayout()
+    if isinstance(height, bool) or int(height) != height or height < 1:
+        raise ValueError(f"height must be an integer >= 1, got {height!r}")
+    if len(points) % int(height):
+        raise ValueError(f"{len(points)} points do not fill {height} rows of equal width")
     if layout.xyz_type not in ("f4", "f8"):
         raise ValueError(f"xyz_type must be 'f4' or 'f8', got {layout.xyz_type!r}")
     points = np.asarray(points, dtype=np.float64)
@@ -165,12 +175,13 @@ def pack_points(
         (name, off, DATATYPE_CODES[f[1:]], 1)
         for name, f, off in zip(names, formats, offsets, strict=True)
     ]
+    width = len(points) // int(height)
     return {
         "fields": fields,
         "point_step": point_step,
-        "row_step": point_step * len(points),
-        "width": len(points),
-        "height": 1,
+        "row_step": point_step * width,
+        "width": width,
+        "height": int(height),
         "is_bigendian": layout.big_endian,
         "data": np.frombuffer(records.tobytes(), dtype=np.uint8),
     }

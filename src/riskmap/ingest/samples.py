@@ -37,7 +37,7 @@ import numpy as np
 from riskmap.data.format import Sample
 from riskmap.data.writer import DatasetWriter
 from riskmap.ingest.config import IngestConfig
-from riskmap.ingest.frames import Transform, quat_to_matrix
+from riskmap.ingest.frames import Transform, quat_to_matrix, rotate_translate
 from riskmap.ingest.trajectory import NS_PER_S, Trajectory
 from riskmap.mapping.features import FEATURE_NAMES, Features
 from riskmap.mapping.rolling import RollingMapper
@@ -231,7 +231,7 @@ def ingest_clouds(
         points = cloud.points
         if cloud.to_base is not None:
             base = cloud.to_base.apply(points)
-            points = base @ quat_to_matrix(quat[0]).T + position[0]  # [N, 3] odometry frame
+            points = rotate_translate(base, quat_to_matrix(quat[0]), position[0])  # [N, 3] odom
         pose = (position[0, 0], position[0, 1], position[0, 2], yaw[0])
         mapper.add(points, pose)
         report.clouds_used += 1
