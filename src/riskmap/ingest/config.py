@@ -24,8 +24,9 @@ class IngestConfig:
     """Optional std_msgs/Float32 or Float64 topic of the front-wheel angle [rad]; empty: steer
     from the yaw rate (kinematic bicycle with ``wheelbase_m``)."""
     sensor_to_base: Transform | None = None
-    """Cloud frame -> odometry child frame; None: look it up in /tf_static (identity when the
-    cloud is already in the base or odometry frame)."""
+    """Cloud frame -> odometry child frame; None: look it up in the log's /tf_static and /tf
+    (moving edges at each cloud's stamp; identity when the cloud is already in the base or
+    odometry frame)."""
     map: MapConfig = field(default_factory=MapConfig.paper)
     """The feature map of each sample."""
     n_scans: int = 10
@@ -39,7 +40,8 @@ class IngestConfig:
     horizon_steps: int = 75
     """T, expert states per sample."""
     max_gap_s: float = 0.5
-    """Odometry gaps longer than this split the log; no pose is interpolated across one [s]."""
+    """Odometry gaps longer than this split the log; no pose is interpolated across one, nor a
+    moving /tf transform across a gap this long between its samples [s]."""
     wheelbase_m: float = 3.0
     """L [m] for steer from yaw rate."""
     min_speed: float = 0.5
