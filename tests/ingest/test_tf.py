@@ -183,3 +183,31 @@ def test_tf_tree_without_a_path_names_the_frames(tmp_path: Path) -> None:
     assert "'base_link'" in text and "'odom'" in text
     assert "on /tf: ['base_link', 'wheel']" in text
     assert "on /tf_static: ['camera', 'mount']" in text
+
+
+def test_zero_quaternion_and_second_parent_on_tf(tmp_path: Path) -> None:
+    """A /tf edge with a zero quaternion is refused naming the edge; a frame given a second
+    parent keeps its first and says so."""
+    pytest.importorskip("rosbags")
+    from riskmap.ingest.bagwriter import LogWriter
+    from riskmap.ingest.rosbag import open_bag, read_tf
+    from riskmap.ingest.samples import IngestReport
+
+    class Zero:  # duck-types a Transform whose rotation is (0, 0, 0, 0)
+        translation, rotation = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0)
+
+    path = tmp_path / "tf.bag"
+    with LogWriter(path, "ros1") as bag:
+        bag.tf(T0, [("base_link", "mount", Transform())])
+        bag.tf(T0 + 1, [("odom", "mount", Transform())])
+        bag.tf(T0, [("base_link", "wheel", Zero())])  # type: ignore[list-item]
+    with open_bag(path) as reader, pytest.raises(ValueError, match="'base_link' -> 'wheel'"):
+        read_tf(reader, IngestReport(), 0.5)
+    with LogWriter(path, "ros1") as bag:
+        bag.tf(T0, [("base_link", "mount", Transform())])
+        bag.tf(T0 + 1, [("odom", "mount", Transform())])
+    report = IngestReport()
+    with open_bag(path) as reader:
+        tree = read_tf(reader, report, 0.5)
+    assert tree.dynamic["mount"].parent == "base_link" and len(tree.dynamic["mount"].stamps_ns) == 1
+    assert any("other parents ['odom']" in note for note in report.notes)

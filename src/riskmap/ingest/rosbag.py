@@ -224,10 +224,11 @@ def read_tf_static(reader: Any, report: IngestReport) -> dict[str, tuple[str, Tr
     edges: dict[str, tuple[str, Transform]] = {}
     for tf in _tf_messages(reader, TF_STATIC, report):
         t, r = tf.transform.translation, tf.transform.rotation
-        edges[tf.child_frame_id.lstrip("/")] = (
-            tf.header.frame_id.lstrip("/"),
-            Transform((t.x, t.y, t.z), (r.x, r.y, r.z, r.w)),
-        )
+        parent, child = tf.header.frame_id.lstrip("/"), tf.child_frame_id.lstrip("/")
+        try:
+            edges[child] = (parent, Transform((t.x, t.y, t.z), (r.x, r.y, r.z, r.w)))
+        except ValueError as error:
+            raise ValueError(f"/tf_static transform {parent!r} -> {child!r}: {error}") from None
     return edges
 
 
@@ -235,23 +236,29 @@ def read_tf(reader: Any, report: IngestReport, max_gap_s: float) -> TransformTre
     """The bag's tf tree: /tf_static's fixed edges and /tf's moving ones (by header stamp),
     interpolated in time (``TransformSeries``; no interpolation across gaps over ``max_gap_s``)."""
     samples: dict[str, tuple[str, list[int], list[tuple], list[tuple]]] = {}
+    reparented: dict[str, set[str]] = {}
     for tf in _tf_messages(reader, TF, report):
         child, parent = tf.child_frame_id.lstrip("/"), tf.header.frame_id.lstrip("/")
         t, r = tf.transform.translation, tf.transform.rotation
         entry = samples.setdefault(child, (parent, [], [], []))
-        if entry[0] != parent:
-            raise ValueError(
-                f"/tf gives frame {child!r} two parents, {entry[0]!r} and {parent!r}; a tf tree "
-                "has one parent per frame"
-            )
+        if entry[0] != parent:  # a tf tree has one parent per frame: keep the first
+            reparented.setdefault(child, set()).add(parent)
+            continue
         entry[1].append(stamp_ns(tf.header))
         entry[2].append((t.x, t.y, t.z))
         entry[3].append((r.x, r.y, r.z, r.w))
+    for child, others in sorted(reparented.items()):
+        report.notes.append(
+            f"/tf gives frame {child!r} other parents {sorted(others)} besides "
+            f"{samples[child][0]!r}; only the first parent's transforms are used"
+        )
     gap_ns = round(max_gap_s * NS_PER_S)
-    dynamic = {
-        child: TransformSeries.from_samples(parent, st, tr, rot, gap_ns)
-        for child, (parent, st, tr, rot) in samples.items()
-    }
+    dynamic = {}
+    for child, (parent, st, tr, rot) in samples.items():
+        try:
+            dynamic[child] = TransformSeries.from_samples(parent, st, tr, rot, gap_ns)
+        except ValueError as error:
+            raise ValueError(f"/tf transform {parent!r} -> {child!r}: {error}") from None
     return TransformTree(read_tf_static(reader, report), dynamic)
 
 
