@@ -25,7 +25,7 @@ def test_organized_cloud_holds_every_ray(sim_log: SimLog, tmp_path: Path) -> Non
     np.testing.assert_array_equal(points[slot], sim_log.sensor_points(0))
     assert np.isnan(points).all(axis=1).sum() == len(points) - len(scan)
     np.testing.assert_array_equal(intensity[slot], scan.intensity)
-    assert intensity.sum() == scan.intensity.sum()  # 0 at every missing return
+    assert not np.delete(intensity, slot).any()  # 0 at every missing return
     bag = write_sim_bag(tmp_path / "o.bag", "ros1", sim_log, steps=range(1), organized=True)
     with open_bag(bag) as reader:
         conns = list(reader.topics[POINTS_TOPIC].connections)
