@@ -37,8 +37,6 @@ OVER_LIMIT_TODAY: frozenset[str] = frozenset(
         "cli/evaluate.py",
         "data/format.py",
         "eval/closed_loop.py",
-        "eval/nav_table.py",
-        "eval/tables.py",
     }
 )
 """Files still over MAX_LINES while the architecture step is under way; it only shrinks."""

@@ -42,7 +42,10 @@ def test_occupancy_and_oracle_share_the_interface() -> None:
     occupancy = OccupancyCostmapper().costmap(features, nu=0.9)
     assert occupancy.shape == (2, 16, 16)
     truth = torch.rand(2, 16, 16)
-    torch.testing.assert_close(OracleCostmapper().costmap(features, truth=truth), truth)
+    torch.testing.assert_close(OracleCostmapper(truth).costmap(features), truth)
+    torch.testing.assert_close(OracleCostmapper().with_truth(truth).costmap(features), truth)
+    with pytest.raises(ValueError, match=r"truth of maps \(2, 16, 16\)"):
+        OracleCostmapper(truth).costmap(features[:1])
     with pytest.raises(ValueError, match="needs the true cost"):
         OracleCostmapper().costmap(features)
 

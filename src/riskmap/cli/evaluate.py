@@ -38,8 +38,6 @@ CONFIG_NAME = "config.yaml"
 """A run's resolved configuration."""
 EVAL_PATTERN = "eval_*.json"
 """Evaluation files in a run or evaluation folder."""
-METHODS = ("learned", "occupancy", "occupancy_fixed", "oracle", "zero", "supervised")
-"""What ``evaluate --method`` accepts."""
 DEFAULT_ALGO = "maxent_mppi"
 """A run's ``algo`` when its config names none: ours (MaxEnt IRL with MPPI)."""
 
@@ -50,14 +48,16 @@ def add_eval_commands(commands: Any) -> None:
         "evaluate", help="MHD between MPPI plans on a method's costmaps and the expert (Table I)"
     )
     evaluate.add_argument("--data", required=True, type=Path, help="a test split folder")
+    from riskmap.costmaps import registry
+
     evaluate.add_argument(
         "--method",
         default="learned",
-        choices=METHODS,
-        help="learned (needs --run), occupancy (threshold fit on --train), occupancy_fixed (the "
-        "authors' 0.5 m), oracle (the true cost), zero (all-zero costmap: the floor), supervised "
-        "(per-cell regressor fit on --train's true cost: the ceiling, sees the truth) (default "
-        "learned)",
+        choices=registry.names(),
+        help="a method of riskmap.costmaps.registry: learned (needs --run), occupancy (threshold "
+        "fit on --train), occupancy_fixed (the authors' 0.5 m), oracle (the true cost), zero "
+        "(all-zero costmap: the floor), supervised (per-cell regressor fit on --train's true "
+        "cost: the ceiling, sees the truth), and any registered since (default learned)",
     )
     evaluate.add_argument("--run", type=Path, default=None, help="a run folder (learned)")
     evaluate.add_argument(
@@ -113,10 +113,12 @@ def add_eval_commands(commands: Any) -> None:
 def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
+    from riskmap.costmaps import registry
     from riskmap.costmaps.cvar import check_nu
     from riskmap.eval.offline import evaluate
     from riskmap.mppi import MPPIConfig
 
+    method = registry.get(args.method)
     torch.set_num_threads(min(os.cpu_count() or 1, 2))
     _check_flag_nu(args.nu, check_nu)
     out_dir = _output_folder(args)
@@ -133,26 +135,21 @@ def _evaluate(args: argparse.Namespace) -> int:
             f"--truth-metrics: test folder {args.data} has no truth files (truth/<sample_id>.npz); "
             f"only simulated splits carry the hidden truth (riskmap simulate)"
         )
-    if args.method == "oracle" and not has_truth:
-        raise ValueError(f"--method oracle needs the true cost; test folder {args.data} has none")
+    if method.needs_truth and not has_truth:
+        raise ValueError(
+            f"--method {args.method} needs the true cost; test folder {args.data} has none"
+        )
     costmaps_dir = _costmaps_folder(args.save_costmaps) if args.save_costmaps else None
     mppi = MPPIConfig.irl().with_(num_samples=args.samples, iterations=args.iterations)
-    if args.method == "learned":
-        costmapper, extra = _learned(Path(args.run), test)
-    elif args.method == "occupancy":
-        costmapper, extra = _occupancy(args, test)
-    elif args.method == "occupancy_fixed":
-        costmapper, extra = _occupancy_fixed()
-    elif args.method == "supervised":
-        costmapper, extra = _supervised(args, test)
-    elif args.method == "zero":
-        from riskmap.costmaps.costmapper import ZeroCostmapper
-
-        costmapper, extra = ZeroCostmapper(), {}
-    else:
-        from riskmap.costmaps.costmapper import OracleCostmapper
-
-        costmapper, extra = OracleCostmapper(), {}
+    context = registry.MethodContext(
+        feature_names=tuple(test.manifest.feature_names),
+        features_from=f"test folder {test.root}",
+        run=Path(args.run) if args.run is not None else None,
+        open_train=lambda purpose, with_truth: _training_split(args, test, purpose, with_truth),
+    )
+    costmapper, extra = method.build(context)
+    if "algo" in extra:  # a run's training algorithm; older configs name none
+        extra["algo"] = extra["algo"] or DEFAULT_ALGO
     path = out_dir / evaluation_filename(args.method, args.nu)
     check_same_settings(
         path,
@@ -171,14 +168,12 @@ def _evaluate(args: argparse.Namespace) -> int:
         on_costmaps=sink,
     )
     data = result.to_json()
-    if args.method == "learned":  # where the split has truth: does the spread follow the data?
+    if method.uses_nu:  # an ensemble, where the split has truth: does the spread follow the data?
         from riskmap.eval.uncertainty import split_uncertainty
 
         uncertainty = split_uncertainty(costmapper, Path(args.data))
         if uncertainty is not None:
             data["uncertainty"] = uncertainty
-    if args.method == "occupancy_fixed":  # the same costmapper as occupancy, another Table I row
-        data["method"] = args.method
     data["settings"] = data["settings"] | extra | {"model": extra.get("model", args.method)}
     if costmaps_dir is not None:
         data["settings"]["costmaps_saved_to"] = str(costmaps_dir)
@@ -290,7 +285,7 @@ def collect(paths: list[Path]) -> tuple[list[dict[str, Any]], list[dict[str, Any
                 continue
             seen.add(file.resolve())
             evaluation = _read_evaluation(file)
-            if run is not None and evaluation.get("method") == "learned":
+            if run is not None and _is_run_method(str(evaluation.get("method"))):
                 settings = evaluation.setdefault("settings", {})
                 settings["model"] = run["model"]
                 settings["train_seed"] = run["seed"]
@@ -326,22 +321,20 @@ def read_run(run: Path) -> dict[str, Any]:
     }
 
 
-def _learned(run: Path, test: Any) -> tuple[Any, dict[str, Any]]:
-    from riskmap.costmaps.costmapper import load_run
-
-    costmapper, provenance = load_run(run, test.manifest.feature_names, f"test folder {test.root}")
-    provenance["algo"] = provenance["algo"] or DEFAULT_ALGO
-    return costmapper, provenance
-
-
 def _training_split(
     args: argparse.Namespace, test: Any, purpose: str, with_truth: bool = False
-) -> tuple[Any, Path]:
-    """The --train split (default: 'train' beside --data), checked against the test split."""
+) -> Any:
+    """The --train split (default: 'train' beside --data), checked against the test split: a
+    method's ``MethodContext.open_train``."""
     from riskmap.data.dataset import DrivingDataset
 
     data = Path(args.data)
     train_dir = Path(args.train) if args.train is not None else data.parent / "train"
+    if with_truth and train_dir.is_dir() and not _has_truth(train_dir):
+        raise ValueError(
+            f"--method {args.method} fits on the training split's true cost; {train_dir} has no "
+            f"truth files (truth/<sample_id>.npz)"
+        )
     if train_dir.resolve() == data.resolve():
         raise ValueError(
             f"--train {train_dir} is the test folder itself; the {purpose} is fit on "
@@ -363,73 +356,7 @@ def _training_split(
             f"training folder {train_dir} has features {list(train.manifest.feature_names)}; "
             f"test folder {data} has {list(test.manifest.feature_names)}"
         )
-    return train, train_dir
-
-
-def _occupancy(args: argparse.Namespace, test: Any) -> tuple[Any, dict[str, Any]]:
-    from dataclasses import asdict
-
-    from riskmap.costmaps.costmapper import OccupancyCostmapper
-    from riskmap.eval.offline import fit_occupancy_config
-
-    train, train_dir = _training_split(args, test, "occupancy threshold")
-    config = fit_occupancy_config(train)
-    return OccupancyCostmapper(config), {
-        "occupancy": asdict(config),
-        "height_threshold_m": config.height_threshold_m,
-        "threshold_fit_on": str(train_dir),
-    }
-
-
-def _supervised(args: argparse.Namespace, test: Any) -> tuple[Any, dict[str, Any]]:
-    """The supervised ceiling, fit on the training split's truth (``fit_supervised``)."""
-    from dataclasses import asdict
-
-    from riskmap.costmaps.supervised import fit_supervised
-    from riskmap.data.normalization import NormalizationStats
-    from riskmap.eval.tables import SUPERVISED_LABEL
-
-    train_dir = Path(args.train) if args.train is not None else Path(args.data).parent / "train"
-    if train_dir.is_dir() and not _has_truth(train_dir):
-        raise ValueError(
-            f"--method supervised fits on the training split's true cost; {train_dir} has no "
-            f"truth files (truth/<sample_id>.npz)"
-        )
-    train, train_dir = _training_split(args, test, "supervised ceiling", with_truth=True)
-    if train.manifest.split != "train":
-        raise ValueError(
-            f"the supervised ceiling is fit on a training split; {train_dir} is a "
-            f"{train.manifest.split!r} split"
-        )
-    pairs = []
-    for i in range(len(train)):
-        sample = train[i]
-        pairs.append((sample["features"], sample["truth_cost"]))
-    costmapper = fit_supervised(pairs, NormalizationStats.load(train_dir))
-    return costmapper, {
-        "label": SUPERVISED_LABEL,
-        "supervised": asdict(costmapper.config),
-        "supervised_weights": (
-            [float(w) for w in costmapper.weights] if costmapper.weights is not None else None
-        ),
-        "fit_on": str(train_dir),
-        "fit_samples": len(pairs),
-    }
-
-
-def _occupancy_fixed() -> tuple[Any, dict[str, Any]]:
-    """The occupancy baseline at the authors' fixed lethal height (no fit)."""
-    from dataclasses import asdict
-
-    from riskmap.costmaps.costmapper import OccupancyCostmapper
-    from riskmap.costmaps.occupancy import OccupancyConfig
-
-    config = OccupancyConfig()
-    return OccupancyCostmapper(config), {
-        "occupancy": asdict(config),
-        "height_threshold_m": config.height_threshold_m,
-        "threshold_fit_on": "fixed (the authors' lethal height)",
-    }
+    return train
 
 
 def _open_test(data: Path, with_truth: bool) -> Any:
@@ -516,10 +443,20 @@ def _writer_of(data: bytes) -> Any:
     return write
 
 
+def _is_run_method(name: str) -> bool:
+    """Whether evaluations of method ``name`` come from a trained run (``Method.needs_run``)."""
+    from riskmap.costmaps import registry
+
+    method = registry.find(name)
+    return method is not None and method.needs_run
+
+
 def _output_folder(args: argparse.Namespace) -> Path:
-    if args.method == "learned":
+    if _is_run_method(args.method):
         if args.run is None:
-            raise ValueError("--method learned needs --run RUN (a folder from riskmap train)")
+            raise ValueError(
+                f"--method {args.method} needs --run RUN (a folder from riskmap train)"
+            )
         return Path(args.out) if args.out is not None else Path(args.run)
     if args.run is not None:
         raise ValueError(

@@ -33,8 +33,6 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-NAV_METHODS = ("learned", "zero", "occupancy", "occupancy_fixed", "oracle")
-"""What ``navigate --method`` accepts."""
 NAV_PATTERN = "nav_*.json"
 """Navigation results in a folder."""
 NAV_TABLE_FILE = "nav_table.json"
@@ -51,8 +49,13 @@ def add_nav_commands(commands: Any) -> None:
         help="drive a course of waypoints closed-loop on one method's costmaps (Table III)",
     )
     nav.add_argument("--run", type=Path, default=None, help="a run folder (learned; optional else)")
+    from riskmap.costmaps import registry
+
     nav.add_argument(
-        "--method", default=None, choices=NAV_METHODS, help="default: learned with --run"
+        "--method",
+        default=None,
+        choices=registry.names(navigates=True),
+        help="a method of riskmap.costmaps.registry (default: learned with --run)",
     )
     nav.add_argument("--nu", type=float, default=0.0, help="CVaR risk level in [-1, 1]")
     nav.add_argument(
@@ -96,6 +99,7 @@ def _navigate(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
+    from riskmap.costmaps import registry
     from riskmap.costmaps.cvar import check_nu
     from riskmap.eval.course import RouteMap, hazard_map, make_course
     from riskmap.eval.navigation import (
@@ -110,7 +114,8 @@ def _navigate(args: argparse.Namespace) -> int:
 
     method = args.method or ("learned" if args.run is not None else None)
     if method is None:
-        raise ValueError(f"give --run RUN (a learned run) or --method {'|'.join(NAV_METHODS[1:])}")
+        others = [m.name for m in registry.methods() if m.navigates and not m.needs_run]
+        raise ValueError(f"give --run RUN (a learned run) or --method {'|'.join(others)}")
     if not isinstance(args.nu, float | int) or not -1.0 <= float(args.nu) <= 1.0:
         raise ValueError(f"--nu (the CVaR risk level) must be in [-1, 1], got {args.nu}")
     check_nu(float(args.nu))
@@ -126,6 +131,7 @@ def _navigate(args: argparse.Namespace) -> int:
     train_dir = _train_folder(args, run)
     _check_course_seed(args.course_seed, train_dir, args.force)
     costmapper, extra = _costmapper(method, run, train_dir)
+    uses_nu = registry.get(method).uses_nu
     from riskmap.io import check_same_settings
 
     target = out / result_filename(method, float(args.nu), args.course_seed)
@@ -141,7 +147,7 @@ def _navigate(args: argparse.Namespace) -> int:
     routes = RouteMap.of(world)
     hazards = hazard_map(world, config.safety.footprint_m)
     course = make_course(world, config.course, np.random.default_rng(args.course_seed), routes)
-    desc = f"navigate {method}" + (f" nu={args.nu:g}" if method == "learned" else "")
+    desc = f"navigate {method}" + (f" nu={args.nu:g}" if uses_nu else "")
     with tqdm(total=len(course.waypoints), unit="wp", desc=desc) as bar:
 
         def advance(p: Progress) -> None:
@@ -167,7 +173,6 @@ def _navigate(args: argparse.Namespace) -> int:
         )
         if result.completed:
             bar.update(len(course.waypoints) - bar.n)
-    result.method = method
     result.settings = _settings(config, args, method, extra)
     out.mkdir(parents=True, exist_ok=True)
     path = write_result(result, target)
@@ -293,50 +298,30 @@ def _check_course_seed(seed: int, train_dir: Path | None, force: bool) -> None:
 def _costmapper(
     method: str, run: Path | None, train_dir: Path | None
 ) -> tuple[Any, dict[str, Any]]:
-    from dataclasses import asdict
-
-    if method == "oracle":
-        from riskmap.costmaps.costmapper import OracleCostmapper
-
-        return OracleCostmapper(), {}
-    if method == "zero":
-        from riskmap.costmaps.costmapper import ZeroCostmapper
-
-        return ZeroCostmapper(), {}
-    if method in ("occupancy", "occupancy_fixed"):
-        from riskmap.costmaps.costmapper import OccupancyCostmapper
-        from riskmap.costmaps.occupancy import OccupancyConfig
-
-        if method == "occupancy_fixed":
-            config, source = OccupancyConfig(), "fixed (the authors' lethal height)"
-        elif train_dir is not None and train_dir.is_dir():
-            from riskmap.data.dataset import DrivingDataset
-            from riskmap.eval.offline import fit_occupancy_config
-
-            config = fit_occupancy_config(DrivingDataset(train_dir, normalize=False))
-            source = str(train_dir)
-        else:
-            raise ValueError(
-                "--method occupancy fits its height threshold on a training split: give --train "
-                "TRAIN (or --run RUN), or use --method occupancy_fixed for the authors' fixed "
-                f"{OccupancyConfig().height_threshold_m} m"
-            )
-        return OccupancyCostmapper(config), {
-            "occupancy": asdict(config),
-            "height_threshold_m": config.height_threshold_m,
-            "threshold_fit_on": source,
-        }
-    return _learned(run)
-
-
-def _learned(run: Path | None) -> tuple[Any, dict[str, Any]]:
-    from riskmap.costmaps.costmapper import load_run
+    """The registry method's costmapper and provenance (``riskmap.costmaps.registry``)."""
+    from riskmap.costmaps import registry
     from riskmap.mapping.features import FEATURE_NAMES
 
-    if run is None:
-        raise ValueError("--method learned needs --run RUN (a folder from riskmap train)")
-    costmapper, provenance = load_run(run, FEATURE_NAMES, "the navigation mapper")
-    provenance["checkpoint_git_revision"] = provenance.pop("git_revision")
+    def open_train(purpose: str, with_truth: bool) -> Any:
+        if train_dir is None or not train_dir.is_dir():
+            raise ValueError(
+                f"--method {method} fits its {purpose} on a training split: give --train "
+                "TRAIN (or --run RUN), or use --method occupancy_fixed for the authors' fixed "
+                "0.5 m"
+            )
+        from riskmap.data.dataset import DrivingDataset
+
+        return DrivingDataset(train_dir, normalize=False, with_truth=with_truth)
+
+    context = registry.MethodContext(
+        feature_names=tuple(FEATURE_NAMES),
+        features_from="the navigation mapper",
+        run=run,
+        open_train=open_train,
+    )
+    costmapper, provenance = registry.get(method).build(context)
+    if "git_revision" in provenance:  # a run's checkpoint revision, beside the drive's own
+        provenance["checkpoint_git_revision"] = provenance.pop("git_revision")
     return costmapper, provenance
 
 

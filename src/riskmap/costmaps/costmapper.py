@@ -1,14 +1,17 @@
 """One interface from features to a costmap, for every method evaluation and driving compare.
 
-``Costmapper.costmap(features, nu, truth=None) -> [B, nx, ny]`` takes *raw* features [B, C, nx, ny]
-(metres, as ``riskmap.mapping`` builds them; each method does its own preprocessing) and a risk
-level nu:
+``Costmapper.costmap(features, nu) -> [B, nx, ny]`` takes *raw* features [B, C, nx, ny] (metres,
+as ``riskmap.mapping`` builds them; each method does its own preprocessing) and a risk level nu.
+``Costmapper.method`` names the method it implements (a ``riskmap.costmaps.registry`` entry, the
+``method`` of every result it makes):
 
 - ``LearnedCostmapper``: a trained ensemble (from a checkpoint), features standardized with the
   training split's statistics, members anchored (``CostmapNetConfig.anchor``) and fused per cell
   by CVaR_nu;
 - ``OccupancyCostmapper``: the geometric baseline (nu is ignored: it has no ensemble);
-- ``OracleCostmapper``: the simulator's hidden true cost (evaluation only; ``truth`` required);
+- ``OracleCostmapper``: the simulator's hidden true cost, given when it is constructed
+  (``OracleCostmapper(truth)``); whoever owns the scene (an evaluation batch, a drive's map)
+  makes it for those maps with ``with_truth`` (``needs_truth`` says a costmapper wants it);
 - ``ZeroCostmapper``: an all-zero costmap (goal cost only, knows no terrain): the floor every
   costmap must beat.
 """
@@ -33,16 +36,27 @@ class Costmapper(ABC):
     """Features -> costmap at a risk level."""
 
     name: str = "costmapper"
+    """What made it (the model kind for a learned ensemble; provenance's ``model``)."""
+    method: str = "costmapper"
+    """The registry method it implements (``riskmap.costmaps.registry``): results' ``method``."""
+    needs_truth: bool = False
+    """Whether it reads the true cost of the maps it is asked for (then ``with_truth`` gives
+    it; the oracle)."""
 
     @abstractmethod
-    def costmap(
-        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
-    ) -> torch.Tensor:
-        """features: raw float [B, C, nx, ny]; truth: true cost [B, nx, ny] (oracle only)."""
+    def costmap(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
+        """features: raw float [B, C, nx, ny] -> costmap [B, nx, ny] at risk level nu."""
+
+    def with_truth(self, truth: torch.Tensor) -> Costmapper:
+        """This costmapper for the maps whose true cost is ``truth`` [B, nx, ny]; the default
+        (a costmapper that does not read the truth) returns itself."""
+        return self
 
 
 class LearnedCostmapper(Costmapper):
     """A trained ensemble fused by CVaR."""
+
+    method = "learned"
 
     def __init__(self, net: torch.nn.Module, stats: NormalizationStats, name: str) -> None:
         self.net = net.eval()
@@ -69,9 +83,7 @@ class LearnedCostmapper(Costmapper):
         return self.net(self.stats.apply(features))
 
     @torch.no_grad()
-    def costmap(
-        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
-    ) -> torch.Tensor:
+    def costmap(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
         ensemble = self.members(features)  # [B, E, nx, ny]
         return torch.stack([torch.as_tensor(cvar(members, nu)) for members in ensemble])
 
@@ -81,36 +93,57 @@ class OccupancyCostmapper(Costmapper):
 
     name = "occupancy"
 
-    def __init__(self, config: OccupancyConfig | None = None) -> None:
+    def __init__(self, config: OccupancyConfig | None = None, method: str = "occupancy") -> None:
+        """method: the registry entry it serves (``occupancy``: fitted threshold;
+        ``occupancy_fixed``: the authors' fixed one)."""
         self.config = config or OccupancyConfig()
+        self.method = method
 
-    def costmap(
-        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
-    ) -> torch.Tensor:
+    def costmap(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
         return torch.from_numpy(occupancy_costmap(features, self.config))
 
 
 class OracleCostmapper(Costmapper):
-    """The hidden true cost (the ceiling of every table; never a learner's input)."""
+    """The hidden true cost (the ceiling of every table; never a learner's input).
+
+    truth: the true cost [B, nx, ny] of the maps it will be asked for; None makes a template
+    that only ``with_truth`` (called by whoever owns the scene) turns into a costmapper.
+    """
 
     name = "oracle"
+    method = "oracle"
+    needs_truth = True
 
-    def costmap(
-        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
-    ) -> torch.Tensor:
-        if truth is None:
-            raise ValueError("the oracle costmapper needs the true cost (truth=[B, nx, ny])")
-        return torch.as_tensor(truth, dtype=torch.float32)
+    def __init__(self, truth: torch.Tensor | None = None) -> None:
+        self.truth = None if truth is None else torch.as_tensor(truth, dtype=torch.float32)
+        if self.truth is not None and self.truth.ndim != 3:
+            raise ValueError(f"truth must be [B, nx, ny], got shape {tuple(self.truth.shape)}")
+
+    def with_truth(self, truth: torch.Tensor) -> OracleCostmapper:
+        return OracleCostmapper(truth)
+
+    def costmap(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
+        if self.truth is None:
+            raise ValueError(
+                "this OracleCostmapper needs the true cost of its maps: construct it with "
+                "OracleCostmapper(truth [B, nx, ny]) or call .with_truth(truth)"
+            )
+        batch, _, nx, ny = features.shape  # [B, C, nx, ny]
+        if tuple(self.truth.shape) != (batch, nx, ny):
+            raise ValueError(
+                f"the oracle holds the truth of maps {tuple(self.truth.shape)}; features "
+                f"{tuple(features.shape)} need ({batch}, {nx}, {ny})"
+            )
+        return self.truth
 
 
 class ZeroCostmapper(Costmapper):
     """An all-zero costmap: the planner sees only its goal cost (the floor of every table)."""
 
     name = "zero"
+    method = "zero"
 
-    def costmap(
-        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
-    ) -> torch.Tensor:
+    def costmap(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
         batch, _, nx, ny = features.shape  # [B, C, nx, ny]
         return torch.zeros((batch, nx, ny), dtype=torch.float32)
 

@@ -16,12 +16,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from scipy import ndimage
 
 from riskmap.mapping.features import FEATURE_INDEX
+
+if TYPE_CHECKING:
+    from riskmap.data.dataset import DrivingDataset
 
 DIFF = FEATURE_INDEX["diff"]
 
@@ -83,3 +87,44 @@ def _isolated_peak(sigma: float) -> float:
     return float(
         ndimage.gaussian_filter(impulse, sigma=sigma, mode="constant")[size // 2, size // 2]
     )
+
+
+def expert_cell_diffs(dataset: DrivingDataset) -> np.ndarray:
+    """The diff layer [m] at every distinct cell each expert path crosses: [N].
+
+    dataset: raw features (``normalize=False``), usually the training split.
+    """
+    if dataset.stats is not None:
+        raise ValueError("expert_cell_diffs needs raw features (normalize=False)")
+    names = dataset.manifest.feature_names
+    if "diff" not in names:
+        raise ValueError(f"{str(dataset.root)!r} has no 'diff' feature layer; it has {names}")
+    channel = names.index("diff")
+    values: list[np.ndarray] = []
+    for i in range(len(dataset)):
+        sample = dataset[i]
+        grid = sample["grid"]
+        cells = grid.world_to_cell(np.asarray(sample["expert"][:, :2]))  # [T, 2]
+        cells = np.unique(cells[grid.cell_in_bounds(cells)], axis=0)  # [N_i, 2]
+        diff = np.asarray(sample["features"][channel], dtype=np.float64)  # [nx, ny]
+        values.append(diff[cells[:, 0], cells[:, 1]])
+    return np.concatenate(values) if values else np.empty(0)
+
+
+def fit_occupancy_config(
+    train: DrivingDataset, max_expert_blocked: float = 0.01
+) -> OccupancyConfig:
+    """The occupancy baseline with its height threshold fit on a training split.
+
+    ``fit_height_threshold`` over ``expert_cell_diffs(train)``; ValueError if ``train`` is not a
+    training split (the test split must not choose the threshold) or holds no sample.
+    """
+    if train.manifest.split != "train":
+        raise ValueError(
+            f"the occupancy threshold is fit on a training split; {str(train.root)!r} is a "
+            f"{train.manifest.split!r} split"
+        )
+    if len(train) == 0:
+        raise ValueError(f"training folder {str(train.root)!r} holds no samples")
+    threshold = fit_height_threshold(expert_cell_diffs(train), max_expert_blocked)
+    return OccupancyConfig(height_threshold_m=threshold)

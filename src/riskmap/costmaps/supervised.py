@@ -90,6 +90,7 @@ class SupervisedCostmapper(Costmapper):
     """Raw features -> the fitted per-cell cost (clamped at 0)."""
 
     name = "supervised"
+    method = "supervised"
 
     def __init__(
         self,
@@ -108,9 +109,7 @@ class SupervisedCostmapper(Costmapper):
         self.config = config
 
     @torch.no_grad()
-    def costmap(
-        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
-    ) -> torch.Tensor:
+    def costmap(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
         x = self.stats.apply(features).permute(0, 2, 3, 1)  # [B, nx, ny, C]
         if self.mlp is not None:
             cost = self.mlp(x)[..., 0]  # [B, nx, ny]

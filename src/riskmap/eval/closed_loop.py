@@ -50,7 +50,7 @@ import numpy as np
 import torch
 from scipy import ndimage
 
-from riskmap.costmaps.costmapper import Costmapper, OracleCostmapper
+from riskmap.costmaps.costmapper import Costmapper
 from riskmap.eval.course import NONE, Course, CourseConfig, HazardMap, RouteMap
 from riskmap.eval.exposure import Exposure, ExposureMap
 from riskmap.eval.nav_results import NavigationResult
@@ -306,7 +306,7 @@ class _Loop:
         self.lidar = Lidar(config.lidar)
         self.mppi = MPPI(config.mppi, seed=self.seed)
         self.params = kernel_params(config.mppi.model, config.sim_dt, np.float64)
-        self.needs_truth = isinstance(costmapper, OracleCostmapper)
+        self.needs_truth = costmapper.needs_truth
         self.exposure_map = exposure
         m = config.mppi
         self.min_travel_m = m.model.v_min * m.horizon * m.dt if config.pass_through_goal else 0.0
@@ -366,7 +366,7 @@ class _Loop:
         log_s.append(self.state.copy())
         log_g.append(segment)
         return NavigationResult(
-            method=self.costmapper.name,
+            method=self.costmapper.method,
             nu=self.nu,
             course=self.course,
             completed=self.driver.done,
@@ -434,14 +434,14 @@ class _Loop:
         features = mapper.features()
         t1 = time.perf_counter()
         self.stage["mapping"] += t1 - t0
-        truth = None
-        if self.needs_truth:
+        mapper = self.costmapper
+        if self.needs_truth:  # the oracle: made for this map's true cost
             cost, lethal = self.world.truth(features.grid)
             walls = np.where(lethal, np.float32(c.oracle_lethal_cost), cost)
-            truth = torch.from_numpy(np.asarray(walls, dtype=np.float32)[None])
+            mapper = mapper.with_truth(torch.from_numpy(np.asarray(walls, dtype=np.float32)[None]))
         with torch.no_grad():
             raw = torch.from_numpy(np.ascontiguousarray(features.data[None], dtype=np.float32))
-            costmap = self.costmapper.costmap(raw, self.nu, truth=truth)
+            costmap = mapper.costmap(raw, self.nu)
         costmap_np = np.asarray(costmap.detach().cpu().numpy(), dtype=np.float32)
         if not np.all(np.isfinite(costmap_np)):
             raise ValueError(f"the {self.costmapper.name} costmap holds non-finite values")

@@ -28,7 +28,7 @@ class NavigationResult:
     """One method's drive over one course."""
 
     method: str
-    """The costmapper's name (occupancy, oracle, or the learned model kind)."""
+    """The registry method driven (``Costmapper.method``: zero, occupancy, learned, oracle, ...)."""
     nu: float
     """The CVaR risk level given to the costmapper."""
     course: Course

@@ -4,9 +4,9 @@
 
 - ``rows`` (``summarize``): per (method, nu) the courses and, per metric of ``SUMMARY_METRICS``,
   the mean with its 95% Student-t CI over courses (``riskmap.eval.nav_stats.mean_ci``).
-- ``paired``: every row against every baseline present (``BASELINES``: the zero costmap, both
-  occupancy baselines), per metric of ``PAIRED_METRICS``, the mean per-course difference with its
-  paired bootstrap CI, over the courses both drove.
+- ``paired``: every row against every baseline present (the registry's ``baseline`` methods:
+  the zero costmap, both occupancy baselines), per metric of ``PAIRED_METRICS``, the mean
+  per-course difference with its paired bootstrap CI, over the courses both drove.
 - ``findings`` (``navigation_findings``): the paper's claims and the issue's targets, each with
   its numbers: "N% fewer interventions" only where the paired CI excludes 0, else "not resolved";
   the oracle's interventions per course against ``ORACLE_TARGET``; tall-grass and hidden-risk
@@ -20,44 +20,31 @@ sensor, planner and safety-driver settings. Anything else is refused, naming wha
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from riskmap.costmaps import registry
 from riskmap.eval.nav_stats import mean_ci, paired_bootstrap
+from riskmap.eval.nav_summary import (
+    PAIRED_METRICS,
+    SETTINGS_IGNORED,
+    SUMMARY_METRICS,
+    baselines,
+    check_comparable,
+    course_key,
+    drive_groups,
+    group_key,
+    method_order,
+    metric,
+    nu_free,
+    paired,
+    paired_comparisons,
+    summarize,
+)
 from riskmap.eval.safety import CAUSES
 
-SUMMARY_METRICS: tuple[str, ...] = (
-    "interventions",
-    "autonomous_distance_m",
-    "autonomous_speed_mps",
-    "true_cost_per_km",
-    "tall_grass_distance_m",
-    "hidden_risk_distance_m",
-    "min_lethal_distance_m",
-    "distance_per_intervention_m",
-    "autonomous_time_s",
-    "real_time_factor",
-)
-"""The metrics ``summarize`` averages over courses (with a CI)."""
-PAIRED_METRICS: tuple[str, ...] = (
-    "interventions",
-    "true_cost_per_km",
-    "tall_grass_distance_m",
-    "hidden_risk_distance_m",
-)
-"""The metrics compared course by course against each baseline."""
-NU_FREE: tuple[str, ...] = ("zero", "occupancy", "occupancy_fixed", "oracle")
-"""Methods that ignore nu."""
-BASELINES: dict[str, str] = {
-    "zero": "Zero costmap (goal only)",
-    "occupancy": "Baseline (occupancy, fitted)",
-    "occupancy_fixed": "Baseline (occupancy, 0.5 m)",
-}
-"""The baselines every row is compared against (the floor; the occupancy threshold fit on the
-training split; the authors' fixed 0.5 m) and their Table III names."""
 ORACLE_TARGET = 0.5
 """Most interventions per course the oracle (true cost) may need: else the stack, not the
 costmap, bounds Table III."""
@@ -71,158 +58,14 @@ PAPER_TABLE_III: dict[str, tuple[float, float, int]] = {
 interventions) per method, on its real ATV."""
 PAPER_INTERVENTION_REDUCTION = 1.0 - 3.0 / 7.0
 """IRL at CVaR 0 vs the occupancy baseline in the paper: 3 interventions vs 7 (57% fewer)."""
-SETTINGS_IGNORED: tuple[str, ...] = ("threads",)
-"""Fields of a drive's resolved config (``settings.config``) that may differ between drives of
-one table (they do not change what is driven); every other field must agree."""
-_NO_VALUE = float("nan")
-
-
-def group_key(result: dict[str, Any]) -> tuple[str, float | None]:
-    """(method, nu) of a drive; nu None for the methods that ignore it."""
-    method = str(result["method"])
-    return method, None if method in NU_FREE else float(result["nu"])
-
-
-def course_key(result: dict[str, Any]) -> int:
-    """The course a drive drove (its world seed: one course per world)."""
-    return int(result["course"]["world_seed"])
-
-
-def check_comparable(results: Sequence[dict[str, Any]]) -> None:
-    """ValueError unless the drives can share one table (see the module docstring)."""
-    seen: dict[tuple[str, float | None, int], int] = {}
-    waypoints: dict[int, tuple[Any, int]] = {}
-    settings: tuple[str, int] | None = None
-    for k, r in enumerate(results):
-        key = (*group_key(r), course_key(r))
-        if key in seen:
-            raise ValueError(
-                f"results {seen[key]} and {k} are both {key[0]} (nu {key[1]}) on course {key[2]}: "
-                "one drive per method and course (keep them in separate folders)"
-            )
-        seen[key] = k
-        route = json.dumps(r["course"].get("waypoints"))
-        if waypoints.setdefault(key[2], (route, k))[0] != route:
-            raise ValueError(
-                f"results {waypoints[key[2]][1]} and {k} drove different waypoints in world "
-                f"{key[2]} (different course settings): drives must be on the same courses"
-            )
-        config = r.get("settings", {}).get("config")
-        if config is None:
-            continue
-        compared = {p: v for p, v in config.items() if p not in SETTINGS_IGNORED}
-        mine = json.dumps(compared, sort_keys=True)
-        if settings is None:
-            settings = (mine, k)
-        elif settings[0] != mine:
-            first = json.loads(settings[0])
-            differ = sorted(
-                p for p in set(first) | set(compared) if first.get(p) != compared.get(p)
-            )
-            raise ValueError(
-                f"results {settings[1]} and {k} ran with different {', '.join(differ)} settings: "
-                "a table compares drives of one setup only (keep them in separate folders)"
-            )
-
-
-def metric(result: dict[str, Any], name: str) -> float:
-    """A drive's metric (interventions by cause as ``by_cause:<cause>``); NaN if absent."""
-    metrics = result["metrics"]
-    if name.startswith("by_cause:"):
-        return float(metrics["interventions_by_cause"].get(name.split(":", 1)[1], 0))
-    value = metrics.get(name)
-    if name == "distance_per_intervention_m" and value is None:
-        value = metrics["autonomous_distance_m"] / max(int(metrics["interventions"]), 1)
-    return _NO_VALUE if value is None else float(value)
-
-
-def _groups(results: Sequence[dict[str, Any]]) -> dict[tuple[str, float | None], dict[int, Any]]:
-    """(method, nu) -> course -> drive."""
-    groups: dict[tuple[str, float | None], dict[int, Any]] = {}
-    for r in results:
-        groups.setdefault(group_key(r), {})[course_key(r)] = r
-    return groups
-
-
-def _mean_json(values: list[float]) -> dict[str, Any]:
-    finite = [v for v in values if np.isfinite(v)]
-    if not finite:
-        return {"mean": None, "lo": None, "hi": None, "n": 0, "std": 0.0}
-    return mean_ci(finite).to_json()
-
-
-def summarize(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per (method, nu): n (courses), course seeds, and per metric of SUMMARY_METRICS and
-    per cause (``interventions_by_cause``) the mean, its 95% CI (lo, hi) and the std."""
-    rows = []
-    for (method, nu), drives in sorted(
-        _groups(results).items(), key=lambda g: method_order({"method": g[0][0], "nu": g[0][1]})
-    ):
-        courses = sorted(drives)
-        row: dict[str, Any] = {"method": method, "nu": nu, "n": len(courses)}
-        row["course_seeds"] = courses
-        for name in SUMMARY_METRICS:
-            row[name] = _mean_json([metric(drives[c], name) for c in courses])
-        row["interventions_by_cause"] = {
-            cause: _mean_json([metric(drives[c], f"by_cause:{cause}") for c in courses])
-            for cause in CAUSES
-        }
-        rows.append(row)
-    return rows
-
-
-def paired(
-    results: Sequence[dict[str, Any]],
-    a: tuple[str, float | None],
-    b: tuple[str, float | None],
-    name: str,
-) -> dict[str, Any] | None:
-    """Paired bootstrap of metric ``name`` between groups a and b (a - b) over their shared
-    courses (as ``PairedDiff.to_json`` plus the courses), or None if they share none."""
-    groups = _groups(results)
-    da, db = groups.get(a, {}), groups.get(b, {})
-    shared = sorted(set(da) & set(db))
-    xa = [metric(da[c], name) for c in shared]
-    xb = [metric(db[c], name) for c in shared]
-    keep = [k for k in range(len(shared)) if np.isfinite(xa[k]) and np.isfinite(xb[k])]
-    if not keep:
-        return None
-    diff = paired_bootstrap([xa[k] for k in keep], [xb[k] for k in keep])
-    return diff.to_json() | {"courses": [shared[k] for k in keep]}
-
-
-def paired_comparisons(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Every (method, nu) against every baseline present (a baseline against the ones before it
-    in ``BASELINES`` only), per metric of PAIRED_METRICS."""
-    groups = _groups(results)
-    order = list(BASELINES)
-    out = []
-    for baseline in BASELINES:
-        b = (baseline, None)
-        if b not in groups:
-            continue
-        for a in sorted(groups, key=lambda g: method_order({"method": g[0], "nu": g[1]})):
-            if a == b or (a[0] in BASELINES and order.index(a[0]) < order.index(baseline)):
-                continue  # a baseline is compared with the baselines before it, once
-            entry: dict[str, Any] = {"method": a[0], "nu": a[1], "baseline": baseline}
-            entry |= {name: paired(results, a, b, name) for name in PAIRED_METRICS}
-            out.append(entry)
-    return out
-
-
-def method_order(row: dict[str, Any]) -> tuple[int, float]:
-    """Table III's order (rows or result JSONs): zero, the occupancy baselines, learned by rising
-    nu, oracle."""
-    ranks = {"zero": 0, "occupancy": 1, "occupancy_fixed": 2, "learned": 3, "oracle": 4}
-    return ranks.get(str(row["method"]), 3), float(row["nu"] or 0.0)
 
 
 def _learned_nus(results: Sequence[dict[str, Any]]) -> list[float]:
-    return sorted({nu for method, nu in _groups(results) if nu is not None})
+    return sorted({nu for method, nu in drive_groups(results) if nu is not None})
 
 
 def _learned_key(results: Sequence[dict[str, Any]]) -> str | None:
-    methods = sorted({m for m, nu in _groups(results) if nu is not None})
+    methods = sorted({m for m, nu in drive_groups(results) if nu is not None})
     return methods[0] if methods else None
 
 
@@ -247,7 +90,7 @@ def _trend(
     results: Sequence[dict[str, Any]], method: str, name: str, rising: bool
 ) -> dict[str, Any] | None:
     """Metric ``name`` from the lowest to the highest nu of ``method``, paired by course."""
-    groups = _groups(results)
+    groups = drive_groups(results)
     nus = [nu for m, nu in groups if m == method and nu is not None]
     if len(nus) < 2:
         return None
@@ -275,11 +118,11 @@ def _trend(
 
 def navigation_findings(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The claims checked on drive JSONs, each with its numbers (see the module docstring)."""
-    groups = _groups(results)
+    groups = drive_groups(results)
     learned = _learned_key(results)
     reductions: dict[str, Any] = {}
     if learned is not None and (learned, 0.0) in groups:
-        for baseline in BASELINES:
+        for baseline in baselines():
             if (baseline, None) in groups:
                 reductions[baseline] = _reduction(results, learned, 0.0, baseline)
     oracle = None
@@ -344,12 +187,13 @@ PAIRED_HEADER: tuple[str, ...] = (
 
 
 def method_label(row: dict[str, Any]) -> str:
-    """The paper's names: Baseline (occupancy), IRL (CVaR nu), Oracle (true cost), Zero."""
-    if row["method"] in BASELINES:
-        return BASELINES[row["method"]]
-    if row["method"] == "oracle":
-        return "Oracle (true cost)"
-    return f"IRL (CVaR {float(row['nu']):g})"
+    """The paper's names: Baseline (occupancy), IRL (CVaR nu), Oracle (true cost), Zero; a
+    method's ``nav_label`` (else its label) from the registry."""
+    method = registry.find(str(row["method"]))
+    if method is None or method.needs_run:
+        return f"IRL (CVaR {float(row['nu']):g})"
+    name = method.nav_label or method.label
+    return f"{name} (CVaR {float(row['nu']):g})" if method.uses_nu else name
 
 
 def _ci(stat: dict[str, Any] | None, digits: int) -> str:
@@ -393,7 +237,7 @@ def paired_rows(comparisons: Sequence[dict[str, Any]]) -> list[list[str]]:
         cells.append(
             [
                 method_label(c),
-                BASELINES[c["baseline"]],
+                baselines()[c["baseline"]],
                 str(first["n"]) if first else "0",
                 *(_ci(c[m], 2 if m == "interventions" else 0) for m in PAIRED_METRICS),
             ]
@@ -408,11 +252,12 @@ def _diff_text(d: dict[str, Any], digits: int = 1) -> str:
 def findings_text(findings: dict[str, Any]) -> list[str]:
     """One sentence per claim of ``navigation_findings``, with its numbers."""
     lines = []
+    names = baselines()
     for baseline, r in findings["interventions_cvar0_vs_baseline"].items():
         if r is None:
             continue
         head = (
-            f"IRL (CVaR 0) {r['mean_a']:.2f} vs {BASELINES[baseline]} {r['mean_b']:.2f} "
+            f"IRL (CVaR 0) {r['mean_a']:.2f} vs {names[baseline]} {r['mean_b']:.2f} "
             f"interventions per course (paired difference {_diff_text(r, 2)})"
         )
         if not r["resolved"]:
@@ -484,21 +329,26 @@ def render_markdown(table: dict[str, Any]) -> str:
 
 
 __all__ = [
-    "BASELINES",
-    "NU_FREE",
     "ORACLE_TARGET",
     "PAIRED_HEADER",
     "PAIRED_METRICS",
     "PAPER_INTERVENTION_REDUCTION",
     "PAPER_TABLE_III",
+    "SETTINGS_IGNORED",
     "SUMMARY_METRICS",
     "TABLE_III_HEADER",
+    "baselines",
     "check_comparable",
+    "course_key",
+    "drive_groups",
     "findings_text",
+    "group_key",
     "method_label",
     "method_order",
+    "metric",
     "nav_table",
     "navigation_findings",
+    "nu_free",
     "paired",
     "paired_comparisons",
     "paired_rows",

@@ -9,7 +9,8 @@ sample of that solve and the expert's states. Problems are solved in their own m
 an evaluation is reproducible.
 
 The occupancy baseline's height threshold is fit on a *training* split only
-(``fit_occupancy_config``): the test split never chooses anything.
+(``fit_occupancy_config``, now in ``riskmap.costmaps.occupancy`` and re-exported here): the test
+split never chooses anything.
 
 Where the dataset carries the hidden truth (``with_truth``), each sample also gets the costmap's
 quality against it (``riskmap.eval.statistics``: Spearman correlation with the true cost over
@@ -30,7 +31,7 @@ import torch
 
 from riskmap.costmaps.costmapper import Costmapper, LearnedCostmapper, OccupancyCostmapper
 from riskmap.costmaps.cvar import check_nu
-from riskmap.costmaps.occupancy import DIFF, OccupancyConfig, fit_height_threshold
+from riskmap.costmaps.occupancy import DIFF, expert_cell_diffs, fit_occupancy_config
 from riskmap.data.dataset import DrivingDataset
 from riskmap.eval.statistics import (
     TRUTH_BORDER_CELLS,
@@ -58,9 +59,10 @@ class EvaluationResult:
     """One method evaluated on one test split."""
 
     method: str
-    """``"learned"``, ``"occupancy"`` or ``"oracle"`` (``Costmapper`` kind)."""
+    """The registry method (``riskmap.costmaps.registry``; ``Costmapper.method``)."""
     nu: float
-    """The CVaR risk level in [-1, 1] the costmaps were made at (ignored by occupancy, oracle)."""
+    """The CVaR risk level in [-1, 1] the costmaps were made at (ignored by the methods that do
+    not use it: ``Method.uses_nu``)."""
     per_sample: tuple[dict[str, Any], ...]
     """One ``{"sample_id": str, "mhd_m": float}`` per test sample, in id order."""
     mean: float
@@ -133,7 +135,8 @@ def evaluate(
     """MHD [m] between the expert and the lowest-cost MPPI sample on each sample's costmap.
 
     costmapper: any ``Costmapper``; it gets the *raw* features [B, C, nx, ny] (so ``dataset``
-    must be made with ``normalize=False``) and, if ``dataset.with_truth``, the true cost.
+    must be made with ``normalize=False``); one that ``needs_truth`` (the oracle) is made for
+    each batch with its true cost (``with_truth``), so ``dataset`` must carry it.
     nu: CVaR risk level in [-1, 1].
     mppi_config: the solve (default ``MPPIConfig.irl()``); its horizon is always set to the
     dataset's ``horizon_steps`` T.
@@ -154,8 +157,11 @@ def evaluate(
             "Costmapper standardizes its own input"
         )
     check_features(costmapper, dataset)
-    if costmapper.name == "oracle" and not dataset.with_truth:
-        raise ValueError("the oracle needs the true cost: load the test split with with_truth=True")
+    if costmapper.needs_truth and not dataset.with_truth:
+        raise ValueError(
+            f"the {costmapper.method} costmapper needs the true cost: load the test split with "
+            f"with_truth=True"
+        )
     horizon = dataset.manifest.horizon_steps
     config = (mppi_config or MPPIConfig.irl()).with_(horizon=horizon)
     solver = MPPI(config, seed=seed)
@@ -169,7 +175,8 @@ def evaluate(
             if dataset.with_truth
             else None
         )
-        costmaps = costmapper.costmap(features, nu, truth=truth)  # [B, nx, ny]
+        mapper = costmapper.with_truth(truth) if truth is not None else costmapper
+        costmaps = mapper.costmap(features, nu)  # [B, nx, ny]
         if on_costmaps is not None:
             members = (
                 costmapper.members(features)  # [B, E, nx, ny]
@@ -204,7 +211,7 @@ def evaluate(
         "torch_threads": torch.get_num_threads(),
     }
     return EvaluationResult(
-        method=_method_of(costmapper),
+        method=costmapper.method,
         nu=float(nu),
         per_sample=tuple(rows),
         mean=float(values.mean()),
@@ -227,47 +234,6 @@ def _truth_summary(rows: Sequence[dict[str, Any]], border: int) -> dict[str, Any
         "auroc_samples": auroc_samples,
         "border_cells": border,
     }
-
-
-def expert_cell_diffs(dataset: DrivingDataset) -> np.ndarray:
-    """The diff layer [m] at every distinct cell each expert path crosses: [N].
-
-    dataset: raw features (``normalize=False``), usually the training split.
-    """
-    if dataset.stats is not None:
-        raise ValueError("expert_cell_diffs needs raw features (normalize=False)")
-    names = dataset.manifest.feature_names
-    if "diff" not in names:
-        raise ValueError(f"{str(dataset.root)!r} has no 'diff' feature layer; it has {names}")
-    channel = names.index("diff")
-    values: list[np.ndarray] = []
-    for i in range(len(dataset)):
-        sample = dataset[i]
-        grid = sample["grid"]
-        cells = grid.world_to_cell(np.asarray(sample["expert"][:, :2]))  # [T, 2]
-        cells = np.unique(cells[grid.cell_in_bounds(cells)], axis=0)  # [N_i, 2]
-        diff = np.asarray(sample["features"][channel], dtype=np.float64)  # [nx, ny]
-        values.append(diff[cells[:, 0], cells[:, 1]])
-    return np.concatenate(values) if values else np.empty(0)
-
-
-def fit_occupancy_config(
-    train: DrivingDataset, max_expert_blocked: float = 0.01
-) -> OccupancyConfig:
-    """The occupancy baseline with its height threshold fit on a training split.
-
-    ``fit_height_threshold`` over ``expert_cell_diffs(train)``; ValueError if ``train`` is not a
-    training split (the test split must not choose the threshold) or holds no sample.
-    """
-    if train.manifest.split != "train":
-        raise ValueError(
-            f"the occupancy threshold is fit on a training split; {str(train.root)!r} is a "
-            f"{train.manifest.split!r} split"
-        )
-    if len(train) == 0:
-        raise ValueError(f"training folder {str(train.root)!r} holds no samples")
-    threshold = fit_height_threshold(expert_cell_diffs(train), max_expert_blocked)
-    return OccupancyConfig(height_threshold_m=threshold)
 
 
 def check_features(costmapper: Costmapper, dataset: DrivingDataset) -> None:
@@ -301,12 +267,6 @@ def data_fingerprint(dataset: DrivingDataset) -> str:
     }
     text = json.dumps(identity, sort_keys=True)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
-
-
-def _method_of(costmapper: Costmapper) -> str:
-    if isinstance(costmapper, LearnedCostmapper):
-        return "learned"
-    return costmapper.name
 
 
 __all__ = [

@@ -9,6 +9,10 @@ Inputs are plain dicts:
   where the entries are the run's ``log.jsonl`` lines (each with ``ms_per_sample``) and ``algo``
   is ``"vi"`` for the value-iteration baseline, anything else (default ``"maxent_mppi"``) ours.
 
+Table I's rows come from the method registry (``riskmap.eval.table_one``: one row per
+registered method, the learned method one per model kind); this module adds Table II, the
+findings (``results``) and the Markdown.
+
 Spreads across seeds are sample standard deviations (ddof 1); a row with one seed has none.
 Every Table I row also has a 95% bootstrap interval of its mean MHD (over training seeds and test
 samples, ``riskmap.eval.statistics``), and each learned row a paired difference against the zero
@@ -25,45 +29,22 @@ from typing import Any
 
 import numpy as np
 
-from riskmap.eval.statistics import (
-    CONFIDENCE,
-    Interval,
-    bootstrap_mean_ci,
-    improvement_claim,
-    paired_difference_ci,
+from riskmap.costmaps import registry
+from riskmap.eval.table_one import (
+    LEARNED_ROWS,
+    NU_TOLERANCE,
+    SUPERVISED_LABEL,
+    VI_ALGO,
+    learned_rows,
+    model_order,
+    paired_references,
+    row_label,
+    row_of,
+    rows_using_nu,
+    same_nu,
+    table_one,
+    table_one_rows,
 )
-
-TABLE_ONE_ROWS: tuple[str, ...] = (
-    "zero",
-    "occupancy",
-    "occupancy_fixed",
-    "linear",
-    "linear_sigmoid",
-    "resnet",
-    "resnet_sigmoid",
-    "oracle",
-    "supervised",
-)
-"""Table I's rows: the zero costmap (the floor) first, then the paper's order, the oracle and the
-supervised ceiling last: occupancy is riskmap's baseline (threshold fit on the training split),
-occupancy_fixed the authors' (0.5 m)."""
-
-SUPERVISED_LABEL = "supervised (ceiling, sees the truth)"
-"""How the supervised row (``riskmap.costmaps.supervised``) is named everywhere: fit on the
-training split's true cost, which IRL never sees, it is a ceiling, never a competitor."""
-
-ROW_LABELS: dict[str, str] = {
-    "zero": "zero (floor: goal cost only)",
-    "oracle": "oracle (true cost)",
-    "supervised": SUPERVISED_LABEL,
-}
-"""How a row is named in Markdown and the report where it is not its method."""
-
-PAIRED_REFERENCES: tuple[str, ...] = ("zero", "occupancy", "occupancy_fixed")
-"""The rows every learned row is compared with, paired on the test samples."""
-
-LEARNED_ROWS: tuple[str, ...] = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
-"""The IRL approximators among ``TABLE_ONE_ROWS``."""
 
 PAPER_MHD_REDUCTION = 0.44
 """The paper's Table I: its best approximator's MHD reduction vs occupancy (fraction)."""
@@ -83,63 +64,6 @@ PAPER_SECONDS_PER_SAMPLE: dict[str, float] = {
     "Zhang et al. 2018 (value iteration on a grid)": 2.0,
 }
 """The paper's Table II [s per training sample]."""
-
-VI_ALGO = "vi"
-"""The ``algo`` of a run trained with the value-iteration baseline."""
-
-NU_TOLERANCE = 1e-9
-"""Two risk levels closer than this are the same."""
-
-
-def table_one(
-    evaluations: Sequence[dict[str, Any]], nu: float = 0.0, seed: int = 0
-) -> dict[str, Any]:
-    """Table I: per method, the mean +- std over seeds of each evaluation's mean MHD [m], its 95%
-    bootstrap interval, and (``paired``) each learned row's paired difference to the zero and
-    occupancy rows.
-
-    Learned evaluations are grouped by ``settings["model"]`` and kept only at risk level ``nu``;
-    the other methods (which ignore nu) are kept at ``nu`` if any are, else at any nu.
-    ValueError if the kept evaluations were made on different test splits. seed: of the
-    bootstrap generator.
-    """
-    groups: dict[str, list[dict[str, Any]]] = {row: [] for row in TABLE_ONE_ROWS}
-    notes: list[str] = []
-    for evaluation in evaluations:
-        key = row_of(evaluation)
-        if key not in groups:
-            notes.append(f"{_source(evaluation)}: method {key!r} is not a Table I row; skipped")
-            continue
-        groups[key].append(evaluation)
-    for key, members in groups.items():
-        at_nu = [e for e in members if _same_nu(e, nu)]
-        if key in LEARNED_ROWS or at_nu:
-            dropped = len(members) - len(at_nu)
-            if dropped and key in LEARNED_ROWS:
-                notes.append(f"{key}: {dropped} evaluation(s) at another nu than {nu:g} left out")
-            groups[key] = at_nu
-    _check_same_test_split([e for members in groups.values() for e in members])
-    ids = _common_sample_ids([e for members in groups.values() for e in members], notes)
-    rows = [_table_one_row(key, groups[key], ids, seed) for key in TABLE_ONE_ROWS]
-    paired = [
-        _paired_row(key, reference, groups[key], groups[reference], ids, seed)
-        for key in LEARNED_ROWS
-        for reference in PAIRED_REFERENCES
-        if groups[key] and groups[reference]
-    ]
-    headroom = (
-        _paired_row("zero", "oracle", groups["zero"], groups["oracle"], ids, seed)
-        if groups["zero"] and groups["oracle"]
-        else None
-    )
-    return {
-        "nu": nu,
-        "rows": rows,
-        "paired": paired,
-        "headroom": headroom,
-        "level": CONFIDENCE,
-        "notes": notes,
-    }
 
 
 def table_two(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -161,7 +85,7 @@ def table_two(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
             ours.setdefault(str(run.get("model", "unknown")), []).append(run)
     rows = [
         _table_two_row(f"ours ({model})", "ours", members, kinematics=True, dynamics=True)
-        for model, members in sorted(ours.items(), key=lambda item: _model_order(item[0]))
+        for model, members in sorted(ours.items(), key=lambda item: model_order(item[0]))
     ]
     rows.append(_table_two_row("value iteration", "vi", vi, kinematics=False, dynamics=False))
     if not ours:
@@ -174,7 +98,7 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
     occupancy, the fraction of the occupancy-to-oracle gap it closes, and the paper's 44% target.
     """
     rows = {row["method"]: row for row in table_1["rows"]}
-    learned = [rows[k] for k in LEARNED_ROWS if rows[k]["mean_m"] is not None]
+    learned = [rows[k] for k in learned_rows() if rows[k]["mean_m"] is not None]
     occupancy = rows["occupancy"]["mean_m"]
     oracle = rows["oracle"]["mean_m"]
     zero = rows["zero"]["mean_m"] if "zero" in rows else None
@@ -240,7 +164,7 @@ def results(table_1: dict[str, Any]) -> dict[str, Any]:
         f"{occupancy:.3f} m: MHD reduction {100 * reduction:.1f}%, which {verdict} the paper's "
         f">= {100 * PAPER_MHD_REDUCTION:.0f}% target ({_seeds_phrase(best)})"
     )
-    for reference in PAIRED_REFERENCES:
+    for reference in paired_references():
         pair = paired.get((best["method"], reference))
         if pair is not None:
             statements.append(paired_statement(pair))
@@ -321,11 +245,6 @@ def _interval_phrase(pair: dict[str, Any]) -> str:
     return f"zero - oracle {pair['difference_m']:+.3f} m, paired 95% CI {interval}"
 
 
-def row_label(method: str) -> str:
-    """A row's name in Markdown and the report (``ROW_LABELS``, else the method)."""
-    return ROW_LABELS.get(method, method)
-
-
 def build_tables(
     evaluations: Sequence[dict[str, Any]], runs: Sequence[dict[str, Any]], nu: float = 0.0
 ) -> dict[str, Any]:
@@ -338,7 +257,7 @@ def build_tables(
     evaluated = {
         str(PurePath(str(e["source"])).parent)
         for e in evaluations
-        if e.get("method") == "learned" and e.get("source") and _same_nu(e, nu)
+        if _trained(str(e.get("method"))) and e.get("source") and same_nu(e, nu)
     }
     for run in runs:
         if run.get("algo") != VI_ALGO and str(run.get("path")) not in evaluated:
@@ -356,6 +275,12 @@ def build_tables(
             "table_2_seconds_per_sample": PAPER_SECONDS_PER_SAMPLE,
         },
     }
+
+
+def _trained(method: str) -> bool:
+    """Whether evaluations of ``method`` come from a run folder (``Method.needs_run``)."""
+    found = registry.find(method)
+    return found is not None and found.needs_run
 
 
 def render_markdown(tables: dict[str, Any]) -> str:
@@ -435,16 +360,6 @@ def render_markdown(tables: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def row_of(evaluation: dict[str, Any]) -> str:
-    """Table I row of an evaluation: the model kind for a learned method, else the method."""
-    method = str(evaluation.get("method", ""))
-    if method == "learned":
-        settings = evaluation.get("settings", {})
-        model = str(settings.get("model", "learned"))
-        return f"{model} (value iteration)" if settings.get("algo") == VI_ALGO else model
-    return method
-
-
 def run_seconds_per_sample(run: dict[str, Any]) -> float | None:
     """A run's training time per sample [s]: mean over its epochs after the first (or its only
     epoch) of ``ms_per_sample``; None if its log holds none."""
@@ -458,88 +373,6 @@ def run_seconds_per_sample(run: dict[str, Any]) -> float | None:
         return None
     kept = values[1:] if len(values) > 1 else values
     return float(np.mean(kept)) / 1e3
-
-
-def _table_one_row(
-    method: str, members: list[dict[str, Any]], ids: list[str] | None, seed: int
-) -> dict[str, Any]:
-    means = [float(e["mean"]) for e in members]
-    seeds = [e.get("settings", {}).get("train_seed") for e in members]
-    interval = bootstrap_mean_ci(_mhd_matrix(members, ids), seed=seed) if members else None
-    truths = [e["truth"] for e in members if e.get("truth")]
-    return {
-        "method": method,
-        "label": row_label(method),
-        "mean_m": float(np.mean(means)) if means else None,
-        "std_m": float(np.std(means, ddof=1)) if len(means) > 1 else None,
-        "ci95_m": [interval.low, interval.high] if interval is not None else [None, None],
-        "ci_over": ("training seeds and test samples" if len(members) > 1 else "test samples"),
-        "seeds": len(means),
-        "train_seeds": seeds if method in LEARNED_ROWS else [],
-        "per_seed_mean_m": means,
-        "samples": int(members[0]["n"]) if members else 0,
-        "per_sample_std_m": float(np.mean([float(e["std"]) for e in members])) if means else None,
-        "truth": {key: _mean_of(truths, key) for key in ("spearman", "auroc_lethal")}
-        if truths
-        else None,
-        "sources": [_source(e) for e in members],
-    }
-
-
-def _paired_row(
-    method: str,
-    reference: str,
-    members: list[dict[str, Any]],
-    references: list[dict[str, Any]],
-    ids: list[str] | None,
-    seed: int,
-) -> dict[str, Any]:
-    interval: Interval = paired_difference_ci(
-        _mhd_matrix(members, ids), _mhd_matrix(references, ids), seed=seed
-    )
-    return {
-        "method": method,
-        "reference": reference,
-        "difference_m": interval.estimate,
-        "ci95_m": [interval.low, interval.high],
-        "samples": interval.samples,
-        "seeds": len(members),
-        "claim": improvement_claim(interval),
-    }
-
-
-def _common_sample_ids(evaluations: list[dict[str, Any]], notes: list[str]) -> list[str] | None:
-    """The sample ids every evaluation holds, sorted (None: an evaluation has no per_sample)."""
-    sets = [
-        {str(row["sample_id"]) for row in e.get("per_sample", [])}
-        for e in evaluations
-        if e.get("per_sample")
-    ]
-    if not sets or len(sets) < len(evaluations):
-        return None
-    common = set.intersection(*sets)
-    if any(len(s) != len(common) for s in sets):
-        notes.append(
-            f"the evaluations hold different test samples; intervals and paired differences "
-            f"use the {len(common)} they share"
-        )
-    return sorted(common)
-
-
-def _mhd_matrix(members: list[dict[str, Any]], ids: list[str] | None) -> np.ndarray:
-    """[S, N]: each evaluation's per-sample MHD [m] in the order of ids (or its mean only)."""
-    if ids is None or not ids:
-        return np.array([[float(e["mean"])] for e in members])  # [S, 1]: no sample spread
-    rows = []
-    for evaluation in members:
-        by_id = {str(r["sample_id"]): float(r["mhd_m"]) for r in evaluation["per_sample"]}
-        rows.append([by_id[i] for i in ids])
-    return np.array(rows)  # [S, N]
-
-
-def _mean_of(truths: list[dict[str, Any]], key: str) -> float | None:
-    values = [float(t[key]) for t in truths if t.get(key) is not None]
-    return float(np.mean(values)) if values else None
 
 
 def _truth_statements(rows: dict[str, dict[str, Any]], best: dict[str, Any]) -> list[str]:
@@ -585,36 +418,9 @@ def _table_two_row(
     }
 
 
-def _same_nu(evaluation: dict[str, Any], nu: float) -> bool:
-    return abs(float(evaluation["nu"]) - nu) <= NU_TOLERANCE
-
-
-def _check_same_test_split(evaluations: list[dict[str, Any]]) -> None:
-    by_print: dict[str, list[str]] = {}
-    for evaluation in evaluations:
-        fingerprint = evaluation.get("settings", {}).get("data_fingerprint")
-        if fingerprint is not None:
-            by_print.setdefault(str(fingerprint), []).append(_source(evaluation))
-    if len(by_print) > 1:
-        detail = "; ".join(f"{fp}: {', '.join(src)}" for fp, src in by_print.items())
-        raise ValueError(
-            f"the evaluations were made on {len(by_print)} different test splits (by data "
-            f"fingerprint): {detail}; a table compares methods on one split"
-        )
-
-
-def _source(evaluation: dict[str, Any]) -> str:
-    return str(evaluation.get("source") or evaluation.get("settings", {}).get("run") or "?")
-
-
 def _seeds_phrase(row: dict[str, Any]) -> str:
     count = row["seeds"]
     return f"{count} seed" if count == 1 else f"{count} seeds"
-
-
-def _model_order(model: str) -> tuple[int, str]:
-    order = TABLE_ONE_ROWS.index(model) if model in TABLE_ONE_ROWS else len(TABLE_ONE_ROWS)
-    return (order, model)
 
 
 def _yes(flag: bool) -> str:
@@ -623,20 +429,23 @@ def _yes(flag: bool) -> str:
 
 __all__ = [
     "LEARNED_ROWS",
-    "PAIRED_REFERENCES",
+    "NU_TOLERANCE",
     "PAPER_MHD_REDUCTION",
     "PAPER_SECONDS_PER_SAMPLE",
     "PAPER_TABLE_ONE_MHD_M",
-    "ROW_LABELS",
     "SUPERVISED_LABEL",
-    "TABLE_ONE_ROWS",
+    "VI_ALGO",
     "build_tables",
+    "learned_rows",
+    "paired_references",
     "paired_statement",
     "render_markdown",
     "results",
     "row_label",
     "row_of",
+    "rows_using_nu",
     "run_seconds_per_sample",
     "table_one",
+    "table_one_rows",
     "table_two",
 ]

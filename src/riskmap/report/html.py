@@ -89,8 +89,8 @@ def _tables_section(root: Path, out: Path) -> str:
     names = [r["method"] for r in rows]
     means = [r["mean_m"] for r in rows]
     spread = np.array([_interval_bars(r) for r in rows]).T.reshape(2, len(rows))  # [2, rows]
-    colours = [_TABLE_ONE_COLOURS.get(n, _TABLE_ONE_COLOURS["learned"]) for n in names]
-    labels = [_TABLE_ONE_SHORT.get(n, n) for n in names]
+    colours = [_row_method(n).colour for n in names]
+    labels = [_short_label(n) for n in names]
     ax.bar(labels, means, yerr=spread, color=colours, capsize=4)
     ax.tick_params(axis="x", labelrotation=20, labelsize=8)
     ax.set_ylabel("MHD to the expert [m]")
@@ -103,21 +103,17 @@ def _tables_section(root: Path, out: Path) -> str:
     return _section("Tables I and II", body)
 
 
-_TABLE_ONE_COLOURS: dict[str, str] = {
-    "zero": "#555555",
-    "occupancy": "#999999",
-    "occupancy_fixed": "#bbbbbb",
-    "oracle": "#2a9d8f",
-    "supervised": "#8ab17d",
-    "learned": "#e76f51",
-}
-"""Bar colours of Table I: controls in greys and greens, IRL approximators in orange."""
+def _row_method(row: str) -> Any:
+    """The registry method of a Table I row (a learned row is a model kind: ``learned``)."""
+    from riskmap.costmaps import registry
 
-_TABLE_ONE_SHORT: dict[str, str] = {
-    "zero": "zero (floor)",
-    "supervised": "supervised (ceiling,\nsees the truth)",
-}
-"""Bar labels where the row's full label is too long for the axis."""
+    return next((m for m in registry.methods() if row in m.rows), registry.get("learned"))
+
+
+def _short_label(row: str) -> str:
+    """A Table I row's bar label: its method's short label where it has one, else the row."""
+    method = _row_method(row)
+    return method.short_label if row == method.name and method.short_label else row
 
 
 def _interval_bars(row: dict[str, Any]) -> tuple[float, float]:
@@ -207,7 +203,7 @@ def _scene_section(root: Path, out: Path) -> str:
     show(axes[0, 0], features[0, FEATURE_INDEX["height_high"]], "height_high [m] (BEV)")
     occupancy = OccupancyCostmapper().costmap(features)
     show(axes[0, 1], occupancy[0], "occupancy baseline", plan_on(occupancy))
-    oracle = OracleCostmapper().costmap(features, truth=truth)
+    oracle = OracleCostmapper(truth).costmap(features)
     show(axes[0, 2], oracle[0], "true cost (hidden)", plan_on(oracle))
     show(axes[0, 3], features[0, FEATURE_INDEX["diff"]], "diff [m]")
     axes[0, 1].legend(fontsize=7, loc="lower left")
@@ -393,20 +389,17 @@ def _scene_figure(
         settings = drive.get("settings", {})
         if drive["method"] in ("occupancy", "occupancy_fixed"):
             mapper: Any = OccupancyCostmapper(OccupancyConfig(**settings["occupancy"]))
-            truth = None
         elif drive["method"] == "oracle":
-            mapper = OracleCostmapper()
-            truth = torch.from_numpy(world.truth(features.grid)[0][None])
+            mapper = OracleCostmapper(torch.from_numpy(world.truth(features.grid)[0][None]))
         elif drive["method"] == "zero":
-            mapper, truth = ZeroCostmapper(), None
+            mapper = ZeroCostmapper()
         else:
             run = _run_folder(root, Path(settings["run"]))
             if run not in learned:
                 learned[run] = load_learned(run / "checkpoint.pt")
             mapper = learned[run]
-            truth = None
         with torch.no_grad():
-            costmap = mapper.costmap(raw, float(drive["nu"]), truth=truth)
+            costmap = mapper.costmap(raw, float(drive["nu"]))
         costmaps.append((costmap[0].numpy(), features.grid))
     figure = plot_scene(world, drives, costmaps, centre, path)
     return f'<img src="{figure.name}" alt="where the routes part">'
