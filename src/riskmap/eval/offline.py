@@ -159,7 +159,7 @@ def evaluate(
     check_features(costmapper, dataset)
     if costmapper.needs_truth and not dataset.with_truth:
         raise ValueError(
-            f"the {costmapper.method} costmapper needs the true cost: load the test split with "
+            f"the {costmapper.method} needs the true cost: load the test split with "
             f"with_truth=True"
         )
     horizon = dataset.manifest.horizon_steps
