@@ -299,3 +299,17 @@ def test_a_learner_no_better_than_the_floor_is_said_so() -> None:
     assert any("not shown better than the zero costmap" in s for s in out["statements"])
     assert any("no headroom" in s for s in out["statements"])
     assert out["gap_closed_zero_to_oracle"] is None
+
+
+def test_evaluation_records_and_their_json_make_the_same_table() -> None:
+    from riskmap.eval.offline import EvaluationResult
+
+    data = _paper_like()
+    records = [EvaluationResult.from_json(e) for e in data]
+    assert [r.source for r in records] == [e["source"] for e in data]
+    assert "source" not in records[0].to_json()  # where it was read from, not what it holds
+    assert table_one(records) == table_one(data)
+    with pytest.raises(ValueError, match=r"linear-9 is not a riskmap evaluation: it lacks \['n'\]"):
+        table_one(
+            [{k: v for k, v in _evaluation("learned", 1.0, "linear", seed=9).items() if k != "n"}]
+        )

@@ -83,6 +83,9 @@ class EvaluationResult:
     """Quality against the hidden truth, where the split has it: ``spearman`` and
     ``auroc_lethal`` (means over the samples where each is defined, None where none is), the
     counts ``spearman_samples``, ``auroc_samples`` and the ``border_cells`` left out."""
+    source: str | None = None
+    """Where it was read from (a file path; ``from_json`` takes a ``source`` key of the data);
+    not part of ``to_json``."""
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON data (``from_json`` reads it back); ``truth`` only where it was measured."""
@@ -119,6 +122,7 @@ class EvaluationResult:
             settings=dict(data.get("settings", {})),
             ci95_m=tuple(data["ci95_m"]) if data.get("ci95_m") is not None else None,
             truth=dict(data["truth"]) if data.get("truth") is not None else None,
+            source=str(data["source"]) if data.get("source") is not None else None,
         )
 
 
@@ -159,8 +163,7 @@ def evaluate(
     check_features(costmapper, dataset)
     if costmapper.needs_truth and not dataset.with_truth:
         raise ValueError(
-            f"the {costmapper.method} needs the true cost: load the test split with "
-            f"with_truth=True"
+            f"the {costmapper.method} needs the true cost: load the test split with with_truth=True"
         )
     horizon = dataset.manifest.horizon_steps
     config = (mppi_config or MPPIConfig.irl()).with_(horizon=horizon)

@@ -16,6 +16,7 @@ import numpy as np
 
 from riskmap.costmaps import registry
 from riskmap.costmaps.registry import LEARNED_ROWS, SUPERVISED_LABEL
+from riskmap.eval.offline import EvaluationResult
 from riskmap.eval.statistics import (
     CONFIDENCE,
     Interval,
@@ -23,6 +24,17 @@ from riskmap.eval.statistics import (
     improvement_claim,
     paired_difference_ci,
 )
+
+Evaluation = EvaluationResult | dict[str, Any]
+"""An evaluation as the tables take it: the record, or its JSON (``EvaluationResult.to_json``,
+with the ``source`` it was read from)."""
+
+
+def typed(evaluation: Evaluation) -> EvaluationResult:
+    """The ``EvaluationResult`` of an evaluation or its JSON (ValueError naming a bad one)."""
+    if isinstance(evaluation, EvaluationResult):
+        return evaluation
+    return EvaluationResult.from_json(evaluation, source=str(evaluation.get("source", "?")))
 
 
 def table_one_rows() -> tuple[str, ...]:
@@ -56,9 +68,7 @@ NU_TOLERANCE = 1e-9
 """Two risk levels closer than this are the same."""
 
 
-def table_one(
-    evaluations: Sequence[dict[str, Any]], nu: float = 0.0, seed: int = 0
-) -> dict[str, Any]:
+def table_one(evaluations: Sequence[Evaluation], nu: float = 0.0, seed: int = 0) -> dict[str, Any]:
     """Table I: per method, the mean +- std over seeds of each evaluation's mean MHD [m], its 95%
     bootstrap interval, and (``paired``) each learned row's paired difference to the zero and
     occupancy rows.
@@ -71,9 +81,9 @@ def table_one(
     """
     rows_in_order = table_one_rows()
     nu_rows, learned = rows_using_nu(), learned_rows()
-    groups: dict[str, list[dict[str, Any]]] = {row: [] for row in rows_in_order}
+    groups: dict[str, list[EvaluationResult]] = {row: [] for row in rows_in_order}
     notes: list[str] = []
-    for evaluation in evaluations:
+    for evaluation in map(typed, evaluations):
         key = row_of(evaluation)
         if key not in groups:
             notes.append(f"{_source(evaluation)}: method {key!r} is not a Table I row; skipped")
@@ -117,25 +127,26 @@ def row_label(row: str) -> str:
     return method.label if method is not None else row
 
 
-def row_of(evaluation: dict[str, Any]) -> str:
+def row_of(evaluation: Evaluation) -> str:
     """Table I row of an evaluation: the model kind for a method with a row per model kind
     (learned: ``Method.table_rows``), else the method."""
-    method = str(evaluation.get("method", ""))
+    evaluation = typed(evaluation)
+    method = evaluation.method
     found = registry.find(method)
     if found is not None and found.table_rows is not None:
-        settings = evaluation.get("settings", {})
+        settings = evaluation.settings
         model = str(settings.get("model", "learned"))
         return f"{model} (value iteration)" if settings.get("algo") == VI_ALGO else model
     return method
 
 
 def _table_one_row(
-    method: str, members: list[dict[str, Any]], ids: list[str] | None, seed: int, trained: bool
+    method: str, members: list[EvaluationResult], ids: list[str] | None, seed: int, trained: bool
 ) -> dict[str, Any]:
-    means = [float(e["mean"]) for e in members]
-    seeds = [e.get("settings", {}).get("train_seed") for e in members]
+    means = [e.mean for e in members]
+    seeds = [e.settings.get("train_seed") for e in members]
     interval = bootstrap_mean_ci(_mhd_matrix(members, ids), seed=seed) if members else None
-    truths = [e["truth"] for e in members if e.get("truth")]
+    truths = [e.truth for e in members if e.truth]
     return {
         "method": method,
         "label": row_label(method),
@@ -146,8 +157,8 @@ def _table_one_row(
         "seeds": len(means),
         "train_seeds": seeds if trained else [],
         "per_seed_mean_m": means,
-        "samples": int(members[0]["n"]) if members else 0,
-        "per_sample_std_m": float(np.mean([float(e["std"]) for e in members])) if means else None,
+        "samples": members[0].n if members else 0,
+        "per_sample_std_m": float(np.mean([e.std for e in members])) if means else None,
         "truth": {key: _mean_of(truths, key) for key in ("spearman", "auroc_lethal")}
         if truths
         else None,
@@ -158,8 +169,8 @@ def _table_one_row(
 def _paired_row(
     method: str,
     reference: str,
-    members: list[dict[str, Any]],
-    references: list[dict[str, Any]],
+    members: list[EvaluationResult],
+    references: list[EvaluationResult],
     ids: list[str] | None,
     seed: int,
 ) -> dict[str, Any]:
@@ -177,13 +188,9 @@ def _paired_row(
     }
 
 
-def _common_sample_ids(evaluations: list[dict[str, Any]], notes: list[str]) -> list[str] | None:
+def _common_sample_ids(evaluations: list[EvaluationResult], notes: list[str]) -> list[str] | None:
     """The sample ids every evaluation holds, sorted (None: an evaluation has no per_sample)."""
-    sets = [
-        {str(row["sample_id"]) for row in e.get("per_sample", [])}
-        for e in evaluations
-        if e.get("per_sample")
-    ]
+    sets = [{str(row["sample_id"]) for row in e.per_sample} for e in evaluations if e.per_sample]
     if not sets or len(sets) < len(evaluations):
         return None
     common = set.intersection(*sets)
@@ -195,13 +202,13 @@ def _common_sample_ids(evaluations: list[dict[str, Any]], notes: list[str]) -> l
     return sorted(common)
 
 
-def _mhd_matrix(members: list[dict[str, Any]], ids: list[str] | None) -> np.ndarray:
+def _mhd_matrix(members: list[EvaluationResult], ids: list[str] | None) -> np.ndarray:
     """[S, N]: each evaluation's per-sample MHD [m] in the order of ids (or its mean only)."""
     if ids is None or not ids:
-        return np.array([[float(e["mean"])] for e in members])  # [S, 1]: no sample spread
+        return np.array([[e.mean] for e in members])  # [S, 1]: no sample spread
     rows = []
     for evaluation in members:
-        by_id = {str(r["sample_id"]): float(r["mhd_m"]) for r in evaluation["per_sample"]}
+        by_id = {str(r["sample_id"]): float(r["mhd_m"]) for r in evaluation.per_sample}
         rows.append([by_id[i] for i in ids])
     return np.array(rows)  # [S, N]
 
@@ -211,15 +218,15 @@ def _mean_of(truths: list[dict[str, Any]], key: str) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def same_nu(evaluation: dict[str, Any], nu: float) -> bool:
+def same_nu(evaluation: Evaluation, nu: float) -> bool:
     """Whether an evaluation was made at risk level ``nu`` (within ``NU_TOLERANCE``)."""
-    return abs(float(evaluation["nu"]) - nu) <= NU_TOLERANCE
+    return abs(typed(evaluation).nu - nu) <= NU_TOLERANCE
 
 
-def _check_same_test_split(evaluations: list[dict[str, Any]]) -> None:
+def _check_same_test_split(evaluations: list[EvaluationResult]) -> None:
     by_print: dict[str, list[str]] = {}
     for evaluation in evaluations:
-        fingerprint = evaluation.get("settings", {}).get("data_fingerprint")
+        fingerprint = evaluation.settings.get("data_fingerprint")
         if fingerprint is not None:
             by_print.setdefault(str(fingerprint), []).append(_source(evaluation))
     if len(by_print) > 1:
@@ -230,8 +237,8 @@ def _check_same_test_split(evaluations: list[dict[str, Any]]) -> None:
         )
 
 
-def _source(evaluation: dict[str, Any]) -> str:
-    return str(evaluation.get("source") or evaluation.get("settings", {}).get("run") or "?")
+def _source(evaluation: EvaluationResult) -> str:
+    return str(evaluation.source or evaluation.settings.get("run") or "?")
 
 
 def model_order(model: str) -> tuple[int, str]:
@@ -246,6 +253,7 @@ __all__ = [
     "NU_TOLERANCE",
     "SUPERVISED_LABEL",
     "VI_ALGO",
+    "Evaluation",
     "learned_rows",
     "model_order",
     "paired_references",
@@ -255,4 +263,5 @@ __all__ = [
     "same_nu",
     "table_one",
     "table_one_rows",
+    "typed",
 ]

@@ -3,8 +3,10 @@ as pure functions from JSON data to a JSON-ready dict, and its Markdown renderin
 
 Inputs are plain dicts:
 
-- an *evaluation*: ``EvaluationResult.to_json()`` (``riskmap evaluate``); for a learned method
-  its ``settings`` carry ``model`` (the run's model kind), ``train_seed`` and ``run``;
+- an *evaluation*: an ``EvaluationResult`` (``riskmap.eval.offline``) or its JSON
+  (``to_json``, ``riskmap evaluate``), read into the record (``typed``) and used by its fields;
+  for a learned method its ``settings`` carry ``model`` (the run's model kind), ``train_seed``
+  and ``run``;
 - a *run*: ``{"path": str, "model": str, "algo": str, "seed": int | None, "log": [entries]}``,
   where the entries are the run's ``log.jsonl`` lines (each with ``ms_per_sample``) and ``algo``
   is ``"vi"`` for the value-iteration baseline, anything else (default ``"maxent_mppi"``) ours.
@@ -35,6 +37,7 @@ from riskmap.eval.table_one import (
     NU_TOLERANCE,
     SUPERVISED_LABEL,
     VI_ALGO,
+    Evaluation,
     learned_rows,
     model_order,
     paired_references,
@@ -44,6 +47,7 @@ from riskmap.eval.table_one import (
     same_nu,
     table_one,
     table_one_rows,
+    typed,
 )
 
 PAPER_MHD_REDUCTION = 0.44
@@ -246,18 +250,19 @@ def _interval_phrase(pair: dict[str, Any]) -> str:
 
 
 def build_tables(
-    evaluations: Sequence[dict[str, Any]], runs: Sequence[dict[str, Any]], nu: float = 0.0
+    evaluations: Sequence[Evaluation], runs: Sequence[dict[str, Any]], nu: float = 0.0
 ) -> dict[str, Any]:
     """Both tables and the results, as JSON-ready data (``render_markdown`` draws them).
 
     A run of ours with no learned evaluation at ``nu`` beside it (an evaluation whose
     ``source`` lies in the run's folder) gets a note saying so.
     """
-    first = table_one(evaluations, nu)
+    records = [typed(e) for e in evaluations]
+    first = table_one(records, nu)
     evaluated = {
-        str(PurePath(str(e["source"])).parent)
-        for e in evaluations
-        if _trained(str(e.get("method"))) and e.get("source") and same_nu(e, nu)
+        str(PurePath(e.source).parent)
+        for e in records
+        if _trained(e.method) and e.source and same_nu(e, nu)
     }
     for run in runs:
         if run.get("algo") != VI_ALGO and str(run.get("path")) not in evaluated:
