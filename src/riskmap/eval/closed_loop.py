@@ -434,14 +434,15 @@ class _Loop:
         features = mapper.features()
         t1 = time.perf_counter()
         self.stage["mapping"] += t1 - t0
-        mapper = self.costmapper
+        costmapper = self.costmapper
         if self.needs_truth:  # the oracle: made for this map's true cost
             cost, lethal = self.world.truth(features.grid)
             walls = np.where(lethal, np.float32(c.oracle_lethal_cost), cost)
-            mapper = mapper.with_truth(torch.from_numpy(np.asarray(walls, dtype=np.float32)[None]))
+            truth = torch.from_numpy(np.asarray(walls, dtype=np.float32)[None])  # [1, nx, ny]
+            costmapper = costmapper.with_truth(truth)
         with torch.no_grad():
             raw = torch.from_numpy(np.ascontiguousarray(features.data[None], dtype=np.float32))
-            costmap = mapper.costmap(raw, self.nu)
+            costmap = costmapper.costmap(raw, self.nu)
         costmap_np = np.asarray(costmap.detach().cpu().numpy(), dtype=np.float32)
         if not np.all(np.isfinite(costmap_np)):
             raise ValueError(f"the {self.costmapper.name} costmap holds non-finite values")
