@@ -147,3 +147,12 @@ def test_the_built_in_methods_and_what_they_read() -> None:
         registry.get("occupancy").build(context)
     with pytest.raises(ValueError, match="needs --run RUN"):
         registry.get("learned").build(context)
+
+
+def test_the_route_legend_names_a_registered_method_by_its_label(toy: Method) -> None:
+    from riskmap.report.navigation import result_label
+
+    assert result_label({"method": TOY, "nu": 0.0}) == TOY_LABEL
+    assert result_label({"method": "occupancy_fixed", "nu": 0.0}) == "occupancy (0.5 m)"
+    learned = {"method": "learned", "nu": 0.9, "settings": {"model": "linear"}}
+    assert result_label(learned) == "IRL linear CVaR 0.9"

@@ -2,7 +2,7 @@
 
 IRL never sees the truth; this does, so it is no competitor of the learned costmaps. It says how
 much of the true cost the features of one cell can express: Table I's "supervised (ceiling, sees
-the truth)" row (``riskmap.eval.tables.SUPERVISED_LABEL``).
+the truth)" row (``riskmap.costmaps.registry.SUPERVISED_LABEL``).
 
 Training cells are the interior cells (``border_cells`` left out, every ``cell_stride``-th cell)
 of every training sample; the input is the cell's standardized features (the training split's

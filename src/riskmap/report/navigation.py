@@ -55,10 +55,15 @@ FIXED_LABELS: dict[str, str] = {
 
 
 def result_label(result: dict[str, Any]) -> str:
-    """``occupancy``, ``occupancy (0.5 m)``, ``oracle`` or ``IRL <model> CVaR <nu>``."""
+    """``occupancy``, ``occupancy (0.5 m)``, ``oracle``, ``IRL <model> CVaR <nu>``, or the
+    registry label of another method that ignores nu."""
+    from riskmap.costmaps import registry
+
     method = str(result["method"])
     if method in FIXED_LABELS:
         return FIXED_LABELS[method]
+    if not registry.uses_nu(method):
+        return registry.label(method)
     model = result.get("settings", {}).get("model", method)
     return f"IRL {model} CVaR {float(result['nu']):g}"
 
