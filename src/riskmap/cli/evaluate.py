@@ -43,13 +43,14 @@ DEFAULT_ALGO = "maxent_mppi"
 
 
 def add_eval_commands(commands: Any) -> None:
-    """Add evaluate and table to the `riskmap` subparsers."""
+    """Add evaluate and table to the `riskmap` subparsers (``--method``: the registry's
+    methods when they are added)."""
+    from riskmap.costmaps import registry
+
     evaluate = commands.add_parser(
         "evaluate", help="MHD between MPPI plans on a method's costmaps and the expert (Table I)"
     )
     evaluate.add_argument("--data", required=True, type=Path, help="a test split folder")
-    from riskmap.costmaps import registry
-
     evaluate.add_argument(
         "--method",
         default="learned",
