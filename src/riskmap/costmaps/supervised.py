@@ -2,7 +2,7 @@
 
 IRL never sees the truth; this does, so it is no competitor of the learned costmaps. It says how
 much of the true cost the features of one cell can express: Table I's "supervised (ceiling, sees
-the truth)" row (``riskmap.eval.tables.SUPERVISED_LABEL``).
+the truth)" row (``riskmap.costmaps.registry.SUPERVISED_LABEL``).
 
 Training cells are the interior cells (``border_cells`` left out, every ``cell_stride``-th cell)
 of every training sample; the input is the cell's standardized features (the training split's
@@ -90,6 +90,7 @@ class SupervisedCostmapper(Costmapper):
     """Raw features -> the fitted per-cell cost (clamped at 0)."""
 
     name = "supervised"
+    method = "supervised"
 
     def __init__(
         self,
@@ -108,9 +109,7 @@ class SupervisedCostmapper(Costmapper):
         self.config = config
 
     @torch.no_grad()
-    def costmap(
-        self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
-    ) -> torch.Tensor:
+    def costmap(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
         x = self.stats.apply(features).permute(0, 2, 3, 1)  # [B, nx, ny, C]
         if self.mlp is not None:
             cost = self.mlp(x)[..., 0]  # [B, nx, ny]
