@@ -36,7 +36,6 @@ OVER_LIMIT_TODAY: frozenset[str] = frozenset(
         "cli/commands.py",
         "cli/evaluate.py",
         "data/format.py",
-        "eval/closed_loop.py",
         "eval/nav_table.py",
         "eval/tables.py",
     }
@@ -52,6 +51,26 @@ KNOWN_UPWARD: frozenset[tuple[str, str]] = frozenset(
 """Imports that still run up a stage while the architecture step is under way; it only shrinks."""
 
 
+REPORT_MAY_NOT_IMPORT: tuple[str, ...] = (
+    "riskmap.mppi",
+    "riskmap.irl",
+    "riskmap.sim",
+    "riskmap.mapping",
+    "riskmap.costmaps",
+    "torch",
+)
+"""The report only draws: no planner, trainer, simulator, mapper, costmapper (where checkpoints
+are loaded) or torch; what it draws the stages wrote (``riskmap.eval.artifacts``)."""
+REPORT_MAY_NOT_CALL: tuple[str, ...] = (
+    "load_learned",
+    "load_run",
+    "load_checkpoint",
+    "load_state_dict",
+)
+"""Function or method names whose call in report/ would load a checkpoint (``torch.load`` is
+ruled out with the torch import)."""
+
+
 def _module_name(path: Path) -> str:
     parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
     if parts[-1] == "__init__":
@@ -59,8 +78,8 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def _imports(path: Path) -> set[str]:
-    """The riskmap modules ``path`` imports, absolute (relative imports resolved); imports under
+def _imports(path: Path, prefix: str = "riskmap") -> set[str]:
+    """The ``prefix`` modules ``path`` imports, absolute (relative imports resolved); imports under
     ``if TYPE_CHECKING:`` are for the type checker only and do not count."""
     name = _module_name(path)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
@@ -83,7 +102,7 @@ def _imports(path: Path) -> set[str]:
             targets = [alias.name for alias in node.names]
         else:
             continue
-        found |= {t for t in targets if t == "riskmap" or t.startswith("riskmap.")}
+        found |= {t for t in targets if t == prefix or t.startswith(prefix + ".")}
     return found
 
 
@@ -152,3 +171,43 @@ def test_no_source_file_is_over_the_limit(path: Path) -> None:
         assert lines > MAX_LINES, f"{relative} is {lines} lines now: drop it from OVER_LIMIT_TODAY"
         return
     assert lines <= MAX_LINES, f"{relative} has {lines} lines (at most {MAX_LINES}): split it"
+
+
+@pytest.mark.parametrize("path", sorted((PACKAGE / "report").rglob("*.py")), ids=lambda p: p.name)
+def test_the_report_only_draws(path: Path) -> None:
+    imported = _imports(path) | _imports(path, "torch")
+    wrong = sorted(
+        t
+        for t in imported
+        for banned in REPORT_MAY_NOT_IMPORT
+        if t == banned or t.startswith(banned + ".")
+    )
+    assert not wrong, f"report/{path.name} imports {wrong}: write what it needs in a stage"
+    calls = [
+        node.func.attr if isinstance(node.func, ast.Attribute) else getattr(node.func, "id", "")
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+        if isinstance(node, ast.Call)
+    ]
+    loads = sorted({c for c in calls if c in REPORT_MAY_NOT_CALL})
+    assert not loads, f"report/{path.name} calls {loads}: the report loads no checkpoint"
+    assert "checkpoint.pt" not in path.read_text(encoding="utf-8")
+
+
+def test_the_report_check_sees_a_banned_import(tmp_path: Path) -> None:
+    """The check above is not vacuous: a lazy import of the planner inside a function is found."""
+    source = tmp_path / "riskmap" / "report" / "bad.py"
+    source.parent.mkdir(parents=True)
+    source.write_text("def f():\n    from riskmap.mppi import MPPI\n    import torch\n")
+    assert "riskmap.mppi" in _imports_at(source, tmp_path)
+    assert "torch" in _imports_at(source, tmp_path, "torch")
+
+
+def _imports_at(path: Path, root: Path, prefix: str = "riskmap") -> set[str]:
+    """``_imports`` of a file laid out under ``root`` as the package is under PACKAGE.parent."""
+    global PACKAGE
+    saved = PACKAGE
+    PACKAGE = root / "riskmap"
+    try:
+        return _imports(path, prefix)
+    finally:
+        PACKAGE = saved

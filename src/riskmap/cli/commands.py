@@ -213,6 +213,11 @@ def _dataset_stats(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path(args.dir) / "difficulty.png"
     plot_difficulty(dataset_difficulty(args.dir), out)
     print(f"difficulty figure: {out}")
+    from riskmap.eval.scene import write_expert_site
+
+    site = write_expert_site(args.dir)  # the expert's world, drawn under its runs by the report
+    if site is not None:
+        print(f"expert site: {site}")
     if args.json is not None:
         text = json.dumps({**stats, "informativeness": measures}, indent=2) + "\n"
         write_text_atomic(args.json, text)

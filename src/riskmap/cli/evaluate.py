@@ -184,6 +184,10 @@ def _evaluate(args: argparse.Namespace) -> int:
         data["settings"]["costmaps_saved_to"] = str(costmaps_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(path, json.dumps(data, indent=2) + "\n")
+    if args.method == "learned" and has_truth:  # the report's costmap figures of this run
+        from riskmap.eval.scene import write_offline_scene
+
+        write_offline_scene(Path(args.run), Path(args.data), mppi)
     print(json.dumps(summary_of(data) | {"written": str(path)}, indent=2))
     return 0
 

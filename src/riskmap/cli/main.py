@@ -73,9 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _sim_render(args: argparse.Namespace) -> int:
-    from riskmap.report.world import render_world
+    from riskmap.eval.world_view import world_view
+    from riskmap.report.world import plot_world_view
 
-    summary = render_world(args.seed, args.out, preset=args.preset)
+    summary = plot_world_view(world_view(args.seed, preset=args.preset), args.out)
     x, y, _, yaw = summary.pose
     print(
         f"wrote {summary.out}: scan at ({x:.1f}, {y:.1f}) m, yaw {yaw:.2f} rad, "

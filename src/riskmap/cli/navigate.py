@@ -174,10 +174,14 @@ def _navigate(args: argparse.Namespace) -> int:
     summary = {"method": method, "nu": float(args.nu), "course_seed": args.course_seed}
     summary |= {k: v for k, v in result.metrics().items() if k != "stage_wall_s"}
     summary["written"] = str(path)
+    from riskmap.eval.scene import site_of, write_course_artifacts
+
+    site = site_of(world)  # the course's site and where the routes part, for the report
+    summary["artifacts"] = str(write_course_artifacts(out, world, site))
     if not args.no_figure:
         from riskmap.report.navigation import plot_navigation
 
-        figure = plot_navigation(world, [result.to_json()], path.with_suffix(".png"))
+        figure = plot_navigation(site, [result], path.with_suffix(".png"))
         summary["figure"] = str(figure)
     print(json.dumps(summary, indent=2))
     return 0

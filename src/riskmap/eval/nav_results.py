@@ -21,6 +21,11 @@ from riskmap.io import write_text_atomic
 
 NAVIGATION_FORMAT = 2
 """Version of the JSON ``write_result`` writes."""
+TRAJECTORY_COLUMNS: tuple[str, ...] = ("t", "x", "y", "yaw", "v", "delta", "segment")
+"""Columns of the JSON's ``trajectory.rows``: time [s], x [m], y [m], yaw [rad], speed [m/s],
+steering [rad], autonomous stretch (``from_json`` reads them by these names, in any order)."""
+STATE_COLUMNS: tuple[str, ...] = ("x", "y", "yaw", "v", "delta")
+"""The columns of ``NavigationResult.states``, in order."""
 
 
 @dataclass
@@ -121,6 +126,76 @@ class NavigationResult:
             "stage_wall_s": self.stage_wall_s,
         }
 
+    def column(self, name: str) -> np.ndarray:
+        """One trajectory column [N] by name (``TRAJECTORY_COLUMNS``: t, x, y, yaw, v, delta,
+        segment)."""
+        if name == "t":
+            return self.times
+        if name == "segment":
+            return self.segments
+        if name not in STATE_COLUMNS:
+            raise ValueError(f"unknown trajectory column {name!r}; valid: {TRAJECTORY_COLUMNS}")
+        return self.states[:, STATE_COLUMNS.index(name)]
+
+    @property
+    def xy(self) -> np.ndarray:
+        """float64 [N, 2] the logged positions [m]."""
+        return self.states[:, :2]
+
+    @classmethod
+    def from_json(cls, data: Any) -> NavigationResult:
+        """The result ``to_json`` wrote (format ``NAVIGATION_FORMAT``). The trajectory's columns
+        are read by name; the course comes back without its routes (the JSON keeps none) and the
+        timing from the saved metrics. ValueError naming what is missing or malformed."""
+        if not isinstance(data, dict):
+            kind = type(data).__name__
+            raise ValueError(f"a navigation result must be a JSON object, got {kind}")
+        missing = [k for k in ("method", "nu", "course", "metrics", "trajectory") if k not in data]
+        if missing:
+            raise ValueError(f"navigation result lacks {missing} (rerun riskmap navigate)")
+        if data.get("format", NAVIGATION_FORMAT) != NAVIGATION_FORMAT:
+            raise ValueError(
+                f"navigation result format {data.get('format')!r}; this riskmap reads "
+                f"{NAVIGATION_FORMAT} (rerun riskmap navigate)"
+            )
+        columns = list(data["trajectory"].get("columns", []))
+        absent = [c for c in TRAJECTORY_COLUMNS if c not in columns]
+        if absent:
+            raise ValueError(f"navigation trajectory lacks columns {absent} (has {columns})")
+        rows = np.asarray(data["trajectory"]["rows"], dtype=np.float64).reshape(-1, len(columns))
+        by_name = {name: rows[:, columns.index(name)] for name in TRAJECTORY_COLUMNS}
+        m = data["metrics"]
+        course = data["course"]
+        lethal = m.get("min_lethal_distance_m")
+        return cls(
+            method=str(data["method"]),
+            nu=float(data["nu"]),
+            course=Course(
+                world_seed=int(course["world_seed"]),
+                start=np.asarray(course["start"], dtype=np.float64),
+                start_yaw=float(course["start_yaw"]),
+                waypoints=np.asarray(course["waypoints"], dtype=np.float64).reshape(-1, 2),
+                routes=(),
+                mix=dict(course.get("mix", {})),
+            ),
+            completed=bool(m["completed"]),
+            interventions=[_intervention(i) for i in data.get("interventions", [])],
+            waypoints_reached=int(m["waypoints_reached"]),
+            autonomous_distance_m=float(m["autonomous_distance_m"]),
+            autonomous_time_s=float(m["autonomous_time_s"]),
+            tall_grass_distance_m=float(m["tall_grass_distance_m"]),
+            hidden_risk_distance_m=float(m["hidden_risk_distance_m"]),
+            true_cost_integral=float(m["true_cost_integral"]),
+            min_lethal_distance_m=math.inf if lethal is None else float(lethal),
+            teleop_distance_m=float(m["teleop_distance_m"]),
+            wall_s=float(m["wall_s"]),
+            stage_wall_s={k: float(v) for k, v in m.get("stage_wall_s", {}).items()},
+            times=by_name["t"],
+            states=np.stack([by_name[c] for c in STATE_COLUMNS], axis=1),
+            segments=by_name["segment"].astype(np.int32),
+            settings=dict(data.get("settings", {})),
+        )
+
     def to_json(self) -> dict[str, Any]:
         return {
             "format": NAVIGATION_FORMAT,
@@ -130,7 +205,7 @@ class NavigationResult:
             "course": self.course.to_json(),
             "interventions": [asdict(i) for i in self.interventions],
             "trajectory": {
-                "columns": ["t", "x", "y", "yaw", "v", "delta", "segment"],
+                "columns": list(TRAJECTORY_COLUMNS),
                 "rows": [
                     [round(float(t), 3), *(round(float(v), 4) for v in s), int(g)]
                     for t, s, g in zip(self.times, self.states, self.segments, strict=True)
@@ -138,6 +213,23 @@ class NavigationResult:
             },
             "settings": self.settings,
         }
+
+
+def _intervention(data: dict[str, Any]) -> Intervention:
+    """An ``Intervention`` from its ``asdict`` (xy pairs back to tuples)."""
+    pairs = ("xy", "vehicle_xy", "landing_xy")
+    return Intervention(**{k: (tuple(v) if k in pairs else v) for k, v in data.items()})
+
+
+def read_result(path: str | Path) -> NavigationResult:
+    """The ``NavigationResult`` in the JSON file ``path``; ValueError naming the file."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        return NavigationResult.from_json(data)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as error:
+        raise ValueError(f"cannot read navigation result {path}: {error}") from error
+    except ValueError as error:
+        raise ValueError(f"{path}: {error}") from error
 
 
 def write_result(result: NavigationResult, path: str | Path) -> Path:

@@ -5,25 +5,25 @@ The pieces, one concept per module (this one re-exports their public names):
 - ``riskmap.eval.course``: the course (waypoints through a held-out world), its hazards and routes.
 - ``riskmap.eval.safety``: the safety driver, a documented proxy of a human one.
 - ``riskmap.eval.exposure``: risk exposure along the driven path, on the hidden ground truth.
-- ``riskmap.eval.closed_loop``: ``NavigationConfig`` and ``navigate``, the lidar -> mapper ->
-  costmap -> MPPI -> vehicle loop.
+- ``riskmap.eval.nav_config``: ``NavigationConfig`` (course, sensor, map, planner, clock, safety
+  driver), its presets and ``from_json``.
+- ``riskmap.eval.closed_loop``: ``navigate``, the lidar -> mapper -> costmap -> MPPI -> vehicle
+  loop.
 - ``riskmap.eval.nav_results``: ``NavigationResult``, its JSON and file name.
 - ``riskmap.eval.nav_table``: Table III over courses, with paired statistics and the claims.
 """
 
 from __future__ import annotations
 
-from riskmap.eval.closed_loop import (
+from riskmap.eval.closed_loop import footprint_costmap, navigate, planner_goal
+from riskmap.eval.exposure import HIDDEN_RISK_LEVEL, Exposure, ExposureMap
+from riskmap.eval.nav_config import (
     LOG_EVERY_STEPS,
     NAVIGATION_PRESETS,
     SCAN_INDEX_STRIDE,
     NavigationConfig,
     Progress,
-    footprint_costmap,
-    navigate,
-    planner_goal,
 )
-from riskmap.eval.exposure import HIDDEN_RISK_LEVEL, Exposure, ExposureMap
 from riskmap.eval.nav_results import (
     NAVIGATION_FORMAT,
     NavigationResult,

@@ -6,64 +6,34 @@ its start (square) and end (triangle), and beside it the speed of each run over 
 path is the first second of each of its samples (samples are one second apart) and the whole
 window of its last, so it is what the expert drove, not a plan (a run's first second before its
 first sample is not shown). Only simulated splits (``source`` ``sim:world=...``) have a world to
-draw; for others it returns None.
+draw; for others it returns None. The site is the ``Site`` record ``riskmap dataset stats`` wrote
+into the split (``riskmap.eval.scene.write_expert_site``); nothing is generated here.
 """
 
 from __future__ import annotations
 
-import re
-from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from riskmap.eval.artifacts import Site, expert_runs
 from riskmap.report.navigation import VIEW_MARGIN_M, agg_pyplot, draw_site, save_figure
 
-_SIM_SOURCE = re.compile(r"^sim:world=(\d+):run=(\d+)$")
 
-
-def expert_runs(split: Any) -> tuple[int, dict[int, np.ndarray]] | None:
-    """(world seed, run -> states [N, 5] (x, y, yaw, v, delta) every dt) of the first world of
-    ``split`` (a ``DrivingDataset``), or None when its samples are not simulated. Samples must be
-    one second apart (``riskmap simulate``'s default)."""
-    steps = round(1.0 / split.manifest.dt_s)  # states per second
-    parts: dict[int, list[tuple[float, np.ndarray]]] = defaultdict(list)
-    seed = None
-    for info in split.infos():
-        match = _SIM_SOURCE.match(str(info.get("source", "")))
-        if match is None:
-            return None
-        world, run = int(match.group(1)), int(match.group(2))
-        seed = world if seed is None else seed
-        if world == seed:
-            parts[run].append((float(info["time_s"]), np.asarray(info["expert"])))
-    if seed is None:
-        return None
-    runs = {}
-    for run, samples in parts.items():
-        windows = [states for _, states in sorted(samples, key=lambda x: x[0])]
-        runs[run] = np.vstack([w[:steps] for w in windows[:-1]] + [windows[-1]])
-    return seed, runs
-
-
-def plot_expert_runs(split: Any, out: str | Path) -> Path | None:
-    """Draw the expert's runs of the first world of ``split`` into the PNG ``out``."""
-    from riskmap.experiments.generate import SimulationConfig
-    from riskmap.sim.world import World
-
+def plot_expert_runs(split: Any, site: Site, out: str | Path) -> Path | None:
+    """Draw the expert's runs of the first world of ``split`` (a ``DrivingDataset``) over
+    ``site`` (that world's) into the PNG ``out``; None when the split is not simulated or the
+    site is another world's."""
     found = expert_runs(split)
-    settings = split.manifest.settings
-    preset = settings.get("preset") if isinstance(settings, dict) else None
-    if found is None or preset is None:
+    if found is None or found[0] != site.world_seed:
         return None
     seed, runs = found
-    world = World.generate(seed, SimulationConfig.from_preset(str(preset)).world)
     plt = agg_pyplot()
     fig, (ax, speed_ax) = plt.subplots(
         1, 2, figsize=(15, 7.5), dpi=110, gridspec_kw={"width_ratios": [1.25, 1]}
     )
-    draw_site(ax, world)
+    draw_site(ax, site)
     v_max = max(float(r[:, 3].max()) for r in runs.values())
     shown = None
     for states in runs.values():

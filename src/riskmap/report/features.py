@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from riskmap.mapping.features import FEATURE_NAMES, Features
+if TYPE_CHECKING:
+    from riskmap.mapping.features import Features
 
 
 def plot_features(path: str | Path, features: Features, title: str = "") -> None:
-    """A PNG of the 12 layers (3 x 4 panels, x right, y up, world metres)."""
+    """A PNG of the 12 layers (3 x 4 panels, x right, y up, world metres), named by
+    ``features.names``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -16,7 +19,7 @@ def plot_features(path: str | Path, features: Features, title: str = "") -> None
 
     x0, x1, y0, y1 = features.grid.extent
     fig, axes = plt.subplots(3, 4, figsize=(16, 11), constrained_layout=True)
-    for ax, name, layer in zip(axes.ravel(), FEATURE_NAMES, features.data, strict=True):
+    for ax, name, layer in zip(axes.ravel(), features.names, features.data, strict=True):
         im = ax.imshow(layer.T, origin="lower", extent=(x0, x1, y0, y1), cmap="viridis")
         ax.set_title(name)
         fig.colorbar(im, ax=ax, shrink=0.8)

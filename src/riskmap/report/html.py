@@ -15,6 +15,13 @@ over their world and the dataset-difficulty figure; Table III with the paper's c
 per course every method's closed-loop route over the world, and where those routes part, each
 method's costmap there (the paper's Fig. 4 and Fig. 5, left column); per seed-0 learned run, the
 scene's member std beside its terrain class and true cost (``riskmap.report.uncertainty``).
+
+The report only reads and draws: it runs no planner, simulator or mapper and loads no
+checkpoint. What it draws the stages wrote (``riskmap.eval.artifacts``, made by
+``riskmap.eval.scene``): ``RUN/scene.{npz,json}`` (``riskmap evaluate --run``),
+``DIR/navigation/site_course<S>.*`` and ``scene_course<S>.*`` (``riskmap navigate``),
+``DIR/data/train/expert_site.*`` (``riskmap dataset stats``). A figure whose files are missing
+is replaced by a line saying which stage writes them.
 """
 
 from __future__ import annotations
@@ -27,15 +34,23 @@ from typing import Any
 
 import matplotlib
 import numpy as np
-import torch
 
+from riskmap.eval.artifacts import (
+    EXPERT_SITE_STEM,
+    OFFLINE_SCENE_STEM,
+    CourseScene,
+    OfflineScene,
+    Site,
+    course_scene_stem,
+    exists,
+    site_stem,
+)
+from riskmap.eval.nav_results import NavigationResult
 from riskmap.io import write_text_atomic
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-NUS = (-0.9, 0.0, 0.9)
-"""Risk levels shown in the costmap figures."""
 REPORT_NAME = "index.html"
 
 
@@ -60,10 +75,11 @@ def write_report(root: str | Path) -> Path:
 
 
 def _runs(root: Path) -> list[Path]:
+    """The folders under root/runs."""
     runs = root / "runs"
     if not runs.is_dir():
         return []
-    return sorted(p for p in runs.iterdir() if (p / "checkpoint.pt").exists())
+    return sorted(p for p in runs.iterdir() if p.is_dir())
 
 
 def _seed_zero_runs(root: Path) -> list[Path]:
@@ -158,114 +174,97 @@ def _training_section(root: Path, out: Path) -> str:
 
 
 def _scene_section(root: Path, out: Path) -> str:
-    """One test scene: each learned run's costmaps at NUS, the height layer, truth, plans."""
-    from riskmap.costmaps.costmapper import (
-        OccupancyCostmapper,
-        OracleCostmapper,
-        load_learned,
-    )
-    from riskmap.data.dataset import DrivingDataset
-    from riskmap.irl.trainer import _local_problems
-    from riskmap.mapping.features import FEATURE_INDEX
-    from riskmap.mppi import MPPI, MPPIConfig
-
-    runs = _seed_zero_runs(root)
-    test = root / "data" / "test"
-    if not runs or not (test / "manifest.json").exists():
-        return _section("Costmaps by risk level", "<p>Needs a training run and a test split.</p>")
-    data = DrivingDataset(test, normalize=False, with_truth=True)
-    index = _most_curved(data)
-    item = data[index]
-    features = torch.as_tensor(item["features"])[None]
-    truth = torch.as_tensor(item["truth_cost"])[None]
-    grid, x0, goal, expert = _local_problems([item])
-    solver = MPPI(MPPIConfig.irl().with_(horizon=data.manifest.horizon_steps), seed=0)
-    learned = [(run.name, load_learned(run / "checkpoint.pt")) for run in runs]
-    columns = len(NUS) + 1
+    """One test scene: each learned run's costmaps at its nus, the height layer, truth, plans
+    (the offline scenes ``riskmap evaluate --run`` wrote)."""
+    title = "Costmaps by risk level (one test scene)"
+    scenes = [
+        OfflineScene.load(run / OFFLINE_SCENE_STEM)
+        for run in _seed_zero_runs(root)
+        if exists(run / OFFLINE_SCENE_STEM)
+    ]
+    if not scenes:
+        return _section(
+            title, "<p>No scene yet (<code>riskmap evaluate --run RUN</code> writes one).</p>"
+        )
+    first = scenes[0]
+    columns = max(len(first.nus) + 1, 4)
     fig, axes = plt.subplots(
-        len(learned) + 1, columns, figsize=(3.3 * columns, 3.3 * (len(learned) + 1)), squeeze=False
+        len(scenes) + 1, columns, figsize=(3.3 * columns, 3.3 * (len(scenes) + 1)), squeeze=False
     )
-    extent = (0.0, grid.size_m[0], 0.0, grid.size_m[1])
-    expert_xy = expert[0, :, :2].numpy()
 
-    def show(ax: Any, image: Any, title: str, plan: Any | None = None, limits: Any = None) -> None:
+    def show(
+        ax: Any, scene: OfflineScene, image: Any, title: str, plan: Any = None, limits: Any = None
+    ) -> None:
         lo, hi = limits if limits is not None else (None, None)
+        extent = (0.0, scene.size_m[0], 0.0, scene.size_m[1])
         shown = ax.imshow(
             np.asarray(image).T, origin="lower", extent=extent, cmap="magma", vmin=lo, vmax=hi
         )
         fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.02)
-        ax.plot(expert_xy[:, 0], expert_xy[:, 1], color="#4cc9f0", lw=2, label="expert")
+        expert = scene.expert_xy
+        ax.plot(expert[:, 0], expert[:, 1], color="#4cc9f0", lw=2, label="expert")
         if plan is not None:
             ax.plot(plan[:, 0], plan[:, 1], color="#80ff80", lw=1.5, ls="--", label="MPPI plan")
         ax.set_title(title, fontsize=9)
         ax.set_xticks([])
         ax.set_yticks([])
 
-    def plan_on(costmap: torch.Tensor) -> np.ndarray:
-        return np.asarray(solver.solve(x0, goal, costmap, grid, seed=0).best_trajectory[0, :, :2])
-
-    show(axes[0, 0], features[0, FEATURE_INDEX["height_high"]], "height_high [m] (BEV)")
-    occupancy = OccupancyCostmapper().costmap(features)
-    show(axes[0, 1], occupancy[0], "occupancy baseline", plan_on(occupancy))
-    oracle = OracleCostmapper().costmap(features, truth=truth)
-    show(axes[0, 2], oracle[0], "true cost (hidden)", plan_on(oracle))
-    show(axes[0, 3], features[0, FEATURE_INDEX["diff"]], "diff [m]")
+    show(axes[0, 0], first, first.layers["height_high"], "height_high [m] (BEV)")
+    occupancy, occupancy_plan = first.baselines["occupancy"]
+    show(axes[0, 1], first, occupancy, "occupancy baseline", occupancy_plan)
+    oracle, oracle_plan = first.baselines["oracle"]
+    show(axes[0, 2], first, oracle, "true cost (hidden)", oracle_plan)
+    show(axes[0, 3], first, first.layers["diff"], "diff [m]")
     axes[0, 1].legend(fontsize=7, loc="lower left")
-    for row, (name, mapper) in enumerate(learned, start=1):
-        show(axes[row, 0], features[0, FEATURE_INDEX["terrain"]], f"{name}: terrain [m]")
-        costmaps = [mapper.costmap(features, nu) for nu in NUS]
-        limits = (min(float(c.min()) for c in costmaps), max(float(c.max()) for c in costmaps))
-        for col, (nu, costmap) in enumerate(zip(NUS, costmaps, strict=True), start=1):
-            title = f"{name}: CVaR nu = {nu:g} (shared scale)"
-            show(axes[row, col], costmap[0], title, plan_on(costmap), limits)
-    fig.suptitle(f"test sample {item['sample_id']} (80 m x 80 m map, vehicle at the centre)")
+    for ax in axes[0, 4:]:
+        ax.axis("off")
+    for row, scene in enumerate(scenes, start=1):
+        show(axes[row, 0], scene, scene.layers["terrain"], f"{scene.run}: terrain [m]")
+        limits = (float(scene.costmaps.min()), float(scene.costmaps.max()))
+        for col, (nu, costmap, plan) in enumerate(
+            zip(scene.nus, scene.costmaps, scene.plans, strict=True), start=1
+        ):
+            title = f"{scene.run}: CVaR nu = {nu:g} (shared scale)"
+            show(axes[row, col], scene, costmap, title, plan, limits)
+        for ax in axes[row, len(scene.nus) + 1 :]:
+            ax.axis("off")
+    size = f"{first.size_m[0]:.0f} m x {first.size_m[1]:.0f} m"
+    fig.suptitle(f"test sample {first.sample_id} ({size} map, vehicle at the centre)")
     fig.tight_layout()
     figure = out / "scene.png"
     fig.savefig(figure, dpi=100)
     plt.close(fig)
-    spread = _cvar_spread_figure(learned, data, out)
-    body = f'<img src="{figure.name}" alt="scene">' + spread + _member_spread(learned, item, out)
-    return _section("Costmaps by risk level (one test scene)", body)
+    body = f'<img src="{figure.name}" alt="scene">' + _cvar_spread_figure(scenes, out)
+    return _section(title, body + _member_spread(scenes, out))
 
 
-def _member_spread(learned: list[tuple[str, Any]], item: dict[str, Any], out: Path) -> str:
+def _member_spread(scenes: list[OfflineScene], out: Path) -> str:
     """Per learned run, the scene's member std beside its terrain class and true cost."""
     from riskmap.report.uncertainty import plot_member_spread
 
     images = []
-    features = torch.as_tensor(item["features"])[None]
-    terrain = item.get("truth_terrain")
-    for name, mapper in learned:
-        with torch.no_grad():
-            members = mapper.net(mapper.stats.apply(features))[0].numpy()  # [E, nx, ny]
-        if members.shape[0] < 2:
+    for scene in scenes:
+        if scene.members.shape[0] < 2:
             continue
         path = plot_member_spread(
-            members,
-            np.asarray(item["truth_cost"]),
-            None if terrain is None else np.asarray(terrain),
-            out / f"member_spread_{name}.png",
-            item["grid"].resolution,
-            title=f"{name}: where the members disagree, test sample {item['sample_id']}",
+            scene.members,
+            scene.truth_cost,
+            scene.truth_terrain,
+            out / f"member_spread_{scene.run}.png",
+            scene.resolution_m,
+            title=f"{scene.run}: where the members disagree, test sample {scene.sample_id}",
+            terrain_names=scene.terrain_names,
+            novel_class=scene.novel_class,
         )
-        images.append(f'<img src="{path.name}" alt="member spread {html.escape(name)}">')
+        images.append(f'<img src="{path.name}" alt="member spread {html.escape(scene.run)}">')
     return "".join(images)
 
 
-def _cvar_spread_figure(learned: list[tuple[str, Any]], data: Any, out: Path) -> str:
-    """Mean |CVaR_0.9 - CVaR_-0.9| per cell over test maps, per run: how much risk moves cost."""
-    nus = np.linspace(-0.9, 0.9, 7)
+def _cvar_spread_figure(scenes: list[OfflineScene], out: Path) -> str:
+    """Mean cost of the fused costmap over test maps vs nu, per run: how much risk moves cost."""
     fig, ax = plt.subplots(figsize=(6, 3.2))
-    count = min(len(data), 8)
-    for name, mapper in learned:
-        means = []
-        for nu in nus:
-            values = [
-                float(mapper.costmap(torch.as_tensor(data[i]["features"])[None], float(nu)).mean())
-                for i in range(count)
-            ]
-            means.append(np.mean(values))
-        ax.plot(nus, means, marker="o", label=name)
+    for scene in scenes:
+        ax.plot(scene.sweep_nus, scene.sweep_means, marker="o", label=scene.run)
     ax.set_xlabel("risk level nu")
     ax.set_ylabel("mean cost over the map")
     ax.set_title("CVaR sweep: mean cost of the fused costmap vs nu", fontsize=10)
@@ -289,9 +288,14 @@ def _difficulty_section(root: Path, out: Path) -> str:
     train = root / "data" / "train"
     if not (train / "manifest.json").exists():
         return _section(title, "<p>No training split.</p>")
-    runs = plot_expert_runs(DrivingDataset(train, normalize=False), out / "expert_runs.png")
     figure = plot_difficulty(dataset_difficulty(train), out / "difficulty.png")
     images = f'<img src="{Path(figure).name}" alt="difficulty">'
+    if not exists(train / EXPERT_SITE_STEM):
+        stage = "<code>riskmap dataset stats</code>"
+        note = f"<p>No site of the expert's world ({stage} writes it).</p>"
+        return _section(title, note + images)
+    site = Site.load(train / EXPERT_SITE_STEM)
+    runs = plot_expert_runs(DrivingDataset(train, normalize=False), site, out / "expert_runs.png")
     if runs is not None:
         images = f'<img src="{runs.name}" alt="expert runs">' + images
     return _section(title, images)
@@ -339,77 +343,32 @@ def _navigation_section(root: Path, out: Path) -> str:
 
 def _course_figures(root: Path, results: list[dict[str, Any]], out: Path) -> str:
     """Per course: every method's route over the world (occupancy, IRL by nu, oracle); for the
-    first course also the close-up where the routes part, with each method's costmap there."""
-    from riskmap.eval.navigation import NavigationConfig, method_order
-    from riskmap.report.navigation import plot_navigation
-    from riskmap.sim.config import WorldConfig
-    from riskmap.sim.world import World
+    first course also the close-up where the routes part, with each method's costmap there (the
+    site and scene ``riskmap navigate`` wrote beside the drives)."""
+    from riskmap.eval.navigation import method_order
+    from riskmap.report.navigation import plot_navigation, plot_scene
 
+    folder = root / "navigation"
     by_course: dict[int, list[dict[str, Any]]] = {}
     for result in results:
         by_course.setdefault(int(result["course"]["world_seed"]), []).append(result)
     images = []
     for n, (seed, drives) in enumerate(sorted(by_course.items())):
-        config = NavigationConfig.from_preset(str(drives[0].get("settings", {}).get("preset")))
-        world = World.generate(seed, WorldConfig.from_preset(config.course.world_preset))
+        if not exists(site_stem(folder, seed)):
+            images.append(f"<p>Course {seed}: no site (rerun <code>riskmap navigate</code>).</p>")
+            continue
+        site = Site.load(site_stem(folder, seed))
         drives.sort(key=method_order)
-        if n == 0:
-            scene = out / "navigation_scene.png"
-            images.append(_scene_figure(root, world, drives, config, scene))
-        figure = plot_navigation(world, drives, out / f"navigation_course{seed}.png")
+        if n == 0 and exists(course_scene_stem(folder, seed)):
+            scene = CourseScene.load(course_scene_stem(folder, seed))
+            named = {str(d["_file"]): d for d in drives}
+            shown = [named[name] for name in scene.drives if name in named]
+            if len(shown) == len(scene.drives):
+                figure = plot_scene(site, shown, scene, out / "navigation_scene.png")
+                images.append(f'<img src="{figure.name}" alt="where the routes part">')
+        figure = plot_navigation(site, drives, out / f"navigation_course{seed}.png")
         images.append(f'<img src="{figure.name}" alt="routes on course {seed}">')
     return "".join(images)
-
-
-def _run_folder(root: Path, recorded: Path) -> Path:
-    """The run a drive recorded, or the run of that name under root/runs (a moved folder)."""
-    moved = root / "runs" / recorded.name
-    return recorded if (recorded / "checkpoint.pt").exists() or not moved.is_dir() else moved
-
-
-def _scene_figure(
-    root: Path, world: Any, drives: list[dict[str, Any]], config: Any, path: Path
-) -> str:
-    """The paper's Fig. 4 from closed-loop drives: where the routes part, each method's costmap
-    there (as the reference drive, IRL at CVaR 0 if present, mapped it) with its own route."""
-    from riskmap.costmaps.costmapper import (
-        OccupancyCostmapper,
-        OracleCostmapper,
-        ZeroCostmapper,
-        load_learned,
-    )
-    from riskmap.costmaps.occupancy import OccupancyConfig
-    from riskmap.report.navigation import divergence_point, plot_scene, scene_features
-
-    reference = next(
-        (k for k, r in enumerate(drives) if r["method"] == "learned" and float(r["nu"]) == 0.0), 0
-    )
-    centre = divergence_point(drives, reference)
-    features = scene_features(world, drives[reference], centre, config)
-    raw = torch.from_numpy(np.ascontiguousarray(features.data[None], dtype=np.float32))
-    learned: dict[Path, Any] = {}
-    costmaps = []
-    for drive in drives:
-        settings = drive.get("settings", {})
-        if drive["method"] in ("occupancy", "occupancy_fixed"):
-            mapper: Any = OccupancyCostmapper(OccupancyConfig(**settings["occupancy"]))
-            truth = None
-        elif drive["method"] == "oracle":
-            mapper = OracleCostmapper()
-            truth = torch.from_numpy(world.truth(features.grid)[0][None])
-        elif drive["method"] == "zero":
-            mapper, truth = ZeroCostmapper(), None
-        else:
-            run = _run_folder(root, Path(settings["run"]))
-            if run not in learned:
-                learned[run] = load_learned(run / "checkpoint.pt")
-            mapper = learned[run]
-            truth = None
-        with torch.no_grad():
-            costmap = mapper.costmap(raw, float(drive["nu"]), truth=truth)
-        costmaps.append((costmap[0].numpy(), features.grid))
-    figure = plot_scene(world, drives, costmaps, centre, path)
-    return f'<img src="{figure.name}" alt="where the routes part">'
 
 
 def _html_table(header: tuple[str, ...] | list[str], cells: list[list[str]]) -> str:
@@ -418,17 +377,6 @@ def _html_table(header: tuple[str, ...] | list[str], cells: list[list[str]]) -> 
         "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in cells
     )
     return f"<table><tr>{head}</tr>{body}</table>"
-
-
-def _most_curved(data: Any) -> int:
-    """Index of the test sample whose expert turns the most (the most telling scene)."""
-    best, best_turn = 0, -math.inf
-    for i, info in enumerate(data.infos()):
-        yaw = np.unwrap(np.asarray(info["expert"])[:, 2])
-        turn = float(np.abs(np.diff(yaw)).sum())
-        if turn > best_turn:
-            best, best_turn = i, turn
-    return best
 
 
 def _read_json(path: Path) -> Any:
@@ -444,7 +392,8 @@ NAV_RESULT_KEYS = ("method", "nu", "course", "metrics")
 
 
 def _read_nav_result(path: Path) -> dict[str, Any]:
-    """A navigation result; ValueError naming the file if it is damaged or not a result."""
+    """A navigation result's JSON (checked by ``NavigationResult.from_json``) with ``_file``, its
+    file name, added; ValueError naming the file if it is damaged or not a result."""
     data = _read_json(path)
     missing = [k for k in NAV_RESULT_KEYS if not isinstance(data, dict) or k not in data]
     if missing:
@@ -452,7 +401,11 @@ def _read_nav_result(path: Path) -> dict[str, Any]:
             f"{path} is not a riskmap navigation result (it lacks {missing}); rerun "
             f"riskmap navigate for it or remove it"
         )
-    return dict(data)
+    try:
+        NavigationResult.from_json(data)
+    except (ValueError, KeyError, TypeError) as error:
+        raise ValueError(f"{path} is not a readable navigation result: {error}") from error
+    return dict(data) | {"_file": path.name}
 
 
 def _read_jsonl(path: Path) -> list[dict[str, Any]]:

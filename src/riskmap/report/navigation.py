@@ -1,16 +1,16 @@
 """Figures of navigation runs: the routes driven over the world (the paper's Fig. 4 and Fig. 5).
 
-- ``plot_navigation(world, results, out)``: the site from above (class colours, lethal hazard cells
+- ``plot_navigation(site, results, out)``: the site from above (class colours, lethal hazard cells
   in red), the course (start = square, waypoints = yellow stars with their 4 m circles) and, per
   result, the trajectory (one colour per method; a gap at every tele-operated move), its end
   (triangle) and its interventions (X, the landing a small dot): the paper's Fig. 5, left column.
-- ``plot_scene(world, results, costmaps, centre, out)``: the paper's Fig. 4: a close-up where the
-  methods' routes part, and beside it each method's costmap at that spot with its own route on it.
-  ``divergence_point(results)`` finds the spot; ``scene_features`` builds the map there from
-  scans taken along one drive, as the vehicle saw it.
+- ``plot_scene(site, results, scene, out)``: the paper's Fig. 4: a close-up where the methods'
+  routes part, and beside it each method's costmap at that spot with its own route on it (the
+  ``CourseScene`` that ``riskmap navigate`` wrote: ``riskmap.eval.scene``).
 
-Results are the JSON dicts ``riskmap.eval.navigation.NavigationResult.to_json`` writes.
-Matplotlib's Agg backend.
+Only draws: the site (``riskmap.eval.artifacts.Site``) and the scene are read from files, results
+are the JSON dicts ``NavigationResult.to_json`` writes (or the results), their trajectory columns
+read by name (``NavigationResult.from_json``). Matplotlib's Agg backend.
 """
 
 from __future__ import annotations
@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from riskmap.eval.artifacts import CourseScene, Site
+from riskmap.eval.nav_results import NavigationResult
 from riskmap.report.world import CLASS_COLOURS
-from riskmap.sim.config import CLASS_NAMES
 
 METHOD_COLOURS: tuple[str, ...] = (
     "#e41a1c",
@@ -41,9 +41,6 @@ VIEW_MARGIN_M = 15.0
 """The view extends this far beyond the course and trajectories [m]."""
 SCENE_HALF_M = 25.0
 """Half the side of the close-up of ``plot_scene`` [m]."""
-DIVERGENCE_CAP_M = 20.0
-"""``divergence_point`` caps each route-to-route distance here [m] (a route that skipped a stretch
-by tele-operation does not dominate)."""
 HAZARD_RGBA = (0.85, 0.0, 0.0, 1.0)
 FIXED_LABELS: dict[str, str] = {
     "zero": "zero costmap",
@@ -54,133 +51,115 @@ FIXED_LABELS: dict[str, str] = {
 """Legend names of the methods that ignore nu."""
 
 
-def result_label(result: dict[str, Any]) -> str:
+Drive = NavigationResult | dict[str, Any]
+"""A drive as its result or the JSON dict ``NavigationResult.to_json`` wrote."""
+
+
+def as_result(drive: Drive) -> NavigationResult:
+    """The ``NavigationResult`` of a drive (parsed from its JSON if need be)."""
+    return drive if isinstance(drive, NavigationResult) else NavigationResult.from_json(drive)
+
+
+def result_label(result: Drive) -> str:
     """``occupancy``, ``occupancy (0.5 m)``, ``oracle`` or ``IRL <model> CVaR <nu>``."""
-    method = str(result["method"])
-    if method in FIXED_LABELS:
-        return FIXED_LABELS[method]
-    model = result.get("settings", {}).get("model", method)
-    return f"IRL {model} CVaR {float(result['nu']):g}"
+    r = as_result(result)
+    if r.method in FIXED_LABELS:
+        return FIXED_LABELS[r.method]
+    model = r.settings.get("model", r.method)
+    return f"IRL {model} CVaR {float(r.nu):g}"
 
 
 def plot_navigation(
-    world: Any, results: Sequence[dict[str, Any]], out: str | Path, title: str | None = None
+    site: Site, results: Sequence[Drive], out: str | Path, title: str | None = None
 ) -> Path:
-    """Draw ``results`` (same course) over ``world`` into the PNG ``out``; returns its path."""
+    """Draw ``results`` (same course) over ``site`` into the PNG ``out``; returns its path."""
     plt = agg_pyplot()
     if not results:
         raise ValueError("plot_navigation needs at least one result")
-    course = results[0]["course"]
-    waypoints = np.asarray(course["waypoints"], dtype=np.float64)  # [W, 2]
-    start = np.asarray(course["start"], dtype=np.float64)
-    rows = [_rows(r) for r in results]
-    xy = np.vstack([waypoints, start[None], *[r[:, 1:3] for r in rows if len(r)]])
+    drives = [as_result(r) for r in results]
+    course = drives[0].course
+    tracks = [d.xy for d in drives if len(d.xy)]
+    xy = np.vstack([course.waypoints, course.start[None], *tracks])
     lo, hi = xy.min(axis=0) - VIEW_MARGIN_M, xy.max(axis=0) + VIEW_MARGIN_M
 
     fig, ax = plt.subplots(figsize=(12, 9), dpi=120)
-    draw_site(ax, world)
-    _draw_course(ax, results[0], numbered=True)
-    for k, result in enumerate(results):
-        _draw_route(ax, result, METHOD_COLOURS[k % len(METHOD_COLOURS)], legend=True)
+    draw_site(ax, site)
+    _draw_course(ax, drives[0], numbered=True)
+    for k, drive in enumerate(drives):
+        _draw_route(ax, drive, METHOD_COLOURS[k % len(METHOD_COLOURS)], legend=True)
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_title(title or f"course in world {course['world_seed']}")
+    ax.set_title(title or f"course in world {course.world_seed}")
     routes = ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
-    _terrain_legend(ax)
+    _terrain_legend(ax, site)
     ax.add_artist(routes)
     fig.subplots_adjust(left=0.07, right=0.70, top=0.95, bottom=0.07)  # legends on the right
     return save_figure(fig, out, tight=False)
 
 
-def divergence_point(results: Sequence[dict[str, Any]], reference: int = 0) -> np.ndarray:
-    """xy [2] [m] on result ``reference``'s route where the other routes lie farthest from it:
-    per point, the mean over the others of the distance to their nearest point (each capped at
-    ``DIVERGENCE_CAP_M``); the point with the largest mean."""
-    ref = _rows(results[reference])[:, 1:3]
-    others = [_rows(r)[:, 1:3] for k, r in enumerate(results) if k != reference]
-    others = [o for o in others if len(o)]
-    if not others or not len(ref):
-        return ref[len(ref) // 2] if len(ref) else np.zeros(2)
-    gaps = np.mean([np.minimum(cKDTree(o).query(ref)[0], DIVERGENCE_CAP_M) for o in others], axis=0)
-    return ref[int(np.argmax(gaps))]
+def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: str | Path) -> Path:
+    """The paper's Fig. 4 at ``scene.centre``: a close-up of every route over the site, then per
+    result its costmap there (``scene.costmaps``, one per result, same order) with its own route.
 
-
-def scene_features(world: Any, result: dict[str, Any], centre: np.ndarray, config: Any) -> Any:
-    """The feature map the vehicle of ``result`` built at its closest point to ``centre``: the
-    navigation config's mapper over scans at its logged states of the second before."""
-    from riskmap.mapping.rolling import RollingMapper
-    from riskmap.sim.lidar import Lidar
-
-    rows = _rows(result)
-    k = int(np.argmin(np.linalg.norm(rows[:, 1:3] - centre, axis=1)))
-    states = rows[max(0, k - 2 * (config.n_scans - 1)) : k + 1 : 2, 1:4]  # every 0.2 s
-    lidar = Lidar(config.lidar)
-    mapper = RollingMapper(config.map, n_scans=len(states), skip=1)
-    x, y, yaw = rows[k, 1:4]
-    pose = (x, y, float(world.height_at(np.array([x, y]))), yaw)
-    for index, (sx, sy, syaw) in enumerate(states):
-        mapper.add(lidar.scan(world, (sx, sy, None, syaw), index=index).points, pose)
-    return mapper.features()
-
-
-def plot_scene(
-    world: Any,
-    results: Sequence[dict[str, Any]],
-    costmaps: Sequence[tuple[np.ndarray, Any]],
-    centre: np.ndarray,
-    out: str | Path,
-) -> Path:
-    """The paper's Fig. 4 at ``centre`` [2] [m]: a close-up of every route over the site, then
-    per result its costmap ([nx, ny] on the GridSpec given with it) with its own route.
-
-    costmaps: one (costmap, grid) per result, same order. Learned costmaps share one colour scale
-    (so the risk levels compare); occupancy and the true cost have their own.
+    Learned costmaps share one colour scale (so the risk levels compare); occupancy and the true
+    cost have their own.
     """
     plt = agg_pyplot()
+    drives = [as_result(r) for r in results]
+    if len(drives) != len(scene.costmaps):
+        raise ValueError(
+            f"plot_scene needs one costmap per result: {len(drives)} results, "
+            f"{len(scene.costmaps)} costmaps"
+        )
     columns = 3
-    rows = -(-(len(results) + 1) // columns)
+    rows = -(-(len(drives) + 1) // columns)
     fig, grid_axes = plt.subplots(
         rows, columns, figsize=(4.2 * columns, 4.0 * rows + 0.8), dpi=110, squeeze=False
     )
     axes = grid_axes.reshape(-1)
-    lo, hi = np.asarray(centre) - SCENE_HALF_M, np.asarray(centre) + SCENE_HALF_M
+    centre = np.asarray(scene.centre, dtype=np.float64)
+    lo, hi = centre - SCENE_HALF_M, centre + SCENE_HALF_M
     ax = axes[0]
-    draw_site(ax, world)
-    _draw_course(ax, results[0], numbered=False)
-    for k, result in enumerate(results):
-        _draw_route(ax, result, METHOD_COLOURS[k % len(METHOD_COLOURS)], legend=True)
+    draw_site(ax, site)
+    _draw_course(ax, drives[0], numbered=False)
+    for k, drive in enumerate(drives):
+        _draw_route(ax, drive, METHOD_COLOURS[k % len(METHOD_COLOURS)], legend=True)
     ax.set_title("routes (BEV)", fontsize=9)
     handles, labels = ax.get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, framealpha=0.9)
-    learned = [c for (c, _), r in zip(costmaps, results, strict=True) if r["method"] == "learned"]
-    shared = (min(float(c.min()) for c in learned), max(float(c.max()) for c in learned))
-    for k, (result, (costmap, grid)) in enumerate(zip(results, costmaps, strict=True), start=1):
+    learned = [c for c, d in zip(scene.costmaps, drives, strict=True) if d.method == "learned"]
+    shared = (
+        (min(float(c.min()) for c in learned), max(float(c.max()) for c in learned))
+        if learned
+        else (None, None)
+    )
+    for k, (drive, costmap) in enumerate(zip(drives, scene.costmaps, strict=True), start=1):
         ax = axes[k]
-        limits = shared if result["method"] == "learned" else (None, None)
+        limits = shared if drive.method == "learned" else (None, None)
         shown = ax.imshow(
             np.asarray(costmap).T,
             origin="lower",
-            extent=grid.extent,
+            extent=scene.extent,
             cmap="magma",
             vmin=limits[0],
             vmax=limits[1],
         )
         fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.02)
-        _draw_course(ax, result, numbered=False)
-        _draw_route(ax, result, "#4cc9f0", legend=False)
-        ax.set_title(result_label(result), fontsize=9)
-    for ax in axes[len(results) + 1 :]:
+        _draw_course(ax, drive, numbered=False)
+        _draw_route(ax, drive, "#4cc9f0", legend=False)
+        ax.set_title(result_label(drive), fontsize=9)
+    for ax in axes[len(drives) + 1 :]:
         ax.axis("off")
-    for ax in axes[: len(results) + 1]:
+    for ax in axes[: len(drives) + 1]:
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_xticks([])
         ax.set_yticks([])
     fig.suptitle(
         f"where the routes part: ({centre[0]:.0f}, {centre[1]:.0f}) m in world "
-        f"{results[0]['course']['world_seed']}\ncostmaps as the vehicle mapped it there "
+        f"{scene.world_seed}\ncostmaps as the vehicle mapped it there "
         "(learned ones on a shared scale), each with its own route (cyan)",
         fontsize=10,
     )
@@ -198,70 +177,59 @@ def agg_pyplot() -> Any:
     return plt
 
 
-def _rows(result: dict[str, Any]) -> np.ndarray:
-    """[N, 7] t, x, y, yaw, v, delta, segment."""
-    return np.asarray(result["trajectory"]["rows"], dtype=np.float64).reshape(-1, 7)
-
-
-def draw_site(ax: Any, world: Any) -> None:
+def draw_site(ax: Any, site: Site) -> None:
     """The site from above on ax: terrain classes, lethal hazard cells in red, equal axes."""
     from matplotlib.colors import ListedColormap
 
-    from riskmap.eval.course import hazard_map
-
-    extent = world.extent
     ax.imshow(
-        world.classes.T,
+        site.classes.T,
         origin="lower",
-        extent=extent,
+        extent=site.extent,
         cmap=ListedColormap(list(CLASS_COLOURS)),
         vmin=-0.5,
         vmax=len(CLASS_COLOURS) - 0.5,
         interpolation="nearest",
     )
-    hazards = hazard_map(world, 0.0).kind != 0
-    overlay = np.zeros((*hazards.T.shape, 4))
-    overlay[hazards.T] = HAZARD_RGBA
-    ax.imshow(overlay, origin="lower", extent=extent, interpolation="nearest")
+    overlay = np.zeros((*site.hazards.T.shape, 4))
+    overlay[site.hazards.T] = HAZARD_RGBA
+    ax.imshow(overlay, origin="lower", extent=site.extent, interpolation="nearest")
     ax.set_aspect("equal")
 
 
-def _draw_course(ax: Any, result: dict[str, Any], numbered: bool) -> None:
+def _draw_course(ax: Any, drive: NavigationResult, numbered: bool) -> None:
     from matplotlib.patches import Circle
 
-    course = result["course"]
-    waypoints = np.asarray(course["waypoints"], dtype=np.float64)
-    reach = float(result.get("settings", {}).get("safety", {}).get("reach_m", 4.0))
+    waypoints = drive.course.waypoints
+    reach = float(drive.settings.get("safety", {}).get("reach_m", 4.0))
     for w in waypoints:
         ax.add_patch(Circle(tuple(w), reach, fill=False, ec="#d4a800", lw=0.8))
     ax.plot(*waypoints.T, "*", color="#ffd700", mec="k", mew=0.5, ms=14, label="waypoint", zorder=5)
     if numbered:
         for i, w in enumerate(waypoints):
             ax.annotate(str(i), tuple(w), xytext=(5, 5), textcoords="offset points", fontsize=7)
-    ax.plot(*course["start"], "s", color="w", mec="k", ms=9, label="start", zorder=6)
+    ax.plot(*drive.course.start, "s", color="w", mec="k", ms=9, label="start", zorder=6)
 
 
-def _draw_route(ax: Any, result: dict[str, Any], colour: str, legend: bool) -> None:
-    r = _rows(result)
-    if not len(r):
+def _draw_route(ax: Any, drive: NavigationResult, colour: str, legend: bool) -> None:
+    if not len(drive.times):
         return
-    n = sum(1 for i in result["interventions"] if i["counted"])
-    label = f"{result_label(result)} ({n} interventions)" if legend else None
-    for j, seg in enumerate(np.unique(r[:, 6])):
-        part = r[r[:, 6] == seg]
-        ax.plot(part[:, 1], part[:, 2], "-", color=colour, lw=1.4, label=label if j == 0 else None)
-    ax.plot(r[-1, 1], r[-1, 2], "^", color=colour, mec="k", ms=9, zorder=6)
-    for i in result["interventions"]:
-        ax.plot(*i["xy"], "x", color=colour, ms=11, mew=2.5, zorder=7)
-        ax.plot(*i["landing_xy"], ".", color=colour, ms=6, zorder=7)
+    x, y, segments = drive.column("x"), drive.column("y"), drive.column("segment")
+    label = f"{result_label(drive)} ({drive.counted} interventions)" if legend else None
+    for j, seg in enumerate(np.unique(segments)):
+        part = segments == seg
+        ax.plot(x[part], y[part], "-", color=colour, lw=1.4, label=label if j == 0 else None)
+    ax.plot(x[-1], y[-1], "^", color=colour, mec="k", ms=9, zorder=6)
+    for i in drive.interventions:
+        ax.plot(*i.xy, "x", color=colour, ms=11, mew=2.5, zorder=7)
+        ax.plot(*i.landing_xy, ".", color=colour, ms=6, zorder=7)
 
 
-def _terrain_legend(ax: Any) -> None:
+def _terrain_legend(ax: Any, site: Site) -> None:
     from matplotlib.patches import Patch
 
     terrain = [
         Patch(color=colour, label=name.replace("_", " "))
-        for name, colour in zip(CLASS_NAMES, CLASS_COLOURS, strict=True)
+        for name, colour in zip(site.class_names, CLASS_COLOURS, strict=False)
     ]
     terrain.append(Patch(color=HAZARD_RGBA, label="lethal (trunk, rock, slope)"))
     ax.legend(

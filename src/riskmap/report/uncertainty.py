@@ -30,24 +30,25 @@ def plot_member_spread(
     resolution_m: float,
     title: str = "",
     border: int = 10,
+    terrain_names: dict[int, str] | None = None,
+    novel_class: int = -1,
 ) -> Path:
     """members: [E, nx, ny] anchored member costmaps; truth_cost: [nx, ny]; terrain: uint8 class
-    ids [nx, ny] or None (a split made before truth carried terrain); resolution_m [m/cell]."""
+    ids [nx, ny] or None (a split made before truth carried terrain); resolution_m [m/cell];
+    terrain_names: the name of each class id (``riskmap.sim.config.terrain_class_names`` and
+    "outside", as the scene record holds them); novel_class: the id shown as "(novel)"."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch, Rectangle
-
-    from riskmap.sim.config import NOVEL_CLASS, terrain_class_names
-    from riskmap.sim.novel import OUTSIDE_ID
 
     plt = agg_pyplot()
     members = np.asarray(members, dtype=np.float64)
     nx, ny = truth_cost.shape
     extent = (0.0, nx * resolution_m, 0.0, ny * resolution_m)
     fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.3))
-    names = terrain_class_names()
+    names = terrain_names or {}
     if terrain is not None:
         ids = sorted(int(c) for c in np.unique(terrain))
-        colours = [_class_colour(c) for c in ids]
+        colours = [_class_colour(c, novel_class) for c in ids]
         index = np.searchsorted(ids, np.asarray(terrain, dtype=np.int64))
         axes[0].imshow(
             index.T,
@@ -61,8 +62,8 @@ def plot_member_spread(
         handles = [
             Patch(
                 color=colour,
-                label=names.get(c, "outside" if c == OUTSIDE_ID else f"class {c}").replace("_", " ")
-                + (" (novel)" if c == NOVEL_CLASS else ""),
+                label=names.get(c, f"class {c}").replace("_", " ")
+                + (" (novel)" if c == novel_class else ""),
             )
             for c, colour in zip(ids, colours, strict=True)
         ]
@@ -98,10 +99,8 @@ def plot_member_spread(
     return save_figure(fig, out)
 
 
-def _class_colour(class_id: int) -> Any:
-    from riskmap.sim.config import NOVEL_CLASS
-
-    if class_id == NOVEL_CLASS:
+def _class_colour(class_id: int, novel_class: int) -> Any:
+    if class_id == novel_class:
         return NOVEL_COLOUR
     if 0 <= class_id < len(CLASS_COLOURS):
         return CLASS_COLOURS[class_id]
