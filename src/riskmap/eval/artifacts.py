@@ -58,7 +58,8 @@ def write_record(stem: str | Path, kind: str, arrays: dict[str, np.ndarray], met
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
-    np.savez_compressed(buffer, **{k: np.asarray(v) for k, v in arrays.items()})
+    named: dict[str, Any] = {k: np.asarray(v) for k, v in arrays.items()}
+    np.savez_compressed(buffer, **named)
     data = buffer.getvalue()
     write_atomic(stem.with_suffix(".npz"), lambda f: f.write(data))
     header = {"format": ARTIFACT_FORMAT, "kind": kind, "arrays": sorted(arrays), "meta": meta}

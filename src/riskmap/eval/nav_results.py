@@ -218,7 +218,8 @@ class NavigationResult:
 def _intervention(data: dict[str, Any]) -> Intervention:
     """An ``Intervention`` from its ``asdict`` (xy pairs back to tuples)."""
     pairs = ("xy", "vehicle_xy", "landing_xy")
-    return Intervention(**{k: (tuple(v) if k in pairs else v) for k, v in data.items()})
+    fields: dict[str, Any] = {k: (tuple(v) if k in pairs else v) for k, v in data.items()}
+    return Intervention(**fields)
 
 
 def read_result(path: str | Path) -> NavigationResult:
