@@ -162,6 +162,7 @@ def test_a_report_is_drawn_from_hand_made_files(tmp_path: Path, no_compute: None
         assert (out / figure).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", figure
         assert f'src="{figure}"' in page
     assert "Table III" in page and "No training split" in page
+    assert "<h2>Costmaps by risk level (one test scene)</h2>" in page
 
 
 def test_the_scene_of_other_drives_is_not_drawn(tmp_path: Path, no_compute: None) -> None:

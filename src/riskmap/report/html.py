@@ -224,8 +224,8 @@ def _scene_section(root: Path, out: Path) -> str:
         for col, (nu, costmap, plan) in enumerate(
             zip(scene.nus, scene.costmaps, scene.plans, strict=True), start=1
         ):
-            title = f"{scene.run}: CVaR nu = {nu:g} (shared scale)"
-            show(axes[row, col], scene, costmap, title, plan, limits)
+            label = f"{scene.run}: CVaR nu = {nu:g} (shared scale)"
+            show(axes[row, col], scene, costmap, label, plan, limits)
         for ax in axes[row, len(scene.nus) + 1 :]:
             ax.axis("off")
     size = f"{first.size_m[0]:.0f} m x {first.size_m[1]:.0f} m"
