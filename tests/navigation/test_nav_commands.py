@@ -17,8 +17,15 @@ def test_oracle_run_writes_metrics_trajectory_and_figure(tmp_path: Path) -> None
     assert sorted(p.name for p in out.iterdir()) == [
         "nav_oracle_nu0_course1.json",
         "nav_oracle_nu0_course1.png",
+        "scene_course1.json",  # where the routes part and the course's site, for the report
+        "scene_course1.npz",
+        "site_course1.json",
+        "site_course1.npz",
     ]
     data = json.loads((out / "nav_oracle_nu0_course1.json").read_text())
+    scene = json.loads((out / "scene_course1.json").read_text())
+    assert scene["meta"]["drives"] == ["nav_oracle_nu0_course1.json"]
+    assert scene["meta"]["config"] == data["settings"]["config"]  # the drive's, not the preset's
     assert data["method"] == "oracle" and data["settings"]["course_seed"] == 1
     assert data["metrics"]["completed"] and len(data["trajectory"]["rows"]) > 10
     assert _main(["nav-table", str(out), "--out", str(out)]) == 0
