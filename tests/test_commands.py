@@ -66,6 +66,10 @@ def test_dataset_stats_writes_the_difficulty_figure(dataset: Path, tmp_path: Pat
     out = tmp_path / "difficulty.png"
     assert main(["dataset", "stats", str(dataset / "train"), "--out", str(out)]) == 0
     assert out.stat().st_size > 10_000
+    from riskmap.eval.artifacts import Site
+
+    site = Site.load(dataset / "train" / "expert_site")  # the expert's world, for the report
+    assert site.classes.shape == site.hazards.shape and site.class_names[1] == "trail"
 
 
 def test_train_resumes_to_the_same_result(dataset: Path, tmp_path: Path) -> None:

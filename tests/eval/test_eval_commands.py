@@ -104,6 +104,18 @@ def test_learned_evaluation_names_its_run_and_model(evaluated: dict[str, Path]) 
     assert settings["train_seed"] == 0
 
 
+def test_a_learned_evaluation_writes_the_run_s_scene_with_its_mppi(
+    evaluated: dict[str, Path],
+) -> None:
+    from riskmap.eval.artifacts import OfflineScene
+
+    scene = OfflineScene.load(evaluated["run"] / "scene")
+    assert scene.run == "run_linear" and scene.nus == (-0.9, 0.0, 0.9)
+    assert scene.costmaps.shape[0] == 3 and scene.plans.shape[0] == 3
+    settings = json.loads(evaluated["learned"].read_text())["settings"]
+    assert scene.config["mppi"]["num_samples"] == settings["mppi"]["num_samples"]
+
+
 def test_table_renders_from_the_runs_and_json_files(
     evaluated: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

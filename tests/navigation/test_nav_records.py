@@ -79,3 +79,23 @@ def test_the_routes_part_where_the_others_lie_farthest() -> None:
     gaps = divergence_point([ref, far], reference=0)  # all capped: the first point
     assert DIVERGENCE_CAP_M < 100.0
     np.testing.assert_allclose(gaps, [0.0, 0.0])
+
+
+def test_the_course_scene_is_mapped_with_the_config_the_drive_saved(tmp_path) -> None:
+    """A drive made with a 20 m map (not its tiny preset's 40 m) is re-mapped at 20 m."""
+    from riskmap.eval.nav_results import result_filename
+    from riskmap.eval.scene import course_scene
+    from riskmap.sim.config import WorldConfig
+    from riskmap.sim.world import World
+
+    preset = NavigationConfig.tiny()
+    config = replace(preset, map=replace(preset.map, size_m=(20.0, 20.0)))
+    drive = replace(_drive("zero", 0.0, 1.0), settings={"config": asdict(config)})
+    write_result(drive, tmp_path / result_filename("zero", 0.0, 1))
+    scene = course_scene(tmp_path, World.generate(1, WorldConfig.tiny()))
+    assert scene is not None and scene.drives == ("nav_zero_nu0_course1.json",)
+    x0, x1, y0, y1 = scene.extent
+    assert (x1 - x0, y1 - y0) == (20.0, 20.0)  # 40 m had the preset been used
+    assert scene.costmaps.shape == (1, 40, 40)  # 20 m at 0.5 m/cell
+    np.testing.assert_array_equal(scene.costmaps, 0.0)  # the zero costmap
+    assert scene.config["map"]["size_m"] == [20.0, 20.0]
