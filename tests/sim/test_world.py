@@ -146,7 +146,7 @@ def test_height_at_matches_the_vertices_and_refuses_outside_points(tiny_world: W
 
 
 def test_trails_bend_within_a_window_and_brush_lines_them(tiny_world: World) -> None:
-    from riskmap.sim.world import _trail_bends
+    from riskmap.sim.trails import trail_bends as _trail_bends
 
     fine = np.linspace(0.0, 1.0, 961)
     flat = _trail_bends(np.random.default_rng(0), fine, WorldConfig.tiny().replace(trail_bend_m=0))

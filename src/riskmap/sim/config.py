@@ -90,7 +90,7 @@ class WorldConfig:
     """Trails crossing the site from edge to edge (smooth curves); >= 1."""
     trail_bend_m: float = 6.0
     """Standard deviation of a trail's local bends [m]: lateral offsets every 30 m along it
-    (``riskmap.sim.world.TRAIL_BEND_SPACING_M``), so trails turn within a window; >= 0."""
+    (``riskmap.sim.trails.TRAIL_BEND_SPACING_M``), so trails turn within a window; >= 0."""
     trail_half_width_m: float = 1.75
     """Half of a trail's cleared, flattened width [m]."""
     trail_flatten_m: float = 10.0

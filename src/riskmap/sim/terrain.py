@@ -27,6 +27,16 @@ from scipy import ndimage
 COARSE_SAMPLES_PER_WAVELENGTH = 12.0
 """A smooth field of corner wavelength lambda is synthesised at about lambda / 12 spacing and then
 interpolated (bilinear) to the world's cells: its spectrum is negligible past that sampling."""
+MIN_SPECTRAL_CELLS = 8
+"""Fewest lattice points per side a smooth field is synthesised on [cells]."""
+HILL_ORDER = 3.0
+"""Spectral order of the hill relief and its mask [1]: amplitude falling as k^-3 (gentle flanks)."""
+HILL_MASK_SCALE = 2.0
+"""The plains mask's corner wavelength in hill wavelengths [1]: plains larger than single hills."""
+HILL_RAMP_SHARE = 0.3
+"""Share of the area over which the mask rises from 0 (plains) to 1 (full hills) [1]."""
+SLOPE_QUANTILE = 0.995
+"""The quantile of the slope that ``hills`` scales to ``max_slope_deg`` [1]."""
 
 
 def smooth_field(
@@ -41,7 +51,7 @@ def smooth_field(
     lattice when lambda_c spans many cells, then bilinearly interpolated (periodic).
     """
     step = max(1, int(wavelength_m / resolution / COARSE_SAMPLES_PER_WAVELENGTH))
-    m = max(8, math.ceil(n / step))
+    m = max(MIN_SPECTRAL_CELLS, math.ceil(n / step))
     field = _spectral(rng, m, resolution * n / m, wavelength_m, order)
     if m != n:
         field = ndimage.zoom(field, n / m, order=1, mode="grid-wrap", grid_mode=True)
@@ -86,17 +96,18 @@ def hills(
 
     A smooth field of corner ``wavelength_m`` (its spectrum falling as k^-3, so hills have gentle
     flanks and few small bumps) is multiplied by a mask, smooth in [0, 1], that is 0 over about
-    ``flat_share`` of the area (plains) and 1 over the hilliest part; the product is scaled so its
-    99.5th-percentile slope is ``max_slope_deg``.
+    ``flat_share`` of the area (plains) and 1 over the hilliest part (rising over a further
+    ``HILL_RAMP_SHARE``); the product is scaled so its 99.5th-percentile slope
+    (``SLOPE_QUANTILE``) is ``max_slope_deg``.
     """
-    relief = smooth_field(rng, n, resolution, wavelength_m, order=3.0)
-    mask_field = smooth_field(rng, n, resolution, 2.0 * wavelength_m, order=3.0)
+    relief = smooth_field(rng, n, resolution, wavelength_m, order=HILL_ORDER)
+    mask_field = smooth_field(rng, n, resolution, HILL_MASK_SCALE * wavelength_m, order=HILL_ORDER)
     lo = float(np.quantile(mask_field, flat_share))
-    hi = float(np.quantile(mask_field, min(1.0, flat_share + 0.3)))
+    hi = float(np.quantile(mask_field, min(1.0, flat_share + HILL_RAMP_SHARE)))
     s = np.clip((mask_field - lo) / max(hi - lo, 1e-9), 0.0, 1.0)
     height = relief * s * s * (3.0 - 2.0 * s)  # smoothstep: no crease at the plain's edge
     slopes = slope_deg(height, resolution)
-    current = math.tan(math.radians(float(np.quantile(slopes, 0.995))))
+    current = math.tan(math.radians(float(np.quantile(slopes, SLOPE_QUANTILE))))
     wanted = math.tan(math.radians(max_slope_deg))
     return np.asarray(height * (wanted / max(current, 1e-12)))
 

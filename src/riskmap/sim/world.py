@@ -4,19 +4,21 @@
 
 1. **Terrain**: fractal hills (``riskmap.sim.terrain.hills``: slopes from flat plains to about
    ``max_slope_deg``) plus a few centimetres of fine roughness, on the vertices of the world grid.
-2. **Trails**: ``n_trails`` smooth curves (cubic splines through jittered control points) from
-   edge to edge, with local bends of ``trail_bend_m`` every ``TRAIL_BEND_SPACING_M``. Within
-   ``trail_half_width_m`` of a centre line the ground is levelled to the smoothed height of the
-   nearest centre-line point (smooth along) blended with the smoothed terrain
+2. **Trails** (``riskmap.sim.trails``): ``n_trails`` smooth curves (cubic splines through
+   jittered control points) from edge to edge, with local bends of ``trail_bend_m`` every
+   ``TRAIL_BEND_SPACING_M``. Within ``trail_half_width_m`` of a centre line the ground is levelled
+   to the smoothed height of the nearest centre-line point (smooth along) blended with the
+   smoothed terrain
    (``TRAIL_LEVELLING`` of the cross-slope removed); the levelling fades out by
    ``trail_flatten_m``. Trails are clear: no vegetation, trunks or rocks.
 3. **Vegetation classes** per cell from two smooth fields: bushes where a patch field is highest
-   (``class_shares[3]``; the field is raised near trails, ``_brush_along_trails``, so brush lines
-   them), then dirt < low grass < tall grass along a second field by the shares
+   (``class_shares[3]``; the field is raised near trails, ``trails.brush_along_trails``, so
+   brush lines them), then dirt < low grass < tall grass along a second field by the shares
    asked for. Heights and densities vary per cell within the config's ranges from smooth fields.
 4. **Tall grass's hidden risk** in [0, 1] per cell: the normal CDF of a sum of the grass height's
    field (weight 0.45), its density's own field (0.3) and a field the lidar never sees (0.84), so
-   the lidar shows about a quarter of its variance. It sets tall grass's true cost.
+   the lidar shows about a quarter of its variance (``RISK_WEIGHTS``). It sets tall grass's true
+   cost.
 5. **Trees** in forest patches (a third of the site) and a few elsewhere, at least 2.5 m apart and
    off the trails: a trunk (a vertical solid cylinder from 1 m underground into the canopy) and a
    canopy (a solid ellipsoid between ``canopy_bottom_m`` and ``canopy_top_m`` above the ground).
@@ -31,18 +33,24 @@ vegetation volume of a cell is the space between the ground and ground + ``veg_h
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
-from scipy.interpolate import CubicSpline
 
 from riskmap.grid import GridSpec
 from riskmap.sim import config as cfg
 from riskmap.sim import terrain
 from riskmap.sim.config import WorldConfig
+from riskmap.sim.trails import (  # noqa: F401  (named here before the trails had a module)
+    TRAIL_BEND_SPACING_M,
+    TRAIL_BRUSH_M,
+    TRAIL_BRUSH_WEIGHT,
+    TRAIL_LEVELLING,
+    brush_along_trails,
+    level_along_trails,
+    trail_lines,
+)
 
 MIN_TREE_SPACING_M = 2.5
 """Least distance between two trunks [m]."""
@@ -58,21 +66,48 @@ HIDDEN_ROCK_GRASS_FRACTION = 0.7
 """A hidden rock stands at most this fraction of its tall grass's height above the ground."""
 HIDDEN_ROCK_MIN_PROTRUSION_M = 0.25
 """A hidden rock stands at least this high [m] (above the vehicle's clearance, so it is lethal)."""
+M2_PER_HECTARE = 1e4
+"""Square metres in a hectare [m^2/ha] (tree and rock densities are per hectare)."""
 OUTSIDE = -1
 """Class id ``classes_on`` gives grid cells whose centre lies outside the site."""
-TRAIL_BEND_SPACING_M = 30.0
-"""Spacing of a trail's local bends along it [m] (``WorldConfig.trail_bend_m``): a bend every
-30 m turns the trail within a 7.5 s window at trail speed (8-9 m/s, 60-70 m)."""
-TRAIL_BRUSH_WEIGHT = 1.5
-"""Rise of the bush field at a trail [its standard deviations] (``_brush_along_trails``)."""
-TRAIL_BRUSH_M = 12.0
-"""Distance over which that rise fades [m] (e-folding): brush lines a trail for a few tens of
-metres on each side, so leaving a trail costs and its bends are worth following."""
-TRAIL_LEVELLING = 0.6
-"""Share of the terrain's cross-slope a trail removes: its ground is this blend of the nearest
-centre-line height and the smoothed terrain (1 would cut level shelves with steep banks)."""
 ROCK_BURIAL = 0.5
 """A rock's centre lies this fraction of its protrusion below the ground (vertical radius 1.5 p)."""
+ROUGHNESS_WAVELENGTH_M = 3.0
+"""Corner wavelength of the fine ground roughness [m] (``WorldConfig.roughness_m`` its size)."""
+ROUGHNESS_ORDER = 2.0
+"""Spectral order of the roughness field [1] (``terrain.smooth_field``; 2 keeps more small bumps
+than the hills' 3)."""
+PATCH_ORDER = 3.0
+"""Spectral order of the two class fields (bush patches, dirt-to-tall-grass) [1]."""
+GRASS_FIELD_SCALE = 1.5
+"""The dirt-to-tall-grass class field's wavelength in ``WorldConfig.patch_size_m`` [1] (the bush
+field's is 1): grass patches are larger than bush stands."""
+LOW_GRASS_HEIGHT_WAVELENGTH_M = 6.0
+"""Corner wavelength of the field over the low grass's height range [m]."""
+TALL_GRASS_HEIGHT_WAVELENGTHS_M = (10.0, 2.0)
+"""Corner wavelengths of the tall grass height's coarse and fine fields [m]."""
+TALL_GRASS_HEIGHT_WEIGHTS = (0.8, 0.6)
+"""Weights of those two fields in the tall grass height's field [1] (coarse, fine)."""
+TALL_GRASS_FINE_ORDER = 2.0
+"""Spectral order of the tall grass height's fine field [1] (rougher than the coarse one's 3)."""
+BUSH_HEIGHT_WAVELENGTH_M = 4.0
+"""Corner wavelength of the field over the bushes' height range [m]."""
+DENSITY_WAVELENGTH_M = 6.0
+"""Corner wavelength of the tall grass density's own field [m]."""
+DENSITY_WEIGHTS = (0.6, 0.8)
+"""Weights of the tall grass height's field and the density's own field in the density's [1]."""
+RISK_WAVELENGTH_M = 15.0
+"""Corner wavelength of the field of tall grass's risk that the lidar never sees [m]."""
+RISK_WEIGHTS = (0.45, 0.3, 0.84)
+"""Weights [1] of the tall grass height's field, the density's own field and the unseen field in
+the risk's field (risk = normal CDF of the sum): the lidar shows about a quarter of its variance."""
+FOREST_WAVELENGTH_M = 50.0
+"""Corner wavelength of the field whose highest ``FOREST_SHARE`` is forest patch [m]."""
+TREE_CANDIDATES_PER_TREE = 3
+"""Candidate positions drawn per wanted tree [1]; candidates too near a kept trunk are dropped."""
+HIDDEN_ROCK_TOP_MARGIN_M = 0.05
+"""A hidden rock's tallest allowed top stands at least this much above
+``HIDDEN_ROCK_MIN_PROTRUSION_M`` [m] (so short grass still leaves a range to draw from)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -250,35 +285,23 @@ def _generate(seed: int, config: WorldConfig) -> World:
         rng_terrain, n, res, config.hill_wavelength_m, config.max_slope_deg, config.flat_share
     )
     if config.roughness_m > 0:
-        h = h + config.roughness_m * terrain.smooth_field(rng_terrain, n, res, 3.0, order=2.0)
+        h = h + config.roughness_m * terrain.smooth_field(
+            rng_terrain, n, res, ROUGHNESS_WAVELENGTH_M, order=ROUGHNESS_ORDER
+        )
     heights = np.pad(h, ((0, 1), (0, 1)), mode="wrap")
 
     # 2. Trails: centre lines, distance to them, levelling.
-    trails = _trail_lines(rng_trails, config)
-    on_line = np.zeros((n + 1, n + 1), dtype=bool)
-    for line in trails:
-        vij = np.rint((line - np.asarray(grid.origin)) / res).astype(np.int64)
-        on_line[vij[:, 0], vij[:, 1]] = True
-    dist_v, nearest = ndimage.distance_transform_edt(~on_line, return_indices=True)
-    dist_v = dist_v * res  # [m] from each vertex to the nearest centre-line vertex
-    sigma_cells = 0.5 * config.trail_flatten_m / res
-    smooth = ndimage.gaussian_filter(heights, sigma_cells, mode="nearest")
-    level = smooth[nearest[0], nearest[1]]
+    trails = trail_lines(rng_trails, config)
+    heights, dist_c = level_along_trails(heights, trails, grid, config)  # dist_c [n, n] [m]
     hw = config.trail_half_width_m
-    s = np.clip((config.trail_flatten_m - dist_v) / max(config.trail_flatten_m - hw, 1e-9), 0, 1)
-    weight = s * s * (3.0 - 2.0 * s)
-    heights = heights + weight * (
-        TRAIL_LEVELLING * level + (1 - TRAIL_LEVELLING) * smooth - heights
-    )
-    dist_c = 0.25 * (dist_v[:-1, :-1] + dist_v[1:, :-1] + dist_v[:-1, 1:] + dist_v[1:, 1:])
     trail = dist_c <= hw
 
     # 3. Classes and vegetation.
     patch = config.patch_size_m
-    bush_field = _brush_along_trails(
-        terrain.smooth_field(rng_veg, n, res, patch, order=3.0), dist_c
+    bush_field = brush_along_trails(
+        terrain.smooth_field(rng_veg, n, res, patch, order=PATCH_ORDER), dist_c
     )
-    veg_field = terrain.smooth_field(rng_veg, n, res, 1.5 * patch, order=3.0)
+    veg_field = terrain.smooth_field(rng_veg, n, res, GRASS_FIELD_SCALE * patch, order=PATCH_ORDER)
     classes = np.full((n, n), cfg.DIRT, dtype=np.int8)
     off = ~trail
     dirt_share, low_share, tall_share, bush_share = config.class_shares
@@ -292,13 +315,14 @@ def _generate(seed: int, config: WorldConfig) -> World:
     classes[bush] = cfg.BUSH
     classes[trail] = cfg.TRAIL
 
-    z_low = terrain.smooth_field(rng_veg, n, res, 6.0)
-    z_tall = 0.8 * terrain.smooth_field(rng_veg, n, res, 10.0) + 0.6 * terrain.smooth_field(
-        rng_veg, n, res, 2.0, order=2.0
-    )
-    z_bush = terrain.smooth_field(rng_veg, n, res, 4.0)
-    z_dens_own = terrain.smooth_field(rng_veg, n, res, 6.0)
-    z_dens = 0.6 * z_tall + 0.8 * z_dens_own
+    z_low = terrain.smooth_field(rng_veg, n, res, LOW_GRASS_HEIGHT_WAVELENGTH_M)
+    coarse_m, fine_m = TALL_GRASS_HEIGHT_WAVELENGTHS_M
+    z_coarse = terrain.smooth_field(rng_veg, n, res, coarse_m)  # drawn first, then the fine one
+    z_fine = terrain.smooth_field(rng_veg, n, res, fine_m, order=TALL_GRASS_FINE_ORDER)
+    z_tall = TALL_GRASS_HEIGHT_WEIGHTS[0] * z_coarse + TALL_GRASS_HEIGHT_WEIGHTS[1] * z_fine
+    z_bush = terrain.smooth_field(rng_veg, n, res, BUSH_HEIGHT_WAVELENGTH_M)
+    z_dens_own = terrain.smooth_field(rng_veg, n, res, DENSITY_WAVELENGTH_M)
+    z_dens = DENSITY_WEIGHTS[0] * z_tall + DENSITY_WEIGHTS[1] * z_dens_own
     u = terrain.uniform_from_normal
 
     def span(r: tuple[float, float], z: np.ndarray) -> np.ndarray:
@@ -319,17 +343,18 @@ def _generate(seed: int, config: WorldConfig) -> World:
             veg_density[where] = density
 
     # 4. Hidden risk of tall grass.
-    z_hidden = terrain.smooth_field(rng_risk, n, res, 15.0)
-    risk = u(0.45 * z_tall + 0.3 * z_dens_own + 0.84 * z_hidden)
+    z_hidden = terrain.smooth_field(rng_risk, n, res, RISK_WAVELENGTH_M)
+    w_height, w_density, w_hidden = RISK_WEIGHTS
+    risk = u(w_height * z_tall + w_density * z_dens_own + w_hidden * z_hidden)
 
     def ground(xy: np.ndarray) -> np.ndarray:
         return terrain.height_at(heights, grid.origin, res, xy)
 
     # 5. Trees.
-    forest_field = terrain.smooth_field(rng_trees, n, res, 50.0)
+    forest_field = terrain.smooth_field(rng_trees, n, res, FOREST_WAVELENGTH_M)
     forest = forest_field > np.quantile(forest_field, 1.0 - FOREST_SHARE)
     far_from_trail = dist_c > hw + TRAIL_OBJECT_MARGIN_M + config.trunk_radius_m[1]
-    area_ha = config.extent_m**2 / 1e4
+    area_ha = config.extent_m**2 / M2_PER_HECTARE
     n_trees = int(rng_trees.poisson(config.tree_density_per_ha * FOREST_SHARE * area_ha))
     trees = _place_trees(
         rng_trees, config, grid, forest & far_from_trail, far_from_trail, n_trees, ground
@@ -354,55 +379,6 @@ def _generate(seed: int, config: WorldConfig) -> World:
         rocks=rocks,
         trails=tuple(trails),
     )
-
-
-def _trail_lines(rng: np.random.Generator, config: WorldConfig) -> list[np.ndarray]:
-    """Edge-to-edge smooth centre lines, alternately west-east and south-north; [P, 2] each."""
-    length = config.extent_m
-    half = 0.5 * length - 1e-6 * length
-    n_ctrl = max(4, round(length / 40.0))
-    lines = []
-    for k in range(config.n_trails):
-        across = rng.uniform(-0.35, 0.35) * length
-        ends = across + rng.normal(0.0, 0.08 * length, size=2)
-        s = np.linspace(0.0, 1.0, n_ctrl)
-        lateral = ends[0] + (ends[1] - ends[0]) * s + rng.normal(0.0, 0.05 * length, n_ctrl)
-        lateral = np.clip(lateral, -0.45 * length, 0.45 * length)
-        spline = CubicSpline(s, lateral)
-        fine = np.linspace(0.0, 1.0, max(2, round(length / 0.1)))
-        bends = _trail_bends(rng, fine, config)
-        a, b = -half + 2.0 * half * fine, np.clip(spline(fine) + bends, -half, half)
-        line = np.column_stack([a, b]) if k % 2 == 0 else np.column_stack([b, a])
-        if rng.uniform() < 0.5:
-            line = line[::-1]
-        lines.append(_densify(line, 0.1))
-    return lines
-
-
-def _brush_along_trails(bush_field: np.ndarray, dist_m: np.ndarray) -> np.ndarray:
-    """The bush field [n, n] raised by ``TRAIL_BRUSH_WEIGHT`` (in its standard deviations) near
-    the trails, fading as exp(-distance / TRAIL_BRUSH_M); dist_m [n, n] is each cell's distance
-    to the nearest trail centre line [m]. The bush share is unchanged (it is a quantile of this
-    field); bushes just crowd the trails, which are cut through the brush."""
-    return np.asarray(bush_field + TRAIL_BRUSH_WEIGHT * np.exp(-dist_m / TRAIL_BRUSH_M))
-
-
-def _trail_bends(rng: np.random.Generator, fine: np.ndarray, config: WorldConfig) -> np.ndarray:
-    """Local lateral bends [m] of a trail at the fractions ``fine`` [P] of its length: a cubic
-    spline through offsets N(0, trail_bend_m^2) every ``TRAIL_BEND_SPACING_M`` (0 at both ends),
-    so a trail turns within a sample's window, not only over the whole site."""
-    n_ctrl = max(2, round(config.extent_m / TRAIL_BEND_SPACING_M) + 1)
-    offsets = rng.normal(0.0, config.trail_bend_m, n_ctrl)
-    offsets[[0, -1]] = 0.0
-    return np.asarray(CubicSpline(np.linspace(0.0, 1.0, n_ctrl), offsets)(fine))
-
-
-def _densify(line: np.ndarray, step_m: float) -> np.ndarray:
-    """Resample a polyline [P, 2] so consecutive points are at most ``step_m`` apart."""
-    seg = np.hypot(*np.diff(line, axis=0).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)])
-    t = np.linspace(0.0, s[-1], max(2, math.ceil(s[-1] / step_m) + 1))
-    return np.column_stack([np.interp(t, s, line[:, 0]), np.interp(t, s, line[:, 1])])
 
 
 def _sample_cells(
@@ -430,8 +406,8 @@ def _place_trees(
     n_stray = round(STRAY_TREE_SHARE * count)
     candidates = np.concatenate(
         [
-            _sample_cells(rng, grid, forest, 3 * (count - n_stray)),
-            _sample_cells(rng, grid, anywhere, 3 * n_stray),
+            _sample_cells(rng, grid, forest, TREE_CANDIDATES_PER_TREE * (count - n_stray)),
+            _sample_cells(rng, grid, anywhere, TREE_CANDIDATES_PER_TREE * n_stray),
         ]
     )
     candidates = candidates[rng.permutation(len(candidates))]
@@ -451,7 +427,7 @@ def _place_trees(
         xy=xy,
         trunk_radius=rng.uniform(*config.trunk_radius_m, m),
         trunk_bottom=g - TRUNK_DEPTH_M,
-        trunk_top=0.5 * (bottom + top),
+        trunk_top=0.5 * (bottom + top),  # the trunk ends at the canopy's mid-height
         canopy_bottom=bottom,
         canopy_top=top,
         canopy_radius=rng.uniform(*config.canopy_radius_m, m),
@@ -479,7 +455,9 @@ def _place_rocks(
     radius_h = rng.uniform(*config.rock_radius_m, m)
     ij = grid.world_to_cell(xy)
     grass = veg_height[ij[:, 0], ij[:, 1]] if m else np.empty(0)
-    hidden_top = np.maximum(HIDDEN_ROCK_GRASS_FRACTION * grass, HIDDEN_ROCK_MIN_PROTRUSION_M + 0.05)
+    hidden_top = np.maximum(
+        HIDDEN_ROCK_GRASS_FRACTION * grass, HIDDEN_ROCK_MIN_PROTRUSION_M + HIDDEN_ROCK_TOP_MARGIN_M
+    )
     u = rng.uniform(0.0, 1.0, m)
     p_hidden = HIDDEN_ROCK_MIN_PROTRUSION_M + u * (hidden_top - HIDDEN_ROCK_MIN_PROTRUSION_M)
     lo, hi = config.rock_protrusion_m
