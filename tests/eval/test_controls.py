@@ -17,7 +17,7 @@ from riskmap.data.dataset import DrivingDataset
 from riskmap.data.normalization import NormalizationStats
 from riskmap.eval.offline import BATCH_SEED_STRIDE, evaluate
 from riskmap.eval.tables import SUPERVISED_LABEL
-from riskmap.irl.trainer import _local_problems
+from riskmap.irl.trainer import local_problems
 from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
 
@@ -39,7 +39,7 @@ def test_the_zero_costmap_is_all_zeros_and_its_mhd_is_an_mppi_solve_on_zeros(
     result = evaluate(ZeroCostmapper(), test, mppi_config=SMALL, batch_size=4, seed=2)
     assert result.method == "zero" and result.truth is None  # loaded without truth
     batch = [test[i] for i in range(min(4, len(test)))]
-    grid, x0, goal, expert = _local_problems(batch)
+    grid, x0, goal, expert = local_problems(batch)
     zeros = torch.zeros((len(batch), *grid.shape))
     config = SMALL.with_(horizon=test.manifest.horizon_steps)
     solution = MPPI(config).solve(x0, goal, zeros, grid, seed=2 * BATCH_SEED_STRIDE)

@@ -26,7 +26,7 @@ from riskmap.eval.offline import (
     expert_cell_diffs,
     fit_occupancy_config,
 )
-from riskmap.irl.trainer import _local_problems
+from riskmap.irl.trainer import local_problems
 from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
 
@@ -72,7 +72,7 @@ def test_per_sample_mhd_is_that_of_the_seeded_solve_it_describes(tiny: TinyWorld
     costmapper = OracleCostmapper()
     result = evaluate(costmapper, test, mppi_config=SMALL, batch_size=4, seed=3)
     batch = [test[i] for i in range(4, min(8, len(test)))]
-    grid, x0, goal, expert = _local_problems(batch)
+    grid, x0, goal, expert = local_problems(batch)
     truth = torch.stack([s["truth_cost"] for s in batch])
     config = SMALL.with_(horizon=test.manifest.horizon_steps)
     solution = MPPI(config).solve(x0, goal, truth, grid, seed=3 * BATCH_SEED_STRIDE + 1)

@@ -26,6 +26,7 @@ from riskmap.io import write_json_atomic
 
 if TYPE_CHECKING:
     from riskmap.costmaps.networks import Kind
+    from riskmap.data.item import DrivingItem
 
 TARGET_RESNET_MS_PER_SAMPLE = 40.0
 TARGET_ENSEMBLE_CVAR_MS = 50.0
@@ -90,11 +91,12 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def synthetic_samples(count: int, seed: int = 0) -> list[dict[str, Any]]:
+def synthetic_samples(count: int, seed: int = 0) -> list[DrivingItem]:
     """Seeded training samples of the paper's shapes (see the module docstring)."""
     import numpy as np
     import torch
 
+    from riskmap.data.item import DrivingItem
     from riskmap.grid import GridSpec
 
     rng = np.random.default_rng(seed)
@@ -109,17 +111,15 @@ def synthetic_samples(count: int, seed: int = 0) -> list[dict[str, Any]]:
         heading = np.arctan2(np.gradient(y), np.gradient(x))
         expert = np.column_stack([x, y, heading, np.full(75, 40.0 / 7.5), np.zeros(75)])
         samples.append(
-            {
-                "features": torch.from_numpy(features),
-                "expert": torch.from_numpy(expert),
-                "grid": grid,
-            }
+            DrivingItem(
+                features=torch.from_numpy(features), expert=torch.from_numpy(expert), grid=grid
+            )
         )
     return samples
 
 
 def _bench_train_step(
-    kind: Kind, samples: list[dict[str, Any]], repeats: int, algo: str = "mppi"
+    kind: Kind, samples: list[DrivingItem], repeats: int, algo: str = "mppi"
 ) -> dict[str, Any]:
     import numpy as np
 
@@ -160,15 +160,15 @@ def _bench_ensemble(kind: Kind, repeats: int) -> dict[str, Any]:
     return entry
 
 
-def _bench_value_iteration(samples: list[dict[str, Any]], repeats: int) -> dict[str, Any]:
+def _bench_value_iteration(samples: list[DrivingItem], repeats: int) -> dict[str, Any]:
     import torch
 
-    from riskmap.irl.trainer import TrainConfig, _local_problems
+    from riskmap.irl.trainer import TrainConfig, local_problems
     from riskmap.irl.value_iteration import expected_visitation, soft_value_iteration
 
     iterations = TrainConfig().vi_iterations
 
-    grid, x0, goal, _ = _local_problems(samples)
+    grid, x0, goal, _ = local_problems(samples)
     cells = grid.world_to_cell(torch.cat([x0[:, :2], goal]).double())
     costmaps = torch.rand(len(samples), *grid.shape, dtype=torch.float64)
 

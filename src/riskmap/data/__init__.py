@@ -15,6 +15,7 @@ from riskmap.data.format import (
     load_truth,
     read_manifest,
 )
+from riskmap.data.item import DrivingItem, SampleInfo, as_item
 from riskmap.data.normalization import NormalizationStats
 from riskmap.data.writer import DatasetWriter
 
@@ -22,10 +23,13 @@ __all__ = [
     "FORMAT_VERSION",
     "DatasetWriter",
     "DrivingDataset",
+    "DrivingItem",
     "Manifest",
     "NormalizationStats",
     "Sample",
+    "SampleInfo",
     "Truth",
+    "as_item",
     "collate",
     "dataset_difficulty",
     "difficulty",

@@ -1,4 +1,5 @@
-"""``DrivingDataset``: a torch Dataset over one split folder, loading samples lazily."""
+"""``DrivingDataset``: a torch Dataset over one split folder, loading samples lazily as
+``DrivingItem`` records (``riskmap.data.item``); ``collate`` batches them."""
 
 from __future__ import annotations
 
@@ -20,11 +21,12 @@ from riskmap.data.format import (
     sample_path,
     truth_path,
 )
+from riskmap.data.item import DrivingItem, SampleInfo, as_item
 from riskmap.data.normalization import NormalizationStats
 from riskmap.data.validate import expert_off_map
 
 
-class DrivingDataset(Dataset[dict[str, Any]]):
+class DrivingDataset(Dataset[DrivingItem]):
     """The samples of one split folder (see ``riskmap.data.format``), sorted by id.
 
     root: the split folder; ValueError if it or its manifest is missing or damaged.
@@ -35,7 +37,7 @@ class DrivingDataset(Dataset[dict[str, Any]]):
     their feature names differ from the manifest's.
     with_truth: also return each sample's ground truth (``truth_cost``, ``truth_lethal``).
 
-    Each item is a dict:
+    Each item is a ``DrivingItem`` (``riskmap.data.item``):
 
     - ``features``: float32 tensor [C, nx, ny] (standardized and clipped unless normalize=False)
     - ``expert``: float64 tensor [T, 5] (x [m], y [m], yaw [rad], v [m/s], delta [rad]), world
@@ -43,9 +45,9 @@ class DrivingDataset(Dataset[dict[str, Any]]):
     - ``pose``: float64 tensor [4] (x [m], y [m], z [m], yaw [rad]) when the map was made
     - ``grid``: the map's ``GridSpec``
     - ``sample_id`` (str), ``source`` (str), ``time_s`` (float)
-    - ``expert_z``: float64 tensor [T] [m], only if the sample stores it
-    - ``truth_cost`` float32 tensor [nx, ny] and ``truth_lethal`` bool tensor [nx, ny], only if
-      with_truth (ValueError naming the file if it is missing); ``truth_terrain`` uint8 tensor
+    - ``expert_z``: float64 tensor [T] [m], or None if the sample does not store it
+    - ``truth_cost`` float32 tensor [nx, ny] and ``truth_lethal`` bool tensor [nx, ny], set only
+      if with_truth (ValueError naming the file if it is missing); ``truth_terrain`` uint8 tensor
       [nx, ny] (class ids) as well where the truth file holds it
 
     A missing or damaged sample file, or one whose expert starts off its map, raises ValueError
@@ -94,7 +96,7 @@ class DrivingDataset(Dataset[dict[str, Any]]):
     def __len__(self) -> int:
         return len(self.sample_ids)
 
-    def __getitem__(self, index: int) -> dict[str, Any]:
+    def __getitem__(self, index: int) -> DrivingItem:
         sample_id = self.sample_ids[index]
         path = sample_path(self.root, sample_id)
         sample = load_sample(path)
@@ -114,31 +116,31 @@ class DrivingDataset(Dataset[dict[str, Any]]):
         features = torch.from_numpy(sample.features)  # [C, nx, ny] float32
         if self.stats is not None:
             features = self.stats.apply(features)
-        item: dict[str, Any] = {
-            "features": features,
-            "expert": torch.from_numpy(sample.expert),
-            "pose": torch.from_numpy(sample.pose),
-            "grid": sample.grid,
-            "sample_id": sample.sample_id,
-            "source": sample.source,
-            "time_s": sample.time_s,
-        }
-        if sample.expert_z is not None:
-            item["expert_z"] = torch.from_numpy(sample.expert_z)
+        truth: dict[str, torch.Tensor] = {}
         if self.with_truth:
-            truth = load_truth(truth_path(self.root, sample_id))
-            if truth.cost.shape != sample.grid.shape:
+            loaded = load_truth(truth_path(self.root, sample_id))
+            if loaded.cost.shape != sample.grid.shape:
                 raise ValueError(
                     f"truth file {str(truth_path(self.root, sample_id))!r} is over "
-                    f"{truth.cost.shape} cells; its sample's grid is {sample.grid.shape}"
+                    f"{loaded.cost.shape} cells; its sample's grid is {sample.grid.shape}"
                 )
-            item["truth_cost"] = torch.from_numpy(truth.cost)
-            item["truth_lethal"] = torch.from_numpy(truth.lethal)
-            if truth.terrain is not None:
-                item["truth_terrain"] = torch.from_numpy(truth.terrain)
-        return item
+            truth["truth_cost"] = torch.from_numpy(loaded.cost)
+            truth["truth_lethal"] = torch.from_numpy(loaded.lethal)
+            if loaded.terrain is not None:
+                truth["truth_terrain"] = torch.from_numpy(loaded.terrain)
+        return DrivingItem(
+            features=features,
+            expert=torch.from_numpy(sample.expert),
+            grid=sample.grid,
+            sample_id=sample.sample_id,
+            source=sample.source,
+            time_s=sample.time_s,
+            pose=torch.from_numpy(sample.pose),
+            expert_z=None if sample.expert_z is None else torch.from_numpy(sample.expert_z),
+            **truth,
+        )
 
-    def infos(self) -> Iterator[dict[str, Any]]:
+    def infos(self) -> Iterator[SampleInfo]:
         """Each sample's small members (``load_sample_info``), in id order, without features."""
         for sample_id in self.sample_ids:
             yield load_sample_info(sample_path(self.root, sample_id))
@@ -156,15 +158,18 @@ STACKED_KEYS: tuple[str, ...] = (
 """Item keys whose tensors ``collate`` stacks along a new first axis B."""
 
 
-def collate(items: Sequence[dict[str, Any]]) -> dict[str, Any]:
+def collate(items: Sequence[DrivingItem | dict[str, Any]]) -> dict[str, Any]:
     """Batch ``DrivingDataset`` items for a DataLoader (``collate_fn=collate``).
 
-    Stacks the tensors of ``STACKED_KEYS`` (features [B, C, nx, ny], expert [B, T, 5], pose
-    [B, 4], ...) and keeps the rest (``grid``, ``sample_id``, ``source``, ``time_s``) as lists
-    of length B. ValueError if the items disagree on their keys or on a tensor's shape.
+    Returns a dict keyed by the items' set fields (``DrivingItem.keys()``): the tensors of
+    ``STACKED_KEYS`` stacked (features [B, C, nx, ny], expert [B, T, 5], pose [B, 4], ...), the
+    rest (``grid``, ``sample_id``, ``source``, ``time_s``) as lists of length B. Dicts of the
+    same keys are accepted too. ValueError if the items disagree on their keys or on a tensor's
+    shape.
     """
     if not items:
         raise ValueError("items is empty; a batch needs at least one item")
+    items = [dict(item.items()) for item in items]
     keys = set(items[0])
     for item in items[1:]:
         if set(item) != keys:
@@ -188,4 +193,4 @@ def collate(items: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return batch
 
 
-__all__ = ["STACKED_KEYS", "DrivingDataset", "collate"]
+__all__ = ["STACKED_KEYS", "DrivingDataset", "DrivingItem", "SampleInfo", "as_item", "collate"]

@@ -97,7 +97,7 @@ def dataset_difficulty(root: str | Path) -> dict[str, Any]:
     ``window_s``: the length of an expert window, horizon_steps * dt_s [s]."""
     dataset = DrivingDataset(root, normalize=False)
     m = dataset.manifest
-    windows = ((info["expert"], info["expert_z"]) for info in dataset.infos())
+    windows = ((info.expert, info.expert_z) for info in dataset.infos())
     result: dict[str, Any] = difficulty(windows, m.dt_s)
     result["window_s"] = np.asarray(m.horizon_steps * m.dt_s)
     return result

@@ -13,6 +13,7 @@ from typing import IO, Any, TypeVar
 
 import numpy as np
 
+from riskmap.data.item import SampleInfo
 from riskmap.data.layout import FEATURE_DTYPES, SAMPLE_SUFFIX, STATE_DIM
 from riskmap.data.sample import Sample, Truth
 from riskmap.grid import GridSpec
@@ -84,28 +85,28 @@ def load_sample(path: str | Path) -> Sample:
     return _read_sample_file(path, lambda npz, path: _sample_from_npz(npz, path))
 
 
-def load_sample_info(path: str | Path) -> dict[str, Any]:
+def load_sample_info(path: str | Path) -> SampleInfo:
     """The small members of sample file ``path``, without decompressing its features (fast).
 
-    Returns ``sample_id`` (str), ``source`` (str), ``time_s`` (float), ``grid`` (GridSpec),
-    ``pose`` float64 [4], ``expert`` float64 [T, 5] and ``expert_z`` (float64 [T] or None).
-    ValueError naming the file if it is missing or damaged.
+    Returns a ``SampleInfo``: ``sample_id``, ``source``, ``time_s``, ``grid``, ``pose`` float64
+    [4], ``expert`` float64 [T, 5] and ``expert_z`` (float64 [T] or None). ValueError naming the
+    file if it is missing or damaged.
     """
 
-    def read(npz: Any, path: Path) -> dict[str, Any]:
+    def read(npz: Any, path: Path) -> SampleInfo:
         expert = np.asarray(npz["expert"], dtype=np.float64)
         if expert.ndim != 2 or expert.shape[1] != STATE_DIM:
             raise ValueError(f"expert must be [T, {STATE_DIM}], got {list(expert.shape)}")
         expert_z = np.asarray(npz["expert_z"], np.float64) if "expert_z" in npz.files else None
-        return {
-            "sample_id": str(npz["sample_id"]),
-            "source": str(npz["source"]),
-            "time_s": float(npz["time_s"]),
-            "grid": _grid_from_npz(npz),
-            "pose": np.asarray(npz["pose"], dtype=np.float64),
-            "expert": expert,
-            "expert_z": expert_z,
-        }
+        return SampleInfo(
+            sample_id=str(npz["sample_id"]),
+            source=str(npz["source"]),
+            time_s=float(npz["time_s"]),
+            grid=_grid_from_npz(npz),
+            pose=np.asarray(npz["pose"], dtype=np.float64),
+            expert=expert,
+            expert_z=expert_z,
+        )
 
     return _read_sample_file(path, read)
 

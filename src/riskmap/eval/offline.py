@@ -5,7 +5,7 @@ Per test sample: the method's costmap from the sample's raw features (``Costmapp
 risk level nu), one MPPI solve (the irl preset, horizon = the dataset's) from the expert's first
 state to its last position, and the modified Hausdorff distance [m] between the lowest-cost
 sample of that solve and the expert's states. Problems are solved in their own map's frame
-(``riskmap.irl.trainer._local_problems``), B of them per call, each batch with a fixed seed, so
+(``riskmap.irl.trainer.local_problems``), B of them per call, each batch with a fixed seed, so
 an evaluation is reproducible.
 
 The occupancy baseline's height threshold is fit on a *training* split only
@@ -32,6 +32,7 @@ from riskmap.costmaps.costmapper import Costmapper, LearnedCostmapper, Occupancy
 from riskmap.costmaps.cvar import check_nu
 from riskmap.costmaps.occupancy import DIFF, OccupancyConfig, fit_height_threshold
 from riskmap.data.dataset import DrivingDataset
+from riskmap.data.item import DrivingItem
 from riskmap.eval.statistics import (
     TRUTH_BORDER_CELLS,
     bootstrap_mean_ci,
@@ -39,7 +40,7 @@ from riskmap.eval.statistics import (
     truth_auroc_lethal,
     truth_spearman,
 )
-from riskmap.irl.trainer import _local_problems
+from riskmap.irl.trainer import local_problems
 from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
 
@@ -49,7 +50,7 @@ EVALUATION_FORMAT = 1
 BATCH_SEED_STRIDE = 1_000_003
 """Solve seed of batch j under evaluation seed s: s * BATCH_SEED_STRIDE + j."""
 
-CostmapSink = Callable[[Sequence[dict[str, Any]], torch.Tensor, torch.Tensor | None], None]
+CostmapSink = Callable[[Sequence[DrivingItem], torch.Tensor, torch.Tensor | None], None]
 """``on_costmaps(samples, costmaps [B, nx, ny], members [B, E, nx, ny] or None)``."""
 
 
@@ -163,9 +164,9 @@ def evaluate(
     rows: list[dict[str, Any]] = []
     for j, first in enumerate(range(0, len(dataset), batch_size)):
         batch = [dataset[i] for i in range(first, min(first + batch_size, len(dataset)))]
-        features = torch.stack([torch.as_tensor(s["features"]) for s in batch])  # [B, C, nx, ny]
+        features = torch.stack([torch.as_tensor(s.features) for s in batch])  # [B, C, nx, ny]
         truth = (
-            torch.stack([torch.as_tensor(s["truth_cost"]) for s in batch])  # [B, nx, ny]
+            torch.stack([torch.as_tensor(s.truth_cost) for s in batch])  # [B, nx, ny]
             if dataset.with_truth
             else None
         )
@@ -177,14 +178,14 @@ def evaluate(
                 else None
             )
             on_costmaps(batch, costmaps, members)
-        grid, x0, goal, expert = _local_problems(batch)
+        grid, x0, goal, expert = local_problems(batch)
         solution = solver.solve(x0, goal, costmaps, grid, seed=seed * BATCH_SEED_STRIDE + j)
         best = solution.best_trajectory  # [B, T, 5]
         for b, sample in enumerate(batch):
             mhd = modified_hausdorff(best[b], expert[b])
-            row: dict[str, Any] = {"sample_id": sample["sample_id"], "mhd_m": mhd}
+            row: dict[str, Any] = {"sample_id": sample.sample_id, "mhd_m": mhd}
             if truth is not None:
-                cost, lethal = costmaps[b].numpy(), sample["truth_lethal"].numpy()
+                cost, lethal = costmaps[b].numpy(), np.asarray(sample.truth_lethal)
                 row["spearman"] = truth_spearman(cost, truth[b].numpy(), lethal, truth_border)
                 row["auroc_lethal"] = truth_auroc_lethal(cost, lethal, truth_border)
             rows.append(row)
@@ -243,10 +244,10 @@ def expert_cell_diffs(dataset: DrivingDataset) -> np.ndarray:
     values: list[np.ndarray] = []
     for i in range(len(dataset)):
         sample = dataset[i]
-        grid = sample["grid"]
-        cells = grid.world_to_cell(np.asarray(sample["expert"][:, :2]))  # [T, 2]
+        grid = sample.grid
+        cells = grid.world_to_cell(np.asarray(sample.expert[:, :2]))  # [T, 2]
         cells = np.unique(cells[grid.cell_in_bounds(cells)], axis=0)  # [N_i, 2]
-        diff = np.asarray(sample["features"][channel], dtype=np.float64)  # [nx, ny]
+        diff = np.asarray(sample.features[channel], dtype=np.float64)  # [nx, ny]
         values.append(diff[cells[:, 0], cells[:, 1]])
     return np.concatenate(values) if values else np.empty(0)
 

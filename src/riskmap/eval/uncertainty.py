@@ -144,16 +144,16 @@ def uncertainty_metrics(
     has_terrain = True
     for first in range(0, len(dataset), batch_size):
         batch = [dataset[i] for i in range(first, min(first + batch_size, len(dataset)))]
-        features = torch.stack([torch.as_tensor(s["features"]) for s in batch])  # [B, C, nx, ny]
+        features = torch.stack([torch.as_tensor(s.features) for s in batch])  # [B, C, nx, ny]
         with torch.no_grad():
             ensemble = costmapper.net(costmapper.stats.apply(features))  # [B, E, nx, ny]
         for b, sample in enumerate(batch):
             summary = member_summary(ensemble[b])
             for k in keys:
                 pooled[k].append(summary[k])
-            pooled["truth"].append(np.asarray(sample["truth_cost"], dtype=np.float64))
-            pooled["lethal"].append(np.asarray(sample["truth_lethal"], dtype=bool))
-            terrain = sample.get("truth_terrain")
+            pooled["truth"].append(np.asarray(sample.truth_cost, dtype=np.float64))
+            pooled["lethal"].append(np.asarray(sample.truth_lethal, dtype=bool))
+            terrain = sample.truth_terrain
             has_terrain &= terrain is not None
             if terrain is not None:
                 pooled["terrain"].append(np.asarray(terrain))

@@ -333,6 +333,7 @@ def _write_run(
 ) -> None:
     """Scan along the run and write its samples that are not on disk yet."""
     from riskmap.data.format import Sample, Truth
+    from riskmap.data.item import sim_source
     from riskmap.sim.novel import terrain_ids
 
     states = run.states
@@ -359,7 +360,7 @@ def _write_run(
             grid=features.grid,
             expert=expert,
             pose=np.array(scan.pose, dtype=np.float64),
-            source=f"sim:world={world.seed}:run={run_index}",
+            source=sim_source(world.seed, run_index),
             time_s=t * config.expert.dt,
             expert_z=world.height_at(inside),
         )

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal, Protocol
 
@@ -37,6 +37,7 @@ import torch
 from riskmap.costmaps.checkpoint import CHECKPOINT_FORMAT
 from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
+from riskmap.data.item import DrivingItem, as_item
 from riskmap.grid import GridSpec
 from riskmap.irl.optim import MemberAdam
 from riskmap.irl.value_iteration import expected_visitation, soft_value_iteration
@@ -47,9 +48,10 @@ from riskmap.mppi import MPPI, MPPIConfig
 BOOTSTRAP_SEED_TAG = 5_801
 """The bootstrap mask is drawn from ``np.random.default_rng([seed, BOOTSTRAP_SEED_TAG])``."""
 
-Sample = dict[str, Any]
-"""One training item: ``features`` float32 [C, nx, ny] (standardized), ``expert`` [T, 5] world
-frame, ``grid`` (GridSpec); what ``riskmap.data.DrivingDataset`` yields."""
+Sample = DrivingItem | Mapping[str, Any]
+"""One training item: a ``DrivingItem`` (what ``riskmap.data.DrivingDataset`` yields; the trainer
+reads ``features`` float32 [C, nx, ny] (standardized), ``expert`` [T, 5] world frame and ``grid``),
+or a dict of those fields (``riskmap.data.item.as_item``)."""
 
 
 class Samples(Protocol):
@@ -193,11 +195,12 @@ class Trainer:
         """Algorithm 2 on one batch, with member members[b] for sample b."""
         start = time.perf_counter()
         self.net.train()
-        features = torch.stack([torch.as_tensor(s["features"]) for s in batch])  # [B, C, nx, ny]
+        items = [as_item(s) for s in batch]
+        features = torch.stack([torch.as_tensor(s.features) for s in items])  # [B, C, nx, ny]
         costmaps = torch.cat(
             [self.net.member(features[b : b + 1], int(e)) for b, e in enumerate(members)]
         )  # [B, nx, ny]
-        grid, x0, goal, expert = _local_problems(batch)
+        grid, x0, goal, expert = local_problems(items)
         if self.config.algo == "mppi":
             solution = self.solver.solve(x0, goal, costmaps.detach(), grid, seed=mppi_seed)
             d_learner = state_visitation(solution.samples, grid, solution.weights)
@@ -231,9 +234,10 @@ class Trainer:
 
     def validation_mhd(self, samples: Samples, seed: int = 0) -> float:
         """Mean MHD [m] between the expert and the lowest-cost MPPI sample on CVaR_0 costmaps."""
-        chosen = [samples[i] for i in range(min(self.config.validation_samples, len(samples)))]
-        features = torch.stack([torch.as_tensor(s["features"]) for s in chosen])
-        grid, x0, goal, expert = _local_problems(chosen)
+        count = min(self.config.validation_samples, len(samples))
+        chosen = [as_item(samples[i]) for i in range(count)]
+        features = torch.stack([torch.as_tensor(s.features) for s in chosen])
+        grid, x0, goal, expert = local_problems(chosen)
         solution = self.solver.solve(x0, goal, self.costmaps(features), grid, seed=seed)
         best = solution.best_trajectory
         distances = [modified_hausdorff(best[b], expert[b]) for b in range(len(chosen))]
@@ -326,11 +330,17 @@ def _value_iteration_visitation(
     return torch.stack(visits)
 
 
-def _local_problems(
+def local_problems(
     batch: Sequence[Sample],
 ) -> tuple[GridSpec, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(grid at origin (0, 0), x0 [B, 5], goal [B, 2], expert [B, T, 5]) in map frames."""
-    grids = [s["grid"] for s in batch]
+    """The MPPI problems of B items, each in its map's frame (the map's low corner at (0, 0)).
+
+    batch: items (``DrivingItem`` or dicts of its fields) whose maps share one resolution and
+    shape. Returns (grid at origin (0, 0), x0 [B, 5] the expert's first state, goal [B, 2] its
+    last xy [m], expert [B, T, 5] its states), float64, in map frames.
+    """
+    items = [as_item(s) for s in batch]
+    grids = [s.grid for s in items]
     first = grids[0]
     for g in grids[1:]:
         if (g.resolution, g.shape) != (first.resolution, first.shape):
@@ -339,8 +349,12 @@ def _local_problems(
                 f"{first.shape} and {g.resolution} m, {g.shape}"
             )
     origins = torch.tensor([g.origin for g in grids], dtype=torch.float64)  # [B, 2]
-    expert = torch.stack([torch.as_tensor(s["expert"], dtype=torch.float64) for s in batch])
+    expert = torch.stack([torch.as_tensor(s.expert, dtype=torch.float64) for s in items])
     expert = expert.clone()
     expert[..., :2] -= origins[:, None, :]
     local = GridSpec(origin=(0.0, 0.0), resolution=first.resolution, shape=first.shape)
     return local, expert[:, 0].clone(), expert[:, -1, :2].clone(), expert
+
+
+_local_problems = local_problems
+"""The old, private name of ``local_problems`` (kept while other branches still import it)."""

@@ -43,8 +43,8 @@ def dataset_stats(root: str | Path) -> dict[str, Any]:
     times: dict[str, list[float]] = defaultdict(list)
     shapes: set[tuple[int, int]] = set()
     for info in dataset.infos():
-        times[info["source"]].append(info["time_s"])
-        shapes.add(info["grid"].shape)
+        times[info.source].append(info.time_s)
+        shapes.add(info.grid.shape)
     driving_time_s = sum(max(t) - min(t) + window_s for t in times.values())
     with_truth = sum(truth_path(dataset.root, i).is_file() for i in dataset.sample_ids)
     return {

@@ -11,7 +11,6 @@ draw; for others it returns None.
 
 from __future__ import annotations
 
-import re
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -19,8 +18,6 @@ from typing import Any
 import numpy as np
 
 from riskmap.report.navigation import VIEW_MARGIN_M, agg_pyplot, draw_site, save_figure
-
-_SIM_SOURCE = re.compile(r"^sim:world=(\d+):run=(\d+)$")
 
 
 def expert_runs(split: Any) -> tuple[int, dict[int, np.ndarray]] | None:
@@ -31,13 +28,12 @@ def expert_runs(split: Any) -> tuple[int, dict[int, np.ndarray]] | None:
     parts: dict[int, list[tuple[float, np.ndarray]]] = defaultdict(list)
     seed = None
     for info in split.infos():
-        match = _SIM_SOURCE.match(str(info.get("source", "")))
-        if match is None:
+        world, run = info.world_seed, info.run_index
+        if world is None or run is None:
             return None
-        world, run = int(match.group(1)), int(match.group(2))
         seed = world if seed is None else seed
         if world == seed:
-            parts[run].append((float(info["time_s"]), np.asarray(info["expert"])))
+            parts[run].append((float(info.time_s), np.asarray(info.expert)))
     if seed is None:
         return None
     runs = {}

@@ -165,7 +165,7 @@ def _scene_section(root: Path, out: Path) -> str:
         load_learned,
     )
     from riskmap.data.dataset import DrivingDataset
-    from riskmap.irl.trainer import _local_problems
+    from riskmap.irl.trainer import local_problems
     from riskmap.mapping.features import FEATURE_INDEX
     from riskmap.mppi import MPPI, MPPIConfig
 
@@ -176,9 +176,9 @@ def _scene_section(root: Path, out: Path) -> str:
     data = DrivingDataset(test, normalize=False, with_truth=True)
     index = _most_curved(data)
     item = data[index]
-    features = torch.as_tensor(item["features"])[None]
-    truth = torch.as_tensor(item["truth_cost"])[None]
-    grid, x0, goal, expert = _local_problems([item])
+    features = torch.as_tensor(item.features)[None]
+    truth = torch.as_tensor(item.truth_cost)[None]
+    grid, x0, goal, expert = local_problems([item])
     solver = MPPI(MPPIConfig.irl().with_(horizon=data.manifest.horizon_steps), seed=0)
     learned = [(run.name, load_learned(run / "checkpoint.pt")) for run in runs]
     columns = len(NUS) + 1
@@ -218,7 +218,7 @@ def _scene_section(root: Path, out: Path) -> str:
         for col, (nu, costmap) in enumerate(zip(NUS, costmaps, strict=True), start=1):
             title = f"{name}: CVaR nu = {nu:g} (shared scale)"
             show(axes[row, col], costmap[0], title, plan_on(costmap), limits)
-    fig.suptitle(f"test sample {item['sample_id']} (80 m x 80 m map, vehicle at the centre)")
+    fig.suptitle(f"test sample {item.sample_id} (80 m x 80 m map, vehicle at the centre)")
     fig.tight_layout()
     figure = out / "scene.png"
     fig.savefig(figure, dpi=100)
@@ -228,13 +228,13 @@ def _scene_section(root: Path, out: Path) -> str:
     return _section("Costmaps by risk level (one test scene)", body)
 
 
-def _member_spread(learned: list[tuple[str, Any]], item: dict[str, Any], out: Path) -> str:
+def _member_spread(learned: list[tuple[str, Any]], item: Any, out: Path) -> str:
     """Per learned run, the scene's member std beside its terrain class and true cost."""
     from riskmap.report.uncertainty import plot_member_spread
 
     images = []
-    features = torch.as_tensor(item["features"])[None]
-    terrain = item.get("truth_terrain")
+    features = torch.as_tensor(item.features)[None]
+    terrain = item.truth_terrain
     for name, mapper in learned:
         with torch.no_grad():
             members = mapper.net(mapper.stats.apply(features))[0].numpy()  # [E, nx, ny]
@@ -242,11 +242,11 @@ def _member_spread(learned: list[tuple[str, Any]], item: dict[str, Any], out: Pa
             continue
         path = plot_member_spread(
             members,
-            np.asarray(item["truth_cost"]),
+            np.asarray(item.truth_cost),
             None if terrain is None else np.asarray(terrain),
             out / f"member_spread_{name}.png",
-            item["grid"].resolution,
-            title=f"{name}: where the members disagree, test sample {item['sample_id']}",
+            item.grid.resolution,
+            title=f"{name}: where the members disagree, test sample {item.sample_id}",
         )
         images.append(f'<img src="{path.name}" alt="member spread {html.escape(name)}">')
     return "".join(images)
@@ -261,7 +261,7 @@ def _cvar_spread_figure(learned: list[tuple[str, Any]], data: Any, out: Path) ->
         means = []
         for nu in nus:
             values = [
-                float(mapper.costmap(torch.as_tensor(data[i]["features"])[None], float(nu)).mean())
+                float(mapper.costmap(torch.as_tensor(data[i].features)[None], float(nu)).mean())
                 for i in range(count)
             ]
             means.append(np.mean(values))
@@ -424,7 +424,7 @@ def _most_curved(data: Any) -> int:
     """Index of the test sample whose expert turns the most (the most telling scene)."""
     best, best_turn = 0, -math.inf
     for i, info in enumerate(data.infos()):
-        yaw = np.unwrap(np.asarray(info["expert"])[:, 2])
+        yaw = np.unwrap(np.asarray(info.expert)[:, 2])
         turn = float(np.abs(np.diff(yaw)).sum())
         if turn > best_turn:
             best, best_turn = i, turn
