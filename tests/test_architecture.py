@@ -151,3 +151,32 @@ def test_no_source_file_is_over_the_limit(path: Path) -> None:
         assert lines > MAX_LINES, f"{relative} is {lines} lines now: drop it from OVER_LIMIT_TODAY"
         return
     assert lines <= MAX_LINES, f"{relative} has {lines} lines (at most {MAX_LINES}): split it"
+
+
+def _private_imports(path: Path) -> list[tuple[str, str]]:
+    """(module, name) of each private name (``_x``, not ``__x__``) ``path`` imports from riskmap."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if not (isinstance(node, ast.ImportFrom) and not node.level and node.module):
+            continue
+        if node.module == "riskmap" or node.module.startswith("riskmap."):
+            for alias in node.names:
+                if alias.name.startswith("_") and not alias.name.endswith("__"):
+                    found.append((node.module, alias.name))
+    return found
+
+
+def test_no_stage_imports_another_stages_private_names() -> None:
+    wrong = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        here = _stage(_module_name(path))
+        for module, name in _private_imports(path):
+            if _stage(module) != here:
+                wrong.append(f"{_module_name(path)} imports {module}.{name}")
+    assert not wrong, "private names used across stages (make them public):\n" + "\n".join(wrong)
+
+
+def test_the_private_import_check_sees_one(tmp_path: Path) -> None:
+    source = tmp_path / "probe.py"
+    source.write_text("def f():\n    from riskmap.irl.trainer import _local_problems, Trainer\n")
+    assert _private_imports(source) == [("riskmap.irl.trainer", "_local_problems")]
