@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import io
 import json
-import re
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,7 +38,6 @@ OFFLINE_SCENE_STEM = "scene"
 """A run's offline scene: RUN/scene.npz and RUN/scene.json."""
 EXPERT_SITE_STEM = "expert_site"
 """The site of a simulated training split's first world: TRAIN/expert_site.{npz,json}."""
-_SIM_SOURCE = re.compile(r"^sim:world=(\d+):run=(\d+)$")
 
 
 def site_stem(folder: str | Path, course_seed: int) -> Path:
@@ -309,13 +307,12 @@ def expert_runs(split: Any) -> tuple[int, dict[int, np.ndarray]] | None:
     parts: dict[int, list[tuple[float, np.ndarray]]] = defaultdict(list)
     seed = None
     for info in split.infos():
-        match = _SIM_SOURCE.match(str(info.get("source", "")))
-        if match is None:
+        world, run = info.world_seed, info.run_index
+        if world is None or run is None:
             return None
-        world, run = int(match.group(1)), int(match.group(2))
         seed = world if seed is None else seed
         if world == seed:
-            parts[run].append((float(info["time_s"]), np.asarray(info["expert"])))
+            parts[run].append((float(info.time_s), np.asarray(info.expert)))
     if seed is None:
         return None
     runs = {}

@@ -86,7 +86,7 @@ def offline_scene(run: str | Path, test: str | Path, mppi_config: Any) -> Offlin
     truth), planned with ``mppi_config`` at the split's horizon, MPPI seed 0."""
     from riskmap.costmaps.costmapper import OccupancyCostmapper, OracleCostmapper, load_learned
     from riskmap.data.dataset import DrivingDataset
-    from riskmap.irl.trainer import _local_problems
+    from riskmap.irl.trainer import local_problems
     from riskmap.mapping.features import FEATURE_INDEX
     from riskmap.mppi import MPPI
     from riskmap.sim.config import NOVEL_CLASS, terrain_class_names
@@ -97,7 +97,7 @@ def offline_scene(run: str | Path, test: str | Path, mppi_config: Any) -> Offlin
     item = data[most_curved(data)]
     features = torch.as_tensor(item["features"])[None]  # [1, C, nx, ny]
     truth = torch.as_tensor(item["truth_cost"])[None]  # [1, nx, ny]
-    grid, x0, goal, expert = _local_problems([item])
+    grid, x0, goal, expert = local_problems([item])
     config = mppi_config.with_(horizon=data.manifest.horizon_steps)
     solver = MPPI(config, seed=0)
     mapper = load_learned(run / "checkpoint.pt")
