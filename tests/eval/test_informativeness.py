@@ -90,6 +90,25 @@ def test_headroom_ratio_and_its_paired_interval() -> None:
         inf.headroom(zero, oracle[:2])
 
 
+def test_headroom_by_source_resamples_runs_and_lists_them() -> None:
+    # run a: zero 2, oracle 1 (twice); run b: zero 1, oracle 1 (twice). Pooled: 1.5 / 1 = 1.5,
+    # zero - oracle 0.5. Resampling the two runs: ratios 2 (a, a), 1.5 and 1 (b, b).
+    zero = np.array([2.0, 2.0, 1.0, 1.0])
+    oracle = np.ones(4)
+    h = inf.headroom(zero, oracle, ["a", "a", "b", "b"])
+    assert h["sources"] == 2 and h["ratio"] == pytest.approx(1.5)
+    assert h["ratio_ci95_by_source"] == pytest.approx([1.0, 2.0])
+    assert h["difference_m"]["mean"] == pytest.approx(0.5)
+    assert h["difference_m"]["ci95_by_source"] == pytest.approx([0.0, 1.0])
+    assert [(s["source"], s["n"], s["zero_mhd_m"]) for s in h["per_source"]] == [
+        ("a", 2, 2.0),
+        ("b", 2, 1.0),
+    ]
+    assert "sources" not in inf.headroom(zero, oracle)
+    with pytest.raises(ValueError, match="sources"):
+        inf.headroom(zero, oracle, ["a"])
+
+
 def test_bootstrap_interval_covers_the_mean_and_shrinks_with_n() -> None:
     rng = np.random.default_rng(0)
     small, large = rng.normal(1.0, 1.0, 20), rng.normal(1.0, 1.0, 500)
@@ -119,6 +138,10 @@ def test_stats_reports_informativeness_on_a_tiny_split(tiny, tmp_path: Path, cap
     assert head["zero_mhd_m"]["mean"] == pytest.approx(evaluate(ZeroCostmapper(), data).mean)
     assert head["oracle_mhd_m"]["mean"] == pytest.approx(evaluate(OracleCostmapper(), data).mean)
     assert head["ratio"] == pytest.approx(head["zero_mhd_m"]["mean"] / head["oracle_mhd_m"]["mean"])
+    # windows are grouped by the run they come from
+    runs = {data[i]["source"] for i in range(len(data))}
+    assert head["sources"] == len(runs) and sum(s["n"] for s in head["per_source"]) == len(data)
+    assert "by run" in printed
 
 
 def test_stats_without_headroom_skips_the_solves(tiny, tmp_path: Path) -> None:

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from riskmap.eval.statistics import (
+    bootstrap_ci,
     bootstrap_mean_ci,
+    cluster_bootstrap_ci,
     improvement_claim,
     interior_mask,
     mean_defined,
@@ -120,3 +122,22 @@ def test_the_border_must_leave_an_interior() -> None:
     cost, truth, lethal = _four_by_four()
     with pytest.raises(ValueError, match="one shape"):
         truth_spearman(cost, truth[:5], lethal, border=1)
+
+
+def test_the_cluster_bootstrap_resamples_whole_groups() -> None:
+    # Two runs of 10 windows each, every window of run a at 0 and of run b at 1. Resampling the
+    # 2 runs gives means 0 (a, a), 0.5 (a, b or b, a) and 1 (b, b), each pure pair with chance
+    # 1/4 > 2.5%: the interval is [0, 1]. Resampling the 20 windows alone it would be narrow.
+    values = np.array([0.0] * 10 + [1.0] * 10)
+    groups = ["a"] * 10 + ["b"] * 10
+    assert cluster_bootstrap_ci(values, groups) == (0.0, 1.0)
+    lo, hi = bootstrap_ci(values)
+    assert 0.2 < lo < hi < 0.8
+
+
+def test_the_cluster_bootstrap_of_one_group_is_the_statistic_itself() -> None:
+    values = np.array([[1.0, 2.0], [3.0, 2.0], [2.0, 2.0]])  # rows kept together
+    ratio = lambda rows: rows[:, 0].mean() / rows[:, 1].mean()  # noqa: E731
+    assert cluster_bootstrap_ci(values, ["run"] * 3, ratio) == (1.0, 1.0)
+    with pytest.raises(ValueError, match="groups"):
+        cluster_bootstrap_ci(values, ["run"] * 2)

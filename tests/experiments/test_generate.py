@@ -24,3 +24,13 @@ def test_trail_rides_start_and_end_on_one_trail() -> None:
 def test_trail_run_share_outside_0_1_is_refused(tiny_world: World) -> None:
     with pytest.raises(ValueError, match="trail_run_share"):
         SimulationConfig(trail_run_share=1.5)
+
+
+def test_the_heldout_preset_is_the_demo_on_a_new_world_every_run() -> None:
+    demo, heldout = SimulationConfig.demo(), SimulationConfig.from_preset("heldout")
+    # a demo-trained run reads its features and meets its expert and worlds
+    for name in ("world", "lidar", "map", "expert", "horizon_steps", "goal_distance_m"):
+        assert getattr(heldout, name) == getattr(demo, name), name
+    assert heldout.runs_per_world == 1  # every run its own world: runs are independent
+    assert heldout.sample_every_s * 2 <= heldout.horizon_steps * heldout.expert.dt  # less overlap
+    assert heldout.driving_s["test"] >= 8 * demo.driving_s["test"]

@@ -21,7 +21,12 @@ Three measures, each over the expert windows of a split (one window per sample: 
 
 Intervals are percentile bootstrap 95% intervals over windows
 (``riskmap.eval.statistics.bootstrap_ci``); the headroom ratio's interval resamples the windows
-paired (the same windows for both methods).
+paired (the same windows for both methods). Windows of one run overlap (one a second, each 7.5 s
+long) and share its world and route, so they are not independent: beside the window intervals,
+``headroom`` gives intervals that resample whole **sources** (a sample's ``source``: one expert
+run, ``sim:world=W:run=R``; ``riskmap.eval.statistics.cluster_bootstrap_ci``), and says how
+many there were. Those are the ones to trust; a split of two or three runs has none worth the
+name, whatever its number of windows.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from riskmap.eval.statistics import bootstrap_ci
+from riskmap.eval.statistics import bootstrap_ci, cluster_bootstrap_ci
 from riskmap.grid import GridSpec
 
 DECISION_CORRIDOR_M = 2.0
@@ -151,9 +156,15 @@ def summarize_windows(ratios: np.ndarray, decisions: np.ndarray) -> dict[str, An
     }
 
 
-def headroom(mhd_zero: np.ndarray, mhd_oracle: np.ndarray) -> dict[str, Any]:
+def headroom(mhd_zero: np.ndarray, mhd_oracle: np.ndarray, sources: Any = None) -> dict[str, Any]:
     """MHD [m] of the zero costmap and of the oracle over the same windows [N] each, their means
-    with 95% CIs, and the ratio mean(zero) / mean(oracle) with a paired bootstrap 95% CI."""
+    with 95% CIs, and the ratio mean(zero) / mean(oracle) with a paired bootstrap 95% CI.
+
+    sources: optional [N] labels (the run each window comes from). With them the result also
+    holds ``sources`` (how many), ``ratio_ci95_by_source``, the paired difference zero - oracle
+    ``difference_m`` (mean and both intervals) and each interval resampled over sources
+    (``ci95_by_source``), and ``per_source`` (n and both means per source, in label order).
+    """
     zero = np.asarray(mhd_zero, dtype=np.float64)
     oracle = np.asarray(mhd_oracle, dtype=np.float64)
     if zero.shape != oracle.shape or zero.ndim != 1 or len(zero) == 0:
@@ -166,13 +177,43 @@ def headroom(mhd_zero: np.ndarray, mhd_oracle: np.ndarray) -> dict[str, Any]:
     def ratio(rows: np.ndarray) -> float:
         return float(rows[:, 0].mean() / max(rows[:, 1].mean(), 1e-12))
 
-    return {
+    def difference(rows: np.ndarray) -> float:
+        return float(rows[:, 0].mean() - rows[:, 1].mean())
+
+    out: dict[str, Any] = {
         "n": len(zero),
         "zero_mhd_m": {"mean": float(zero.mean()), "ci95": list(bootstrap_ci(zero))},
         "oracle_mhd_m": {"mean": float(oracle.mean()), "ci95": list(bootstrap_ci(oracle))},
         "ratio": ratio(pairs),
         "ratio_ci95": list(bootstrap_ci(pairs, ratio)),
     }
+    if sources is None:
+        return out
+    labels = [str(label) for label in sources]
+    if len(labels) != len(zero):
+        raise ValueError(f"sources must label each of the {len(zero)} windows, got {len(labels)}")
+    out["sources"] = len(set(labels))
+    out["zero_mhd_m"]["ci95_by_source"] = list(cluster_bootstrap_ci(zero, labels))
+    out["oracle_mhd_m"]["ci95_by_source"] = list(cluster_bootstrap_ci(oracle, labels))
+    out["ratio_ci95_by_source"] = list(cluster_bootstrap_ci(pairs, labels, ratio))
+    out["difference_m"] = {
+        "mean": difference(pairs),
+        "ci95": list(bootstrap_ci(pairs, difference)),
+        "ci95_by_source": list(cluster_bootstrap_ci(pairs, labels, difference)),
+    }
+    per_source = []
+    for label in sorted(set(labels)):
+        rows = pairs[[i for i, other in enumerate(labels) if other == label]]
+        per_source.append(
+            {
+                "source": label,
+                "n": len(rows),
+                "zero_mhd_m": float(rows[:, 0].mean()),
+                "oracle_mhd_m": float(rows[:, 1].mean()),
+            }
+        )
+    out["per_source"] = per_source
+    return out
 
 
 def informativeness(root: str | Path, with_headroom: bool = True, seed: int = 0) -> dict[str, Any]:
@@ -180,7 +221,9 @@ def informativeness(root: str | Path, with_headroom: bool = True, seed: int = 0)
 
     Keys: ``windows`` (``summarize_windows``) and, if ``with_headroom`` and the split has truth,
     ``headroom`` (``headroom`` of ``riskmap.eval.offline.evaluate`` with ``ZeroCostmapper`` and
-    ``OracleCostmapper``, MPPI irl preset, evaluation seed ``seed``); else ``headroom`` is None.
+    ``OracleCostmapper``, MPPI irl preset, evaluation seed ``seed``, windows grouped by their
+    ``source``) and ``headroom_decision_windows`` (the same over the windows that hold a
+    decision; None if none does); else ``headroom`` is None.
     """
     from riskmap.costmaps.costmapper import OracleCostmapper, ZeroCostmapper
     from riskmap.data.dataset import DrivingDataset
@@ -200,11 +243,17 @@ def informativeness(root: str | Path, with_headroom: bool = True, seed: int = 0)
     if with_headroom and has_truth:
         zero = evaluate(ZeroCostmapper(), dataset, seed=seed)
         oracle = evaluate(OracleCostmapper(), dataset, seed=seed)
-        out["headroom"] = headroom(
-            np.array([r["mhd_m"] for r in zero.per_sample]),
-            np.array([r["mhd_m"] for r in oracle.per_sample]),
-        )
+        sources = [dataset[i]["source"] for i in range(len(dataset))]
+        mhd_zero = np.array([r["mhd_m"] for r in zero.per_sample])
+        mhd_oracle = np.array([r["mhd_m"] for r in oracle.per_sample])
+        out["headroom"] = headroom(mhd_zero, mhd_oracle, sources)
         out["headroom"]["ms_per_sample"] = zero.settings["ms_per_sample"]
+        decided = measures["decision"] == 1.0
+        out["headroom_decision_windows"] = (
+            headroom(mhd_zero[decided], mhd_oracle[decided], np.asarray(sources)[decided])
+            if decided.any()
+            else None
+        )
     return out
 
 
@@ -251,4 +300,20 @@ def format_informativeness(measures: dict[str, Any]) -> str:
             f"{h['ratio']:.2f} [{h['ratio_ci95'][0]:.2f}, {h['ratio_ci95'][1]:.2f}] (n = {h['n']}, "
             "MPPI irl preset)"
         )
+        if "sources" in h:
+            lines.append(_by_source_line("by run", h))
+        hd = measures.get("headroom_decision_windows")
+        if hd is not None and "sources" in hd:
+            lines.append(_by_source_line("decisions only", hd))
     return "\n".join(lines)
+
+
+def _by_source_line(label: str, h: dict[str, Any]) -> str:
+    """One line of ``format_informativeness``: a headroom's intervals resampled over runs."""
+    r, d = h["ratio_ci95_by_source"], h["difference_m"]
+    lo, hi = d["ci95_by_source"]
+    return (
+        f"  {label + ':':<15} {h['n']} windows of {h['sources']} runs: zero / oracle "
+        f"{h['ratio']:.2f} [{r[0]:.2f}, {r[1]:.2f}], zero - oracle {d['mean']:+.3f} m "
+        f"[{lo:+.3f}, {hi:+.3f}] (95% CIs resampling runs)"
+    )

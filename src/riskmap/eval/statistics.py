@@ -110,6 +110,37 @@ def bootstrap_ci(
     return _quantiles(draws, level)
 
 
+def cluster_bootstrap_ci(
+    values: np.ndarray | Sequence[float],
+    groups: Sequence[Any],
+    statistic: Any = np.mean,
+    level: float = CONFIDENCE,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of ``statistic`` over values [N] (or [N, k], rows kept
+    together) that resamples whole groups: each resample draws G of the G distinct ``groups``
+    [N] labels with replacement and takes every row of each drawn group.
+
+    For rows that are not independent, such as the overlapping windows of one expert run: the
+    run is the unit that was sampled, so the interval is as wide as the runs vary. (nan, nan)
+    for N = 0; with one group every resample is the data itself.
+    """
+    _check_level(level, resamples)
+    data = np.asarray(values, dtype=np.float64)
+    labels = list(groups)
+    if len(labels) != len(data):
+        raise ValueError(f"groups must label each of the {len(data)} rows, got {len(labels)}")
+    if len(data) == 0:
+        return (float("nan"), float("nan"))
+    _, index = np.unique(np.asarray([str(g) for g in labels]), return_inverse=True)
+    members = [np.flatnonzero(index == g) for g in range(int(index.max()) + 1)]  # G x [n_g]
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(members), size=(resamples, len(members)))  # [R, G]
+    draws = np.array([statistic(data[np.concatenate([members[g] for g in p])]) for p in picks])
+    return _quantiles(draws, level)
+
+
 def paired_difference_ci(
     a: np.ndarray | Sequence[float] | Sequence[Sequence[float]],
     b: np.ndarray | Sequence[float] | Sequence[Sequence[float]],
@@ -268,6 +299,7 @@ __all__ = [
     "Interval",
     "bootstrap_ci",
     "bootstrap_mean_ci",
+    "cluster_bootstrap_ci",
     "improvement_claim",
     "interior_mask",
     "mean_defined",

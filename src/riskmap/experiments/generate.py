@@ -38,7 +38,7 @@ from riskmap.sim.lidar import Lidar
 from riskmap.sim.world import World
 
 SPLITS = ("train", "test")
-PRESETS = ("tiny", "demo", "paper")
+PRESETS = ("tiny", "demo", "paper", "heldout")
 PLAN_RESOLUTION_M = 1.0
 """Cell of the expert's planning grid over the whole world [m]."""
 REPORT_FILE = "simulate_report.json"
@@ -128,6 +128,16 @@ class SimulationConfig:
     def demo(cls) -> SimulationConfig:
         """The demo: the default world and sensor, 4 minutes of training driving, 1 of test."""
         return cls(driving_s={"train": 240.0, "test": 60.0}, runs_per_world=6)
+
+    @classmethod
+    def heldout(cls) -> SimulationConfig:
+        """Held-out test splits that can tell costmaps apart: the demo's worlds, sensor, map and
+        expert, but a new world every run (``runs_per_world`` 1), a window every 3 s and 8
+        minutes of test driving (about 20 runs in as many worlds, 150 windows). A demo test split
+        is 60 s of driving, 2-4 runs of one world: its windows overlap (one per second, 7.5 s
+        long) and its headroom is that of the one or two runs that fill it. Bootstrap such a
+        split over runs (``riskmap.eval.informativeness.run_of``), not over windows."""
+        return cls(driving_s={"train": 240.0, "test": 480.0}, runs_per_world=1, sample_every_s=3.0)
 
     @classmethod
     def paper(cls) -> SimulationConfig:
