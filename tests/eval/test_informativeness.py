@@ -142,6 +142,10 @@ def test_stats_reports_informativeness_on_a_tiny_split(tiny, tmp_path: Path, cap
     runs = {data[i]["source"] for i in range(len(data))}
     assert head["sources"] == len(runs) and sum(s["n"] for s in head["per_source"]) == len(data)
     assert "by run" in printed
+    # and the decision windows get their own headroom, over just those windows
+    decided = round(windows["decision"]["share"] * windows["decision"]["n"])
+    by_decision = measures["headroom_decision_windows"]
+    assert (by_decision is None) if decided == 0 else (by_decision["n"] == decided)
 
 
 def test_stats_without_headroom_skips_the_solves(tiny, tmp_path: Path) -> None:

@@ -112,14 +112,17 @@ def holds_decision(
 
 
 def window_measures(samples: Any) -> dict[str, np.ndarray]:
-    """Per-window chord/path ratio [N] and decision flags [N] (NaN where a sample lacks truth).
+    """Per-window chord/path ratio [N], decision flags [N] (NaN where a sample lacks truth) and
+    ``source`` [N] (str: the run each window comes from; "" where a sample names none).
 
     samples: an iterable of ``DrivingDataset`` items (``expert`` [T, 5], ``grid`` and, for the
     decision, ``truth_cost`` [nx, ny]).
     """
     ratios: list[float] = []
     decisions: list[float] = []
+    sources: list[str] = []
     for sample in samples:
+        sources.append(str(sample.get("source", "")))
         expert = np.asarray(sample["expert"])
         ratios.append(chord_path_ratio(expert))
         truth = sample.get("truth_cost")
@@ -127,7 +130,11 @@ def window_measures(samples: Any) -> dict[str, np.ndarray]:
             decisions.append(float("nan"))
         else:
             decisions.append(float(holds_decision(expert, np.asarray(truth), sample["grid"])))
-    return {"chord_path_ratio": np.array(ratios), "decision": np.array(decisions)}
+    return {
+        "chord_path_ratio": np.array(ratios),
+        "decision": np.array(decisions),
+        "source": np.array(sources, dtype=str),
+    }
 
 
 def summarize_windows(ratios: np.ndarray, decisions: np.ndarray) -> dict[str, Any]:
@@ -243,14 +250,14 @@ def informativeness(root: str | Path, with_headroom: bool = True, seed: int = 0)
     if with_headroom and has_truth:
         zero = evaluate(ZeroCostmapper(), dataset, seed=seed)
         oracle = evaluate(OracleCostmapper(), dataset, seed=seed)
-        sources = [dataset[i]["source"] for i in range(len(dataset))]
+        sources = measures["source"]
         mhd_zero = np.array([r["mhd_m"] for r in zero.per_sample])
         mhd_oracle = np.array([r["mhd_m"] for r in oracle.per_sample])
         out["headroom"] = headroom(mhd_zero, mhd_oracle, sources)
         out["headroom"]["ms_per_sample"] = zero.settings["ms_per_sample"]
         decided = measures["decision"] == 1.0
         out["headroom_decision_windows"] = (
-            headroom(mhd_zero[decided], mhd_oracle[decided], np.asarray(sources)[decided])
+            headroom(mhd_zero[decided], mhd_oracle[decided], sources[decided])
             if decided.any()
             else None
         )
