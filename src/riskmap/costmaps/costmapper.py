@@ -26,6 +26,7 @@ from riskmap.costmaps.checkpoint import load_checkpoint
 from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.costmaps.occupancy import OccupancyConfig, occupancy_costmap
+from riskmap.costmaps.run_folder import CHECKPOINT_FILE, CONFIG_FILE, RunFolder
 from riskmap.data.normalization import NormalizationStats
 
 
@@ -120,23 +121,16 @@ def load_learned(path: str | Path) -> LearnedCostmapper:
     return LearnedCostmapper.from_checkpoint(load_checkpoint(path), source=str(path))
 
 
-RUN_CHECKPOINT = "checkpoint.pt"
-"""A run folder's checkpoint (as ``riskmap train`` writes it)."""
-RUN_CONFIG = "config.yaml"
+RUN_CHECKPOINT = CHECKPOINT_FILE
+"""A run folder's checkpoint (``riskmap.costmaps.run_folder`` names it)."""
+RUN_CONFIG = CONFIG_FILE
 """A run folder's resolved configuration; its ``data`` names the training split."""
 
 
 def training_split(run: Path) -> Path | None:
     """The training split a run folder's config.yaml names, or None (a bare checkpoint, or no
     ``data`` entry). The folder may no longer exist; callers check."""
-    from riskmap.io import read_yaml
-
-    config = run / RUN_CONFIG
-    if not config.is_file():
-        return None
-    loaded = read_yaml(config)  # ValueError naming the file if it is damaged
-    named = loaded.get("data") if isinstance(loaded, dict) else None
-    return Path(str(named)) if named else None
+    return RunFolder(run).training_split()
 
 
 def load_run(

@@ -18,7 +18,6 @@ interior non-lethal cells, AUROC of lethal cells), and the result their means (`
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -32,6 +31,7 @@ from riskmap.costmaps.costmapper import Costmapper, LearnedCostmapper, Occupancy
 from riskmap.costmaps.cvar import check_nu
 from riskmap.costmaps.occupancy import DIFF, OccupancyConfig, fit_height_threshold
 from riskmap.data.dataset import DrivingDataset
+from riskmap.data.splits import data_fingerprint
 from riskmap.eval.statistics import (
     TRUTH_BORDER_CELLS,
     bootstrap_mean_ci,
@@ -287,20 +287,6 @@ def check_features(costmapper: Costmapper, dataset: DrivingDataset) -> None:
             f"the occupancy baseline reads 'diff' as feature layer {DIFF}; test folder "
             f"{str(dataset.root)!r} has features {list(names)}"
         )
-
-
-def data_fingerprint(dataset: DrivingDataset) -> str:
-    """sha256 (16 hex digits) of a split's manifest settings, split, features and sample ids."""
-    manifest = dataset.manifest
-    identity = {
-        "split": manifest.split,
-        "settings": manifest.settings,
-        "feature_names": list(manifest.feature_names),
-        "horizon_steps": manifest.horizon_steps,
-        "sample_ids": list(dataset.sample_ids),
-    }
-    text = json.dumps(identity, sort_keys=True)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
 def _method_of(costmapper: Costmapper) -> str:

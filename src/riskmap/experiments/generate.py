@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from riskmap.data.splits import SIMULATE_REPORT_FILE
 from riskmap.data.writer import DatasetWriter
 from riskmap.grid import GridSpec
 from riskmap.io import write_text_atomic
@@ -41,7 +42,8 @@ SPLITS = ("train", "test")
 PRESETS = ("tiny", "demo", "paper")
 PLAN_RESOLUTION_M = 1.0
 """Cell of the expert's planning grid over the whole world [m]."""
-REPORT_FILE = "simulate_report.json"
+REPORT_FILE = SIMULATE_REPORT_FILE
+"""The split's simulate report (``riskmap.data.splits`` names it)."""
 START_ATTEMPTS = 50
 """Tries to draw a start and goal on passable ground before a run is given up."""
 
