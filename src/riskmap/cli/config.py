@@ -1,0 +1,126 @@
+"""The config system of `riskmap`: a command's settings are one object composed of the
+components' frozen dataclasses, parsed by jsonargparse.
+
+``config_parser(prog, description)`` is a jsonargparse parser with ``--config FILE.yaml``; a
+command adds its dataclasses (``add_dataclass``), so every field is a dotted flag
+(``--mppi.num_samples 4096 --model.hidden 64``) whose ``--help`` line is the field's docstring
+and default. The order on the command line decides: a flag after ``--config`` overrides the
+file. ``LegacyFlag`` keeps the flags the README documented before (``--ensemble 16``,
+``--batch-size``) working as aliases of the fields.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields, is_dataclass
+from typing import Any
+
+import jsonargparse
+
+jsonargparse.set_parsing_settings(docstring_parse_attribute_docstrings=True)
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter, jsonargparse.DefaultHelpFormatter):
+    """jsonargparse's help (each field's docstring, type and default), epilog kept as written."""
+
+
+def config_parser(prog: str, description: str, epilog: str = "") -> jsonargparse.ArgumentParser:
+    """A parser with ``--config`` (a YAML file of the command's config, e.g. a run's
+    config.yaml) and ``--print_config`` (the resolved config, as YAML, then exit)."""
+    parser = jsonargparse.ArgumentParser(
+        prog=prog,
+        description=description,
+        epilog=epilog,
+        formatter_class=_HelpFormatter,
+        exit_on_error=True,
+    )
+    parser.add_argument(
+        "--config",
+        action=jsonargparse.ActionConfigFile,
+        help="a YAML file of this command's settings (a run's config.yaml); flags after it "
+        "override it",
+    )
+    return parser
+
+
+def add_dataclass(
+    parser: jsonargparse.ArgumentParser, cls: type, nested_key: str | None, default: Any = None
+) -> None:
+    """Every field of dataclass ``cls`` as a flag (``--<nested_key>.<field>``, or ``--<field>``
+    for ``nested_key=None``), nested dataclasses as dotted groups; ``default``: an instance
+    (a preset) whose values are the defaults."""
+    parser.add_class_arguments(cls, nested_key=nested_key, fail_untyped=True, sub_configs=True)
+    if default is not None:
+        prefix = f"{nested_key}." if nested_key else ""
+        parser.set_defaults({f"{prefix}{k}": v for k, v in _flat(default).items()})
+
+
+def build_dataclass(cls: type, values: Any) -> Any:
+    """An instance of ``cls`` from a parsed (and instantiated) namespace holding its fields."""
+    return cls(**{f.name: values[f.name] for f in fields(cls)})
+
+
+def _flat(instance: Any, prefix: str = "") -> dict[str, Any]:
+    """``{"a.b": value}`` for every leaf field of a dataclass instance."""
+    flat: dict[str, Any] = {}
+    for f in fields(instance):
+        value = getattr(instance, f.name)
+        if is_dataclass(value) and not isinstance(value, type):
+            flat |= _flat(value, f"{prefix}{f.name}.")
+        else:
+            flat[f"{prefix}{f.name}"] = value
+    return flat
+
+
+@dataclass(frozen=True)
+class LegacyFlag:
+    """A flag of the argparse CLI kept as an alias of a config field."""
+
+    flag: str
+    """As typed (``--ensemble``)."""
+    field: str
+    """The dotted field it sets (``model.members``)."""
+    type: Callable[[str], Any] = str
+    """Parses the value (argparse's usage error for a bad one, as before)."""
+    choices: Sequence[str] | None = None
+    """Allowed values, if a fixed set."""
+    convert: Callable[[Any], str] = str
+    """The parsed value -> the field's command-line text."""
+    applies: Callable[[str], bool] | None = None
+    """Whether a value is this alias's (else the flag passes through: ``--model FILE``); None:
+    every value is."""
+
+
+def translate_legacy(
+    prog: str, argv: Sequence[str], legacy: Sequence[LegacyFlag]
+) -> tuple[list[str], dict[str, Any]]:
+    """(argv with each legacy flag replaced by its field's flag, appended after the rest, and
+    the parsed legacy values by flag). Dashes in any other ``--flag`` become underscores
+    (``--val-data`` is ``--val_data``). A bad value exits 2 with argparse's message."""
+    parser = argparse.ArgumentParser(prog=prog, add_help=False, allow_abbrev=False)
+    for item in legacy:
+        parser.add_argument(item.flag, type=item.type, choices=item.choices, default=None)
+    known, rest = parser.parse_known_args(list(argv))
+    out = [_underscored(token) for token in rest]
+    parsed: dict[str, Any] = {}
+    for item in legacy:
+        value = getattr(known, item.flag.lstrip("-").replace("-", "_"))
+        if value is None:
+            continue
+        parsed[item.flag] = value
+        if item.applies is None or item.applies(str(value)):
+            out += [f"--{item.field}", item.convert(value)]
+        else:
+            out += [item.flag, str(value)]
+    return out, parsed
+
+
+def _underscored(token: str) -> str:
+    if not token.startswith("--") or len(token) <= 2:
+        return token
+    name, sep, value = token[2:].partition("=")
+    return "--" + name.replace("-", "_") + sep + value
+
+
+__all__ = ["LegacyFlag", "add_dataclass", "build_dataclass", "config_parser", "translate_legacy"]

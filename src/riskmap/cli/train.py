@@ -1,0 +1,166 @@
+"""`riskmap train`: the ``TrainRunConfig`` as flags, run by ``riskmap.irl.train_run``.
+
+Every field of ``TrainConfig`` is a flag (``--epochs``, ``--model.hidden``,
+``--mppi.num_samples``, ``--mppi.noise.alpha``), ``--config RUN/config.yaml`` starts from a
+saved run's settings, ``--help`` lists each field's docstring and default. The flags of earlier
+versions stay as aliases (``LEGACY``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from riskmap.cli.config import (
+    LegacyFlag,
+    add_dataclass,
+    build_dataclass,
+    config_parser,
+    translate_legacy,
+)
+
+HELP = "train a costmap ensemble by fast MaxEnt IRL"
+KINDS = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
+"""``--model KIND`` (the alias of ``--model.kind``) takes these; ``costmaps.networks.KINDS``."""
+
+LEGACY: tuple[LegacyFlag, ...] = (
+    LegacyFlag("--model", "model.kind", applies=lambda v: v in KINDS),
+    LegacyFlag("--ensemble", "model.members", type=int),
+    LegacyFlag("--batch-size", "batch_size", type=int),
+    LegacyFlag("--lr", "learning_rate", type=float),
+    LegacyFlag("--layout", "model.layout"),
+    LegacyFlag("--prior-scale", "model.prior_scale", type=float),
+    LegacyFlag("--anchor", "model.anchor"),
+    LegacyFlag("--bootstrap", "model.bootstrap", type=float),
+    LegacyFlag(
+        "--optimizer",
+        "model.per_member_optimizer",
+        choices=("member", "shared"),
+        convert=lambda v: "true" if v == "member" else "false",
+    ),
+)
+"""Flags of the argparse CLI, kept: ``--model KIND`` = ``--model.kind``, ``--ensemble`` =
+``--model.members``, ``--batch-size`` = ``--batch_size``, ``--lr`` = ``--learning_rate``,
+``--layout/--prior-scale/--anchor/--bootstrap`` = ``--model.*``, ``--optimizer member|shared`` =
+``--model.per_member_optimizer true|false``; ``--val-data`` = ``--val_data``."""
+
+EPILOG = """\
+examples:
+  riskmap train --data runs/demo/data/train --out runs/x --model resnet --ensemble 16 --epochs 5
+  riskmap train --data D --out runs/x --mppi.num_samples 4096 --model.hidden 64
+  riskmap train --config runs/x/config.yaml --out runs/y     # rerun x's settings
+  riskmap train --config runs/x/config.yaml --out runs/x --epochs 10 --resume
+
+aliases kept from earlier versions: --model KIND (--model.kind), --ensemble (--model.members),
+--batch-size (--batch_size), --lr (--learning_rate), --val-data (--val_data), --layout,
+--prior-scale, --anchor, --bootstrap (--model.*), --optimizer member|shared
+(--model.per_member_optimizer true|false). mppi.horizon is always the data's horizon_steps.
+"""
+
+
+def add_train_command(commands: Any) -> None:
+    """Register ``train``; its flags are parsed by ``train_parser`` when it runs."""
+    train = commands.add_parser("train", help=HELP, add_help=False, prefix_chars="\x00")
+    train.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    train.set_defaults(handler=_train)
+
+
+def train_parser() -> Any:
+    """The jsonargparse parser of ``riskmap train``."""
+    from riskmap.irl.run import TrainRunConfig
+    from riskmap.irl.trainer import TrainConfig
+
+    parser = config_parser("riskmap train", HELP + ".", EPILOG)
+    docs = _field_docs(TrainRunConfig)
+    parser.add_argument("--data", type=str | None, default=None, help=docs["data"])
+    parser.add_argument("--val_data", type=str | None, default=None, help=docs["val_data"])
+    parser.add_argument("--out", type=str | None, default=None, help="the run's folder (required)")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out (if it has begun) with the same settings",
+    )
+    add_dataclass(parser, TrainConfig, nested_key=None)
+    return parser
+
+
+def parse_train(argv: Sequence[str]) -> tuple[Any, Path, bool]:
+    """(``TrainRunConfig``, out, resume) from ``riskmap train`` arguments."""
+    from riskmap.irl.run import MAX_ENSEMBLE_MEMBERS, TrainRunConfig
+    from riskmap.irl.trainer import TrainConfig
+
+    translated, legacy = translate_legacy("riskmap train", argv, LEGACY)
+    members = legacy.get("--ensemble")
+    if members is not None and not 1 <= members <= MAX_ENSEMBLE_MEMBERS:
+        raise ValueError(
+            f"--ensemble (members E) must be an integer in [1, {MAX_ENSEMBLE_MEMBERS}], got "
+            f"{members}"
+        )
+    parser = train_parser()
+    parsed = parser.parse_args(translated)
+    if parsed.data is None:
+        parser.error("--data is required (a training split folder), on the line or in --config")
+    if parsed.out is None:
+        parser.error("--out is required (the run's folder)")
+    values = parser.instantiate(parsed)
+    config = TrainRunConfig(
+        data=Path(values.data),
+        val_data=None if values.val_data is None else Path(values.val_data),
+        train=build_dataclass(TrainConfig, values),
+    )
+    return config, Path(values.out), bool(values.resume)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from riskmap.irl.run import train_run
+
+    config, out, resume = parse_train(args.argv)
+    result = train_run(
+        config.train, config.data, out, resume=resume, val_data=config.val_data, progress=_Bars()
+    )
+    if not result.entries:
+        print(
+            f"{out}: already trained {result.epochs_done} of {result.config.epochs} epochs; "
+            f"nothing to do"
+        )
+    return 0
+
+
+class _Bars:
+    """``TrainProgress`` drawn with tqdm: a bar per epoch, notes as warnings on stderr, each
+    epoch's log entry printed as JSON."""
+
+    def __init__(self) -> None:
+        self.bar: Any = None
+
+    def note(self, text: str) -> None:
+        print(f"riskmap: warning: {text}", file=sys.stderr)
+
+    def epoch_started(self, epoch: int, samples: int) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=samples, unit="sample", desc=f"epoch {epoch}")
+
+    def step_done(self, step: Any) -> None:
+        if self.bar is not None:
+            self.bar.update(step.samples)
+
+    def epoch_done(self, entry: dict[str, Any]) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+        print(json.dumps(entry))
+
+
+def _field_docs(cls: type) -> dict[str, str]:
+    """Field name -> the docstring under it (what jsonargparse shows for dataclass fields)."""
+    from docstring_parser import parse_from_object
+
+    return {p.arg_name: (p.description or "") for p in parse_from_object(cls).params}
+
+
+__all__ = ["LEGACY", "add_train_command", "parse_train", "train_parser"]

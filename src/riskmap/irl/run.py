@@ -1,0 +1,384 @@
+"""A training run in a folder: ``train_run(config, data, out, resume=...)``.
+
+What ``riskmap train`` does, as a library call a script can make: train ``config`` on the split
+``data`` into the run folder ``out`` (``riskmap.costmaps.run_folder``), writing after every
+epoch the checkpoint (then the log line: a log entry implies its checkpoint), TensorBoard
+scalars where tensorboard is installed, and, once, the resolved config.yaml and
+provenance.json. ``resume=True`` continues a run that has begun, refusing other settings, other
+data or fewer epochs, and repairs the log to the checkpoint's epochs (a partial last line, a
+lost last entry, entries of epochs that will replay). No printing: warnings and progress go to
+the optional ``progress`` (``TrainProgress``); the CLI draws them.
+
+config.yaml holds the ``TrainRunConfig``: ``data``, ``val_data`` and every ``TrainConfig`` field
+at top level, so ``riskmap train --config RUN/config.yaml --out OTHER`` reruns the run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+from riskmap.costmaps.run_folder import RunFolder
+from riskmap.io import write_text_atomic
+from riskmap.irl.trainer import StepMetrics, TrainConfig
+
+if TYPE_CHECKING:
+    from riskmap.data.dataset import DrivingDataset
+
+MAX_ENSEMBLE_MEMBERS = 1024
+"""Most ensemble members a run takes (the paper uses 16); beyond, the weights and their
+optimizer state would not fit in memory."""
+TRAIN_THREADS = 2
+"""torch threads a run uses at most (the machine's cores if fewer)."""
+
+
+@dataclass(frozen=True)
+class TrainRunConfig:
+    """One ``riskmap train`` run: the data and the ``TrainConfig`` (what config.yaml holds)."""
+
+    data: Path | None = None
+    """The training split folder (``riskmap simulate`` or ``riskmap ingest`` wrote it)."""
+    val_data: Path | None = None
+    """A validation split of worlds disjoint from ``data`` (e.g. ``riskmap simulate --split
+    test --seed 1``), for the logged validation MHD; None: the log says it validates on
+    training samples."""
+    train: TrainConfig = field(default_factory=TrainConfig)
+    """The model, the inner MPPI solve and the optimization (``mppi.horizon`` is taken from
+    the data's manifest)."""
+
+    def to_yaml_dict(self) -> dict[str, Any]:
+        """config.yaml's mapping: data, val_data, then every TrainConfig field at top level."""
+        return {
+            "data": None if self.data is None else str(self.data),
+            "val_data": None if self.val_data is None else str(self.val_data),
+            **json.loads(json.dumps(asdict(self.train))),
+        }
+
+
+@dataclass(frozen=True)
+class TrainRunResult:
+    """What ``train_run`` did."""
+
+    run: RunFolder
+    """The run folder."""
+    config: TrainConfig
+    """The resolved config it trained with (horizon from the data)."""
+    epochs_done: int
+    """Epochs the checkpoint holds now."""
+    entries: tuple[dict[str, Any], ...]
+    """The log entries of the epochs this call trained (empty for a no-op resume)."""
+    notes: tuple[str, ...]
+    """Warnings (log repairs, no tensorboard), as also passed to ``progress.note``."""
+
+
+class TrainProgress(Protocol):
+    """Callbacks of a run (the CLI draws a tqdm bar per epoch and prints the notes)."""
+
+    def note(self, text: str) -> None:
+        """A warning worth showing (a repaired log, a missing optional package)."""
+
+    def epoch_started(self, epoch: int, samples: int) -> None:
+        """Epoch ``epoch`` (1-based) begins over ``samples`` samples."""
+
+    def step_done(self, step: StepMetrics) -> None:
+        """One batch is done."""
+
+    def epoch_done(self, entry: dict[str, Any]) -> None:
+        """An epoch's log entry was written (after its checkpoint)."""
+
+
+class _Silent:
+    def note(self, text: str) -> None:
+        pass
+
+    def epoch_started(self, epoch: int, samples: int) -> None:
+        pass
+
+    def step_done(self, step: StepMetrics) -> None:
+        pass
+
+    def epoch_done(self, entry: dict[str, Any]) -> None:
+        pass
+
+
+def train_run(
+    config: TrainConfig,
+    data: Path | str,
+    out: Path | str,
+    resume: bool = False,
+    val_data: Path | str | None = None,
+    progress: TrainProgress | None = None,
+) -> TrainRunResult:
+    """Train ``config`` on the split folder ``data`` into the run folder ``out``.
+
+    config.mppi.horizon is replaced by the data's ``horizon_steps`` (the expert's T). Without
+    ``resume`` a folder that already holds a checkpoint is refused; with it the run continues
+    from its checkpoint, exactly as an uninterrupted run would, and a run already at
+    ``config.epochs`` is a no-op that rewrites nothing. ValueError (naming the flag a user of
+    ``riskmap train`` would change) for bad settings, other data, or fewer epochs than trained.
+    """
+    import torch
+
+    from riskmap.costmaps.checkpoint import load_checkpoint, save_checkpoint
+    from riskmap.data.dataset import DrivingDataset
+    from riskmap.data.splits import data_fingerprint
+    from riskmap.irl.trainer import Trainer
+    from riskmap.provenance import git_revision
+
+    events: TrainProgress = progress if progress is not None else _Silent()
+    notes: list[str] = []
+
+    def note(text: str) -> None:
+        notes.append(text)
+        events.note(text)
+
+    torch.set_num_threads(min(os.cpu_count() or 1, TRAIN_THREADS))
+    check_members(config.model.members, "model.members (members E)")
+    dataset = DrivingDataset(Path(data))
+    config = replace(config, mppi=config.mppi.with_(horizon=dataset.manifest.horizon_steps))
+    validation, validation_on = validation_samples(
+        dataset, Path(data), None if val_data is None else Path(val_data), config
+    )
+    run = RunFolder(Path(out))
+    if run.checkpoint.exists() and not resume:
+        raise ValueError(f"{run.root} already holds a run; pass --resume to continue it")
+    fingerprint = data_fingerprint(dataset)
+    saved: dict[str, Any] | None = None
+    if resume and run.checkpoint.exists():
+        saved = load_checkpoint(run.checkpoint)
+        check_same_config(saved, config, run.checkpoint)
+        check_same_data(saved, dataset, fingerprint, run)
+        done = int(saved.get("epoch", 0))
+        if config.epochs < done:
+            raise ValueError(
+                f"--epochs {config.epochs} is fewer than the {done} epochs {run.checkpoint} has "
+                f"trained; pass --epochs {done} or more to resume (a run is never cut back)"
+            )
+        if config.epochs == done:
+            for text in reconcile_log(run.log, done, saved, dry_run=True):
+                note(text)
+            return TrainRunResult(run, config, done, (), tuple(notes))  # rewrites nothing
+    trainer = Trainer(config, dataset.manifest.feature_names)
+    if saved is not None:
+        trainer.load_state_dict(saved, source=str(run.checkpoint))
+    run.root.mkdir(parents=True, exist_ok=True)
+    resolved = TrainRunConfig(Path(data), None if val_data is None else Path(val_data), config)
+    write_run_config(run, resolved)
+    for text in reconcile_log(run.log, trainer.epoch, saved):  # later entries replay
+        note(text)
+    scalars = _tensorboard(run.tensorboard, trainer.epoch + 1, note)
+    provenance = {"git_revision": git_revision(), "data_fingerprint": fingerprint}
+    entries = []
+    try:
+        for _ in range(trainer.epoch, config.epochs):
+            events.epoch_started(trainer.epoch + 1, len(dataset))
+            steps = trainer.train_epoch(dataset, on_step=events.step_done)
+            entry = {
+                "epoch": trainer.epoch,
+                "mismatch": sum(m.mismatch * m.samples for m in steps) / len(dataset),
+                "ess": _mean_or_none([m.ess for m in steps], [m.samples for m in steps]),
+                "ms_per_sample": 1e3 * sum(m.seconds for m in steps) / len(dataset),
+                "validation_mhd_m": trainer.validation_mhd(validation),
+                "validation_on": validation_on,
+            }
+            state = trainer.state_dict() | {
+                "normalization": dataset.stats.to_json() if dataset.stats is not None else None,
+                **provenance,
+                "log_entry": entry,  # the log's last line, restored from here if it was lost
+            }
+            save_checkpoint(state, run.checkpoint)  # then the log: an entry implies its checkpoint
+            _append_jsonl(run.log, entry)
+            write_text_atomic(
+                run.provenance, json.dumps(provenance | {"epoch": trainer.epoch}, indent=2) + "\n"
+            )
+            if scalars is not None:
+                for name, value in entry.items():
+                    if name != "epoch" and isinstance(value, int | float):
+                        scalars.add_scalar(f"train/{name}", value, trainer.epoch)
+                scalars.flush()
+            entries.append(entry)
+            events.epoch_done(entry)
+    finally:
+        if scalars is not None:
+            scalars.close()
+    return TrainRunResult(run, config, trainer.epoch, tuple(entries), tuple(notes))
+
+
+def check_members(members: int, name: str) -> None:
+    """ValueError unless 1 <= members <= MAX_ENSEMBLE_MEMBERS (``name`` is the setting)."""
+    if not 1 <= members <= MAX_ENSEMBLE_MEMBERS:
+        raise ValueError(f"{name} must be an integer in [1, {MAX_ENSEMBLE_MEMBERS}], got {members}")
+
+
+def validation_samples(
+    train: DrivingDataset, train_dir: Path, val_dir: Path | None, config: TrainConfig
+) -> tuple[list[Any], str]:
+    """(``config.validation_samples`` validation samples spread evenly over the split, what
+    they are, for the log).
+
+    With ``val_dir``: that split, standardized with the training statistics; refused if it is
+    the training folder, has other features, or shares a world with it (by the splits'
+    simulate reports, where both have one) or a sample id. Without: the first training
+    samples, and the log says so.
+    """
+    import numpy as np
+
+    from riskmap.data.dataset import DrivingDataset
+    from riskmap.data.splits import split_worlds
+
+    count = config.validation_samples
+    if val_dir is None:
+        chosen = [train[i] for i in range(min(count, len(train)))]
+        return chosen, f"training samples ({len(chosen)}; no --val-data: not held out)"
+    if val_dir.resolve() == train_dir.resolve():
+        raise ValueError(f"--val-data {val_dir} is the training folder; pass a held-out split")
+    try:
+        val = DrivingDataset(val_dir, stats=train.stats)
+    except ValueError as error:
+        raise ValueError(f"cannot read --val-data {val_dir}: {error}") from error
+    if len(val) == 0:
+        raise ValueError(f"--val-data {val_dir} holds no samples")
+    shared_worlds = sorted(set(split_worlds(val_dir)) & set(split_worlds(train_dir)))
+    shared_ids = sorted(set(val.sample_ids) & set(train.sample_ids))
+    if shared_worlds or shared_ids:
+        raise ValueError(
+            f"--val-data {val_dir} shares worlds {shared_worlds} / samples {shared_ids[:3]} with "
+            f"the training split {train_dir}; simulate it at another --seed or --split"
+        )
+    picks = np.unique(np.linspace(0, len(val) - 1, min(count, len(val))).round().astype(int))
+    chosen = [val[int(i)] for i in picks]
+    worlds = split_worlds(val_dir)
+    where = f", worlds {worlds}" if worlds else ""
+    return chosen, f"{val_dir} ({len(chosen)} of {len(val)} samples{where}; held out)"
+
+
+def check_same_config(state: dict[str, Any], config: TrainConfig, path: Path) -> None:
+    """Resume only with the settings the run started with (``epochs`` may grow)."""
+    from riskmap.costmaps.networks import LEGACY_MODEL_FIELDS
+
+    saved = {k: v for k, v in state.get("config", {}).items() if k != "epochs"}
+    now = {k: v for k, v in asdict(config).items() if k != "epochs"}
+    if isinstance(saved.get("model"), dict):  # name the model's field, older runs' defaults
+        saved |= {f"model.{k}": v for k, v in (LEGACY_MODEL_FIELDS | saved.pop("model")).items()}
+        now |= {f"model.{k}": v for k, v in now.pop("model").items()}
+    differing = sorted(k for k in saved.keys() | now.keys() if saved.get(k) != now.get(k))
+    if differing:
+        details = "; ".join(f"{k}: saved {saved.get(k)!r}, now {now.get(k)!r}" for k in differing)
+        raise ValueError(
+            f"{path} was trained with other settings; resume with the same flags ({details})"
+        )
+
+
+def check_same_data(
+    state: dict[str, Any], data: DrivingDataset, fingerprint: str, run: RunFolder
+) -> None:
+    """Resume only on the data the run started on: the checkpoint's data fingerprint (sample
+    ids, manifest settings, features, horizon), or for older checkpoints its normalization."""
+    saved_fingerprint = state.get("data_fingerprint")
+    now_stats = data.stats.to_json() if data.stats is not None else None
+    if saved_fingerprint is not None:
+        same = saved_fingerprint == fingerprint
+        detail = f"fingerprint saved {saved_fingerprint}, now {fingerprint}"
+    else:
+        same, detail = state.get("normalization") == now_stats, "other normalization statistics"
+    if not same:
+        try:
+            named = run.training_split()
+        except ValueError:  # a damaged config.yaml names nothing
+            named = None
+        raise ValueError(
+            f"{run.checkpoint} was trained on other data than --data {data.root} ({detail}"
+            + (f"; its config.yaml names {named}" if named else "")
+            + "); resume with the same --data, or train into a new --out"
+        )
+
+
+def write_run_config(run: RunFolder, config: TrainRunConfig) -> None:
+    """config.yaml: the resolved ``TrainRunConfig`` (``riskmap train --config`` reads it)."""
+    import yaml
+
+    header = "# riskmap train: rerun with  riskmap train --config THIS_FILE --out NEW_RUN\n"
+    text = yaml.safe_dump(config.to_yaml_dict(), sort_keys=False)
+    write_text_atomic(run.config, header + text)
+
+
+def reconcile_log(
+    path: Path, epoch: int, state: dict[str, Any] | None, dry_run: bool = False
+) -> list[str]:
+    """Make the log hold the entries of epochs 1..epoch, the checkpoint's: entries past it are
+    dropped (they replay), a partial last line (a write cut short) is dropped, a lost last entry
+    is restored from the checkpoint's ``log_entry``. Returns what was repaired or is still
+    missing, naming the file; ValueError naming the file and line for a damaged line elsewhere.
+    dry_run: report only, rewrite nothing."""
+    lines = path.read_text(encoding="utf-8").splitlines() if path.exists() else []
+    notes: list[str] = []
+    entries: list[dict[str, Any]] = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            entry = json.loads(line)
+            if not isinstance(entry, dict) or not isinstance(entry.get("epoch"), int):
+                raise ValueError("not an object with an integer 'epoch'")
+        except ValueError as error:  # json.JSONDecodeError is a ValueError
+            if number == len(lines):
+                notes.append(f"{path} line {number} is a partial entry (an interrupted write)")
+                continue
+            raise ValueError(
+                f"{path} line {number} is not a log entry ({error}); fix or remove that line"
+            ) from error
+        if entry["epoch"] <= epoch:
+            entries.append(entry)
+    logged = {e["epoch"] for e in entries}
+    last = (state or {}).get("log_entry")
+    if epoch >= 1 and epoch not in logged and isinstance(last, dict) and last.get("epoch") == epoch:
+        entries.append(last)
+        logged.add(epoch)
+        done = "restored" if not dry_run else "restorable (the next resume that trains does it)"
+        notes.append(f"{path} lacked epoch {epoch}'s entry: {done} from the checkpoint")
+    missing = sorted(set(range(1, epoch + 1)) - logged)
+    if missing:
+        notes.append(
+            f"{path} lacks the entries of epochs {missing} (the checkpoint is at epoch {epoch}); "
+            f"they cannot be restored"
+        )
+    if not dry_run and (path.exists() or entries):
+        entries.sort(key=lambda e: int(e["epoch"]))
+        write_text_atomic(path, "".join(json.dumps(e) + "\n" for e in entries))
+    return notes
+
+
+def _tensorboard(folder: Path, first_step: int, note: Any) -> Any:
+    """A TensorBoard writer (events from first_step on replace a resumed run's), or None if the
+    optional ``tensorboard`` package is not installed (the JSONL log holds the same scalars)."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        note("tensorboard is not installed: scalars go to the JSONL log only")
+        return None
+    return SummaryWriter(log_dir=str(folder), purge_step=first_step)
+
+
+def _mean_or_none(values: list[float], weights: list[int]) -> float | None:
+    """Weighted mean, or None where the values are NaN (the "vi" baseline has no ESS)."""
+    total = sum(v * w for v, w in zip(values, weights, strict=True)) / sum(weights)
+    return None if math.isnan(total) else total
+
+
+def _append_jsonl(path: Path, entry: dict[str, Any]) -> None:
+    with path.open("a", encoding="utf-8") as handle:
+        handle.write(json.dumps(entry) + "\n")
+
+
+__all__ = [
+    "MAX_ENSEMBLE_MEMBERS",
+    "TrainProgress",
+    "TrainRunConfig",
+    "TrainRunResult",
+    "reconcile_log",
+    "train_run",
+]
