@@ -268,7 +268,9 @@ def _costmap(args: argparse.Namespace) -> int:
     if trained is not None:
         config = config.with_(map=_map_config(args, replace(config.map, **trained)))
         print(f"map as the run was trained: {trained} (flags override)")
-    checkpoint = args.run / "checkpoint.pt" if Path(args.run).is_dir() else args.run
+    from riskmap.costmaps.run_folder import RunFolder
+
+    checkpoint = RunFolder(args.run).checkpoint if Path(args.run).is_dir() else args.run
     report = export_costmaps(
         checkpoint, args.bag, args.out, config, list(args.nu),
         with_features=args.features, kind=args.format, topic=args.topic,

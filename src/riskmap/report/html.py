@@ -29,6 +29,7 @@ import matplotlib
 import numpy as np
 import torch
 
+from riskmap.costmaps.run_folder import RunFolder
 from riskmap.io import write_text_atomic
 
 matplotlib.use("Agg")
@@ -63,7 +64,7 @@ def _runs(root: Path) -> list[Path]:
     runs = root / "runs"
     if not runs.is_dir():
         return []
-    return sorted(p for p in runs.iterdir() if (p / "checkpoint.pt").exists())
+    return sorted(p for p in runs.iterdir() if RunFolder(p).checkpoint.exists())
 
 
 def _seed_zero_runs(root: Path) -> list[Path]:
@@ -130,7 +131,7 @@ def _interval_bars(row: dict[str, Any]) -> tuple[float, float]:
 
 
 def _training_section(root: Path, out: Path) -> str:
-    logs = {run.name: _read_jsonl(run / "log.jsonl") for run in _runs(root)}
+    logs = {run.name: _read_jsonl(RunFolder(run).log) for run in _runs(root)}
     logs = {name: entries for name, entries in logs.items() if entries}
     if not logs:
         return _section("Training curves", "<p>No training runs yet.</p>")
@@ -180,7 +181,7 @@ def _scene_section(root: Path, out: Path) -> str:
     truth = torch.as_tensor(item["truth_cost"])[None]
     grid, x0, goal, expert = _local_problems([item])
     solver = MPPI(MPPIConfig.irl().with_(horizon=data.manifest.horizon_steps), seed=0)
-    learned = [(run.name, load_learned(run / "checkpoint.pt")) for run in runs]
+    learned = [(run.name, load_learned(RunFolder(run).checkpoint)) for run in runs]
     columns = len(NUS) + 1
     fig, axes = plt.subplots(
         len(learned) + 1, columns, figsize=(3.3 * columns, 3.3 * (len(learned) + 1)), squeeze=False
@@ -364,7 +365,7 @@ def _course_figures(root: Path, results: list[dict[str, Any]], out: Path) -> str
 def _run_folder(root: Path, recorded: Path) -> Path:
     """The run a drive recorded, or the run of that name under root/runs (a moved folder)."""
     moved = root / "runs" / recorded.name
-    return recorded if (recorded / "checkpoint.pt").exists() or not moved.is_dir() else moved
+    return recorded if RunFolder(recorded).checkpoint.exists() or not moved.is_dir() else moved
 
 
 def _scene_figure(
@@ -402,7 +403,7 @@ def _scene_figure(
         else:
             run = _run_folder(root, Path(settings["run"]))
             if run not in learned:
-                learned[run] = load_learned(run / "checkpoint.pt")
+                learned[run] = load_learned(RunFolder(run).checkpoint)
             mapper = learned[run]
             truth = None
         with torch.no_grad():
