@@ -33,8 +33,6 @@ MAX_LINES = 500
 
 OVER_LIMIT_TODAY: frozenset[str] = frozenset(
     {
-        "cli/commands.py",
-        "cli/evaluate.py",
         "data/format.py",
         "eval/closed_loop.py",
         "eval/nav_table.py",

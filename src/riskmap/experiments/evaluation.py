@@ -1,0 +1,436 @@
+"""Offline evaluation of one method on a test split, as ``riskmap evaluate`` runs it.
+
+``evaluate_method(EvaluateRequest(...))`` builds the method's costmapper (a run's ensemble, the
+occupancy baseline with its threshold fit on a training split, the oracle, the zero floor, the
+supervised ceiling), refuses bad settings before any solve, runs ``riskmap.eval.offline.evaluate``
+and writes ``OUT/eval_<method>_nu<nu>.json`` (``--save-costmaps``: each sample's costmap too).
+An existing file is rewritten only when it was made with the same settings (MPPI, batch size,
+seed, test data, model). The CLI (``riskmap.cli.evaluate``) and the pipeline both call it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from riskmap.io import check_same_settings, write_text_atomic
+
+METHODS = ("learned", "occupancy", "occupancy_fixed", "oracle", "zero", "supervised")
+"""What ``evaluate --method`` accepts."""
+DEFAULT_ALGO = "maxent_mppi"
+"""A run's ``algo`` when its config names none: ours (MaxEnt IRL with MPPI)."""
+EVAL_THREADS = 2
+"""torch threads an evaluation uses at most (the machine's cores if fewer)."""
+
+
+@dataclass(frozen=True)
+class EvaluateRequest:
+    """One ``riskmap evaluate``: which method, on which test split, with which solve."""
+
+    data: Path
+    """The test split folder."""
+    method: str = "learned"
+    """One of ``METHODS``."""
+    run: Path | None = None
+    """The run folder (``learned`` only)."""
+    out: Path | None = None
+    """Folder for the JSON (default: ``run``; required for the other methods)."""
+    nu: float = 0.0
+    """CVaR risk level in [-1, 1]."""
+    train: Path | None = None
+    """Training split the occupancy threshold or the supervised ceiling is fit on (default:
+    the ``train`` folder beside ``data``)."""
+    save_costmaps: Path | None = None
+    """Write each test sample's costmap to ``save_costmaps/<sample_id>.npz``."""
+    truth_metrics: bool = False
+    """Require the quality against the truth (else computed where the split has truth)."""
+    samples: int = 2048
+    """MPPI samples K."""
+    iterations: int = 10
+    """MPPI iterations per solve."""
+    batch_size: int = 8
+    """Problems B per MPPI call."""
+    seed: int = 0
+    """Seed of the MPPI solves."""
+
+
+@dataclass(frozen=True)
+class EvaluationRun:
+    """What ``evaluate_method`` wrote."""
+
+    path: Path
+    """The evaluation JSON."""
+    data: dict[str, Any]
+    """Its content (``EvaluationResult.to_json`` with settings and provenance)."""
+
+
+def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
+    """Evaluate one method on a test split and write its JSON (the body of ``riskmap evaluate``).
+
+    Every setting is checked before any solve: the split must be a test split (with truth for
+    ``truth_metrics`` and the oracle), the output folder known, an earlier file there made with
+    the same settings, a ``save_costmaps`` folder outside any dataset. ValueError names the
+    ``riskmap evaluate`` flag to change.
+    """
+    import torch
+
+    from riskmap.costmaps.cvar import check_nu
+    from riskmap.eval.offline import evaluate
+    from riskmap.mppi import MPPIConfig
+
+    torch.set_num_threads(min(os.cpu_count() or 1, EVAL_THREADS))
+    check_flag_nu(request.nu, check_nu)
+    out_dir = _output_folder(request)
+    truth = has_truth(Path(request.data))
+    test = _open_test(Path(request.data), with_truth=truth)
+    if test.manifest.split != "test":
+        raise ValueError(
+            f"--data {request.data} is a {test.manifest.split!r} split (its manifest.json says "
+            f"so); "
+            f"evaluate measures on a test split (riskmap simulate --split test), so that Table I "
+            f"never reports training worlds as the test split"
+        )
+    if request.truth_metrics and not truth:
+        raise ValueError(
+            f"--truth-metrics: test folder {request.data} has no truth files "
+            f"(truth/<sample_id>.npz); "
+            f"only simulated splits carry the hidden truth (riskmap simulate)"
+        )
+    if request.method == "oracle" and not truth:
+        raise ValueError(
+            f"--method oracle needs the true cost; test folder {request.data} has none"
+        )
+    costmaps_dir = _costmaps_folder(request.save_costmaps) if request.save_costmaps else None
+    mppi = MPPIConfig.irl().with_(num_samples=request.samples, iterations=request.iterations)
+    if request.method == "learned":
+        costmapper, extra = _learned(Path(request.run), test)
+    elif request.method == "occupancy":
+        costmapper, extra = _occupancy(request, test)
+    elif request.method == "occupancy_fixed":
+        costmapper, extra = _occupancy_fixed()
+    elif request.method == "supervised":
+        costmapper, extra = _supervised(request, test)
+    elif request.method == "zero":
+        from riskmap.costmaps.costmapper import ZeroCostmapper
+
+        costmapper, extra = ZeroCostmapper(), {}
+    else:
+        from riskmap.costmaps.costmapper import OracleCostmapper
+
+        costmapper, extra = OracleCostmapper(), {}
+    path = out_dir / evaluation_filename(request.method, request.nu)
+    check_same_settings(
+        path,
+        _evaluation_settings(request, mppi, test, extra),
+        "an evaluation",
+        "pass --out ANOTHER_FOLDER to keep both, or remove the file to replace it",
+    )
+    sink = _costmap_writer(costmaps_dir, test) if costmaps_dir is not None else None
+    result = evaluate(
+        costmapper,
+        test,
+        request.nu,
+        mppi_config=mppi,
+        batch_size=request.batch_size,
+        seed=request.seed,
+        on_costmaps=sink,
+    )
+    data = result.to_json()
+    if request.method == "learned":  # where the split has truth: does the spread follow it?
+        from riskmap.eval.uncertainty import split_uncertainty
+
+        uncertainty = split_uncertainty(costmapper, Path(request.data))
+        if uncertainty is not None:
+            data["uncertainty"] = uncertainty
+    if request.method == "occupancy_fixed":  # occupancy's costmapper, another Table I row
+        data["method"] = request.method
+    data["settings"] = data["settings"] | extra | {"model": extra.get("model", request.method)}
+    if costmaps_dir is not None:
+        data["settings"]["costmaps_saved_to"] = str(costmaps_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(path, json.dumps(data, indent=2) + "\n")
+    return EvaluationRun(path, data)
+
+
+COMPARED_PROVENANCE = ("model", "train_seed", "algo", "members", "height_threshold_m")
+"""Provenance keys an earlier evaluation file must share to be replaced (with the solve's
+settings, the test data's fingerprint, features and horizon); a run's newer epoch may replace."""
+
+
+def _evaluation_settings(
+    request: EvaluateRequest, mppi: Any, test: Any, extra: dict[str, Any]
+) -> dict[str, Any]:
+    """What ``evaluate`` will record that decides its result, known before the solve."""
+    from dataclasses import asdict
+
+    from riskmap.eval.offline import data_fingerprint
+
+    horizon = test.manifest.horizon_steps
+    return {
+        "mppi": asdict(mppi.with_(horizon=horizon)),
+        "batch_size": request.batch_size,
+        "seed": request.seed,
+        "data_fingerprint": data_fingerprint(test),
+        "feature_names": list(test.manifest.feature_names),
+        "horizon_steps": horizon,
+        "model": extra.get("model", request.method),
+    } | {k: extra[k] for k in COMPARED_PROVENANCE if k in extra}
+
+
+def summary_of(evaluation: dict[str, Any]) -> dict[str, Any]:
+    """The printed part of an evaluation: method, model, nu, mean, std, n, per-sample MHDs."""
+    settings = evaluation.get("settings", {})
+    summary = {
+        "method": evaluation["method"],
+        "model": settings.get("model"),
+        "nu": evaluation["nu"],
+        "mean_mhd_m": evaluation["mean"],
+        "std_mhd_m": evaluation["std"],
+        "n": evaluation["n"],
+        "ci95_mhd_m": evaluation.get("ci95_m"),
+        "seconds": evaluation.get("seconds"),
+        "mppi_samples": settings.get("mppi", {}).get("num_samples"),
+    }
+    if "height_threshold_m" in settings:
+        summary["height_threshold_m"] = settings["height_threshold_m"]
+    if evaluation.get("truth") is not None:
+        summary["truth"] = evaluation["truth"]
+    summary["per_sample_mhd_m"] = {
+        row["sample_id"]: round(float(row["mhd_m"]), 4) for row in evaluation["per_sample"]
+    }
+    return summary
+
+
+def evaluation_filename(method: str, nu: float) -> str:
+    """``eval_<method>_nu<nu>.json`` (nu as ``%g``: 0, 0.9, -0.9)."""
+    return f"eval_{method}_nu{nu:g}.json"
+
+
+def _learned(run: Path, test: Any) -> tuple[Any, dict[str, Any]]:
+    from riskmap.costmaps.costmapper import load_run
+
+    costmapper, provenance = load_run(run, test.manifest.feature_names, f"test folder {test.root}")
+    provenance["algo"] = provenance["algo"] or DEFAULT_ALGO
+    return costmapper, provenance
+
+
+def _training_split(
+    request: EvaluateRequest, test: Any, purpose: str, with_truth: bool = False
+) -> tuple[Any, Path]:
+    """The --train split (default: 'train' beside --data), checked against the test split."""
+    from riskmap.data.dataset import DrivingDataset
+
+    data = Path(request.data)
+    train_dir = Path(request.train) if request.train is not None else data.parent / "train"
+    if train_dir.resolve() == data.resolve():
+        raise ValueError(
+            f"--train {train_dir} is the test folder itself; the {purpose} is fit on "
+            f"the training split only"
+        )
+    try:
+        train = DrivingDataset(train_dir, normalize=False, with_truth=with_truth)
+    except ValueError as error:
+        hint = (
+            ""
+            if request.train is not None
+            else " (--train defaults to a 'train' folder beside --data)"
+        )
+        raise ValueError(
+            f"cannot read the training split for the {purpose}: {error}{hint}"
+        ) from error
+    if list(train.manifest.feature_names) != list(test.manifest.feature_names):
+        raise ValueError(
+            f"training folder {train_dir} has features {list(train.manifest.feature_names)}; "
+            f"test folder {data} has {list(test.manifest.feature_names)}"
+        )
+    return train, train_dir
+
+
+def _occupancy(request: EvaluateRequest, test: Any) -> tuple[Any, dict[str, Any]]:
+    from dataclasses import asdict
+
+    from riskmap.costmaps.costmapper import OccupancyCostmapper
+    from riskmap.eval.offline import fit_occupancy_config
+
+    train, train_dir = _training_split(request, test, "occupancy threshold")
+    config = fit_occupancy_config(train)
+    return OccupancyCostmapper(config), {
+        "occupancy": asdict(config),
+        "height_threshold_m": config.height_threshold_m,
+        "threshold_fit_on": str(train_dir),
+    }
+
+
+def _supervised(request: EvaluateRequest, test: Any) -> tuple[Any, dict[str, Any]]:
+    """The supervised ceiling, fit on the training split's truth (``fit_supervised``)."""
+    from dataclasses import asdict
+
+    from riskmap.costmaps.supervised import fit_supervised
+    from riskmap.data.normalization import NormalizationStats
+    from riskmap.eval.tables import SUPERVISED_LABEL
+
+    train_dir = (
+        Path(request.train) if request.train is not None else Path(request.data).parent / "train"
+    )
+    if train_dir.is_dir() and not has_truth(train_dir):
+        raise ValueError(
+            f"--method supervised fits on the training split's true cost; {train_dir} has no "
+            f"truth files (truth/<sample_id>.npz)"
+        )
+    train, train_dir = _training_split(request, test, "supervised ceiling", with_truth=True)
+    if train.manifest.split != "train":
+        raise ValueError(
+            f"the supervised ceiling is fit on a training split; {train_dir} is a "
+            f"{train.manifest.split!r} split"
+        )
+    pairs = []
+    for i in range(len(train)):
+        sample = train[i]
+        pairs.append((sample["features"], sample["truth_cost"]))
+    costmapper = fit_supervised(pairs, NormalizationStats.load(train_dir))
+    return costmapper, {
+        "label": SUPERVISED_LABEL,
+        "supervised": asdict(costmapper.config),
+        "supervised_weights": (
+            [float(w) for w in costmapper.weights] if costmapper.weights is not None else None
+        ),
+        "fit_on": str(train_dir),
+        "fit_samples": len(pairs),
+    }
+
+
+def _occupancy_fixed() -> tuple[Any, dict[str, Any]]:
+    """The occupancy baseline at the authors' fixed lethal height (no fit)."""
+    from dataclasses import asdict
+
+    from riskmap.costmaps.costmapper import OccupancyCostmapper
+    from riskmap.costmaps.occupancy import OccupancyConfig
+
+    config = OccupancyConfig()
+    return OccupancyCostmapper(config), {
+        "occupancy": asdict(config),
+        "height_threshold_m": config.height_threshold_m,
+        "threshold_fit_on": "fixed (the authors' lethal height)",
+    }
+
+
+def _open_test(data: Path, with_truth: bool) -> Any:
+    from riskmap.data.dataset import DrivingDataset
+
+    if data.is_dir() and not any(data.iterdir()):
+        raise ValueError(
+            f"test folder {data} is empty (no manifest.json, no samples); make one with "
+            f"riskmap simulate --split test --out {data}"
+        )
+    test = DrivingDataset(data, normalize=False, with_truth=with_truth)
+    if len(test) == 0:
+        raise ValueError(f"test folder {data} holds no samples")
+    return test
+
+
+def has_truth(data: Path) -> bool:
+    """Whether a split folder holds a truth file for every sample (simulated splits do)."""
+    from riskmap.data.format import list_sample_ids, truth_path
+
+    try:
+        ids = list_sample_ids(data)
+    except ValueError:
+        return False
+    return bool(ids) and all(truth_path(data, sample_id).is_file() for sample_id in ids)
+
+
+def _costmaps_folder(folder: Path) -> Path:
+    """--save-costmaps DIR, refused if it is a file or lies in a dataset folder."""
+    from riskmap.data.format import MANIFEST_FILE
+
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"--save-costmaps {folder} is a file; pass a folder for the costmaps")
+    for parent in (folder.resolve(), *folder.resolve().parents):
+        if (parent / MANIFEST_FILE).is_file():
+            raise ValueError(
+                f"--save-costmaps {folder} lies in the dataset folder {parent} (it holds "
+                f"{MANIFEST_FILE}); costmaps go to a folder of their own"
+            )
+    return folder
+
+
+def _costmap_writer(folder: Path, test: Any) -> Any:
+    """An ``on_costmaps`` sink writing ``folder/<sample_id>.npz`` atomically; refuses (before
+    any solve) a folder that already holds a costmap of one of the test samples."""
+    import io
+
+    import numpy as np
+
+    from riskmap.io import write_atomic
+
+    existing = [i for i in test.sample_ids if (folder / f"{i}.npz").exists()]
+    if existing:
+        raise ValueError(
+            f"--save-costmaps {folder} already holds costmaps of {len(existing)} of these test "
+            f"samples (e.g. {existing[0]}.npz); pass another folder or remove them"
+        )
+    folder.mkdir(parents=True, exist_ok=True)
+
+    def write(samples: Any, costmaps: Any, members: Any) -> None:
+        for b, sample in enumerate(samples):
+            grid = sample["grid"]
+            arrays = {
+                "cost": costmaps[b].numpy().astype(np.float32),  # [nx, ny]
+                "grid_origin": np.asarray(grid.origin, dtype=np.float64),  # [2] [m]
+                "grid_resolution": np.float64(grid.resolution),  # [m/cell]
+            }
+            if members is not None:
+                arrays["members"] = members[b].numpy().astype(np.float16)  # [E, nx, ny]
+            buffer = io.BytesIO()
+            np.savez(buffer, allow_pickle=False, **arrays)
+            write_atomic(folder / f"{sample['sample_id']}.npz", _writer_of(buffer.getvalue()))
+
+    return write
+
+
+def _writer_of(data: bytes) -> Any:
+    """A ``write_atomic`` callback writing these bytes."""
+
+    def write(handle: Any) -> None:
+        handle.write(data)
+
+    return write
+
+
+def _output_folder(request: EvaluateRequest) -> Path:
+    if request.method == "learned":
+        if request.run is None:
+            raise ValueError("--method learned needs --run RUN (a folder from riskmap train)")
+        return Path(request.out) if request.out is not None else Path(request.run)
+    if request.run is not None:
+        raise ValueError(
+            f"--method {request.method} takes no --run (it has no training); pass --out DIR"
+        )
+    if request.out is None:
+        raise ValueError(f"--method {request.method} needs --out DIR: where the JSON goes")
+    return Path(request.out)
+
+
+def check_flag_nu(nu: float, check: Any) -> None:
+    try:
+        check(nu)
+    except ValueError:
+        raise ValueError(
+            f"--nu must be a CVaR risk level in [-1, 1], got {nu!r}"
+            + (" (not a finite number)" if not math.isfinite(nu) else "")
+        ) from None
+
+
+__all__ = [
+    "METHODS",
+    "EvaluateRequest",
+    "EvaluationRun",
+    "evaluate_method",
+    "evaluation_filename",
+    "summary_of",
+]
