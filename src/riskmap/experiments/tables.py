@@ -1,4 +1,5 @@
-"""Tables I and II from run folders and evaluation files, as ``riskmap table`` makes them.
+"""Tables I, II (``riskmap table``) and III (``riskmap nav-table``) from the files the stages
+wrote.
 
 ``collect(paths)`` reads run folders (``riskmap.costmaps.run_folder``), folders of
 ``eval_*.json`` and evaluation files; ``write_tables(paths, nu, out)`` builds the tables
@@ -17,6 +18,10 @@ from riskmap.io import write_text_atomic
 
 EVAL_PATTERN = "eval_*.json"
 """Evaluation files in a run or evaluation folder."""
+NAV_PATTERN = "nav_*.json"
+"""Navigation results in a folder."""
+NAV_TABLE_FILE = "nav_table.json"
+"""What nav-table writes (matches NAV_PATTERN, so a folder's own table is not read as a drive)."""
 
 
 def write_tables(
@@ -120,4 +125,47 @@ def _read_evaluation(path: Path) -> dict[str, Any]:
     return data | {"source": str(path)}
 
 
-__all__ = ["EVAL_PATTERN", "collect", "read_run", "write_tables"]
+def write_nav_table(paths: list[Path], out: Path | None) -> tuple[str, dict[str, Any]]:
+    """(Markdown, JSON) of Table III from ``nav_*.json`` files and their folders (a folder's
+    own nav_table.json is skipped); with ``out``: ``out/nav_table.json`` and ``nav_table.md``.
+    Drives of different course or stack settings are refused, not mixed."""
+    from riskmap.eval.navigation import nav_table, render_markdown
+
+    files: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            files.extend(f for f in sorted(p.glob(NAV_PATTERN)) if f.name != NAV_TABLE_FILE)
+        elif p.is_file():
+            files.append(p)
+        else:
+            raise ValueError(f"{p} does not exist (expected a nav_*.json file or its folder)")
+    if not files:
+        raise ValueError(f"no navigation results ({NAV_PATTERN}) in {[str(p) for p in paths]}")
+    results = []
+    for f in files:
+        try:
+            results.append(json.loads(f.read_text(encoding="utf-8")))
+        except (OSError, json.JSONDecodeError) as error:
+            raise ValueError(f"cannot read navigation result {f}: {error}") from error
+    try:
+        table = nav_table(results)
+    except ValueError as error:
+        raise ValueError(f"{error} (files, in order: {[str(f) for f in files]})") from error
+    markdown = render_markdown(table)
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        table["sources"] = [str(f) for f in files]
+        write_text_atomic(out / NAV_TABLE_FILE, json.dumps(table, indent=2) + "\n")
+        write_text_atomic(out / "nav_table.md", markdown + "\n")
+    return markdown, table
+
+
+__all__ = [
+    "EVAL_PATTERN",
+    "NAV_TABLE_FILE",
+    "collect",
+    "read_run",
+    "write_nav_table",
+    "write_tables",
+]
