@@ -41,12 +41,7 @@ OVER_LIMIT_TODAY: frozenset[str] = frozenset(
 )
 """Files still over MAX_LINES while the architecture step is under way; it only shrinks."""
 
-KNOWN_UPWARD: frozenset[tuple[str, str]] = frozenset(
-    {
-        ("riskmap.experiments.pipeline", "riskmap.cli"),
-        ("riskmap.experiments.pipeline", "riskmap.cli.main"),
-    }
-)
+KNOWN_UPWARD: frozenset[tuple[str, str]] = frozenset()
 """Imports that still run up a stage while the architecture step is under way; it only shrinks."""
 
 

@@ -85,43 +85,52 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    """Every step through ``riskmap.cli.main``, so each is exactly the command a user would type;
-    rerunning resumes (see ``riskmap.experiments.pipeline``)."""
+    """The experiment through the library (``riskmap.experiments.pipeline``), each step shown
+    as the command it equals; rerunning resumes."""
+    from riskmap.cli.train import TrainBars
     from riskmap.experiments.pipeline import PLANS, run_pipeline
 
-    return run_pipeline(PLANS[args.preset], Path(args.out))
+    class Edge:
+        train_progress = TrainBars()
+
+        def announce(self, step: Any, kept: bool) -> None:
+            line = f"\n$ riskmap {' '.join(step.argv)}"
+            print(line + (f"\n(kept: {step.done} exists)" if kept else ""), flush=True)
+
+        def dataset_stats(self, split: Path) -> None:
+            _dataset_stats(argparse.Namespace(dir=split, out=None, no_headroom=False, json=None))
+
+        def report(self, root: Path) -> Path:
+            from riskmap.report.html import write_report
+
+            return Path(write_report(root))
+
+    page = run_pipeline(PLANS[args.preset], Path(args.out), Edge())
+    print(f"\ndone: open {page}")
+    return 0
 
 
 def _simulate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from riskmap.experiments.generate import SimulationConfig, simulate
+    from riskmap.experiments.generate import SimulationConfig, simulate_split
 
-    config = SimulationConfig.from_preset(args.preset)
-    if args.seed < 0:
-        raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
-    if args.driving_s is not None:
-        import math
-        from dataclasses import replace
-
-        if not (math.isfinite(args.driving_s) and args.driving_s > 0):
-            raise ValueError(f"--driving-s must be a time > 0 [s], got {args.driving_s}")
-        config = replace(config, driving_s=config.driving_s | {args.split: args.driving_s})
-    Path(args.out).mkdir(parents=True, exist_ok=True)  # an unusable --out fails here, named
-    total = config.driving_s[args.split]
+    total = SimulationConfig.from_preset(args.preset).driving_s[args.split]
+    if args.driving_s is not None and args.driving_s > 0:  # a bad one is refused below, named
+        total = args.driving_s
     with tqdm(total=total, unit="s", desc=f"simulate {args.split}", leave=True) as bar:
 
         def advance(seconds: float) -> None:
             bar.update(min(seconds, max(total - bar.n, 0.0)))
 
-        report = simulate(
+        report = simulate_split(
             args.out,
-            config,
+            args.preset,
             args.split,
             seed=args.seed,
-            progress=advance,
-            settings_extra={"preset": args.preset},
+            driving_s=args.driving_s,
             variant=args.world,
+            progress=advance,
         )
     print(
         f"{args.split}: {report.samples_written} samples written, "

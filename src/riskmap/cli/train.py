@@ -120,7 +120,12 @@ def _train(args: argparse.Namespace) -> int:
 
     config, out, resume = parse_train(args.argv)
     result = train_run(
-        config.train, config.data, out, resume=resume, val_data=config.val_data, progress=_Bars()
+        config.train,
+        config.data,
+        out,
+        resume=resume,
+        val_data=config.val_data,
+        progress=TrainBars(),
     )
     if not result.entries:
         print(
@@ -130,7 +135,7 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
-class _Bars:
+class TrainBars:
     """``TrainProgress`` drawn with tqdm: a bar per epoch, notes as warnings on stderr, each
     epoch's log entry printed as JSON."""
 
@@ -163,4 +168,4 @@ def _field_docs(cls: type) -> dict[str, str]:
     return {p.arg_name: (p.description or "") for p in parse_from_object(cls).params}
 
 
-__all__ = ["LEGACY", "add_train_command", "parse_train", "train_parser"]
+__all__ = ["LEGACY", "TrainBars", "add_train_command", "parse_train", "train_parser"]

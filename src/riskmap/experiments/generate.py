@@ -228,6 +228,37 @@ def simulate(
     return report
 
 
+def simulate_split(
+    out: str | Path,
+    preset: str,
+    split: str = "train",
+    seed: int = 0,
+    driving_s: float | None = None,
+    variant: str = "standard",
+    progress: Callable[[float], None] | None = None,
+) -> SimulationReport:
+    """``riskmap simulate``: the ``preset``'s ``SimulationConfig`` (``driving_s`` [s], if given,
+    replaces the split's driving time), ``out`` created, then ``simulate``. ValueError names the
+    flag for a negative seed or a driving time that is not > 0."""
+    config = SimulationConfig.from_preset(preset)
+    if seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {seed}")
+    if driving_s is not None:
+        if not (math.isfinite(driving_s) and driving_s > 0):
+            raise ValueError(f"--driving-s must be a time > 0 [s], got {driving_s}")
+        config = replace(config, driving_s=config.driving_s | {split: driving_s})
+    Path(out).mkdir(parents=True, exist_ok=True)  # an unusable --out fails here, named
+    return simulate(
+        out,
+        config,
+        split,
+        seed=seed,
+        progress=progress,
+        settings_extra={"preset": preset},
+        variant=variant,
+    )
+
+
 def world_and_plan(
     seed: int, config: WorldConfig, variant: str = "standard"
 ) -> tuple[World, GridSpec, np.ndarray, np.ndarray]:

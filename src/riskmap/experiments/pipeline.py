@@ -1,27 +1,25 @@
-"""The whole experiment as a list of `riskmap` commands: `riskmap demo` and `riskmap reproduce`.
+"""The whole experiment as library calls: `riskmap demo` and `riskmap reproduce`.
 
-A ``PipelinePlan`` says how big each stage is; ``pipeline_steps(plan, out)`` turns it into the
-exact argv lists a user would type, and ``run_pipeline`` runs them in order through
-``riskmap.cli.main``. Rerunning resumes: ``simulate`` and ``train --resume`` continue where they
-stopped, a navigation result already written is kept (its JSON is written atomically, so one
-that exists is whole), and the cheap steps (evaluate, tables, report) are recomputed.
+A ``PipelinePlan`` says how big each stage is; ``plan_steps(plan, out, edge)`` turns it into
+``Step``s, each a library call (``simulate_split``, ``train_run``, ``evaluate_method``,
+``write_tables``, ``navigate_course``, ``write_nav_table``) with the `riskmap` command it equals
+(``Step.argv``, shown in the log; ``pipeline_steps`` lists them). ``run_pipeline`` runs them in
+order. Rerunning resumes: simulate and train continue where they stopped, a navigation result
+already written is kept (its JSON is written atomically, so one that exists is whole), and the
+cheap steps (evaluate, tables, report) are recomputed.
 
-The folder it fills (``riskmap report`` reads the same layout)::
-
-    OUT/data/train, OUT/data/test        dataset splits (riskmap simulate)
-    OUT/data/val                         a small validation split of other worlds (train --val-data)
-    OUT/runs/<model>[-seed<s>]/          IRL runs (seed 0 has no suffix), with their evaluations
-    OUT/runs/<model>_vi/                 the value-iteration baseline (Table II)
-    OUT/baselines/                       zero, occupancy, oracle and supervised evaluations
-    OUT/navigation/nav_*.json            closed-loop drives (riskmap navigate), one per method
-    OUT/tables/                          Tables I, II (table.md/json) and III (nav_table.json)
-    OUT/report/index.html                the report
+What lies above this stage (the dataset summary and the report draw figures) comes in through
+``PipelineEdge``, which the CLI supplies. The folder it fills is ``ExperimentLayout``'s.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Protocol
+
+from riskmap.experiments.layout import ExperimentLayout, run_name
 
 NAV_NUS: tuple[float, ...] = (-0.9, 0.0, 0.9)
 """Risk levels the learned costmap drives the courses at in the demo (the paper's Table III)."""
@@ -117,68 +115,197 @@ PLANS: dict[str, PipelinePlan] = {
 """``riskmap demo --preset tiny|demo`` and ``riskmap reproduce --preset paper``."""
 
 
-def run_name(model: str, seed: int) -> str:
-    """A run's folder name under OUT/runs: the model, plus ``-seed<s>`` for seeds other than 0."""
-    return model if seed == 0 else f"{model}-seed{seed}"
+@dataclass(frozen=True)
+class Step:
+    """One stage of the experiment."""
+
+    argv: tuple[str, ...]
+    """The `riskmap` command it equals (without ``riskmap``)."""
+    call: Callable[[], Any]
+    """The library call that does it."""
+    done: Path | None = None
+    """A file whose existence means the step is done and is kept (navigation results)."""
 
 
-def pipeline_steps(plan: PipelinePlan, out: Path) -> list[list[str]]:
-    """Every `riskmap` command of the experiment, in order (argv lists without ``riskmap``)."""
-    data, runs, baselines = out / "data", out / "runs", out / "baselines"
-    train, test, navigation = data / "train", data / "test", out / "navigation"
-    val = data / "val"
-    size = ["--ensemble", str(plan.ensemble), "--val-data", str(val), "--resume"]
-    learned = [
-        (model, seed, runs / run_name(model, seed))
-        for model in plan.models
-        for seed in plan.train_seeds
+class PipelineEdge(Protocol):
+    """What the pipeline needs from the stages above it (the CLI supplies it)."""
+
+    train_progress: Any
+    """A ``riskmap.irl.TrainProgress`` for the training steps, or None."""
+
+    def announce(self, step: Step, kept: bool) -> None:
+        """Step ``step`` begins (``kept``: it is skipped, its result exists)."""
+
+    def dataset_stats(self, split: Path) -> None:
+        """Summarize a training split (``riskmap dataset stats``)."""
+
+    def report(self, root: Path) -> Path:
+        """Write the HTML report of the experiment folder; returns its path."""
+
+
+def plan_steps(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> list[Step]:
+    """Every step of the experiment, in order."""
+    from riskmap.costmaps.networks import CostmapNetConfig
+    from riskmap.experiments.evaluation import EvaluateRequest, evaluate_method
+    from riskmap.experiments.generate import simulate_split
+    from riskmap.experiments.tables import write_nav_table, write_tables
+    from riskmap.irl.run import train_run
+    from riskmap.irl.trainer import TrainConfig
+
+    at = ExperimentLayout(out)
+    data = plan.data_preset
+    steps = [
+        Step(
+            ("simulate", "--out", str(at.train), "--preset", data),
+            lambda: simulate_split(at.train, data, "train"),
+        ),
+        Step(
+            ("simulate", "--out", str(at.test), "--preset", data, "--split", "test"),
+            lambda: simulate_split(at.test, data, "test"),
+        ),
+        Step(
+            (
+                *("simulate", "--out", str(at.val), "--preset", data, "--split", "test"),
+                *("--seed", str(VAL_SEED), "--driving-s", f"{plan.val_driving_s:g}"),
+            ),
+            lambda: simulate_split(at.val, data, "test", VAL_SEED, plan.val_driving_s),
+        ),
+        Step(("dataset", "stats", str(at.train)), lambda: edge.dataset_stats(at.train)),
     ]
-    vi_run = runs / f"{plan.vi_model}_vi"
-    steps: list[list[str]] = [
-        ["simulate", "--out", str(train), "--preset", plan.data_preset],
-        ["simulate", "--out", str(test), "--preset", plan.data_preset, "--split", "test"],
-        [
-            *("simulate", "--out", str(val), "--preset", plan.data_preset, "--split", "test"),
-            *("--seed", str(VAL_SEED), "--driving-s", f"{plan.val_driving_s:g}"),
-        ],
-        ["dataset", "stats", str(train)],
-    ]
-    for model, seed, run in learned:
-        options = ["--model", model, "--seed", str(seed), "--epochs", str(plan.epochs)]
-        steps.append(["train", "--data", str(train), *options, *size, "--out", str(run)])
-    options = ["--model", plan.vi_model, "--algo", "vi", "--epochs", str(plan.vi_epochs)]
-    steps.append(["train", "--data", str(train), *options, *size, "--out", str(vi_run)])
-    steps += [["evaluate", "--run", str(run), "--data", str(test)] for _, _, run in learned]
-    for method in BASELINES:
-        fit = ["--train", str(train)] if method in ("occupancy", "supervised") else []
-        steps.append(
-            ["evaluate", "--method", method, "--data", str(test), *fit, "--out", str(baselines)]
+    size = ("--ensemble", str(plan.ensemble), "--val-data", str(at.val), "--resume")
+
+    def train(model: str, seed: int, epochs: int, algo: str, run: Path) -> Step:
+        argv = ["train", "--data", str(at.train), "--model", model]
+        argv += ["--algo", "vi"] if algo == "vi" else ["--seed", str(seed)]
+        argv += ["--epochs", str(epochs), *size, "--out", str(run)]
+        config = TrainConfig(
+            model=CostmapNetConfig(kind=model, members=plan.ensemble),  # type: ignore[arg-type]
+            epochs=epochs,
+            seed=seed,
+            algo=algo,  # type: ignore[arg-type]
         )
-    tables = ["table", "--runs", *(str(run) for _, _, run in learned), str(vi_run)]
-    steps.append([*tables, str(baselines), "--out", str(out / "tables")])
-    steps += _navigation_steps(plan, train, runs / run_name(plan.nav_model, 0), navigation)
-    steps.append(["nav-table", str(navigation), "--out", str(out / "tables")])
-    steps.append(["report", str(out)])
+        return Step(
+            tuple(argv),
+            lambda: train_run(
+                config,
+                at.train,
+                run,
+                resume=True,
+                val_data=at.val,
+                progress=edge.train_progress,
+            ),
+        )
+
+    learned = [(m, s, at.run(m, s).root) for m in plan.models for s in plan.train_seeds]
+    vi_run = at.vi_run(plan.vi_model).root
+    steps += [train(m, s, plan.epochs, "mppi", run) for m, s, run in learned]
+    steps.append(train(plan.vi_model, 0, plan.vi_epochs, "vi", vi_run))
+
+    def evaluate(argv: list[str], request: EvaluateRequest) -> Step:
+        return Step(tuple(argv), lambda: evaluate_method(request))
+
+    for _, _, run in learned:
+        argv = ["evaluate", "--run", str(run), "--data", str(at.test)]
+        steps.append(evaluate(argv, EvaluateRequest(data=at.test, run=run)))
+    for method in BASELINES:
+        fit = ["--train", str(at.train)] if method in ("occupancy", "supervised") else []
+        argv = ["evaluate", "--method", method, "--data", str(at.test), *fit]
+        request = EvaluateRequest(
+            data=at.test,
+            method=method,
+            out=at.baselines,
+            train=at.train if fit else None,
+        )
+        steps.append(evaluate([*argv, "--out", str(at.baselines)], request))
+    table_inputs = [*(run for _, _, run in learned), vi_run, at.baselines]
+    steps.append(
+        Step(
+            ("table", "--runs", *(str(p) for p in table_inputs), "--out", str(at.tables)),
+            lambda: write_tables(table_inputs, 0.0, at.tables),
+        )
+    )
+    steps += _navigation_steps(plan, at)
+    steps.append(
+        Step(
+            ("nav-table", str(at.navigation), "--out", str(at.tables)),
+            lambda: write_nav_table([at.navigation], at.tables),
+        )
+    )
+    steps.append(Step(("report", str(out)), lambda: edge.report(out)))
     return steps
 
 
-def _navigation_steps(
-    plan: PipelinePlan, train: Path, nav_run: Path, navigation: Path
-) -> list[list[str]]:
+def _navigation_steps(plan: PipelinePlan, at: ExperimentLayout) -> list[Step]:
     """One drive per method per course, all on the same course seed and MPPI seed: the zero
     costmap, occupancy (threshold fit on train), occupancy at the authors' fixed 0.5 m, the
     learned run at each of ``plan.nav_nus``, and the oracle."""
+    from riskmap.eval.navigation import result_filename
+    from riskmap.experiments.navigation import NavigateRequest, navigate_course
+
+    nav_run = at.run(plan.nav_model, 0).root
     steps = []
+
+    def drive(argv: list[str], request: NavigateRequest) -> Step:
+        method = request.method or "learned"
+        done = at.navigation / result_filename(method, request.nu, request.course_seed)
+        return Step(tuple(argv), lambda: navigate_course(request), done)
+
     for course in plan.course_seeds:
         common = ["--preset", plan.nav_preset, "--course-seed", str(course), "--seed", "0"]
-        common += ["--no-figure", "--out", str(navigation)]
-        steps.append(["navigate", "--method", "zero", *common])
-        steps.append(["navigate", "--method", "occupancy", "--train", str(train), *common])
-        steps.append(["navigate", "--method", "occupancy_fixed", *common])
+        common += ["--no-figure", "--out", str(at.navigation)]
+        base = NavigateRequest(
+            preset=plan.nav_preset, course_seed=course, seed=0, out=at.navigation
+        )
+        steps.append(drive(["navigate", "--method", "zero", *common], _with(base, method="zero")))
+        steps.append(
+            drive(
+                ["navigate", "--method", "occupancy", "--train", str(at.train), *common],
+                _with(base, method="occupancy", train=at.train),
+            )
+        )
+        steps.append(
+            drive(
+                ["navigate", "--method", "occupancy_fixed", *common],
+                _with(base, method="occupancy_fixed"),
+            )
+        )
         for nu in plan.nav_nus:
-            steps.append(["navigate", "--run", str(nav_run), "--nu", f"{nu:g}", *common])
-        steps.append(["navigate", "--method", "oracle", *common])
+            steps.append(
+                drive(
+                    ["navigate", "--run", str(nav_run), "--nu", f"{nu:g}", *common],
+                    _with(base, run=nav_run, nu=nu),
+                )
+            )
+        steps.append(
+            drive(["navigate", "--method", "oracle", *common], _with(base, method="oracle"))
+        )
     return steps
+
+
+def _with(request: Any, **changes: Any) -> Any:
+    from dataclasses import replace
+
+    return replace(request, **changes)
+
+
+class _Quiet:
+    """A ``PipelineEdge`` for listing steps (nothing above the pipeline is called)."""
+
+    train_progress = None
+
+    def announce(self, step: Step, kept: bool) -> None:
+        pass
+
+    def dataset_stats(self, split: Path) -> None:
+        pass
+
+    def report(self, root: Path) -> Path:
+        return ExperimentLayout(root).report_page
+
+
+def pipeline_steps(plan: PipelinePlan, out: Path) -> list[list[str]]:
+    """Every step's `riskmap` command, in order (argv lists without ``riskmap``)."""
+    return [list(step.argv) for step in plan_steps(plan, out, _Quiet())]
 
 
 def navigation_result_path(step: list[str]) -> Path | None:
@@ -195,18 +322,25 @@ def navigation_result_path(step: list[str]) -> Path | None:
     return Path(value("--out", "")) / result_filename(method, nu, int(value("--course-seed", "1")))
 
 
-def run_pipeline(plan: PipelinePlan, out: Path) -> int:
-    """Run ``pipeline_steps`` through ``riskmap.cli.main``; stops at the first failing step."""
-    from riskmap.cli import main
+def run_pipeline(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> Path:
+    """Run ``plan_steps`` in order (a failing step raises: ValueError names what to change);
+    returns the report's path."""
+    for step in plan_steps(plan, out, edge):
+        kept = step.done is not None and step.done.exists()
+        edge.announce(step, kept)
+        if not kept:
+            step.call()
+    return ExperimentLayout(out).report_page
 
-    for step in pipeline_steps(plan, out):
-        done = navigation_result_path(step)
-        if done is not None and done.exists():
-            print(f"\n$ riskmap {' '.join(step)}\n(kept: {done} exists)", flush=True)
-            continue
-        print(f"\n$ riskmap {' '.join(step)}", flush=True)
-        code = main(step)
-        if code != 0:
-            return code
-    print(f"\ndone: open {out / 'report' / 'index.html'}")
-    return 0
+
+__all__ = [
+    "PLANS",
+    "PipelineEdge",
+    "PipelinePlan",
+    "Step",
+    "navigation_result_path",
+    "pipeline_steps",
+    "plan_steps",
+    "run_name",
+    "run_pipeline",
+]
