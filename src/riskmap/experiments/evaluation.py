@@ -107,6 +107,7 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
     costmaps_dir = _costmaps_folder(request.save_costmaps) if request.save_costmaps else None
     mppi = MPPIConfig.irl().with_(num_samples=request.samples, iterations=request.iterations)
     if request.method == "learned":
+        assert request.run is not None  # _output_folder refused a learned request without one
         costmapper, extra = _learned(Path(request.run), test)
     elif request.method == "occupancy":
         costmapper, extra = _occupancy(request, test)
