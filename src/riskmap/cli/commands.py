@@ -1,4 +1,4 @@
-"""The pipeline subcommands of `riskmap`: simulate, dataset stats, train.
+"""The pipeline subcommands of `riskmap`: dataset stats, report, demo and reproduce.
 
 ``add_commands(subparsers)`` registers them; each handler imports its stage when it runs.
 """
@@ -14,30 +14,8 @@ from riskmap.io import write_text_atomic
 
 
 def add_commands(commands: Any) -> None:
-    """Add simulate and dataset to the `riskmap` subparsers (train: ``riskmap.cli.train``)."""
-    simulate = commands.add_parser(
-        "simulate", help="drive the expert through simulated worlds and write a dataset split"
-    )
-    simulate.add_argument("--out", required=True, type=Path, help="the split's folder")
-    simulate.add_argument("--preset", default="demo", help="tiny, demo or paper")
-    simulate.add_argument("--seed", type=int, default=0, help="dataset seed (integer >= 0)")
-    simulate.add_argument("--split", default="train", choices=("train", "test"))
-    simulate.add_argument(
-        "--world",
-        default="standard",
-        choices=("standard", "novel"),
-        help="novel: test worlds with rubble, a terrain no training split holds",
-    )
-    simulate.add_argument(
-        "--driving-s",
-        type=float,
-        default=None,
-        metavar="SECONDS",
-        help="accepted driving time of the split [s] (default: the preset's); e.g. a small "
-        "validation split: --split test --seed 1 --driving-s 30",
-    )
-    simulate.set_defaults(handler=_simulate)
-
+    """Add dataset to the `riskmap` subparsers (simulate and train: ``riskmap.cli.simulate``,
+    ``riskmap.cli.train``)."""
     dataset = commands.add_parser("dataset", help="inspect a dataset split folder")
     actions = dataset.add_subparsers(dest="dataset_command", metavar="ACTION")
     actions.required = True
@@ -107,38 +85,6 @@ def _demo(args: argparse.Namespace) -> int:
 
     page = run_pipeline(PLANS[args.preset], Path(args.out), Edge())
     print(f"\ndone: open {page}")
-    return 0
-
-
-def _simulate(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from riskmap.experiments.generate import SimulationConfig, simulate_split
-
-    total = SimulationConfig.from_preset(args.preset).driving_s[args.split]
-    if args.driving_s is not None and args.driving_s > 0:  # a bad one is refused below, named
-        total = args.driving_s
-    with tqdm(total=total, unit="s", desc=f"simulate {args.split}", leave=True) as bar:
-
-        def advance(seconds: float) -> None:
-            bar.update(min(seconds, max(total - bar.n, 0.0)))
-
-        report = simulate_split(
-            args.out,
-            args.preset,
-            args.split,
-            seed=args.seed,
-            driving_s=args.driving_s,
-            variant=args.world,
-            progress=advance,
-        )
-    print(
-        f"{args.split}: {report.samples_written} samples written, "
-        f"{report.samples_skipped_existing} already there; {report.runs_accepted} runs kept, "
-        f"{report.runs_discarded_lethal} discarded for entering a lethal cell, "
-        f"{report.runs_unreachable + report.runs_goal_missed} without a reachable goal; "
-        f"{report.driving_s:.0f} s of driving in worlds {report.worlds} -> {args.out}"
-    )
     return 0
 
 

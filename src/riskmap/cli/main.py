@@ -12,6 +12,7 @@ from riskmap.cli.commands import add_commands, add_report_commands
 from riskmap.cli.evaluate import add_eval_commands
 from riskmap.cli.ingest import add_ingest_commands
 from riskmap.cli.navigate import add_nav_commands
+from riskmap.cli.simulate import add_simulate_command
 from riskmap.cli.train import add_train_command
 
 BENCHMARKS = {
@@ -65,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--out", default="world.png", help="PNG path")
     render.add_argument("--preset", default="default", help="world preset: default or tiny")
     render.set_defaults(handler=_sim_render)
+    add_simulate_command(commands)
     add_commands(commands)
     add_train_command(commands)
     add_eval_commands(commands)

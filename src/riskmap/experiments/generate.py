@@ -236,11 +236,14 @@ def simulate_split(
     driving_s: float | None = None,
     variant: str = "standard",
     progress: Callable[[float], None] | None = None,
+    config: SimulationConfig | None = None,
 ) -> SimulationReport:
-    """``riskmap simulate``: the ``preset``'s ``SimulationConfig`` (``driving_s`` [s], if given,
-    replaces the split's driving time), ``out`` created, then ``simulate``. ValueError names the
-    flag for a negative seed or a driving time that is not > 0."""
-    config = SimulationConfig.from_preset(preset)
+    """``riskmap simulate``: ``config`` (default: the ``preset``'s ``SimulationConfig``; the
+    manifest names ``preset`` either way), ``driving_s`` [s], if given, replacing the split's
+    driving time, ``out`` created, then ``simulate``. ValueError names the flag for a negative
+    seed or a driving time that is not > 0."""
+    if config is None:
+        config = SimulationConfig.from_preset(preset)
     if seed < 0:
         raise ValueError(f"--seed must be an integer >= 0, got {seed}")
     if driving_s is not None:
