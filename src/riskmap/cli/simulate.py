@@ -118,11 +118,15 @@ def _simulate(args: argparse.Namespace) -> int:
     total = config.driving_s[run.split]
     if run.driving_s is not None and run.driving_s > 0:  # a bad one is refused below, named
         total = run.driving_s
-    with tqdm(total=total, unit="s", desc=f"simulate {run.split}", leave=True) as bar:
+    bars: list[Any] = []  # opened at the first progress: a refused setting draws no bar
 
-        def advance(seconds: float) -> None:
-            bar.update(min(seconds, max(total - bar.n, 0.0)))
+    def advance(seconds: float) -> None:
+        if not bars:
+            bars.append(tqdm(total=total, unit="s", desc=f"simulate {run.split}", leave=True))
+        bar = bars[0]
+        bar.update(min(seconds, max(total - bar.n, 0.0)))
 
+    try:
         report = simulate_split(
             run.out,
             run.preset,
@@ -133,6 +137,9 @@ def _simulate(args: argparse.Namespace) -> int:
             progress=advance,
             config=config,
         )
+    finally:
+        for bar in bars:
+            bar.close()
     print(
         f"{run.split}: {report.samples_written} samples written, "
         f"{report.samples_skipped_existing} already there; {report.runs_accepted} runs kept, "
