@@ -171,3 +171,19 @@ def test_train_run_is_a_library_call(data: Path, tmp_path: Path) -> None:
         train_run(config, data, run.root)
     again = train_run(config, data, run.root, resume=True)  # nothing to do: a no-op
     assert again.entries == () and again.epochs_done == 1
+
+
+def test_an_earlier_versions_config_yaml_is_read_too(tmp_path: Path) -> None:
+    """Runs before the config system saved the TrainConfig under ``train`` with provenance."""
+    from dataclasses import asdict
+
+    import yaml
+
+    run = tmp_path / "old"
+    run.mkdir()
+    train = json.loads(json.dumps(asdict(TrainConfig(epochs=7, learning_rate=0.05))))
+    saved = {"train": train, "data": "data/train", "seed": 0, "git_revision": "abc"}
+    (run / "config.yaml").write_text(yaml.safe_dump(saved))
+    config, _, _ = parse_train(["--config", str(run / "config.yaml"), "--out", "new"])
+    assert config.train == TrainConfig(epochs=7, learning_rate=0.05)
+    assert config.data == Path("data/train")

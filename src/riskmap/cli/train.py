@@ -93,7 +93,7 @@ def parse_train(argv: Sequence[str]) -> tuple[Any, Path, bool]:
     from riskmap.irl.run import MAX_ENSEMBLE_MEMBERS, TrainRunConfig
     from riskmap.irl.trainer import TrainConfig
 
-    translated, legacy = translate_legacy("riskmap train", argv, LEGACY)
+    translated, legacy = translate_legacy("riskmap train", _older_configs(argv), LEGACY)
     members = legacy.get("--ensemble")
     if members is not None and not 1 <= members <= MAX_ENSEMBLE_MEMBERS:
         raise ValueError(
@@ -113,6 +113,29 @@ def parse_train(argv: Sequence[str]) -> tuple[Any, Path, bool]:
         train=build_dataclass(TrainConfig, values),
     )
     return config, Path(values.out), bool(values.resume)
+
+
+def _older_configs(argv: Sequence[str]) -> list[str]:
+    """argv with each ``--config`` file of an earlier version's run (its TrainConfig under
+    ``train``, beside ``data``, ``seed`` and ``git_revision``) replaced by the same settings in
+    this version's layout, as a YAML string (``--config`` takes a file or its text)."""
+    import yaml
+
+    from riskmap.costmaps.run_folder import RunFolder
+
+    out = list(argv)
+    for i, token in enumerate(out[:-1]):
+        path = Path(out[i + 1])
+        if token != "--config" or not path.is_file():
+            continue
+        folder = RunFolder(path.parent)
+        if path.name != folder.config.name:
+            continue
+        recorded = folder.read_config() or {}
+        if isinstance(recorded.get("train"), dict):
+            settings = {"data": recorded.get("data"), **folder.train_settings()}
+            out[i + 1] = yaml.safe_dump(settings, sort_keys=False)
+    return out
 
 
 def _train(args: argparse.Namespace) -> int:
