@@ -31,38 +31,21 @@ from typing import Any
 
 from riskmap.experiments.navigation import DEFAULT_COURSE_SEED, NAV_METHODS
 
+NAV_HELP = "drive a course of waypoints closed-loop on one method's costmaps (Table III)"
+DEFAULT_PRESET = "default"
+"""``navigate --preset`` when none is given (the paper's 1.6 km course)."""
+NAV_EPILOG = """\
+examples:
+  riskmap navigate --run runs/r0 --nu 0.9 --course-seed 1 --preset demo
+  riskmap navigate --method oracle --out nav/ --preset tiny --mppi.num_samples 1024
+  riskmap navigate --method zero --out nav/ --preset tiny --safety.footprint_m 0.8
+"""
+
 
 def add_nav_commands(commands: Any) -> None:
-    """Add navigate and nav-table to the `riskmap` subparsers."""
-    nav = commands.add_parser(
-        "navigate",
-        help="drive a course of waypoints closed-loop on one method's costmaps (Table III)",
-    )
-    nav.add_argument("--run", type=Path, default=None, help="a run folder (learned; optional else)")
-    nav.add_argument(
-        "--method", default=None, choices=NAV_METHODS, help="default: learned with --run"
-    )
-    nav.add_argument("--nu", type=float, default=0.0, help="CVaR risk level in [-1, 1]")
-    nav.add_argument(
-        "--course-seed",
-        type=int,
-        default=DEFAULT_COURSE_SEED,
-        help=f"world and course seed, odd and unused by training (default {DEFAULT_COURSE_SEED})",
-    )
-    nav.add_argument(
-        "--preset",
-        default="default",
-        help="default (1.6 km, ultrapuck lidar), fast (coarse lidar), demo (fast, 800 m), tiny",
-    )
-    nav.add_argument("--out", type=Path, default=None, help="folder for the JSON (default RUN)")
-    nav.add_argument(
-        "--train", type=Path, default=None, help="training split for the occupancy threshold"
-    )
-    nav.add_argument("--seed", type=int, default=0, help="seed of the MPPI noise and scans")
-    nav.add_argument(
-        "--force", action="store_true", help="allow a course seed that a training split used"
-    )
-    nav.add_argument("--no-figure", action="store_true", help="do not write the PNG")
+    """Add navigate (parsed by ``navigate_parser`` when it runs) and nav-table."""
+    nav = commands.add_parser("navigate", help=NAV_HELP, add_help=False, prefix_chars="\x00")
+    nav.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     nav.set_defaults(handler=_navigate)
 
     table = commands.add_parser(
@@ -73,23 +56,87 @@ def add_nav_commands(commands: Any) -> None:
     table.set_defaults(handler=_nav_table)
 
 
-def _navigate(args: argparse.Namespace) -> int:
-    from riskmap.experiments.navigation import NavigateRequest, navigate_course
+def navigate_parser(preset: str) -> Any:
+    """The jsonargparse parser of ``riskmap navigate``: the request's flags and every field of
+    ``NavigationConfig``, its defaults those of ``preset``."""
+    from riskmap.cli.config import add_dataclass, config_parser
+    from riskmap.eval.navigation import NavigationConfig
+
+    parser = config_parser("riskmap navigate", NAV_HELP + ".", NAV_EPILOG)
+    parser.add_argument("--run", type=str | None, default=None, help="a run folder (learned)")
+    parser.add_argument(
+        "--method",
+        type=str | None,
+        default=None,
+        choices=(*NAV_METHODS, None),
+        help="default: learned with --run",
+    )
+    parser.add_argument("--nu", type=float, default=0.0, help="CVaR risk level in [-1, 1]")
+    parser.add_argument(
+        "--course_seed",
+        type=int,
+        default=DEFAULT_COURSE_SEED,
+        help=f"world and course seed, odd and unused by training (default {DEFAULT_COURSE_SEED})",
+    )
+    parser.add_argument(
+        "--preset",
+        type=str,
+        default=preset,
+        help="default (1.6 km, ultrapuck lidar), fast (coarse lidar), demo (fast, 800 m), tiny: "
+        "the NavigationConfig the fields start from",
+    )
+    parser.add_argument("--out", type=str | None, default=None, help="folder for the JSON")
+    parser.add_argument(
+        "--train", type=str | None, default=None, help="training split for the occupancy threshold"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the MPPI noise and scans")
+    parser.add_argument(
+        "--force", action="store_true", help="allow a course seed that a training split used"
+    )
+    parser.add_argument("--no_figure", action="store_true", help="do not write the PNG")
+    add_dataclass(parser, NavigationConfig, None, default=NavigationConfig.from_preset(preset))
+    return parser
+
+
+def parse_navigate(argv: list[str]) -> tuple[Any, bool]:
+    """(``NavigateRequest`` with its ``NavigationConfig``, whether to skip the figure)."""
+    from riskmap.cli.config import LegacyFlag, build_dataclass, translate_legacy
+    from riskmap.eval.navigation import NavigationConfig
+    from riskmap.experiments.navigation import NavigateRequest
+
+    translated, legacy = translate_legacy(
+        "riskmap navigate", argv, (LegacyFlag("--preset", "preset"),)
+    )
+    parser = navigate_parser(str(legacy.get("--preset", DEFAULT_PRESET)))
+    values = parser.instantiate(parser.parse_args(translated))
+
+    def path(value: str | None) -> Path | None:
+        return None if value is None else Path(value)
 
     request = NavigateRequest(
-        run=args.run,
-        method=args.method,
-        nu=args.nu,
-        course_seed=args.course_seed,
-        preset=args.preset,
-        out=args.out,
-        train=args.train,
-        seed=args.seed,
-        force=args.force,
+        run=path(values.run),
+        method=values.method,
+        nu=values.nu,
+        course_seed=values.course_seed,
+        preset=values.preset,
+        out=path(values.out),
+        train=path(values.train),
+        seed=values.seed,
+        force=bool(values.force),
+        config=build_dataclass(NavigationConfig, values),
     )
+    return request, bool(values.no_figure)
+
+
+def _navigate(args: argparse.Namespace) -> int:
+    from riskmap.experiments.navigation import navigate_course
+
+    if any(a in ("-h", "--help") for a in args.argv):  # help needs no valid preset
+        navigate_parser(DEFAULT_PRESET).parse_args(["--help"])
+    request, no_figure = parse_navigate(list(args.argv))
     drive = navigate_course(request, progress=_Bar())
     summary = dict(drive.summary)
-    if not args.no_figure:
+    if not no_figure:
         from riskmap.report.navigation import plot_navigation
 
         figure = plot_navigation(

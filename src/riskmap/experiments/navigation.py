@@ -49,6 +49,8 @@ class NavigateRequest:
     """Seed of the MPPI noise and the scans."""
     force: bool = False
     """Allow a course seed that a training split used."""
+    config: Any = None
+    """The ``NavigationConfig`` (None: the ``preset``'s; ``preset`` is recorded either way)."""
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,7 @@ def navigate_course(
             f"--seed and --course-seed must be integers >= 0, got {request.seed}, "
             f"{request.course_seed}"
         )
-    config = NavigationConfig.from_preset(request.preset)
+    config = request.config or NavigationConfig.from_preset(request.preset)
     run = Path(request.run) if request.run is not None else None
     if run is not None and not run.is_dir():
         raise ValueError(f"run folder {run} does not exist")
