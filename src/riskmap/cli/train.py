@@ -125,8 +125,13 @@ def _older_configs(argv: Sequence[str]) -> list[str]:
 
     out = list(argv)
     for i, token in enumerate(out[:-1]):
+        if token != "--config":
+            continue
         path = Path(out[i + 1])
-        if token != "--config" or not path.is_file():
+        try:
+            if not path.is_file():
+                continue
+        except OSError:  # config text, not a file name (too long for one)
             continue
         folder = RunFolder(path.parent)
         if path.name != folder.config.name:
