@@ -31,20 +31,10 @@ A module's import of its own package (``from riskmap.sim import config``) is not
 MAX_LINES = 500
 """No source file longer than this many lines."""
 
-OVER_LIMIT_TODAY: frozenset[str] = frozenset(
-    {
-        "cli/commands.py",
-        "cli/evaluate.py",
-    }
-)
+OVER_LIMIT_TODAY: frozenset[str] = frozenset({})
 """Files still over MAX_LINES while the architecture step is under way; it only shrinks."""
 
-KNOWN_UPWARD: frozenset[tuple[str, str]] = frozenset(
-    {
-        ("riskmap.experiments.pipeline", "riskmap.cli"),
-        ("riskmap.experiments.pipeline", "riskmap.cli.main"),
-    }
-)
+KNOWN_UPWARD: frozenset[tuple[str, str]] = frozenset()
 """Imports that still run up a stage while the architecture step is under way; it only shrinks."""
 
 
@@ -58,9 +48,9 @@ REPORT_MAY_NOT_IMPORT: tuple[str, ...] = (
 )
 """The report only draws: no planner, trainer, simulator, mapper, costmapper (where checkpoints
 are loaded) or torch; what it draws the stages wrote (``riskmap.eval.artifacts``)."""
-REPORT_MAY_READ: tuple[str, ...] = ("riskmap.costmaps.registry",)
-"""The exception: the method registry, for each method's label and colour (it builds nothing
-here)."""
+REPORT_MAY_READ: tuple[str, ...] = ("riskmap.costmaps.registry", "riskmap.costmaps.run_folder")
+"""The exceptions: the method registry, for each method's label and colour, and the run-folder
+type, for a run's file names (neither builds a costmapper here)."""
 REPORT_MAY_NOT_CALL: tuple[str, ...] = (
     "load_learned",
     "load_run",
@@ -180,7 +170,8 @@ def test_the_report_only_draws(path: Path) -> None:
         t
         for t in imported
         for banned in REPORT_MAY_NOT_IMPORT
-        if (t == banned or t.startswith(banned + ".")) and t not in REPORT_MAY_READ
+        if (t == banned or t.startswith(banned + "."))
+        and not any(t == ok or t.startswith(ok + ".") for ok in REPORT_MAY_READ)
     )
     assert not wrong, f"report/{path.name} imports {wrong}: write what it needs in a stage"
     calls = [

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
+from riskmap.costmaps.run_folder import RunFolder
 from riskmap.eval.artifacts import (
     EXPERT_SITE_STEM,
     OFFLINE_SCENE_STEM,
@@ -100,7 +101,7 @@ def offline_scene(run: str | Path, test: str | Path, mppi_config: Any) -> Offlin
     grid, x0, goal, expert = local_problems([item])
     config = mppi_config.with_(horizon=data.manifest.horizon_steps)
     solver = MPPI(config, seed=0)
-    mapper = load_learned(run / "checkpoint.pt")
+    mapper = load_learned(RunFolder(run).checkpoint)
 
     def plan_on(costmap: torch.Tensor) -> np.ndarray:
         return np.asarray(solver.solve(x0, goal, costmap, grid, seed=0).best_trajectory[0, :, :2])
@@ -152,7 +153,7 @@ def offline_scene(run: str | Path, test: str | Path, mppi_config: Any) -> Offlin
             "mppi": _plain(asdict(config)),
             "occupancy": _plain(asdict(occupancy_mapper.config)),
             "test": str(Path(test)),
-            "checkpoint": str(run / "checkpoint.pt"),
+            "checkpoint": str(RunFolder(run).checkpoint),
         },
     )
 
@@ -309,7 +310,7 @@ def _costmapper_of(
         return ZeroCostmapper()
     run = _run_folder(folder, Path(settings["run"]))
     if run not in cache:
-        cache[run] = load_learned(run / "checkpoint.pt")
+        cache[run] = load_learned(RunFolder(run).checkpoint)
     return cache[run]
 
 
@@ -317,7 +318,7 @@ def _run_folder(folder: Path, recorded: Path) -> Path:
     """The run a drive recorded, or the run of that name under the navigation folder's
     ``../runs`` (a moved pipeline folder)."""
     moved = folder.parent / "runs" / recorded.name
-    return recorded if (recorded / "checkpoint.pt").exists() or not moved.is_dir() else moved
+    return recorded if RunFolder(recorded).checkpoint.exists() or not moved.is_dir() else moved
 
 
 def _plain(value: Any) -> Any:

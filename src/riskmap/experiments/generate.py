@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from riskmap.data.splits import SIMULATE_REPORT_FILE
 from riskmap.data.writer import DatasetWriter
 from riskmap.grid import GridSpec
 from riskmap.io import write_text_atomic
@@ -41,7 +42,8 @@ SPLITS = ("train", "test")
 PRESETS = ("tiny", "demo", "paper", "heldout")
 PLAN_RESOLUTION_M = 1.0
 """Cell of the expert's planning grid over the whole world [m]."""
-REPORT_FILE = "simulate_report.json"
+REPORT_FILE = SIMULATE_REPORT_FILE
+"""The split's simulate report (``riskmap.data.splits`` names it)."""
 START_ATTEMPTS = 50
 """Tries to draw a start and goal on passable ground before a run is given up."""
 
@@ -234,6 +236,40 @@ def simulate(
     text = json.dumps(asdict(report), indent=2) + "\n"
     write_text_atomic(path, text)
     return report
+
+
+def simulate_split(
+    out: str | Path,
+    preset: str,
+    split: str = "train",
+    seed: int = 0,
+    driving_s: float | None = None,
+    variant: str = "standard",
+    progress: Callable[[float], None] | None = None,
+    config: SimulationConfig | None = None,
+) -> SimulationReport:
+    """``riskmap simulate``: ``config`` (default: the ``preset``'s ``SimulationConfig``; the
+    manifest names ``preset`` either way), ``driving_s`` [s], if given, replacing the split's
+    driving time, ``out`` created, then ``simulate``. ValueError names the flag for a negative
+    seed or a driving time that is not > 0."""
+    if config is None:
+        config = SimulationConfig.from_preset(preset)
+    if seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {seed}")
+    if driving_s is not None:
+        if not (math.isfinite(driving_s) and driving_s > 0):
+            raise ValueError(f"--driving-s must be a time > 0 [s], got {driving_s}")
+        config = replace(config, driving_s=config.driving_s | {split: driving_s})
+    Path(out).mkdir(parents=True, exist_ok=True)  # an unusable --out fails here, named
+    return simulate(
+        out,
+        config,
+        split,
+        seed=seed,
+        progress=progress,
+        settings_extra={"preset": preset},
+        variant=variant,
+    )
 
 
 def world_and_plan(

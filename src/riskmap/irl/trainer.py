@@ -354,7 +354,3 @@ def local_problems(
     expert[..., :2] -= origins[:, None, :]
     local = GridSpec(origin=(0.0, 0.0), resolution=first.resolution, shape=first.shape)
     return local, expert[:, 0].clone(), expert[:, -1, :2].clone(), expert
-
-
-_local_problems = local_problems
-"""The old, private name of ``local_problems`` (kept while other branches still import it)."""

@@ -35,6 +35,7 @@ from typing import Any
 import matplotlib
 import numpy as np
 
+from riskmap.costmaps.run_folder import RunFolder
 from riskmap.eval.artifacts import (
     EXPERT_SITE_STEM,
     OFFLINE_SCENE_STEM,
@@ -142,7 +143,7 @@ def _interval_bars(row: dict[str, Any]) -> tuple[float, float]:
 
 
 def _training_section(root: Path, out: Path) -> str:
-    logs = {run.name: _read_jsonl(run / "log.jsonl") for run in _runs(root)}
+    logs = {run.name: _read_jsonl(RunFolder(run).log) for run in _runs(root)}
     logs = {name: entries for name, entries in logs.items() if entries}
     if not logs:
         return _section("Training curves", "<p>No training runs yet.</p>")
