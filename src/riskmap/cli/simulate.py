@@ -1,8 +1,8 @@
 """`riskmap simulate`: a ``SimulationConfig`` as flags, run by
 ``riskmap.experiments.generate.simulate_split``.
 
-``--preset tiny|demo|paper`` picks the named constructor the config starts from; every field is a
-flag on top of it (``--expert.dt``, ``--world.extent_m``, ``--lidar.*``, ``--map.*``,
+``--preset tiny|demo|paper|heldout`` picks the named constructor the config starts from; every
+field is a flag on top of it (``--expert.dt``, ``--world.extent_m``, ``--lidar.*``, ``--map.*``,
 ``--runs_per_world``), ``--config FILE.yaml`` sets any of them from a file, ``--help`` lists each
 field's docstring and default (the default preset's). A split's manifest records the resolved
 config, so a resumed split is refused if the settings changed.
@@ -63,7 +63,8 @@ def simulate_parser(preset: str) -> Any:
         "--preset",
         type=str,
         default=preset,
-        help="tiny, demo or paper: the SimulationConfig the fields start from",
+        help="tiny, demo, paper or heldout (multi-world test splits): the SimulationConfig the "
+        "fields start from",
     )
     parser.add_argument("--seed", type=int, default=0, help="dataset seed (integer >= 0)")
     parser.add_argument("--split", type=str, default="train", choices=SPLITS)
