@@ -47,6 +47,9 @@ from riskmap.eval.artifacts import (
 )
 from riskmap.eval.nav_results import NavigationResult
 from riskmap.io import write_text_atomic
+from riskmap.report.figure import figure_html, save_figure
+from riskmap.report.header import header_html
+from riskmap.report.names import model_label, run_label
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -68,7 +71,7 @@ def write_report(root: str | Path) -> Path:
         _difficulty_section(root, out),
         _navigation_section(root, out),
     ]
-    page = _page("riskmap report", sections)
+    page = _page("riskmap report", sections, header_html(root))
     path = out / REPORT_NAME
     write_text_atomic(path, page)
     return path
@@ -90,33 +93,49 @@ def _seed_zero_runs(root: Path) -> list[Path]:
 
 
 def _tables_section(root: Path, out: Path) -> str:
+    """Tables I and II (HTML, and CSV + LaTeX beside the page) and Table I as bars beside the
+    paper's values."""
+    from riskmap.report.tables import table_one, table_two, to_html, write_table
+
     table_json = root / "tables" / "table.json"
     if not table_json.exists():
         return _section("Tables I and II", "<p>No tables yet (run <code>riskmap table</code>).</p>")
     tables = _read_json(table_json)
-    markdown = (
-        (root / "tables" / "table.md").read_text()
-        if (root / "tables" / "table.md").exists()
-        else ""
-    )
+    first, second = table_one(tables), table_two(tables)
+    files = [write_table(t, out) for t in (first, second)]
     rows = [r for r in tables["table_1"]["rows"] if r.get("mean_m") is not None]
-    figure = out / "table1.png"
-    fig, ax = plt.subplots(figsize=(8, 3.6))
+    body = _table_one_figure(rows, out) + to_html(first) + to_html(second) + _file_links(files)
+    return _section("Tables I and II", body)
+
+
+def _table_one_figure(rows: list[dict[str, Any]], out: Path) -> str:
+    """Table I as bars with their 95% CI, the paper's mean +- std as black diamonds."""
+    from riskmap.eval.tables import PAPER_TABLE_ONE_MHD_M
+
+    fig, ax = plt.subplots(figsize=(8, 3.8))
     names = [r["method"] for r in rows]
+    positions = np.arange(len(rows))
     means = [r["mean_m"] for r in rows]
     spread = np.array([_interval_bars(r) for r in rows]).T.reshape(2, len(rows))  # [2, rows]
     colours = [_row_method(n).colour for n in names]
-    labels = [_short_label(n) for n in names]
-    ax.bar(labels, means, yerr=spread, color=colours, capsize=4)
-    ax.tick_params(axis="x", labelrotation=20, labelsize=8)
+    ax.bar(positions, means, yerr=spread, color=colours, capsize=4, label="riskmap (95% CI)")
+    quoted = [
+        (i, *PAPER_TABLE_ONE_MHD_M[n]) for i, n in enumerate(names) if n in PAPER_TABLE_ONE_MHD_M
+    ]
+    if quoted:
+        at, mean, std = np.array(quoted).T  # [3, quoted]
+        ax.errorbar(at, mean, yerr=std, fmt="D", color="k", ms=5, capsize=3,
+                    label="paper, Table I (real ATV, mean +- std)")  # fmt: skip
+        ax.legend(fontsize=7, loc="upper right")
+    ax.set_xticks(positions, [_short_label(n) for n in names], rotation=20, fontsize=8, ha="right")
+    ax.set_xlabel("method")
     ax.set_ylabel("MHD to the expert [m]")
-    ax.set_title("Table I: MHD on the test split (error bars: 95% bootstrap CI)")
+    ax.set_title("Table I: MHD on the test split (error bars: 95% bootstrap CI)", fontsize=10)
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(figure, dpi=110)
-    plt.close(fig)
-    body = f'<img src="{figure.name}" alt="Table I">' + f"<pre>{html.escape(markdown)}</pre>"
-    return _section("Tables I and II", body)
+    figure = save_figure(fig, out / "table1.png")
+    return figure_html(
+        figure, "Table I as bars", "Table I as bars; black diamonds: the paper's values."
+    )
 
 
 def _row_method(row: str) -> Any:
@@ -129,7 +148,9 @@ def _row_method(row: str) -> Any:
 def _short_label(row: str) -> str:
     """A Table I row's bar label: its method's short label where it has one, else the row."""
     method = _row_method(row)
-    return method.short_label if row == method.name and method.short_label else row
+    if row != method.name:
+        return model_label(row)
+    return method.short_label or method.label
 
 
 def _interval_bars(row: dict[str, Any]) -> tuple[float, float]:
@@ -141,32 +162,54 @@ def _interval_bars(row: dict[str, Any]) -> tuple[float, float]:
     return max(row["mean_m"] - low, 0.0), max(high - row["mean_m"], 0.0)
 
 
+TRAINING_CURVES: tuple[tuple[str, str], ...] = (
+    ("mismatch", "visitation mismatch 0.5 |D_E - D_L| [-]"),
+    ("validation_mhd_m", "validation MHD [m]"),
+    ("ms_per_sample", "training time [ms per sample]"),
+)
+"""The training log's curves: (``log.jsonl`` key, y-axis label)."""
+COMPILE_EPOCHS = 1
+"""Epochs left out of the time curve (the first compiles the MPPI kernel; kept if it is the only
+one)."""
+
+
 def _training_section(root: Path, out: Path) -> str:
     logs = {run.name: _read_jsonl(run / "log.jsonl") for run in _runs(root)}
     logs = {name: entries for name, entries in logs.items() if entries}
     if not logs:
         return _section("Training curves", "<p>No training runs yet.</p>")
-    figure = out / "training.png"
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.4))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     for name, entries in logs.items():
-        epochs = [e["epoch"] for e in entries]
-        for ax, key in zip(axes, ("mismatch", "validation_mhd_m", "ms_per_sample"), strict=True):
-            ax.plot(epochs, [e.get(key) for e in entries], marker="o", label=name)
+        for ax, (key, _) in zip(axes, TRAINING_CURVES, strict=True):
+            shown = (
+                entries[COMPILE_EPOCHS:] if key == "ms_per_sample" and len(entries) > 1 else entries
+            )
+            points = [(e["epoch"], e[key]) for e in shown if e.get(key) is not None]
+            if points:
+                ax.plot(*zip(*points, strict=True), marker="o", label=run_label(name))
     held_out = all("held out" in str(e.get("validation_on", "")) for v in logs.values() for e in v)
     where = "held-out worlds" if held_out else "some on training samples"
-    titles = ("visitation mismatch 0.5|D_E - D_L|", f"validation MHD [m] ({where})", "ms/sample")
-    for ax, title in zip(axes, titles, strict=True):
-        ax.set_title(title)
+    titles = (
+        "visitation mismatch",
+        f"validation MHD ({where})",
+        "time per sample (epoch 1 left out)",
+    )
+    for ax, title, (_, unit) in zip(axes, titles, TRAINING_CURVES, strict=True):
+        ax.set_title(title, fontsize=10)
         ax.set_xlabel("epoch")
+        ax.set_ylabel(unit)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(figure, dpi=110)
-    plt.close(fig)
+    figure = save_figure(fig, out / "training.png")
     used = sorted({str(e.get("validation_on", "not recorded")) for v in logs.values() for e in v})
     text = "".join(f"<li>validation: {html.escape(u)}</li>" for u in used)
-    body = f'<img src="{figure.name}" alt="training curves"><ul>{text}</ul>'
-    return _section("Training curves", body)
+    caption = (
+        "Training curves per run. The time curve leaves out epoch 1, which includes compiling "
+        "the MPPI kernel (Table II leaves it out too); a run of one epoch shows it."
+    )
+    return _section(
+        "Training curves", figure_html(figure, "training curves", caption) + f"<ul>{text}</ul>"
+    )
 
 
 def _scene_section(root: Path, out: Path) -> str:
@@ -182,95 +225,9 @@ def _scene_section(root: Path, out: Path) -> str:
         return _section(
             title, "<p>No scene yet (<code>riskmap evaluate --run RUN</code> writes one).</p>"
         )
-    first = scenes[0]
-    columns = max(len(first.nus) + 1, 4)
-    fig, axes = plt.subplots(
-        len(scenes) + 1, columns, figsize=(3.3 * columns, 3.3 * (len(scenes) + 1)), squeeze=False
-    )
+    from riskmap.report.scene import scene_figures
 
-    def show(
-        ax: Any, scene: OfflineScene, image: Any, title: str, plan: Any = None, limits: Any = None
-    ) -> None:
-        lo, hi = limits if limits is not None else (None, None)
-        extent = (0.0, scene.size_m[0], 0.0, scene.size_m[1])
-        shown = ax.imshow(
-            np.asarray(image).T, origin="lower", extent=extent, cmap="magma", vmin=lo, vmax=hi
-        )
-        fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.02)
-        expert = scene.expert_xy
-        ax.plot(expert[:, 0], expert[:, 1], color="#4cc9f0", lw=2, label="expert")
-        if plan is not None:
-            ax.plot(plan[:, 0], plan[:, 1], color="#80ff80", lw=1.5, ls="--", label="MPPI plan")
-        ax.set_title(title, fontsize=9)
-        ax.set_xticks([])
-        ax.set_yticks([])
-
-    show(axes[0, 0], first, first.layers["height_high"], "height_high [m] (BEV)")
-    occupancy, occupancy_plan = first.baselines["occupancy"]
-    show(axes[0, 1], first, occupancy, "occupancy baseline", occupancy_plan)
-    oracle, oracle_plan = first.baselines["oracle"]
-    show(axes[0, 2], first, oracle, "true cost (hidden)", oracle_plan)
-    show(axes[0, 3], first, first.layers["diff"], "diff [m]")
-    axes[0, 1].legend(fontsize=7, loc="lower left")
-    for ax in axes[0, 4:]:
-        ax.axis("off")
-    for row, scene in enumerate(scenes, start=1):
-        show(axes[row, 0], scene, scene.layers["terrain"], f"{scene.run}: terrain [m]")
-        limits = (float(scene.costmaps.min()), float(scene.costmaps.max()))
-        for col, (nu, costmap, plan) in enumerate(
-            zip(scene.nus, scene.costmaps, scene.plans, strict=True), start=1
-        ):
-            label = f"{scene.run}: CVaR nu = {nu:g} (shared scale)"
-            show(axes[row, col], scene, costmap, label, plan, limits)
-        for ax in axes[row, len(scene.nus) + 1 :]:
-            ax.axis("off")
-    size = f"{first.size_m[0]:.0f} m x {first.size_m[1]:.0f} m"
-    fig.suptitle(f"test sample {first.sample_id} ({size} map, vehicle at the centre)")
-    fig.tight_layout()
-    figure = out / "scene.png"
-    fig.savefig(figure, dpi=100)
-    plt.close(fig)
-    body = f'<img src="{figure.name}" alt="scene">' + _cvar_spread_figure(scenes, out)
-    return _section(title, body + _member_spread(scenes, out))
-
-
-def _member_spread(scenes: list[OfflineScene], out: Path) -> str:
-    """Per learned run, the scene's member std beside its terrain class and true cost."""
-    from riskmap.report.uncertainty import plot_member_spread
-
-    images = []
-    for scene in scenes:
-        if scene.members.shape[0] < 2:
-            continue
-        path = plot_member_spread(
-            scene.members,
-            scene.truth_cost,
-            scene.truth_terrain,
-            out / f"member_spread_{scene.run}.png",
-            scene.resolution_m,
-            title=f"{scene.run}: where the members disagree, test sample {scene.sample_id}",
-            terrain_names=scene.terrain_names,
-            novel_class=scene.novel_class,
-        )
-        images.append(f'<img src="{path.name}" alt="member spread {html.escape(scene.run)}">')
-    return "".join(images)
-
-
-def _cvar_spread_figure(scenes: list[OfflineScene], out: Path) -> str:
-    """Mean cost of the fused costmap over test maps vs nu, per run: how much risk moves cost."""
-    fig, ax = plt.subplots(figsize=(6, 3.2))
-    for scene in scenes:
-        ax.plot(scene.sweep_nus, scene.sweep_means, marker="o", label=scene.run)
-    ax.set_xlabel("risk level nu")
-    ax.set_ylabel("mean cost over the map")
-    ax.set_title("CVaR sweep: mean cost of the fused costmap vs nu", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    figure = out / "cvar_sweep.png"
-    fig.savefig(figure, dpi=110)
-    plt.close(fig)
-    return f'<img src="{figure.name}" alt="CVaR sweep">'
+    return _section(title, scene_figures(scenes, out))
 
 
 def _difficulty_section(root: Path, out: Path) -> str:
@@ -285,7 +242,7 @@ def _difficulty_section(root: Path, out: Path) -> str:
     if not (train / "manifest.json").exists():
         return _section(title, "<p>No training split.</p>")
     figure = plot_difficulty(dataset_difficulty(train), out / "difficulty.png")
-    images = f'<img src="{Path(figure).name}" alt="difficulty">'
+    images = figure_html(Path(figure), "difficulty", "Dataset difficulty of the training split.")
     if not exists(train / EXPERT_SITE_STEM):
         stage = "<code>riskmap dataset stats</code>"
         note = f"<p>No site of the expert's world ({stage} writes it).</p>"
@@ -293,22 +250,15 @@ def _difficulty_section(root: Path, out: Path) -> str:
     site = Site.load(train / EXPERT_SITE_STEM)
     runs = plot_expert_runs(DrivingDataset(train, normalize=False), site, out / "expert_runs.png")
     if runs is not None:
-        images = f'<img src="{runs.name}" alt="expert runs">' + images
+        images = figure_html(runs, "expert runs", "The expert's runs over its world.") + images
     return _section(title, images)
 
 
 def _navigation_section(root: Path, out: Path) -> str:
     """Table III over every course driven, the paper's claims checked, and per course the routes
     of every method over the world (the closed-loop counterpart of the paper's Fig. 4)."""
-    from riskmap.eval.navigation import (
-        PAIRED_HEADER,
-        PAPER_TABLE_III,
-        TABLE_III_HEADER,
-        findings_text,
-        nav_table,
-        paired_rows,
-        table_three,
-    )
+    from riskmap.eval.navigation import PAIRED_HEADER, findings_text, nav_table, paired_rows
+    from riskmap.report.tables import table_three, to_html, write_table
 
     title = "Table III: closed-loop navigation"
     folder = root / "navigation"
@@ -320,17 +270,17 @@ def _navigation_section(root: Path, out: Path) -> str:
         table = nav_table(results)
     except ValueError as error:
         return _section(title, f"<p>Not comparable: {html.escape(str(error))}</p>")
-    paper = "; ".join(
-        f"{name}: {d:.0f} m, {v:.2f} m/s, {n}" for name, (d, v, n) in PAPER_TABLE_III.items()
+    third = table_three(table)
+    files = write_table(third, out)
+    paired_caption = (
+        "<b>Paired differences.</b> Row minus baseline, course by course: mean [95% paired "
+        "bootstrap CI]."
     )
     findings = "".join(f"<li>{html.escape(line)}</li>" for line in findings_text(table["findings"]))
     body = (
-        _html_table(TABLE_III_HEADER, table_three(table["rows"]))
-        + "<p>Mean [95% CI] over courses; distance, speed and exposure exclude tele-operated "
-        + "moves.</p>"
-        + _html_table(PAIRED_HEADER, paired_rows(table["paired"]))
-        + "<p>Row minus baseline, course by course: mean [95% paired bootstrap CI]. "
-        + f"Paper (real ATV, one 1.6 km course): {html.escape(paper)}.</p>"
+        to_html(third)
+        + _file_links([files])
+        + _html_table(PAIRED_HEADER, paired_rows(table["paired"]), paired_caption)
         + f"<ul>{findings}</ul>"
         + _course_figures(root, results, out)
     )
@@ -361,18 +311,35 @@ def _course_figures(root: Path, results: list[dict[str, Any]], out: Path) -> str
             shown = [named[name] for name in scene.drives if name in named]
             if len(shown) == len(scene.drives):
                 figure = plot_scene(site, shown, scene, out / "navigation_scene.png")
-                images.append(f'<img src="{figure.name}" alt="where the routes part">')
+                images.append(figure_html(figure, "where the routes part", _SCENE_CAPTION))
         figure = plot_navigation(site, drives, out / f"navigation_course{seed}.png")
-        images.append(f'<img src="{figure.name}" alt="routes on course {seed}">')
+        images.append(figure_html(figure, f"routes on course {seed}", _ROUTES_CAPTION))
     return "".join(images)
 
 
-def _html_table(header: tuple[str, ...] | list[str], cells: list[list[str]]) -> str:
+_SCENE_CAPTION = (
+    "Where the routes part (the paper's Fig. 4): every route over the site, then each method's "
+    "costmap there with its own route."
+)
+_ROUTES_CAPTION = (
+    "Every method's route over the course (the paper's Fig. 5, left column): start square, end "
+    "triangle, intervention X, waypoint yellow star with its reach circle."
+)
+
+
+def _html_table(header: tuple[str, ...] | list[str], cells: list[list[str]], caption: str) -> str:
+    """A table of text cells with an HTML caption (already escaped)."""
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
     body = "".join(
         "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in cells
     )
-    return f"<table><tr>{head}</tr>{body}</table>"
+    return f"<table><caption>{caption}</caption><thead><tr>{head}</tr></thead>{body}</table>"
+
+
+def _file_links(files: list[dict[str, Path]]) -> str:
+    """Links to the tables' CSV and LaTeX files."""
+    links = ", ".join(f'<a href="{p.name}">{p.name}</a>' for paths in files for p in paths.values())
+    return f'<p class="files">As files: {links}.</p>'
 
 
 def _read_json(path: Path) -> Any:
@@ -427,16 +394,26 @@ def _section(title: str, body: str) -> str:
     return f"<section><h2>{html.escape(title)}</h2>{body}</section>"
 
 
-def _page(title: str, sections: list[str]) -> str:
-    style = (
-        "body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em}"
-        "img{max-width:100%;border:1px solid #ddd}pre{background:#f6f6f6;padding:1em;"
-        "overflow-x:auto}section{margin-bottom:2.5em}table{border-collapse:collapse}"
-        "td,th{border:1px solid #ccc;padding:0.3em 0.6em;text-align:right}"
-    )
+PAGE_STYLE = (
+    "body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em;color:#222}"
+    "img{max-width:100%;border:1px solid #ddd}pre{background:#f6f6f6;padding:1em;"
+    "overflow-x:auto;font-size:0.8em}section{margin-bottom:2.5em}"
+    "table{border-collapse:collapse;margin:1em 0;font-size:0.9em}"
+    "caption{caption-side:top;text-align:left;padding:0.4em 0;max-width:70em}"
+    "td,th{border:1px solid #ccc;padding:0.3em 0.6em;text-align:right}"
+    "td:first-child,th:first-child{text-align:left}th{background:#f0f0f0}"
+    ".paper{background:#fff6e0}table.meta th{text-align:left}"
+    "figure{margin:1em 0}figcaption{font-size:0.9em;color:#444;max-width:70em}"
+    "details{margin:0.3em 0}.files{font-size:0.85em}"
+)
+"""The page's CSS (paper columns shaded)."""
+
+
+def _page(title: str, sections: list[str], header: str = "") -> str:
     return (
         f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
-        f"</title><style>{style}</style></head><body><h1>{html.escape(title)}</h1>"
+        f"</title><style>{PAGE_STYLE}</style></head><body><h1>{html.escape(title)}</h1>"
+        + header
         + "".join(sections)
         + "</body></html>\n"
     )
