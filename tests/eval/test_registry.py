@@ -155,4 +155,4 @@ def test_the_route_legend_names_a_registered_method_by_its_label(toy: Method) ->
     assert result_label({"method": TOY, "nu": 0.0}) == TOY_LABEL
     assert result_label({"method": "occupancy_fixed", "nu": 0.0}) == "occupancy (0.5 m)"
     learned = {"method": "learned", "nu": 0.9, "settings": {"model": "linear"}}
-    assert result_label(learned) == "IRL linear CVaR 0.9"
+    assert result_label(learned) == "IRL Linear CVaR 0.9"  # model kind by its paper name

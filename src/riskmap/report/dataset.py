@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 
 from riskmap.data.dataset import DrivingDataset
 from riskmap.data.format import NORMALIZATION_FILE, truth_path
+from riskmap.report.figure import FIGURE_DPI, save_figure
 
 HISTOGRAM_BINS = 40
 """Most bins of a difficulty histogram (fewer when there are few values: n // 2)."""
@@ -24,8 +25,6 @@ MIN_BINS = 5
 """Fewest bins of a difficulty histogram."""
 FIGURE_SIZE_IN = (12.0, 3.6)
 """Width, height of the difficulty figure [inches]."""
-FIGURE_DPI = 120
-"""Resolution of the difficulty PNG [dots per inch]."""
 
 
 def dataset_stats(root: str | Path) -> dict[str, Any]:
@@ -104,7 +103,8 @@ def _histogram(ax: Any, values: np.ndarray, unit: str, title: str, empty_note: s
 
 
 def plot_difficulty(stats: dict[str, Any], out_png: str | Path, title: str | None = None) -> Path:
-    """Write the dataset-difficulty figure: three histograms, as a PNG; return its path.
+    """Write the dataset-difficulty figure: three histograms, as a PNG and an SVG beside it
+    (``riskmap.report.figure.save_figure``); return the PNG's path.
 
     stats: ``riskmap.data.dataset_difficulty``'s dict (``speed`` [m/s], ``yaw_rate`` [rad/s],
     ``height_change`` [m]). The yaw rate is shown as its magnitude. title: figure title.
@@ -139,6 +139,4 @@ def plot_difficulty(stats: dict[str, Any], out_png: str | Path, title: str | Non
         span = f" of {float(stats['window_s']):g} s" if "window_s" in stats else ""
         title = f"Dataset difficulty: {windows} expert windows{span}"
     fig.suptitle(title)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png)
-    return out_png
+    return save_figure(fig, out_png, tight=False)

@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 
 from riskmap.eval.artifacts import Site, expert_runs
-from riskmap.report.navigation import VIEW_MARGIN_M, agg_pyplot, draw_site, save_figure
+from riskmap.report.figure import agg_pyplot, save_figure
+from riskmap.report.navigation import VIEW_MARGIN_M, draw_site
 
 
 def plot_expert_runs(split: Any, site: Site, out: str | Path) -> Path | None:
@@ -31,7 +32,7 @@ def plot_expert_runs(split: Any, site: Site, out: str | Path) -> Path | None:
     seed, runs = found
     plt = agg_pyplot()
     fig, (ax, speed_ax) = plt.subplots(
-        1, 2, figsize=(15, 7.5), dpi=110, gridspec_kw={"width_ratios": [1.25, 1]}
+        1, 2, figsize=(15, 7.5), gridspec_kw={"width_ratios": [1.25, 1]}
     )
     draw_site(ax, site)
     v_max = max(float(r[:, 3].max()) for r in runs.values())

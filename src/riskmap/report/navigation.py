@@ -23,6 +23,8 @@ import numpy as np
 
 from riskmap.eval.artifacts import CourseScene, Site
 from riskmap.eval.nav_results import NavigationResult
+from riskmap.report.figure import COST_UNIT, agg_pyplot, colour_bar, save_figure
+from riskmap.report.names import model_label, plural
 from riskmap.report.world import CLASS_COLOURS
 
 METHOD_COLOURS: tuple[str, ...] = (
@@ -74,7 +76,7 @@ def result_label(result: Drive) -> str:
         return FIXED_LABELS[method]
     if not registry.uses_nu(method):
         return registry.label(method)
-    return f"IRL {settings.get('model', method)} CVaR {float(nu):g}"
+    return f"IRL {model_label(str(settings.get('model', method)))} CVaR {float(nu):g}"
 
 
 def plot_navigation(
@@ -90,7 +92,7 @@ def plot_navigation(
     xy = np.vstack([course.waypoints, course.start[None], *tracks])
     lo, hi = xy.min(axis=0) - VIEW_MARGIN_M, xy.max(axis=0) + VIEW_MARGIN_M
 
-    fig, ax = plt.subplots(figsize=(12, 9), dpi=120)
+    fig, ax = plt.subplots(figsize=(12, 9))
     draw_site(ax, site)
     _draw_course(ax, drives[0], numbered=True)
     for k, drive in enumerate(drives):
@@ -124,7 +126,7 @@ def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: st
     columns = 3
     rows = -(-(len(drives) + 1) // columns)
     fig, grid_axes = plt.subplots(
-        rows, columns, figsize=(4.2 * columns, 4.0 * rows + 0.8), dpi=110, squeeze=False
+        rows, columns, figsize=(4.2 * columns, 4.0 * rows + 0.8), squeeze=False
     )
     axes = grid_axes.reshape(-1)
     centre = np.asarray(scene.centre, dtype=np.float64)
@@ -154,7 +156,7 @@ def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: st
             vmin=limits[0],
             vmax=limits[1],
         )
-        fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.02)
+        colour_bar(fig, ax, shown, COST_UNIT)
         _draw_course(ax, drive, numbered=False)
         _draw_route(ax, drive, "#4cc9f0", legend=False)
         ax.set_title(result_label(drive), fontsize=9)
@@ -163,8 +165,9 @@ def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: st
     for ax in axes[: len(drives) + 1]:
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
-        ax.set_xticks([])
-        ax.set_yticks([])
+        ax.set_xlabel("x [m]", fontsize=8)
+        ax.set_ylabel("y [m]", fontsize=8)
+        ax.tick_params(labelsize=7)
     fig.suptitle(
         f"where the routes part: ({centre[0]:.0f}, {centre[1]:.0f}) m in world "
         f"{scene.world_seed}\ncostmaps as the vehicle mapped it there "
@@ -173,16 +176,6 @@ def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: st
     )
     fig.tight_layout(rect=(0.0, 0.06, 1.0, 1.0))
     return save_figure(fig, out, tight=False)
-
-
-def agg_pyplot() -> Any:
-    """matplotlib.pyplot on the Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def draw_site(ax: Any, site: Site) -> None:
@@ -222,7 +215,7 @@ def _draw_route(ax: Any, drive: NavigationResult, colour: str, legend: bool) -> 
     if not len(drive.times):
         return
     x, y, segments = drive.column("x"), drive.column("y"), drive.column("segment")
-    label = f"{result_label(drive)} ({drive.counted} interventions)" if legend else None
+    label = f"{result_label(drive)} ({plural(drive.counted, 'intervention')})" if legend else None
     for j, seg in enumerate(np.unique(segments)):
         part = segments == seg
         ax.plot(x[part], y[part], "-", color=colour, lw=1.4, label=label if j == 0 else None)
@@ -245,13 +238,12 @@ def _terrain_legend(ax: Any, site: Site) -> None:
     )
 
 
-def save_figure(fig: Any, out: str | Path, tight: bool = True) -> Path:
-    """Save fig as the PNG out (tight layout first unless told not to), close it, return out."""
-    import matplotlib.pyplot as plt
-
-    out = Path(out)
-    if tight:
-        fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+__all__ = [
+    "agg_pyplot",
+    "as_result",
+    "draw_site",
+    "plot_navigation",
+    "plot_scene",
+    "result_label",
+    "save_figure",
+]

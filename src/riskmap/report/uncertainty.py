@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from riskmap.report.navigation import agg_pyplot, save_figure
+from riskmap.report.figure import COST_UNIT, agg_pyplot, colour_bar, metre_axes, save_figure
 from riskmap.report.world import CLASS_COLOURS
 
 NOVEL_COLOUR = "#d7301f"
@@ -73,11 +73,11 @@ def plot_member_spread(
         axes[0].text(0.5, 0.5, "no terrain in this split's truth", ha="center", va="center")
         axes[0].set_title("terrain class", fontsize=10)
     shown = axes[1].imshow(np.asarray(truth_cost).T, origin="lower", extent=extent, cmap="magma")
-    fig.colorbar(shown, ax=axes[1], fraction=0.046, pad=0.02)
+    colour_bar(fig, axes[1], shown, COST_UNIT)
     axes[1].set_title("true cost (hidden)", fontsize=10)
     std = members.std(axis=0)
     shown = axes[2].imshow(std.T, origin="lower", extent=extent, cmap="viridis")
-    fig.colorbar(shown, ax=axes[2], fraction=0.046, pad=0.02)
+    colour_bar(fig, axes[2], shown, f"member std of {COST_UNIT}")
     axes[2].set_title(f"member std (E = {members.shape[0]}, anchored)", fontsize=10)
     frame = border * resolution_m
     for ax in axes:
@@ -92,8 +92,7 @@ def plot_member_spread(
                 lw=0.8,
             )
         )
-        ax.set_xticks([])
-        ax.set_yticks([])
+        metre_axes(ax)
     if title:
         fig.suptitle(title, fontsize=10)
     return save_figure(fig, out)
