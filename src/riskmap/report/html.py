@@ -49,10 +49,11 @@ from riskmap.eval.nav_results import NavigationResult
 from riskmap.io import write_text_atomic
 from riskmap.report.figure import figure_html, save_figure
 from riskmap.report.header import header_html
-from riskmap.report.names import model_label, run_label
+from riskmap.report.names import model_label, row_label, run_label
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+from matplotlib.ticker import MaxNLocator
 
 REPORT_NAME = "index.html"
 
@@ -109,33 +110,44 @@ def _tables_section(root: Path, out: Path) -> str:
 
 
 def _table_one_figure(rows: list[dict[str, Any]], out: Path) -> str:
-    """Table I as bars with their 95% CI, the paper's mean +- std as black diamonds."""
+    """Table I as bars with their 95% CI; beside it, on its own axis, the paper's mean +- std
+    (real ATV data, its own scale)."""
     from riskmap.eval.tables import PAPER_TABLE_ONE_MHD_M
 
-    fig, ax = plt.subplots(figsize=(8, 3.8))
+    quoted = [n for n in PAPER_TABLE_ONE_MHD_M if n in {r["method"] for r in rows}]
+    fig, (ax, paper_ax) = plt.subplots(
+        1, 2, figsize=(11, 4.0), gridspec_kw={"width_ratios": [max(len(rows), 1), 3 + len(quoted)]}
+    )
     names = [r["method"] for r in rows]
     positions = np.arange(len(rows))
     means = [r["mean_m"] for r in rows]
     spread = np.array([_interval_bars(r) for r in rows]).T.reshape(2, len(rows))  # [2, rows]
     colours = [_row_method(n).colour for n in names]
-    ax.bar(positions, means, yerr=spread, color=colours, capsize=4, label="riskmap (95% CI)")
-    quoted = [
-        (i, *PAPER_TABLE_ONE_MHD_M[n]) for i, n in enumerate(names) if n in PAPER_TABLE_ONE_MHD_M
-    ]
-    if quoted:
-        at, mean, std = np.array(quoted).T  # [3, quoted]
-        ax.errorbar(at, mean, yerr=std, fmt="D", color="k", ms=5, capsize=3,
-                    label="paper, Table I (real ATV, mean +- std)")  # fmt: skip
-        ax.legend(fontsize=7, loc="upper right")
-    ax.set_xticks(positions, [_short_label(n) for n in names], rotation=20, fontsize=8, ha="right")
-    ax.set_xlabel("method")
-    ax.set_ylabel("MHD to the expert [m]")
-    ax.set_title("Table I: MHD on the test split (error bars: 95% bootstrap CI)", fontsize=10)
-    ax.grid(axis="y", alpha=0.3)
-    figure = save_figure(fig, out / "table1.png")
-    return figure_html(
-        figure, "Table I as bars", "Table I as bars; black diamonds: the paper's values."
+    ax.bar(positions, means, yerr=spread, color=colours, capsize=4)
+    ax.set_xticks(positions, [_short_label(n) for n in names], rotation=25, fontsize=8, ha="right")
+    ax.set_title("riskmap, this folder (error bars: 95% bootstrap CI)", fontsize=10)
+    paper = list(PAPER_TABLE_ONE_MHD_M)
+    paper_ax.bar(
+        np.arange(len(paper)),
+        [PAPER_TABLE_ONE_MHD_M[n][0] for n in paper],
+        yerr=[PAPER_TABLE_ONE_MHD_M[n][1] for n in paper],
+        color=[_row_method(n).colour for n in paper],
+        capsize=4,
     )
+    paper_ax.set_xticks(
+        np.arange(len(paper)), [_short_label(n) for n in paper], rotation=25, fontsize=8, ha="right"
+    )
+    paper_ax.set_title("paper, Table I (real ATV; error bars: std over 3 seeds)", fontsize=10)
+    for axis in (ax, paper_ax):
+        axis.set_xlabel("method")
+        axis.set_ylabel("MHD to the expert [m]")
+        axis.grid(axis="y", alpha=0.3)
+    figure = save_figure(fig, out / "table1.png")
+    caption = (
+        "Table I as bars: left, this folder's rows; right, the paper's (Triest et al., ICRA 2023, "
+        "Table I), each on its own axis (simulated worlds and real ATV data are not one scale)."
+    )
+    return figure_html(figure, "Table I as bars", caption)
 
 
 def _row_method(row: str) -> Any:
@@ -150,7 +162,7 @@ def _short_label(row: str) -> str:
     method = _row_method(row)
     if row != method.name:
         return model_label(row)
-    return method.short_label or method.label
+    return method.short_label or row_label(row)
 
 
 def _interval_bars(row: dict[str, Any]) -> tuple[float, float]:
@@ -192,20 +204,23 @@ def _training_section(root: Path, out: Path) -> str:
     titles = (
         "visitation mismatch",
         f"validation MHD ({where})",
-        "time per sample (epoch 1 left out)",
+        "time per sample (log axis, epoch 1 left out)",
     )
     for ax, title, (_, unit) in zip(axes, titles, TRAINING_CURVES, strict=True):
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("epoch")
         ax.set_ylabel(unit)
         ax.grid(alpha=0.3)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    axes[2].set_yscale("log")
     axes[0].legend(fontsize=8)
     figure = save_figure(fig, out / "training.png")
     used = sorted({str(e.get("validation_on", "not recorded")) for v in logs.values() for e in v})
     text = "".join(f"<li>validation: {html.escape(u)}</li>" for u in used)
     caption = (
-        "Training curves per run. The time curve leaves out epoch 1, which includes compiling "
-        "the MPPI kernel (Table II leaves it out too); a run of one epoch shows it."
+        "Training curves per run. The time curve is on a log axis (value iteration is far "
+        "slower) and leaves out epoch 1, which includes compiling the MPPI kernel (Table II "
+        "leaves it out too); a run of one epoch shows it."
     )
     return _section(
         "Training curves", figure_html(figure, "training curves", caption) + f"<ul>{text}</ul>"

@@ -15,6 +15,14 @@ MODEL_LABELS: dict[str, str] = {
     "resnet_sigmoid": "ResNet Sigmoid",
 }
 """The paper's Table I name of each model kind (``riskmap.costmaps.networks.KINDS``)."""
+CODE_NAME_LABELS: dict[str, str] = {
+    "occupancy": "occupancy",
+    "occupancy_fixed": "occupancy (0.5 m)",
+    "zero": "zero costmap",
+    "oracle": "oracle",
+}
+"""Short names of the methods that ignore nu (route legends), and the name shown for a method
+whose registry label is its code name (``occupancy_fixed``)."""
 ALGO_SUFFIXES: dict[str, str] = {"_vi": "value iteration"}
 """Run-name suffixes (before ``-seed``) and the training algorithm they name (none: MaxEnt MPPI)."""
 SEED_MARK = "-seed"
@@ -32,9 +40,11 @@ def row_label(row: str) -> str:
     import riskmap.costmaps.registry as registry
 
     method = registry.find(row)
-    if method is not None:
-        return method.label
-    return f"IRL {model_label(row)}"
+    if method is None:
+        return f"IRL {model_label(row)}"
+    if method.label == method.name:
+        return CODE_NAME_LABELS.get(row, row.replace("_", " "))
+    return method.label
 
 
 def run_label(run: str) -> str:

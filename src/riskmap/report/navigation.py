@@ -24,7 +24,7 @@ import numpy as np
 from riskmap.eval.artifacts import CourseScene, Site
 from riskmap.eval.nav_results import NavigationResult
 from riskmap.report.figure import COST_UNIT, agg_pyplot, colour_bar, save_figure
-from riskmap.report.names import model_label, plural
+from riskmap.report.names import CODE_NAME_LABELS, model_label, plural
 from riskmap.report.world import CLASS_COLOURS
 
 METHOD_COLOURS: tuple[str, ...] = (
@@ -44,13 +44,8 @@ VIEW_MARGIN_M = 15.0
 SCENE_HALF_M = 25.0
 """Half the side of the close-up of ``plot_scene`` [m]."""
 HAZARD_RGBA = (0.85, 0.0, 0.0, 1.0)
-FIXED_LABELS: dict[str, str] = {
-    "zero": "zero costmap",
-    "occupancy": "occupancy",
-    "occupancy_fixed": "occupancy (0.5 m)",
-    "oracle": "oracle",
-}
-"""Legend names of the methods that ignore nu."""
+FIXED_LABELS = CODE_NAME_LABELS
+"""Legend names of the methods that ignore nu (``riskmap.report.names``)."""
 
 
 Drive = NavigationResult | dict[str, Any]

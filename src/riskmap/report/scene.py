@@ -60,7 +60,7 @@ def scene_figures(scenes: list[OfflineScene], out: Path) -> str:
     show(axes[0, 1], first, occupancy, row_label("occupancy"), COST_UNIT, occupancy_plan)
     oracle, oracle_plan = first.baselines["oracle"]
     show(axes[0, 2], first, oracle, "true cost (hidden)", COST_UNIT, oracle_plan)
-    show(axes[0, 3], first, first.layers["diff"], "diff (highest - lowest point)", "diff [m]")
+    show(axes[0, 3], first, first.layers["diff"], "diff layer", "diff [m]")
     axes[0, 1].legend(fontsize=7, loc="lower left")
     for ax in axes[0, 4:]:
         ax.axis("off")
