@@ -22,7 +22,7 @@ TABLES: dict[str, Any] = {
              "seeds": 1, "samples": 4},
             {"method": "occupancy_fixed", "mean_m": None, "ci95_m": [None, None], "seeds": 0},
             {"method": "resnet_sigmoid", "mean_m": 1.25, "std_m": 0.125, "ci95_m": [1.0, 1.5],
-             "seeds": 3, "samples": 12},
+             "seeds": 3, "samples": 12, "truth": {"spearman": 0.5, "auroc_lethal": 0.75}},
         ],
     },
     "table_2": {
@@ -52,11 +52,12 @@ def test_tables_parse_back_from_their_csv(tmp_path: Path, no_compute: None) -> N
     _report(tmp_path)
     out = tmp_path / "report"
     first = read_csv(out / "table_1.csv", table_one(TABLES).columns)
-    # method, MHD (mean, CI low, CI high), std over seeds, seeds, samples, paper mean, paper std
+    # method, MHD (mean, CI low, CI high), std over seeds, seeds, samples, Spearman, AUROC,
+    # paper mean, paper std
     assert first == (
-        ("occupancy", (2.5, 2.0, 3.0), None, 1, 4, 3.220, 0.027),
-        ("occupancy (0.5 m)", (None, None, None), None, 0, None, None, None),
-        ("IRL ResNet Sigmoid", (1.25, 1.0, 1.5), 0.125, 3, 12, 1.794, 0.033),
+        ("occupancy", (2.5, 2.0, 3.0), None, 1, 4, None, None, 3.220, 0.027),
+        ("occupancy (0.5 m)", (None, None, None), None, 0, None, None, None, None, None),
+        ("IRL ResNet Sigmoid", (1.25, 1.0, 1.5), 0.125, 3, 12, 0.5, 0.75, 1.794, 0.033),
     )
     second = read_csv(out / "table_2.csv", table_two(TABLES).columns)
     assert second == (

@@ -105,8 +105,39 @@ def _tables_section(root: Path, out: Path) -> str:
     first, second = table_one(tables), table_two(tables)
     files = [write_table(t, out) for t in (first, second)]
     rows = [r for r in tables["table_1"]["rows"] if r.get("mean_m") is not None]
-    body = _table_one_figure(rows, out) + to_html(first) + to_html(second) + _file_links(files)
+    body = (
+        _table_one_figure(rows, out)
+        + to_html(first)
+        + _findings(tables)
+        + to_html(second)
+        + _list(tables.get("table_2", {}).get("notes", []))
+        + _file_links(files)
+    )
     return _section("Tables I and II", body)
+
+
+def _findings(tables: dict[str, Any]) -> str:
+    """Table I's notes, its paired differences and its results, as ``riskmap table`` wrote them."""
+    from riskmap.eval.tables import paired_statement
+
+    first = tables["table_1"]
+    paired = [paired_statement(p) for p in first.get("paired", [])]
+    statements = tables.get("results", {}).get("statements", [])
+    heading = "<p><b>Paired differences</b> (learned minus reference, same test samples):</p>"
+    return (
+        _list(first.get("notes", []))
+        + (heading if paired else "")
+        + _list(paired)
+        + ("<p><b>Results</b></p>" if statements else "")
+        + _list(statements)
+    )
+
+
+def _list(lines: list[str]) -> str:
+    """An HTML list of text lines (nothing if there are none)."""
+    if not lines:
+        return ""
+    return "<ul>" + "".join(f"<li>{html.escape(str(line))}</li>" for line in lines) + "</ul>"
 
 
 def _table_one_figure(rows: list[dict[str, Any]], out: Path) -> str:

@@ -106,7 +106,12 @@ def _member_spread(scenes: list[OfflineScene], out: Path) -> str:
             terrain_names=scene.terrain_names,
             novel_class=scene.novel_class,
         )
-        images.append(figure_html(path, f"member spread {scene.run}", ""))
+        caption = (
+            f"{run_label(scene.run)}: terrain class, hidden true cost and the std of the "
+            f"{scene.members.shape[0]} members' costmaps; dashed: the frame the uncertainty "
+            "metrics use."
+        )
+        images.append(figure_html(path, f"member spread {scene.run}", caption))
     return "".join(images)
 
 

@@ -86,6 +86,7 @@ def table_one(tables: dict[str, Any]) -> Table:
     for row in first["rows"]:
         low, high = (row.get("ci95_m") or [None, None])[:2]
         paper = PAPER_TABLE_ONE_MHD_M.get(row["method"], (None, None))
+        truth = row.get("truth") or {}
         rows.append(
             (
                 row_label(row["method"]),
@@ -93,6 +94,8 @@ def table_one(tables: dict[str, Any]) -> Table:
                 _float(row.get("std_m")),
                 row.get("seeds"),
                 row.get("samples"),
+                _float(truth.get("spearman")),
+                _float(truth.get("auroc_lethal")),
                 _float(paper[0]),
                 _float(paper[1]),
             )
@@ -103,6 +106,8 @@ def table_one(tables: dict[str, Any]) -> Table:
         Column("std over seeds [m]"),
         Column("seeds", "int"),
         Column("test samples", "int"),
+        Column("truth Spearman"),
+        Column("lethal AUROC"),
         Column(PAPER + "MHD [m]"),
         Column(PAPER + "std [m]"),
     )
@@ -110,8 +115,10 @@ def table_one(tables: dict[str, Any]) -> Table:
         f"Modified Hausdorff distance of MPPI's plan on each costmap to the expert's path on the "
         f"test split, at CVaR nu = {float(first.get('nu', 0.0)):g}: mean with its 95% bootstrap "
         "interval over training seeds and test samples; the std over seeds is empty with one "
-        f"seed. Paper columns: {PAPER_SOURCE}, Table I (mean +- std over three seeds, on real "
-        "ATV data; it has no zero, oracle or supervised row)."
+        "seed. Truth columns: mean over test samples of the Spearman correlation of cost with "
+        "the true cost (interior non-lethal cells) and of the AUROC of lethal cells (empty where "
+        f"undefined or not measured). Paper columns: {PAPER_SOURCE}, Table I (mean ± std over "
+        "three seeds, on real ATV data; it has no zero, oracle or supervised row)."
     )
     return Table("table_1", "Table I: MHD to the expert", caption, columns, tuple(rows))
 
