@@ -131,3 +131,14 @@ def test_readable_names() -> None:
     assert row_label("occupancy_fixed") == "occupancy (0.5 m)"
     assert row_label("linear_sigmoid") == "IRL Linear Sigmoid"
     assert row_label("oracle") == "oracle (true cost)"
+
+
+def test_the_page_check_finds_a_missing_figure(tmp_path: Path, no_compute: None) -> None:  # noqa: F811
+    from riskmap.report.check import page_problems
+
+    _report(tmp_path)
+    index = tmp_path / "report" / "index.html"
+    assert page_problems(index) == []
+    (tmp_path / "report" / "scene.svg").unlink()
+    index.write_text(index.read_text().replace("<caption>", "", 1))
+    assert page_problems(index) == ["missing file scene.svg", "1 of 4 tables have no caption"]

@@ -317,7 +317,7 @@ def _navigation_section(root: Path, out: Path) -> str:
     except ValueError as error:
         return _section(title, f"<p>Not comparable: {html.escape(str(error))}</p>")
     third = table_three(table)
-    files = write_table(third, out)
+    written = write_table(third, out)
     paired_caption = (
         "<b>Paired differences.</b> Row minus baseline, course by course: mean [95% paired "
         "bootstrap CI]."
@@ -325,7 +325,7 @@ def _navigation_section(root: Path, out: Path) -> str:
     findings = "".join(f"<li>{html.escape(line)}</li>" for line in findings_text(table["findings"]))
     body = (
         to_html(third)
-        + _file_links([files])
+        + _file_links([written])
         + _html_table(PAIRED_HEADER, paired_rows(table["paired"]), paired_caption)
         + f"<ul>{findings}</ul>"
         + _course_figures(root, results, out)
