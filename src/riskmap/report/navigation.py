@@ -133,6 +133,8 @@ def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: st
         _draw_route(ax, drive, METHOD_COLOURS[k % len(METHOD_COLOURS)], legend=True)
     ax.set_title("routes (BEV)", fontsize=9)
     handles, labels = ax.get_legend_handles_labels()
+    terrain = _terrain_handles(site)  # the routes panel's colours
+    handles, labels = handles + terrain, labels + [str(t.get_label()) for t in terrain]
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, framealpha=0.9)
     learned = [c for c, d in zip(scene.costmaps, drives, strict=True) if d.method == "learned"]
     shared = (
@@ -169,7 +171,7 @@ def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: st
         "(learned ones on a shared scale), each with its own route (cyan)",
         fontsize=10,
     )
-    fig.tight_layout(rect=(0.0, 0.06, 1.0, 1.0))
+    fig.tight_layout(rect=(0.0, 0.09, 1.0, 1.0))
     return save_figure(fig, out, tight=False)
 
 
@@ -220,7 +222,8 @@ def _draw_route(ax: Any, drive: NavigationResult, colour: str, legend: bool) -> 
         ax.plot(*i.landing_xy, ".", color=colour, ms=6, zorder=7)
 
 
-def _terrain_legend(ax: Any, site: Site) -> None:
+def _terrain_handles(site: Site) -> list[Any]:
+    """Legend patches of the site's terrain classes and lethal cells."""
     from matplotlib.patches import Patch
 
     terrain = [
@@ -228,6 +231,11 @@ def _terrain_legend(ax: Any, site: Site) -> None:
         for name, colour in zip(site.class_names, CLASS_COLOURS, strict=False)
     ]
     terrain.append(Patch(color=HAZARD_RGBA, label="lethal (trunk, rock, slope)"))
+    return terrain
+
+
+def _terrain_legend(ax: Any, site: Site) -> None:
+    terrain = _terrain_handles(site)
     ax.legend(
         handles=terrain, loc="lower left", bbox_to_anchor=(1.01, 0.0), fontsize=8, title="terrain"
     )
