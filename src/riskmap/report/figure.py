@@ -36,16 +36,16 @@ def vector_path(png: str | Path) -> Path:
 
 
 def save_figure(fig: Any, out: str | Path, tight: bool = True) -> Path:
-    """Save ``fig`` as the PNG ``out`` at ``FIGURE_DPI`` and as SVG beside it (tight layout
-    first unless told not to), close it and return ``out``. ValueError if ``out`` is not a .png."""
+    """Save ``fig`` as ``out`` (a PNG, or any format matplotlib writes from its suffix) at
+    ``FIGURE_DPI`` and as SVG beside it (tight layout first unless told not to), close it and
+    return ``out``."""
     out = Path(out)
-    if out.suffix != ".png":
-        raise ValueError(f"save_figure writes a .png (and its .svg), got out={out}")
     out.parent.mkdir(parents=True, exist_ok=True)
     if tight:
         fig.tight_layout()
     fig.savefig(out, dpi=FIGURE_DPI)
-    fig.savefig(vector_path(out))
+    if out.suffix.lower() != VECTOR_SUFFIX:
+        fig.savefig(vector_path(out))
     agg_pyplot().close(fig)  # a no-op for a Figure made without pyplot
     return out
 
