@@ -23,6 +23,8 @@ import numpy as np
 
 from riskmap.eval.artifacts import CourseScene, Site
 from riskmap.eval.nav_results import NavigationResult
+from riskmap.report.figure import COST_UNIT, agg_pyplot, colour_bar, save_figure
+from riskmap.report.names import CODE_NAME_LABELS, model_label, plural
 from riskmap.report.world import CLASS_COLOURS
 
 METHOD_COLOURS: tuple[str, ...] = (
@@ -42,13 +44,8 @@ VIEW_MARGIN_M = 15.0
 SCENE_HALF_M = 25.0
 """Half the side of the close-up of ``plot_scene`` [m]."""
 HAZARD_RGBA = (0.85, 0.0, 0.0, 1.0)
-FIXED_LABELS: dict[str, str] = {
-    "zero": "zero costmap",
-    "occupancy": "occupancy",
-    "occupancy_fixed": "occupancy (0.5 m)",
-    "oracle": "oracle",
-}
-"""Legend names of the methods that ignore nu."""
+FIXED_LABELS = CODE_NAME_LABELS
+"""Legend names of the methods that ignore nu (``riskmap.report.names``)."""
 
 
 Drive = NavigationResult | dict[str, Any]
@@ -74,7 +71,7 @@ def result_label(result: Drive) -> str:
         return FIXED_LABELS[method]
     if not registry.uses_nu(method):
         return registry.label(method)
-    return f"IRL {settings.get('model', method)} CVaR {float(nu):g}"
+    return f"IRL {model_label(str(settings.get('model', method)))} CVaR {float(nu):g}"
 
 
 def plot_navigation(
@@ -90,7 +87,7 @@ def plot_navigation(
     xy = np.vstack([course.waypoints, course.start[None], *tracks])
     lo, hi = xy.min(axis=0) - VIEW_MARGIN_M, xy.max(axis=0) + VIEW_MARGIN_M
 
-    fig, ax = plt.subplots(figsize=(12, 9), dpi=120)
+    fig, ax = plt.subplots(figsize=(12, 9))
     draw_site(ax, site)
     _draw_course(ax, drives[0], numbered=True)
     for k, drive in enumerate(drives):
@@ -124,7 +121,7 @@ def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: st
     columns = 3
     rows = -(-(len(drives) + 1) // columns)
     fig, grid_axes = plt.subplots(
-        rows, columns, figsize=(4.2 * columns, 4.0 * rows + 0.8), dpi=110, squeeze=False
+        rows, columns, figsize=(4.2 * columns, 4.0 * rows + 0.8), squeeze=False
     )
     axes = grid_axes.reshape(-1)
     centre = np.asarray(scene.centre, dtype=np.float64)
@@ -136,6 +133,8 @@ def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: st
         _draw_route(ax, drive, METHOD_COLOURS[k % len(METHOD_COLOURS)], legend=True)
     ax.set_title("routes (BEV)", fontsize=9)
     handles, labels = ax.get_legend_handles_labels()
+    terrain = _terrain_handles(site)  # the routes panel's colours
+    handles, labels = handles + terrain, labels + [str(t.get_label()) for t in terrain]
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=8, framealpha=0.9)
     learned = [c for c, d in zip(scene.costmaps, drives, strict=True) if d.method == "learned"]
     shared = (
@@ -154,7 +153,7 @@ def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: st
             vmin=limits[0],
             vmax=limits[1],
         )
-        fig.colorbar(shown, ax=ax, fraction=0.046, pad=0.02)
+        colour_bar(fig, ax, shown, COST_UNIT)
         _draw_course(ax, drive, numbered=False)
         _draw_route(ax, drive, "#4cc9f0", legend=False)
         ax.set_title(result_label(drive), fontsize=9)
@@ -163,26 +162,17 @@ def plot_scene(site: Site, results: Sequence[Drive], scene: CourseScene, out: st
     for ax in axes[: len(drives) + 1]:
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
-        ax.set_xticks([])
-        ax.set_yticks([])
+        ax.set_xlabel("x [m]", fontsize=8)
+        ax.set_ylabel("y [m]", fontsize=8)
+        ax.tick_params(labelsize=7)
     fig.suptitle(
         f"where the routes part: ({centre[0]:.0f}, {centre[1]:.0f}) m in world "
         f"{scene.world_seed}\ncostmaps as the vehicle mapped it there "
         "(learned ones on a shared scale), each with its own route (cyan)",
         fontsize=10,
     )
-    fig.tight_layout(rect=(0.0, 0.06, 1.0, 1.0))
+    fig.tight_layout(rect=(0.0, 0.09, 1.0, 1.0))
     return save_figure(fig, out, tight=False)
-
-
-def agg_pyplot() -> Any:
-    """matplotlib.pyplot on the Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def draw_site(ax: Any, site: Site) -> None:
@@ -222,7 +212,7 @@ def _draw_route(ax: Any, drive: NavigationResult, colour: str, legend: bool) -> 
     if not len(drive.times):
         return
     x, y, segments = drive.column("x"), drive.column("y"), drive.column("segment")
-    label = f"{result_label(drive)} ({drive.counted} interventions)" if legend else None
+    label = f"{result_label(drive)} ({plural(drive.counted, 'intervention')})" if legend else None
     for j, seg in enumerate(np.unique(segments)):
         part = segments == seg
         ax.plot(x[part], y[part], "-", color=colour, lw=1.4, label=label if j == 0 else None)
@@ -232,7 +222,8 @@ def _draw_route(ax: Any, drive: NavigationResult, colour: str, legend: bool) -> 
         ax.plot(*i.landing_xy, ".", color=colour, ms=6, zorder=7)
 
 
-def _terrain_legend(ax: Any, site: Site) -> None:
+def _terrain_handles(site: Site) -> list[Any]:
+    """Legend patches of the site's terrain classes and lethal cells."""
     from matplotlib.patches import Patch
 
     terrain = [
@@ -240,18 +231,22 @@ def _terrain_legend(ax: Any, site: Site) -> None:
         for name, colour in zip(site.class_names, CLASS_COLOURS, strict=False)
     ]
     terrain.append(Patch(color=HAZARD_RGBA, label="lethal (trunk, rock, slope)"))
+    return terrain
+
+
+def _terrain_legend(ax: Any, site: Site) -> None:
+    terrain = _terrain_handles(site)
     ax.legend(
         handles=terrain, loc="lower left", bbox_to_anchor=(1.01, 0.0), fontsize=8, title="terrain"
     )
 
 
-def save_figure(fig: Any, out: str | Path, tight: bool = True) -> Path:
-    """Save fig as the PNG out (tight layout first unless told not to), close it, return out."""
-    import matplotlib.pyplot as plt
-
-    out = Path(out)
-    if tight:
-        fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+__all__ = [
+    "agg_pyplot",
+    "as_result",
+    "draw_site",
+    "plot_navigation",
+    "plot_scene",
+    "result_label",
+    "save_figure",
+]
