@@ -11,8 +11,14 @@ turns numba's no-alias marking of its arguments off) they are known not to alias
 so LLVM vectorizes without runtime checks. Sample indices k0 + lane are cast to unsigned: numba
 wraps negative signed indices, which makes the store address non-affine and the loop scalar.
 Sampled controls and states are stored lane-contiguous, [B, T, 2, K] and [B, T, 5, K]; the
-solver hands them out as [B, K, T, .] views. Problems are solved one after the other (the samples
-of one stay in cache between the rollout and the update), their samples in parallel.
+solver hands them out as [B, K, T, .] views. The cell costs are one unconditional gather: the
+costmap comes padded with one cell per problem past its last, holding the off-map cost, which
+every off-map lane reads (no branch, so the gather vectorizes).
+
+Two schedules, the same arithmetic per problem (so the same bits, tested): with at least as many
+problems as threads, whole problems run in parallel, each on one thread (no barrier inside a
+solve); with fewer, problems run one after the other (the samples of one stay in cache between
+the rollout and the update), their samples in parallel. ``solve_kernel`` picks.
 
 Everything here is a mirror of a documented pure function elsewhere: the model of ``model.py``,
 the draws of ``random.py``, the cost of ``cost.py`` (nearest cell by the floor convention of
@@ -42,8 +48,6 @@ LOG_LAMBDA_SPAN = 12.0
 _S_X, _S_Y, _S_YAW, _S_C, _S_S, _S_V, _S_D, _S_DZV, _S_DZD, _S_EV, _S_ED, _S_COST = range(12)
 _S_VT, _S_DT = 12, 13  # the sampled controls (v_target, delta_target) of the step
 _NUM_SCRATCH = 14
-_OFF_MAP = -1
-"""Cell index of a lane whose position is off the map."""
 
 
 @numba.njit(inline="always")
@@ -74,13 +78,14 @@ def _step_lanes(b, t, width, grid, p, noise, constants, u_nom, scratch, keys, ce
     """Step t of the lanes: draw the noise, sample the controls, step the model, find the cell.
 
     Writes the sampled controls and the new state into scratch and the flat costmap index
-    (ix * ny + iy, or ``_OFF_MAP``) of the new position into cells.
+    (ix * ny + iy, or nx * ny, the padding cell, off the map) of the new position into cells.
     """
     L = LANES
     zero = scratch.dtype.type(0.0)
     one = scratch.dtype.type(1.0)
     ox, oy, res, nx, ny = grid[0], grid[1], grid[2], grid[3], grid[4]
     ny_int = np.int32(ny)
+    off_map = np.int32(nx) * ny_int
     nominal_v, nominal_d = u_nom[b, t, 0], u_nom[b, t, 1]
     lo_v, hi_v = p[P_VMIN] - nominal_v, p[P_VMAX] - nominal_v
     lo_d, hi_d = -p[P_DMAX] - nominal_d, p[P_DMAX] - nominal_d
@@ -127,7 +132,7 @@ def _step_lanes(b, t, width, grid, p, noise, constants, u_nom, scratch, keys, ce
         inside = (fx >= zero) & (fx < nx) & (fy >= zero) & (fy < ny)
         ix = np.int32(min(max(fx, zero), nx - one))
         iy = np.int32(min(max(fy, zero), ny - one))
-        cells[row, lane] = ix * ny_int + iy if inside else np.int32(_OFF_MAP)
+        cells[row, lane] = ix * ny_int + iy if inside else off_map
 
 
 @numba.njit(inline="always")
@@ -142,12 +147,11 @@ def _store_lanes(offset, width, scratch, row, out, b, t, j, k0):
 
 
 @numba.njit(inline="always")
-def _add_cell_costs(b, width, costmap, oob, cells, scratch, row):
-    """Add the cost of each lane's cell (or the off-map cost) to its running cost."""
+def _add_cell_costs(b, width, costmap, cells, scratch, row):
+    """Add the cost of each lane's cell to its running cost (costmap padded: see the module)."""
     L = LANES
     for lane in range(width):
-        cell = cells[row, lane]
-        scratch[row, _S_COST * L + lane] += costmap[b, cell] if cell != _OFF_MAP else oob[b]
+        scratch[row, _S_COST * L + lane] += costmap[b, np.uint32(cells[row, lane])]
 
 
 @numba.njit(inline="always")
@@ -171,7 +175,6 @@ def _rollout_chunk(
     goal,
     costmap,
     grid,
-    oob,
     p,
     noise,
     key,
@@ -200,7 +203,7 @@ def _rollout_chunk(
             _store_lanes(_S_YAW, width, scratch, row, states, b, t, 2, k0)
             _store_lanes(_S_V, width, scratch, row, states, b, t, 3, k0)
             _store_lanes(_S_D, width, scratch, row, states, b, t, 4, k0)
-        _add_cell_costs(b, width, costmap, oob, cells, scratch, row)
+        _add_cell_costs(b, width, costmap, cells, scratch, row)
     _finish_lanes(b, k0, width, goal, goal_weight, scratch, row, costs)
 
 
@@ -289,13 +292,11 @@ def _weighted_mean(weights_b, samples_row):
     return acc
 
 
-@numba.njit(parallel=True, error_model="numpy", cache=True)
 def solve_kernel(
     x0,
     goal,
     costmap,
     grid,
-    oob,
     p,
     noise,
     keys,
@@ -313,12 +314,61 @@ def solve_kernel(
 ):
     """Run ``keys.shape[0]`` MPPI iterations on B problems; updates u_nom in place.
 
-    x0 [B, 5], goal [B, 2], costmap [B, nx * ny] (flat, ix * ny + iy), grid [5] = (ox, oy, res,
-    nx, ny), oob [B] (cost of a step off the map), p (model params), noise [4, 2], keys uint64
-    [iterations], constants (``NORMAL_CONSTANTS``), goal_weight, fixed_lambda, target_ess (samples;
-    <= 0 for the fixed lambda). Outputs: u_nom [B, T, 2], u_samples [B, T, 2, K],
+    x0 [B, 5], goal [B, 2], costmap [B, nx * ny + 1] (flat, ix * ny + iy, then the cost of a step
+    off the map), grid [5] = (ox, oy, res, nx, ny), p (model params), noise [4, 2], keys uint64
+    [iterations], constants (``NORMAL_CONSTANTS``), goal_weight, fixed_lambda, target_ess
+    (samples; <= 0 for the fixed lambda). Outputs: u_nom [B, T, 2], u_samples [B, T, 2, K],
     states [B, T, 5, K] (last iteration only), costs, weights [B, K], lambdas, ess [B].
+
+    Problems in parallel when B >= numba's thread count, else samples in parallel (module
+    docstring); both give the same bits.
     """
+    over_problems = costs.shape[0] >= numba.get_num_threads()
+    run = _solve_over_problems if over_problems else _solve_over_samples
+    run(
+        x0,
+        goal,
+        costmap,
+        grid,
+        p,
+        noise,
+        keys,
+        constants,
+        goal_weight,
+        fixed_lambda,
+        target_ess,
+        u_nom,
+        u_samples,
+        states,
+        costs,
+        weights,
+        lambdas,
+        ess,
+    )
+
+
+@numba.njit(parallel=True, error_model="numpy", cache=True)
+def _solve_over_samples(
+    x0,
+    goal,
+    costmap,
+    grid,
+    p,
+    noise,
+    keys,
+    constants,
+    goal_weight,
+    fixed_lambda,
+    target_ess,
+    u_nom,
+    u_samples,
+    states,
+    costs,
+    weights,
+    lambdas,
+    ess,
+):
+    """``solve_kernel`` with the problems in sequence, the samples of each in parallel."""
     B, K = costs.shape
     T = u_nom.shape[1]
     chunks = (K + LANES - 1) // LANES
@@ -340,7 +390,6 @@ def solve_kernel(
                     goal,
                     costmap,
                     grid,
-                    oob,
                     p,
                     noise,
                     np.uint32(keys[it]),
@@ -360,6 +409,72 @@ def solve_kernel(
             lambdas[b] = _temperature(costs[b], c_min, fixed_lambda, target_ess)
             ess[b] = _weights(costs[b], lambdas[b], weights[b])
             for task in numba.prange(T * 2):
+                t, j = task // 2, task % 2
+                u_nom[b, t, j] = _weighted_mean(weights[b], u_samples[b, t, j])
+
+
+@numba.njit(parallel=True, error_model="numpy", cache=True)
+def _solve_over_problems(
+    x0,
+    goal,
+    costmap,
+    grid,
+    p,
+    noise,
+    keys,
+    constants,
+    goal_weight,
+    fixed_lambda,
+    target_ess,
+    u_nom,
+    u_samples,
+    states,
+    costs,
+    weights,
+    lambdas,
+    ess,
+):
+    """``solve_kernel`` with the problems in parallel, the samples of each in sequence."""
+    B, K = costs.shape
+    T = u_nom.shape[1]
+    chunks = (K + LANES - 1) // LANES
+    iterations = keys.shape[0]
+    scratch = np.empty((B, _NUM_SCRATCH * LANES), dtype=costs.dtype)  # one row per problem
+    lane_keys = np.empty((B, LANES), dtype=np.uint32)
+    cells = np.empty((B, LANES), dtype=np.int32)
+    for b in numba.prange(B):
+        for it in range(iterations):
+            store = it == iterations - 1
+            for chunk in range(chunks):
+                k0 = chunk * LANES
+                width = min(LANES, K - k0)
+                _rollout_chunk(
+                    b,
+                    k0,
+                    width,
+                    x0,
+                    goal,
+                    costmap,
+                    grid,
+                    p,
+                    noise,
+                    np.uint32(keys[it]),
+                    constants,
+                    goal_weight,
+                    u_nom,
+                    u_samples,
+                    states,
+                    store,
+                    costs,
+                    scratch,
+                    lane_keys,
+                    cells,
+                    b,
+                )
+            c_min = np.min(costs[b])
+            lambdas[b] = _temperature(costs[b], c_min, fixed_lambda, target_ess)
+            ess[b] = _weights(costs[b], lambdas[b], weights[b])
+            for task in range(T * 2):
                 t, j = task // 2, task % 2
                 u_nom[b, t, j] = _weighted_mean(weights[b], u_samples[b, t, j])
 

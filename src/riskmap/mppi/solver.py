@@ -191,7 +191,10 @@ class MPPI:
         shift = _origin_shift(grid)  # re-centre in float64, then cast: the kernel sees map frame
         x0_np = np.ascontiguousarray(x0.cpu().numpy() - shift, dtype=dtype)
         goal_np = np.ascontiguousarray(goal.cpu().numpy() - shift[:2], dtype=dtype)
-        costmap_np = np.ascontiguousarray(costmap.cpu().numpy(), dtype=dtype).reshape(B, -1)
+        cells = costmap.shape[1] * costmap.shape[2]
+        costmap_np = np.empty((B, cells + 1), dtype=dtype)  # padded: the off-map cost last
+        costmap_np[:, :cells] = costmap.cpu().numpy().reshape(B, cells)
+        costmap_np[:, cells] = out_of_map.cpu().numpy()
         u_nom = np.array(u_init.cpu().numpy(), dtype=dtype, order="C")
         u_samples = np.empty((B, T, CONTROL_DIM, K), dtype=dtype)
         states = np.empty((B, T, STATE_DIM, K), dtype=dtype)
@@ -204,7 +207,6 @@ class MPPI:
             goal_np,
             costmap_np,
             np.array(grid.local().params, dtype=dtype),
-            np.ascontiguousarray(out_of_map.cpu().numpy(), dtype=dtype),
             self._params,
             self._noise,
             keys,
