@@ -24,7 +24,8 @@ import torch
 
 from riskmap.costmaps.checkpoint import load_checkpoint
 from riskmap.costmaps.cvar import cvar
-from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
+from riskmap.costmaps.inference import InferenceEnsemble
+from riskmap.costmaps.networks import CostmapEnsemble, CostmapNetConfig, build_costmap_net
 from riskmap.costmaps.occupancy import OccupancyConfig, occupancy_costmap
 from riskmap.data.normalization import NormalizationStats
 
@@ -44,10 +45,11 @@ class Costmapper(ABC):
 class LearnedCostmapper(Costmapper):
     """A trained ensemble fused by CVaR."""
 
-    def __init__(self, net: torch.nn.Module, stats: NormalizationStats, name: str) -> None:
+    def __init__(self, net: CostmapEnsemble, stats: NormalizationStats, name: str) -> None:
         self.net = net.eval()
         self.stats = stats
         self.name = name
+        self._forward = InferenceEnsemble(self.net)  # the same costmaps, faster (inference.py)
 
     @classmethod
     def from_checkpoint(
@@ -62,13 +64,13 @@ class LearnedCostmapper(Costmapper):
         stats = NormalizationStats(**state["normalization"])
         return cls(net, stats, name=model.kind)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def members(self, features: torch.Tensor) -> torch.Tensor:
         """Each member's costmap, on the scale the planner uses: raw [B, C, nx, ny] ->
-        [B, E, nx, ny]."""
-        return self.net(self.stats.apply(features))
+        [B, E, nx, ny] (equal to ``net(stats.apply(features))`` to float32 rounding)."""
+        return self._forward(self.stats.apply(features))
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def costmap(
         self, features: torch.Tensor, nu: float = 0.0, truth: torch.Tensor | None = None
     ) -> torch.Tensor:
