@@ -11,6 +11,13 @@ The problem is the paper's inner IRL solve: a 160 x 160 costmap at 0.5 m centred
 
 Quality per entry: distance from the plan's final position to the goal [m], mean and min sample
 cost of the last iteration, ESS. Medians with min and max; thread counts are set and recorded.
+
+Growth (``growth``): the irl solve at B = 1 over K (512 ... 4096 at T 75) and over T (25 ... 100
+at K 2048), each with its time per sample-step-iteration [ns] and the ratio of the largest to
+the smallest size's time over their size ratio (1 = linear), so a regression in scaling shows.
+The machine block records the CPU, its widest vectors, the vector width numba compiled for
+(``--wide-vectors`` turns on 512-bit vectors, ``riskmap.simd``) and the load average around
+the run (the machine is shared: the figures are only as quiet as it was).
 """
 
 from __future__ import annotations
@@ -32,6 +39,10 @@ TARGET_MPC_MS = 1.0
 TARGET_SPEEDUP = 30.0
 """Target speed-up of the irl solve over pytorch-mppi in the same run."""
 SEED = 0
+GROWTH_K = (512, 1024, 2048, 4096)
+"""Sample counts of the growth sweep (T 75)."""
+GROWTH_T = (25, 50, 75, 100)
+"""Horizons of the growth sweep (K 2048)."""
 BLOB_COST = 10.0
 """Cost of the solid blobs in the benchmark costmap."""
 
@@ -43,17 +54,30 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--skip-pytorch-mppi", action="store_true", help="do not time the pytorch-mppi baseline"
     )
+    parser.add_argument(
+        "--skip-growth", action="store_true", help="do not time the growth over K and T"
+    )
+    parser.add_argument(
+        "--wide-vectors",
+        action="store_true",
+        help="let numba use 512-bit vectors on AVX-512 CPUs (riskmap.simd.use_wide_vectors)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    import numba
-    import torch
-
     if args.repeats < 1 or args.threads < 1:
         raise ValueError(
             f"--repeats and --threads must be >= 1, got repeats={args.repeats}, "
             f"threads={args.threads}"
         )
+    if args.wide_vectors:
+        from riskmap.simd import use_wide_vectors
+
+        use_wide_vectors()  # before numba defines anything
+    load_before = os.getloadavg()
+    import numba
+    import torch
+
     numba.set_num_threads(args.threads)
     torch.set_num_threads(args.threads)
     repeats = int(args.repeats)
@@ -65,7 +89,11 @@ def run(args: argparse.Namespace) -> int:
     }
     if not args.skip_pytorch_mppi:
         results["pytorch_mppi_irl_b1"] = _bench_pytorch_mppi(max(repeats // 4, 2))
+    growth = None if args.skip_growth else _growth(max(repeats // 4, 3))
     report = _report(results, args.threads)
+    if growth is not None:
+        report["growth"] = growth
+    report["machine"]["load_average_1min"] = {"before": load_before[0], "after": os.getloadavg()[0]}
     _print_table(report)
     write_json_atomic(args.out, report)
     print(f"wrote {args.out}")
@@ -123,6 +151,46 @@ def _bench_riskmap(preset: str, backend: str, B: int, repeats: int) -> dict[str,
         }
     )
     return entry
+
+
+def _growth(repeats: int) -> dict[str, Any]:
+    """The irl solve at B = 1 over K and over T (module docstring)."""
+    from riskmap.mppi import MPPI, MPPIConfig
+
+    problem = benchmark_problem(1)
+
+    def sweep(configs: list[Any]) -> list[dict[str, Any]]:
+        rows = []
+        for config in configs:
+            solver = MPPI(config, seed=SEED)
+            entry = _summary(_time(lambda s=solver: s.solve(**problem), repeats, warmup=2), 1)
+            steps = config.num_samples * config.horizon * config.iterations
+            entry.update(
+                {
+                    "K": config.num_samples,
+                    "T": config.horizon,
+                    "ns_per_sample_step": entry["median_ms"] * 1e6 / steps,
+                }
+            )
+            rows.append(entry)
+        return rows
+
+    irl = MPPIConfig.irl()
+    over_k = sweep([irl.with_(num_samples=k) for k in GROWTH_K])
+    over_t = sweep([irl.with_(horizon=t) for t in GROWTH_T])
+
+    def vs_linear(rows: list[dict[str, Any]], key: str) -> float:
+        time_ratio = rows[-1]["median_ms"] / rows[0]["median_ms"]
+        return float(time_ratio / (rows[-1][key] / rows[0][key]))
+
+    return {
+        "over_K": over_k,
+        "over_T": over_t,
+        "K_time_ratio_over_size_ratio": vs_linear(over_k, "K"),
+        "T_time_ratio_over_size_ratio": vs_linear(over_t, "T"),
+        "iterations": irl.iterations,
+        "B": 1,
+    }
 
 
 def _bench_pytorch_mppi(repeats: int) -> dict[str, Any]:
@@ -274,6 +342,10 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
             "got": ratio,
             "met": ratio >= TARGET_SPEEDUP,
         }
+    import llvmlite.binding as llvm
+
+    from riskmap.simd import compiled_vector_bits, host_vector_bits
+
     return {
         "benchmark": "mppi",
         "results": results,
@@ -281,6 +353,9 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
         "machine": {
             "platform": platform.platform(),
             "processor": platform.processor(),
+            "cpu_name": str(llvm.get_host_cpu_name()),
+            "host_vector_bits": host_vector_bits(),
+            "vector_bits": compiled_vector_bits(),
             "cpu_count": os.cpu_count(),
             "threads": threads,
             "numba_threading_layer": threading_layer(),
@@ -304,4 +379,14 @@ def _print_table(report: dict[str, Any]) -> None:
         )
     for name, t in report["targets"].items():
         print(f"target {name}: got {t['got']:.2f}, target {t['target']}, met: {t['met']}")
-    print(f"threads: {report['machine']['threads']}")
+    for axis in ("K", "T"):
+        if "growth" in report:
+            rows = report["growth"][f"over_{axis}"]
+            cells = ", ".join(f"{r[axis]}: {r['median_ms']:.2f} ms" for r in rows)
+            ratio = report["growth"][f"{axis}_time_ratio_over_size_ratio"]
+            print(f"growth over {axis}: {cells} (time ratio / size ratio {ratio:.2f})")
+    machine = report["machine"]
+    print(
+        f"threads: {machine['threads']}, vectors: {machine['vector_bits']} of "
+        f"{machine['host_vector_bits']} bits"
+    )
