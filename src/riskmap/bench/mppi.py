@@ -163,7 +163,11 @@ def _growth(repeats: int) -> dict[str, Any]:
         rows = []
         for config in configs:
             solver = MPPI(config, seed=SEED)
-            entry = _summary(_time(lambda s=solver: s.solve(**problem), repeats, warmup=2), 1)
+
+            def solve(solver: MPPI = solver) -> Any:
+                return solver.solve(**problem)
+
+            entry = _summary(_time(solve, repeats, warmup=2), 1)
             steps = config.num_samples * config.horizon * config.iterations
             entry.update(
                 {
