@@ -13,7 +13,7 @@ wraps negative signed indices, which makes the store address non-affine and the 
 Sampled controls and states are stored lane-contiguous, [B, T, 2, K] and [B, T, 5, K]; the
 solver hands them out as [B, K, T, .] views. The cell costs are one unconditional gather: the
 costmap comes padded with one cell per problem past its last, holding the off-map cost, which
-every off-map lane reads (no branch, so the gather vectorizes).
+every off-map lane reads (no branch in the gather loop).
 
 Two schedules, the same arithmetic per problem (so the same bits, tested): with at least as many
 problems as threads, whole problems run in parallel, each on one thread (no barrier inside a

@@ -1,0 +1,118 @@
+"""The costmap of one closed-loop refresh: the learned ensemble + CVaR, network vs inference path.
+
+``python -m riskmap.bench.costmap [--out benchmarks/costmap.json]`` (the ``riskmap bench`` CLI
+registers the others; this one is not registered yet). What a drive's ``costmap`` stage runs per
+map refresh, on the default resnet_sigmoid ensemble (E 16, H 8, randomized prior, median
+anchor) with seeded weights and seeded standardized features (12 channels), CVaR at nu = 0.9:
+
+- ``network``: ``cvar(net(features))``, the ensemble module itself (before issue 18);
+- ``inference``: ``LearnedCostmapper.costmap``'s path (``costmaps.inference``: channels-last,
+  BatchNorm folded, dense head, in place).
+
+Each on a 160 x 160 map (the paper's 80 m at 0.5 m) and an 80 x 80 one (the tiny preset), at 1
+thread (what ``NavigationConfig.threads`` sets for a drive) and at ``--threads``; medians with
+min and max, the largest |difference| between the two paths, the machine and its load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from typing import Any
+
+from riskmap.bench.mppi import _summary, _time
+from riskmap.io import write_json_atomic
+
+MAP_CELLS = (160, 80)
+"""Map sides [cells] timed."""
+CHANNELS = 12
+"""Feature channels (the mapper's layers)."""
+NU = 0.9
+"""CVaR level of the timed fusion."""
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="benchmarks/costmap.json", help="JSON result path")
+    parser.add_argument("--repeats", type=int, default=20, help="timed forwards per entry")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads of the 2nd set")
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from riskmap.costmaps.cvar import cvar
+    from riskmap.costmaps.inference import InferenceEnsemble
+    from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
+
+    if args.repeats < 1 or args.threads < 1:
+        raise ValueError(
+            f"--repeats and --threads must be >= 1, got repeats={args.repeats}, "
+            f"threads={args.threads}"
+        )
+    load_before = os.getloadavg()[0]
+    torch.manual_seed(0)
+    net = build_costmap_net(CostmapNetConfig(kind="resnet_sigmoid"), in_channels=CHANNELS).eval()
+    fast = InferenceEnsemble(net)
+    results: dict[str, Any] = {}
+    saved_threads = torch.get_num_threads()
+    for threads in sorted({1, int(args.threads)}):
+        torch.set_num_threads(threads)
+        for cells in MAP_CELLS:
+            features = torch.randn(1, CHANNELS, cells, cells)
+
+            def network(x: torch.Tensor = features) -> torch.Tensor:
+                with torch.no_grad():
+                    return torch.as_tensor(cvar(net(x)[0], NU))
+
+            def inference(x: torch.Tensor = features) -> torch.Tensor:
+                with torch.inference_mode():
+                    return torch.as_tensor(cvar(fast(x)[0], NU))
+
+            difference = float((network() - inference()).abs().max())
+            for name, fn in (("network", network), ("inference", inference)):
+                entry = _summary(_time(fn, args.repeats, warmup=2), 1)
+                entry.update({"threads": threads, "map": [CHANNELS, cells, cells]})
+                results[f"{name}_{cells}_t{threads}"] = entry
+            results[f"max_abs_difference_{cells}_t{threads}"] = difference
+    torch.set_num_threads(saved_threads)
+    report = {
+        "benchmark": "costmap",
+        "results": results,
+        "model": {"kind": "resnet_sigmoid", "members": 16, "hidden": 8, "prior_scale": 1.0},
+        "machine": {
+            "platform": platform.platform(),
+            "cpu_count": os.cpu_count(),
+            "threads": [1, int(args.threads)],
+            "torch": torch.__version__,
+            "load_average_1min": {"before": load_before, "after": os.getloadavg()[0]},
+        },
+        "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    for name, entry in results.items():
+        if isinstance(entry, dict):
+            print(
+                f"{name:<22} median {entry['median_ms']:8.2f} ms  (min {entry['min_ms']:.2f}, "
+                f"max {entry['max_ms']:.2f})"
+            )
+        else:
+            print(f"{name:<22} {entry:.2e}")
+    write_json_atomic(args.out, report)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m riskmap.bench.costmap", description=__doc__)
+    configure(parser)
+    try:
+        return run(parser.parse_args(argv))
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
