@@ -10,7 +10,9 @@ The problem is the paper's inner IRL solve: a 160 x 160 costmap at 0.5 m centred
   torch ``step``), costmap lookup, goal cost, K, T, iterations, sigma and lambda = 20.
 
 Quality per entry: distance from the plan's final position to the goal [m], mean and min sample
-cost of the last iteration, ESS. Medians with min and max; thread counts are set and recorded.
+cost of the last iteration, ESS. Medians with min and max of the wall time and, for riskmap's
+solves, of the process CPU time (at ``--threads 1`` the compute alone, robust to other load);
+thread counts are set and recorded.
 
 Growth (``growth``): the irl solve at B = 1 over K (512 ... 4096 at T 75) and over T (25 ... 100
 at K 2048), each with its time per sample-step-iteration [ns] and the ratio of the largest to
@@ -137,8 +139,8 @@ def _bench_riskmap(preset: str, backend: str, B: int, repeats: int) -> dict[str,
         state["solution"] = solver.solve(**problem, warm_start=warm)
         return state["solution"]
 
-    times = _time(solve, repeats, warmup=3)
-    entry = _summary(times, B)
+    times, cpu = _time_wall_and_cpu(solve, repeats, warmup=3)
+    entry = _summary(times, B, cpu)
     entry.update(_quality(state["solution"], problem["goal"]))
     entry.update(
         {
@@ -167,7 +169,8 @@ def _growth(repeats: int) -> dict[str, Any]:
             def solve(solver: MPPI = solver) -> Any:
                 return solver.solve(**problem)
 
-            entry = _summary(_time(solve, repeats, warmup=2), 1)
+            wall, cpu = _time_wall_and_cpu(solve, repeats, warmup=2)
+            entry = _summary(wall, 1, cpu)
             steps = config.num_samples * config.horizon * config.iterations
             entry.update(
                 {
@@ -281,27 +284,44 @@ def _rollout_list(x0: Any, controls: Any, config: Any, step: Callable[..., Any])
 
 
 def _time(fn: Callable[[], Any], repeats: int, warmup: int) -> list[float]:
+    return _time_wall_and_cpu(fn, repeats, warmup)[0]
+
+
+def _time_wall_and_cpu(
+    fn: Callable[[], Any], repeats: int, warmup: int
+) -> tuple[list[float], list[float]]:
+    """Wall-clock and process CPU times [ms] of ``repeats`` calls after ``warmup`` calls.
+
+    At one thread the CPU time is the compute alone, robust to the other processes of a shared
+    machine (the wall time is not); with more threads it also counts spin-waiting.
+    """
     for _ in range(warmup):
         fn()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         fn()
-        times.append((time.perf_counter() - start) * 1e3)
-    return times
+        wall.append((time.perf_counter() - start) * 1e3)
+        cpu.append((time.process_time() - start_cpu) * 1e3)
+    return wall, cpu
 
 
-def _summary(times_ms: list[float], B: int) -> dict[str, Any]:
+def _summary(times_ms: list[float], B: int, cpu_ms: list[float] | None = None) -> dict[str, Any]:
     import numpy as np
 
     median = float(np.median(times_ms))
-    return {
+    entry = {
         "median_ms": median,
         "min_ms": float(np.min(times_ms)),
         "max_ms": float(np.max(times_ms)),
         "median_ms_per_problem": median / B,
         "repeats": len(times_ms),
     }
+    if cpu_ms is not None:
+        entry["cpu_median_ms"] = float(np.median(cpu_ms))
+        entry["cpu_min_ms"] = float(np.min(cpu_ms))
+        entry["cpu_max_ms"] = float(np.max(cpu_ms))
+    return entry
 
 
 def _quality(solution: Any, goal: Any) -> dict[str, Any]:
@@ -373,13 +393,14 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
 
 def _print_table(report: dict[str, Any]) -> None:
     header = f"{'solver':<24}{'B':>4}{'median ms':>11}{'min':>9}{'max':>9}{'ms/prob':>9}"
-    header += f"{'goal dist m':>13}{'mean cost':>11}{'ESS':>8}"
+    header += f"{'goal dist m':>13}{'mean cost':>11}{'ESS':>8}{'cpu ms':>9}"
     print(header)
     for name, r in report["results"].items():
+        cpu = f"{r['cpu_median_ms']:>9.2f}" if "cpu_median_ms" in r else f"{'-':>9}"
         print(
             f"{name:<24}{r['B']:>4}{r['median_ms']:>11.2f}{r['min_ms']:>9.2f}{r['max_ms']:>9.2f}"
             f"{r['median_ms_per_problem']:>9.2f}{r['final_distance_m']:>13.2f}"
-            f"{r['mean_cost']:>11.1f}{r['ess']:>8.1f}"
+            f"{r['mean_cost']:>11.1f}{r['ess']:>8.1f}{cpu}"
         )
     for name, t in report["targets"].items():
         print(f"target {name}: got {t['got']:.2f}, target {t['target']}, met: {t['met']}")
