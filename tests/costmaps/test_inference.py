@@ -84,3 +84,24 @@ def test_learned_costmapper_gives_the_network_cvar(nu: float) -> None:
         members = net(stats.apply(raw))
     expected = torch.stack([torch.as_tensor(cvar(m, nu)) for m in members])
     torch.testing.assert_close(mapper.costmap(raw, nu), expected, **TOL)
+
+
+@pytest.mark.parametrize("tile", [4, 7, 16])
+def test_tiles_give_the_whole_map(tile: int) -> None:
+    """Tiles with a halo of the receptive radius: the same costmaps as one pass (and as the
+    network), whatever the tile side, edges and remainders included; the median anchor is the
+    whole map's."""
+    net = _trained_like(CostmapNetConfig(kind="resnet_sigmoid", members=3, hidden=2))
+    features = torch.randn(2, 5, 19, 13)
+    whole = InferenceEnsemble(net)(features)
+    tiled = InferenceEnsemble(net, tile_cells=tile)(features)
+    torch.testing.assert_close(tiled, whole, **TOL)
+    with torch.no_grad():
+        torch.testing.assert_close(tiled, net(features), **TOL)
+
+
+@pytest.mark.parametrize("tile", [0, -3, 2.5, True])
+def test_tile_side_must_be_a_positive_integer(tile: object) -> None:
+    net = _trained_like(CostmapNetConfig(members=2, hidden=2))
+    with pytest.raises(ValueError, match="tile_cells must be an integer >= 1"):
+        InferenceEnsemble(net, tile_cells=tile)  # type: ignore[arg-type]

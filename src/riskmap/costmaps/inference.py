@@ -13,7 +13,12 @@ computed:
   w' = w gamma / sqrt(var + eps), b' = (b - mean) gamma / sqrt(var + eps) + beta;
 - the grouped 1 x 1 head as one matrix product with a block-diagonal weight [E*H, E] (torch's
   grouped 1 x 1 path is a slow per-group loop; the zero blocks add exact zeros), and the
-  activations in place.
+  activations in place;
+- maps larger than ``tile_cells`` a side run tile by tile, each tile with a halo of the
+  network's receptive radius (3 cells) so its centre is the same function of the same cells,
+  and only the centre kept: a tile's [E*H, nx, ny] activations (3.3 MB at 80 x 80) stay in a
+  core's cache, a whole 160 x 160 map's (13 MB) do not. The median anchor is taken over the
+  whole map after the tiles are put together.
 
 The other layouts and the linear kinds (already cheap) run the network itself.
 """
@@ -73,6 +78,10 @@ def _fold(conv: nn.Conv2d, norm: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Te
     return weight.contiguous(memory_format=torch.channels_last), bias
 
 
+TILE_CELLS = 80
+"""Default tile side [cells] (see the module docstring)."""
+
+
 class InferenceEnsemble:
     """The eval-mode forward of a trained ensemble (see the module docstring).
 
@@ -80,8 +89,11 @@ class InferenceEnsemble:
     place since (torch's version counters), so a network trained further stays in step.
     """
 
-    def __init__(self, net: CostmapEnsemble) -> None:
+    def __init__(self, net: CostmapEnsemble, tile_cells: int = TILE_CELLS) -> None:
+        if isinstance(tile_cells, bool) or not isinstance(tile_cells, int) or tile_cells < 1:
+            raise ValueError(f"tile_cells must be an integer >= 1 [cells], got {tile_cells!r}")
         self.net = net.eval()
+        self.tile_cells = tile_cells
         self._versions: list[int] = []
         self._trainable: _FoldedResNet | None = None
         self._prior: _FoldedResNet | None = None
@@ -115,8 +127,27 @@ class InferenceEnsemble:
         if self._trainable is None:
             return net(features)
         x = features.contiguous(memory_format=torch.channels_last)
+        B, _, nx, ny = x.shape
+        tile, halo = self.tile_cells, int(net.receptive_radius)
+        if nx <= tile and ny <= tile:
+            return net.anchored(self._raw(x))
+        raw = torch.empty(
+            (B, net.num_members, nx, ny), dtype=x.dtype, memory_format=torch.channels_last
+        )
+        for i0 in range(0, nx, tile):
+            for j0 in range(0, ny, tile):
+                i1, j1 = min(i0 + tile, nx), min(j0 + tile, ny)
+                a0, b0 = max(i0 - halo, 0), max(j0 - halo, 0)
+                part = x[:, :, a0 : min(i1 + halo, nx), b0 : min(j1 + halo, ny)]
+                done = self._raw(part.contiguous(memory_format=torch.channels_last))
+                raw[:, :, i0:i1, j0:j1] = done[:, :, i0 - a0 : i1 - a0, j0 - b0 : j1 - b0]
+        return net.anchored(raw)
+
+    def _raw(self, x: torch.Tensor) -> torch.Tensor:
+        """Channels-last features [B, C, nx, ny] -> unanchored member costmaps [B, E, nx, ny]."""
+        assert self._trainable is not None
+        net = self.net
         out = self._trainable.logits(x)
         if self._prior is not None:
             out = out + net.prior_scale * self._prior.logits(x)
-        raw = torch.sigmoid(out) if net.sigmoid else out
-        return net.anchored(raw)
+        return torch.sigmoid(out) if net.sigmoid else out
