@@ -10,7 +10,16 @@ The problem is the paper's inner IRL solve: a 160 x 160 costmap at 0.5 m centred
   torch ``step``), costmap lookup, goal cost, K, T, iterations, sigma and lambda = 20.
 
 Quality per entry: distance from the plan's final position to the goal [m], mean and min sample
-cost of the last iteration, ESS. Medians with min and max; thread counts are set and recorded.
+cost of the last iteration, ESS. Medians with min and max of the wall time and, for riskmap's
+solves, of the process CPU time (at ``--threads 1`` the compute alone, robust to other load);
+thread counts are set and recorded.
+
+Growth (``growth``): the irl solve at B = 1 over K (512 ... 4096 at T 75) and over T (25 ... 100
+at K 2048), each with its time per sample-step-iteration [ns] and the ratio of the largest to
+the smallest size's time over their size ratio (1 = linear), so a regression in scaling shows.
+The machine block records the CPU, its widest vectors, the vector width numba compiled for
+(``--wide-vectors`` turns on 512-bit vectors, ``riskmap.simd``) and the load average around
+the run (the machine is shared: the figures are only as quiet as it was).
 """
 
 from __future__ import annotations
@@ -32,6 +41,10 @@ TARGET_MPC_MS = 1.0
 TARGET_SPEEDUP = 30.0
 """Target speed-up of the irl solve over pytorch-mppi in the same run."""
 SEED = 0
+GROWTH_K = (512, 1024, 2048, 4096)
+"""Sample counts of the growth sweep (T 75)."""
+GROWTH_T = (25, 50, 75, 100)
+"""Horizons of the growth sweep (K 2048)."""
 BLOB_COST = 10.0
 """Cost of the solid blobs in the benchmark costmap."""
 
@@ -43,17 +56,30 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--skip-pytorch-mppi", action="store_true", help="do not time the pytorch-mppi baseline"
     )
+    parser.add_argument(
+        "--skip-growth", action="store_true", help="do not time the growth over K and T"
+    )
+    parser.add_argument(
+        "--wide-vectors",
+        action="store_true",
+        help="let numba use 512-bit vectors on AVX-512 CPUs (riskmap.simd.use_wide_vectors)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    import numba
-    import torch
-
     if args.repeats < 1 or args.threads < 1:
         raise ValueError(
             f"--repeats and --threads must be >= 1, got repeats={args.repeats}, "
             f"threads={args.threads}"
         )
+    if args.wide_vectors:
+        from riskmap.simd import use_wide_vectors
+
+        use_wide_vectors()  # before numba defines anything
+    load_before = os.getloadavg()
+    import numba
+    import torch
+
     numba.set_num_threads(args.threads)
     torch.set_num_threads(args.threads)
     repeats = int(args.repeats)
@@ -65,7 +91,11 @@ def run(args: argparse.Namespace) -> int:
     }
     if not args.skip_pytorch_mppi:
         results["pytorch_mppi_irl_b1"] = _bench_pytorch_mppi(max(repeats // 4, 2))
+    growth = None if args.skip_growth else _growth(max(repeats // 4, 3))
     report = _report(results, args.threads)
+    if growth is not None:
+        report["growth"] = growth
+    report["machine"]["load_average_1min"] = {"before": load_before[0], "after": os.getloadavg()[0]}
     _print_table(report)
     write_json_atomic(args.out, report)
     print(f"wrote {args.out}")
@@ -109,8 +139,8 @@ def _bench_riskmap(preset: str, backend: str, B: int, repeats: int) -> dict[str,
         state["solution"] = solver.solve(**problem, warm_start=warm)
         return state["solution"]
 
-    times = _time(solve, repeats, warmup=3)
-    entry = _summary(times, B)
+    times, cpu = _time_wall_and_cpu(solve, repeats, warmup=3)
+    entry = _summary(times, B, cpu)
     entry.update(_quality(state["solution"], problem["goal"]))
     entry.update(
         {
@@ -123,6 +153,51 @@ def _bench_riskmap(preset: str, backend: str, B: int, repeats: int) -> dict[str,
         }
     )
     return entry
+
+
+def _growth(repeats: int) -> dict[str, Any]:
+    """The irl solve at B = 1 over K and over T (module docstring)."""
+    from riskmap.mppi import MPPI, MPPIConfig
+
+    problem = benchmark_problem(1)
+
+    def sweep(configs: list[Any]) -> list[dict[str, Any]]:
+        rows = []
+        for config in configs:
+            solver = MPPI(config, seed=SEED)
+
+            def solve(solver: MPPI = solver) -> Any:
+                return solver.solve(**problem)
+
+            wall, cpu = _time_wall_and_cpu(solve, repeats, warmup=2)
+            entry = _summary(wall, 1, cpu)
+            steps = config.num_samples * config.horizon * config.iterations
+            entry.update(
+                {
+                    "K": config.num_samples,
+                    "T": config.horizon,
+                    "ns_per_sample_step": entry["median_ms"] * 1e6 / steps,
+                }
+            )
+            rows.append(entry)
+        return rows
+
+    irl = MPPIConfig.irl()
+    over_k = sweep([irl.with_(num_samples=k) for k in GROWTH_K])
+    over_t = sweep([irl.with_(horizon=t) for t in GROWTH_T])
+
+    def vs_linear(rows: list[dict[str, Any]], key: str) -> float:
+        time_ratio = rows[-1]["median_ms"] / rows[0]["median_ms"]
+        return float(time_ratio / (rows[-1][key] / rows[0][key]))
+
+    return {
+        "over_K": over_k,
+        "over_T": over_t,
+        "K_time_ratio_over_size_ratio": vs_linear(over_k, "K"),
+        "T_time_ratio_over_size_ratio": vs_linear(over_t, "T"),
+        "iterations": irl.iterations,
+        "B": 1,
+    }
 
 
 def _bench_pytorch_mppi(repeats: int) -> dict[str, Any]:
@@ -209,27 +284,44 @@ def _rollout_list(x0: Any, controls: Any, config: Any, step: Callable[..., Any])
 
 
 def _time(fn: Callable[[], Any], repeats: int, warmup: int) -> list[float]:
+    return _time_wall_and_cpu(fn, repeats, warmup)[0]
+
+
+def _time_wall_and_cpu(
+    fn: Callable[[], Any], repeats: int, warmup: int
+) -> tuple[list[float], list[float]]:
+    """Wall-clock and process CPU times [ms] of ``repeats`` calls after ``warmup`` calls.
+
+    At one thread the CPU time is the compute alone, robust to the other processes of a shared
+    machine (the wall time is not); with more threads it also counts spin-waiting.
+    """
     for _ in range(warmup):
         fn()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         fn()
-        times.append((time.perf_counter() - start) * 1e3)
-    return times
+        wall.append((time.perf_counter() - start) * 1e3)
+        cpu.append((time.process_time() - start_cpu) * 1e3)
+    return wall, cpu
 
 
-def _summary(times_ms: list[float], B: int) -> dict[str, Any]:
+def _summary(times_ms: list[float], B: int, cpu_ms: list[float] | None = None) -> dict[str, Any]:
     import numpy as np
 
     median = float(np.median(times_ms))
-    return {
+    entry = {
         "median_ms": median,
         "min_ms": float(np.min(times_ms)),
         "max_ms": float(np.max(times_ms)),
         "median_ms_per_problem": median / B,
         "repeats": len(times_ms),
     }
+    if cpu_ms is not None:
+        entry["cpu_median_ms"] = float(np.median(cpu_ms))
+        entry["cpu_min_ms"] = float(np.min(cpu_ms))
+        entry["cpu_max_ms"] = float(np.max(cpu_ms))
+    return entry
 
 
 def _quality(solution: Any, goal: Any) -> dict[str, Any]:
@@ -274,6 +366,10 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
             "got": ratio,
             "met": ratio >= TARGET_SPEEDUP,
         }
+    import llvmlite.binding as llvm
+
+    from riskmap.simd import compiled_vector_bits, host_vector_bits
+
     return {
         "benchmark": "mppi",
         "results": results,
@@ -281,6 +377,9 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
         "machine": {
             "platform": platform.platform(),
             "processor": platform.processor(),
+            "cpu_name": str(llvm.get_host_cpu_name()),
+            "host_vector_bits": host_vector_bits(),
+            "vector_bits": compiled_vector_bits(),
             "cpu_count": os.cpu_count(),
             "threads": threads,
             "numba_threading_layer": threading_layer(),
@@ -294,14 +393,25 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
 
 def _print_table(report: dict[str, Any]) -> None:
     header = f"{'solver':<24}{'B':>4}{'median ms':>11}{'min':>9}{'max':>9}{'ms/prob':>9}"
-    header += f"{'goal dist m':>13}{'mean cost':>11}{'ESS':>8}"
+    header += f"{'goal dist m':>13}{'mean cost':>11}{'ESS':>8}{'cpu ms':>9}"
     print(header)
     for name, r in report["results"].items():
+        cpu = f"{r['cpu_median_ms']:>9.2f}" if "cpu_median_ms" in r else f"{'-':>9}"
         print(
             f"{name:<24}{r['B']:>4}{r['median_ms']:>11.2f}{r['min_ms']:>9.2f}{r['max_ms']:>9.2f}"
             f"{r['median_ms_per_problem']:>9.2f}{r['final_distance_m']:>13.2f}"
-            f"{r['mean_cost']:>11.1f}{r['ess']:>8.1f}"
+            f"{r['mean_cost']:>11.1f}{r['ess']:>8.1f}{cpu}"
         )
     for name, t in report["targets"].items():
         print(f"target {name}: got {t['got']:.2f}, target {t['target']}, met: {t['met']}")
-    print(f"threads: {report['machine']['threads']}")
+    for axis in ("K", "T"):
+        if "growth" in report:
+            rows = report["growth"][f"over_{axis}"]
+            cells = ", ".join(f"{r[axis]}: {r['median_ms']:.2f} ms" for r in rows)
+            ratio = report["growth"][f"{axis}_time_ratio_over_size_ratio"]
+            print(f"growth over {axis}: {cells} (time ratio / size ratio {ratio:.2f})")
+    machine = report["machine"]
+    print(
+        f"threads: {machine['threads']}, vectors: {machine['vector_bits']} of "
+        f"{machine['host_vector_bits']} bits"
+    )

@@ -33,6 +33,10 @@ BENCHMARKS = {
         "riskmap.bench.sim",
         "time world generation and one 32 x 1800-ray lidar scan of the simulated site",
     ),
+    "costmap": (
+        "riskmap.bench.costmap",
+        "time one closed-loop costmap refresh (E 16 ensemble + CVaR): network vs inference path",
+    ),
 }
 """Benchmark name -> (module with configure(parser) and run(args) -> int, help line)."""
 
