@@ -145,8 +145,7 @@ def _log_config(args: argparse.Namespace, needs_cloud_topic: bool = True) -> Any
 
 
 def _ingest(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
+    from riskmap.cli.progress import progress_bar
     from riskmap.data.writer import DatasetWriter
     from riskmap.ingest.kitti import ingest_kitti, is_kitti_folder
     from riskmap.ingest.rosbag import ingest_bag
@@ -162,7 +161,7 @@ def _ingest(args: argparse.Namespace) -> int:
     totals: dict[str, Any] = {"clouds": 0, "written": 0, "skipped": 0, "seconds": 0.0}
     longest_s = 0.0
     for log in args.logs:
-        with tqdm(unit="scan", desc=f"ingest {log.name}") as bar:
+        with progress_bar(None, unit="scan", desc=f"ingest {log.name}") as bar:
 
             def total(n: int, bar: Any = bar) -> None:
                 bar.total = n

@@ -12,6 +12,7 @@ from riskmap.cli.commands import add_commands, add_report_commands
 from riskmap.cli.evaluate import add_eval_commands
 from riskmap.cli.ingest import add_ingest_commands
 from riskmap.cli.navigate import add_nav_commands
+from riskmap.cli.progress import configure_logging
 from riskmap.cli.simulate import add_simulate_command
 from riskmap.cli.train import add_train_command
 
@@ -73,7 +74,59 @@ def build_parser() -> argparse.ArgumentParser:
     add_ingest_commands(commands)
     add_nav_commands(commands)
     add_report_commands(commands)
+    add_verbosity_flags(parser)
     return parser
+
+
+VERBOSE_FLAGS = ("-v", "--verbose")
+"""More diagnostics on stderr (debug lines); repeatable."""
+QUIET_FLAGS = ("-q", "--quiet")
+"""Only results (stdout) and errors: no progress, notes or warnings."""
+
+
+def add_verbosity_flags(parser: argparse.ArgumentParser, top: bool = True) -> None:
+    """``-v/--verbose`` and ``-q/--quiet`` on ``parser`` and every subcommand under it. A
+    subcommand that passes its arguments on as they are (``argv``, ``prefix_chars`` without
+    '-': train, navigate, simulate) has them taken out of its ``argv`` by ``verbosity``."""
+    if "-" in parser.prefix_chars:
+        default = 0 if top else argparse.SUPPRESS
+        group = parser.add_argument_group("output")
+        group.add_argument(
+            *VERBOSE_FLAGS, action="count", default=default, help="more diagnostics on stderr"
+        )
+        group.add_argument(
+            *QUIET_FLAGS,
+            action="store_true",
+            default=False if top else argparse.SUPPRESS,
+            help="only results on stdout and errors on stderr (no progress, no notes)",
+        )
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in set(action.choices.values()):
+                add_verbosity_flags(sub, top=False)
+
+
+def verbosity(args: argparse.Namespace) -> int:
+    """-1 (quiet), 0, or the count of -v, from the parsed flags and a pass-through ``argv``
+    (whose -v/-q tokens before a ``--`` are removed); ValueError if both are given."""
+    verbose, quiet = int(getattr(args, "verbose", 0)), bool(getattr(args, "quiet", False))
+    rest = getattr(args, "argv", None)
+    if isinstance(rest, list):
+        end = rest.index("--") if "--" in rest else len(rest)
+        kept = []
+        for i, token in enumerate(rest):
+            if i < end and token in VERBOSE_FLAGS:
+                verbose += 1
+            elif i < end and token in QUIET_FLAGS:
+                quiet = True
+            else:
+                kept.append(token)
+        args.argv = kept
+    if verbose and quiet:
+        raise ValueError(
+            "-v/--verbose and -q/--quiet contradict each other: give one of them (or neither)"
+        )
+    return -1 if quiet else verbose
 
 
 def _sim_render(args: argparse.Namespace) -> int:
@@ -91,10 +144,12 @@ def _sim_render(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run one command; bad input (ValueError) and a file or folder the system refuses (OSError:
-    missing, not writable, a folder where a file goes) exit 2 with one line naming it."""
+    """Run one command, ``-v``/``-q`` setting the ``riskmap`` logger (``configure_logging``);
+    bad input (ValueError) and a file or folder the system refuses (OSError: missing, not
+    writable, a folder where a file goes) exit 2 with one line naming it."""
     args = build_parser().parse_args(argv)
     try:
+        configure_logging(verbosity(args))
         return int(args.handler(args))
     except ValueError as error:
         print(f"riskmap: error: {error}", file=sys.stderr)

@@ -147,15 +147,16 @@ def _navigate(args: argparse.Namespace) -> int:
 
 
 class _Bar:
-    """``NavigationProgress`` as a tqdm bar over the course's waypoints."""
+    """``NavigationProgress`` as a bar over the course's waypoints (``progress_bar``: tqdm on a
+    terminal, plain lines otherwise)."""
 
     def __init__(self) -> None:
         self.bar: Any = None
 
     def started(self, waypoints: int, label: str) -> None:
-        from tqdm import tqdm
+        from riskmap.cli.progress import progress_bar
 
-        self.bar = tqdm(total=waypoints, unit="wp", desc=label)
+        self.bar = progress_bar(total=waypoints, unit="wp", desc=label)
 
     def update(self, p: Any) -> None:
         self.bar.update(p.target - self.bar.n)

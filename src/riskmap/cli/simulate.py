@@ -108,8 +108,7 @@ def parse_simulate(argv: Sequence[str]) -> tuple[Any, argparse.Namespace]:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
+    from riskmap.cli.progress import progress_bar
     from riskmap.experiments.generate import simulate_split
 
     if any(a in ("-h", "--help") for a in args.argv):  # help needs no valid preset
@@ -122,7 +121,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
     def advance(seconds: float) -> None:
         if not bars:
-            bars.append(tqdm(total=total, unit="s", desc=f"simulate {run.split}", leave=True))
+            bars.append(progress_bar(total=total, unit="s", desc=f"simulate {run.split}"))
         bar = bars[0]
         bar.update(min(seconds, max(total - bar.n, 0.0)))
 

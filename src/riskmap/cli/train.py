@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -22,6 +22,8 @@ from riskmap.cli.config import (
     config_parser,
     translate_legacy,
 )
+
+logger = logging.getLogger(__name__)
 
 HELP = "train a costmap ensemble by fast MaxEnt IRL"
 KINDS = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
@@ -164,19 +166,20 @@ def _train(args: argparse.Namespace) -> int:
 
 
 class TrainBars:
-    """``TrainProgress`` drawn with tqdm: a bar per epoch, notes as warnings on stderr, each
-    epoch's log entry printed as JSON."""
+    """``TrainProgress`` on the command line: a bar per epoch on stderr (``progress_bar``: tqdm
+    on a terminal, plain lines otherwise), notes as logged warnings, each epoch's log entry
+    printed as JSON on stdout (the result)."""
 
     def __init__(self) -> None:
         self.bar: Any = None
 
     def note(self, text: str) -> None:
-        print(f"riskmap: warning: {text}", file=sys.stderr)
+        logger.warning("%s", text)
 
     def epoch_started(self, epoch: int, samples: int) -> None:
-        from tqdm import tqdm
+        from riskmap.cli.progress import progress_bar
 
-        self.bar = tqdm(total=samples, unit="sample", desc=f"epoch {epoch}")
+        self.bar = progress_bar(total=samples, unit="sample", desc=f"epoch {epoch}")
 
     def step_done(self, step: Any) -> None:
         if self.bar is not None:
@@ -186,7 +189,7 @@ class TrainBars:
         if self.bar is not None:
             self.bar.close()
             self.bar = None
-        print(json.dumps(entry))
+        print(json.dumps(entry), flush=True)
 
 
 def _field_docs(cls: type) -> dict[str, str]:
