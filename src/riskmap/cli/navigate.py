@@ -95,6 +95,11 @@ def navigate_parser(preset: str) -> Any:
         "--force", action="store_true", help="allow a course seed that a training split used"
     )
     parser.add_argument("--no_figure", action="store_true", help="do not write the PNG")
+    parser.add_argument(
+        "--tensorboard",
+        action="store_true",
+        help="also log the summary into RUN/tensorboard/navigate (needs --run)",
+    )
     add_dataclass(parser, NavigationConfig, None, default=NavigationConfig.from_preset(preset))
     return parser
 
@@ -135,6 +140,9 @@ def _navigate(args: argparse.Namespace) -> int:
     if any(a in ("-h", "--help") for a in args.argv):  # help needs no valid preset
         navigate_parser(DEFAULT_PRESET).parse_args(["--help"])
     request, no_figure = parse_navigate(list(args.argv))
+    tensorboard = "--tensorboard" in args.argv  # parsed (and so valid) by navigate_parser
+    if tensorboard and request.run is None:
+        raise ValueError("--tensorboard logs into a run's folder: give --run RUN")
     drive = navigate_course(request, progress=_Bar())
     summary = dict(drive.summary)
     if not no_figure:
@@ -142,6 +150,10 @@ def _navigate(args: argparse.Namespace) -> int:
 
         figure = plot_navigation(drive.site, [drive.result], drive.path.with_suffix(".png"))
         summary["figure"] = str(figure)
+    if tensorboard:
+        from riskmap.irl.tensorboard_log import log_summary
+
+        summary["tensorboard"] = str(log_summary(request.run, "navigate", drive.summary))
     print(json.dumps(summary, indent=2))
     return 0
 

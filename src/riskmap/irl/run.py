@@ -3,11 +3,15 @@
 What ``riskmap train`` does, as a library call a script can make: train ``config`` on the split
 ``data`` into the run folder ``out`` (``riskmap.costmaps.run_folder``), writing after every
 epoch the checkpoint (then the log line: a log entry implies its checkpoint), TensorBoard
-scalars where tensorboard is installed, and, once, the resolved config.yaml and
-provenance.json. ``resume=True`` continues a run that has begun, refusing other settings, other
-data or fewer epochs, and repairs the log to the checkpoint's epochs (a partial last line, a
-lost last entry, entries of epochs that will replay). No printing: warnings and progress go to
-the optional ``progress`` (``TrainProgress``); the CLI draws them.
+events where tensorboard is installed (``RUN/tensorboard``: the epoch scalars, validation MHD
+with its 95% CI, costmap images of fixed validation scenes at nu -0.9, 0, 0.9 every
+``TENSORBOARD_IMAGE_EVERY`` epochs, the hyperparameters with the final metrics under
+``hparams/``; per-step mismatch and gradient norm under ``steps/``), and, once, the resolved
+config.yaml and provenance.json (``riskmap.irl.tensorboard_log``; its ``log_summary`` adds an
+evaluation's or a drive's summary). ``resume=True`` continues a run that has begun, refusing
+other settings, other data or fewer epochs, and repairs the log to the checkpoint's epochs (a
+partial last line, a lost last entry, entries of epochs that will replay). No printing:
+warnings and progress go to the optional ``progress`` (``TrainProgress``); the CLI draws them.
 
 config.yaml holds the ``TrainRunConfig``: ``data``, ``val_data`` and every ``TrainConfig`` field
 at top level, so ``riskmap train --config RUN/config.yaml --out OTHER`` reruns the run.
@@ -24,6 +28,14 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from riskmap.costmaps.run_folder import RunFolder
 from riskmap.io import write_text_atomic
+from riskmap.irl.tensorboard_log import (
+    TENSORBOARD_IMAGE_EVERY,
+    costmap_images,
+    final_metrics,
+    hparams_of,
+    mean_ci,
+    open_writer,
+)
 from riskmap.irl.trainer import StepMetrics, TrainConfig
 
 if TYPE_CHECKING:
@@ -121,6 +133,7 @@ def train_run(
     ``config.epochs`` is a no-op that rewrites nothing. ValueError (naming the flag a user of
     ``riskmap train`` would change) for bad settings, other data, or fewer epochs than trained.
     """
+    import numpy as np
     import torch
 
     from riskmap.costmaps.checkpoint import load_checkpoint, save_checkpoint
@@ -170,19 +183,39 @@ def train_run(
     write_run_config(run, resolved)
     for text in reconcile_log(run.log, trainer.epoch, saved):  # later entries replay
         note(text)
-    scalars = _tensorboard(run.tensorboard, trainer.epoch + 1, note)
+    scalars = open_writer(run.tensorboard, trainer.epoch + 1, note)
+    steps_per_epoch = math.ceil(len(dataset) / config.batch_size)
+    step_scalars = (
+        None
+        if scalars is None
+        else open_writer(run.tensorboard / "steps", trainer.epoch * steps_per_epoch + 1, note)
+    )
+    done_steps = [0]
+
+    def on_step(metrics: StepMetrics) -> None:
+        events.step_done(metrics)
+        done_steps[0] += 1
+        if step_scalars is not None:  # global step: batches since the run began, 1-based
+            at = trainer.epoch * steps_per_epoch + done_steps[0]
+            step_scalars.add_scalar("step/mismatch", metrics.mismatch, at)
+            step_scalars.add_scalar("step/grad_norm", metrics.grad_norm, at)
+            if not math.isnan(metrics.ess):
+                step_scalars.add_scalar("step/ess", metrics.ess, at)
+
     provenance = {"git_revision": git_revision(), "data_fingerprint": fingerprint}
     entries = []
     try:
         for _ in range(trainer.epoch, config.epochs):
             events.epoch_started(trainer.epoch + 1, len(dataset))
-            steps = trainer.train_epoch(dataset, on_step=events.step_done)
+            done_steps[0] = 0
+            steps = trainer.train_epoch(dataset, on_step=on_step)
+            distances = trainer.validation_distances(validation)
             entry = {
                 "epoch": trainer.epoch,
                 "mismatch": sum(m.mismatch * m.samples for m in steps) / len(dataset),
                 "ess": _mean_or_none([m.ess for m in steps], [m.samples for m in steps]),
                 "ms_per_sample": 1e3 * sum(m.seconds for m in steps) / len(dataset),
-                "validation_mhd_m": trainer.validation_mhd(validation),
+                "validation_mhd_m": float(np.mean(distances)),
                 "validation_on": validation_on,
             }
             state = trainer.state_dict() | {
@@ -199,12 +232,30 @@ def train_run(
                 for name, value in entry.items():
                     if name != "epoch" and isinstance(value, int | float):
                         scalars.add_scalar(f"train/{name}", value, trainer.epoch)
+                low, high = mean_ci(distances)
+                scalars.add_scalar("validation/mhd_m", entry["validation_mhd_m"], trainer.epoch)
+                if low is not None and high is not None:
+                    scalars.add_scalar("validation/mhd_ci95_low_m", low, trainer.epoch)
+                    scalars.add_scalar("validation/mhd_ci95_high_m", high, trainer.epoch)
+                last = trainer.epoch == config.epochs
+                if trainer.epoch == 1 or trainer.epoch % TENSORBOARD_IMAGE_EVERY == 0 or last:
+                    costmap_images(scalars, trainer, validation, trainer.epoch)
+                if last:
+                    scalars.add_hparams(
+                        hparams_of(config),
+                        final_metrics(entry, distances),
+                        run_name="hparams",
+                        global_step=trainer.epoch,
+                    )
                 scalars.flush()
+                if step_scalars is not None:
+                    step_scalars.flush()
             entries.append(entry)
             events.epoch_done(entry)
     finally:
-        if scalars is not None:
-            scalars.close()
+        for writer in (scalars, step_scalars):
+            if writer is not None:
+                writer.close()
     return TrainRunResult(run, config, trainer.epoch, tuple(entries), tuple(notes))
 
 
@@ -350,17 +401,6 @@ def reconcile_log(
         entries.sort(key=lambda e: int(e["epoch"]))
         write_text_atomic(path, "".join(json.dumps(e) + "\n" for e in entries))
     return notes
-
-
-def _tensorboard(folder: Path, first_step: int, note: Any) -> Any:
-    """A TensorBoard writer (events from first_step on replace a resumed run's), or None if the
-    optional ``tensorboard`` package is not installed (the JSONL log holds the same scalars)."""
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError:
-        note("tensorboard is not installed: scalars go to the JSONL log only")
-        return None
-    return SummaryWriter(log_dir=str(folder), purge_step=first_step)
 
 
 def _mean_or_none(values: list[float], weights: list[int]) -> float | None:

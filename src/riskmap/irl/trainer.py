@@ -111,6 +111,8 @@ class StepMetrics:
     """Wall time of the step [s]."""
     samples: int
     """Samples in the batch."""
+    grad_norm: float = math.nan
+    """L2 norm of the parameters' gradient before clipping (of the batch's members)."""
 
 
 class Trainer:
@@ -215,6 +217,7 @@ class Trainer:
         gradient = maxent_costmap_gradient(d_expert, d_learner) / len(batch)
         self.optimizer.zero_grad()
         costmaps.backward(gradient=gradient)
+        grad_norm = _gradient_norm(self.net.parameters())  # reads only: results unchanged
         if self.config.grad_clip is not None:
             torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.config.grad_clip)
         if isinstance(self.optimizer, MemberAdam):
@@ -222,7 +225,8 @@ class Trainer:
         else:
             self.optimizer.step()
         mismatch = 0.5 * (d_expert - d_learner).abs().sum(dim=(1, 2)).mean()
-        return StepMetrics(float(mismatch), ess, time.perf_counter() - start, len(batch))
+        seconds = time.perf_counter() - start
+        return StepMetrics(float(mismatch), ess, seconds, len(batch), grad_norm)
 
     @torch.no_grad()
     def costmaps(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
@@ -234,14 +238,17 @@ class Trainer:
 
     def validation_mhd(self, samples: Samples, seed: int = 0) -> float:
         """Mean MHD [m] between the expert and the lowest-cost MPPI sample on CVaR_0 costmaps."""
+        return float(np.mean(self.validation_distances(samples, seed)))
+
+    def validation_distances(self, samples: Samples, seed: int = 0) -> list[float]:
+        """Per-sample MHD [m] [n] of ``validation_mhd`` (n = min(validation_samples, len))."""
         count = min(self.config.validation_samples, len(samples))
         chosen = [as_item(samples[i]) for i in range(count)]
         features = torch.stack([torch.as_tensor(s.features) for s in chosen])
         grid, x0, goal, expert = local_problems(chosen)
         solution = self.solver.solve(x0, goal, self.costmaps(features), grid, seed=seed)
         best = solution.best_trajectory
-        distances = [modified_hausdorff(best[b], expert[b]) for b in range(len(chosen))]
-        return float(np.mean(distances))
+        return [float(modified_hausdorff(best[b], expert[b])) for b in range(len(chosen))]
 
     def state_dict(self) -> dict[str, Any]:
         """Everything a checkpoint needs, as plain data and tensors."""
@@ -304,6 +311,12 @@ def draw_bootstrap(num_samples: int, members: int, fraction: float, seed: int) -
     orphans = np.flatnonzero(~mask.any(axis=1))
     mask[orphans, rng.integers(0, members, size=len(orphans))] = True
     return mask
+
+
+def _gradient_norm(parameters: Any) -> float:
+    """L2 norm over all parameters' gradients (0 where none has one)."""
+    norms = [p.grad.detach().norm() for p in parameters if p.grad is not None]
+    return float(torch.linalg.vector_norm(torch.stack(norms))) if norms else 0.0
 
 
 def _draw_owner(owners: np.ndarray, rng: np.random.Generator) -> int:
