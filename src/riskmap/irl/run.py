@@ -11,7 +11,8 @@ config.yaml and provenance.json (``riskmap.irl.tensorboard_log``; its ``log_summ
 evaluation's or a drive's summary). ``resume=True`` continues a run that has begun, refusing
 other settings, other data or fewer epochs, and repairs the log to the checkpoint's epochs (a
 partial last line, a lost last entry, entries of epochs that will replay). No printing:
-warnings and progress go to the optional ``progress`` (``TrainProgress``); the CLI draws them.
+warnings and progress go to the optional ``progress`` (``TrainProgress``; the CLI draws them),
+without one the warnings go to the ``riskmap.irl.run`` logger.
 
 config.yaml holds the ``TrainRunConfig``: ``data``, ``val_data`` and every ``TrainConfig`` field
 at top level, so ``riskmap train --config RUN/config.yaml --out OTHER`` reruns the run.
@@ -20,6 +21,7 @@ at top level, so ``riskmap train --config RUN/config.yaml --out OTHER`` reruns t
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 from dataclasses import asdict, dataclass, field, replace
@@ -40,6 +42,8 @@ from riskmap.irl.trainer import StepMetrics, TrainConfig
 
 if TYPE_CHECKING:
     from riskmap.data.dataset import DrivingDataset
+
+logger = logging.getLogger(__name__)
 
 MAX_ENSEMBLE_MEMBERS = 1024
 """Most ensemble members a run takes (the paper uses 16); beyond, the weights and their
@@ -104,8 +108,10 @@ class TrainProgress(Protocol):
 
 
 class _Silent:
+    """No progress; notes go to this module's logger as warnings (``progress`` not given)."""
+
     def note(self, text: str) -> None:
-        pass
+        logger.warning("%s", text)
 
     def epoch_started(self, epoch: int, samples: int) -> None:
         pass
