@@ -145,3 +145,10 @@ def test_tensorboard_holds_steps_validation_images_and_hparams_after_a_tiny_trai
     hparams = read(board / "hparams")
     assert "_hparams_/experiment" in hparams.summary_metadata  # the hparams plugin's table
     assert hparams.Scalars("hparam/validation_mhd_m")[0].value == pytest.approx(mhd[-1])
+
+
+def test_navigate_tensorboard_needs_a_run(tmp_path: Path, capsys) -> None:
+    argv = ["navigate", "--method", "zero", "--preset", "tiny", "--out", str(tmp_path)]
+    assert main([*argv, "--tensorboard"]) == 2
+    assert "--tensorboard logs into a run's folder: give --run RUN" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # refused before driving
