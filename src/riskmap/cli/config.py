@@ -116,6 +116,12 @@ def translate_legacy(
     return out, parsed
 
 
+def real_number(text: str) -> float:
+    """``float(text)``, ``nan`` and ``inf`` included (jsonargparse's ``float`` refuses them), so
+    that the command's own check names the flag and the allowed range."""
+    return float(text)
+
+
 def _underscored(token: str) -> str:
     if not token.startswith("--") or len(token) <= 2:
         return token
@@ -123,4 +129,11 @@ def _underscored(token: str) -> str:
     return "--" + name.replace("-", "_") + sep + value
 
 
-__all__ = ["LegacyFlag", "add_dataclass", "build_dataclass", "config_parser", "translate_legacy"]
+__all__ = [
+    "LegacyFlag",
+    "add_dataclass",
+    "build_dataclass",
+    "config_parser",
+    "real_number",
+    "translate_legacy",
+]

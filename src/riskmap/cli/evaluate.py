@@ -23,64 +23,48 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from riskmap.cli.config import (
+    LegacyFlag,
+    build_dataclass,
+    config_parser,
+    real_number,
+    translate_legacy,
+)
 from riskmap.experiments.evaluation import evaluation_filename, summary_of
 from riskmap.experiments.tables import collect, read_run
 
+EVALUATE_HELP = "MHD between MPPI plans on a method's costmaps and the expert (Table I)"
+EVALUATE_LEGACY: tuple[LegacyFlag, ...] = (
+    LegacyFlag("--samples", "mppi.num_samples", type=int),
+    LegacyFlag("--iterations", "mppi.iterations", type=int),
+)
+"""Flags of the argparse CLI, kept: ``--samples`` = ``--mppi.num_samples``, ``--iterations`` =
+``--mppi.iterations``; ``--batch-size``, ``--save-costmaps``, ``--truth-metrics`` are read as
+``--batch_size``, ``--save_costmaps``, ``--truth_metrics``."""
+EVALUATE_EPILOG = """\
+examples:
+  riskmap evaluate --run runs/r0 --data data/test --nu 0.9
+  riskmap evaluate --method occupancy --data data/test --out runs/baselines
+  riskmap evaluate --method zero --data data/test --out ev --mppi.num_samples 512
+  riskmap evaluate --config ev.yaml --out ev2      # a YAML file of the same fields
+
+aliases kept from earlier versions: --samples (--mppi.num_samples), --iterations
+(--mppi.iterations), --batch-size, --save-costmaps, --truth-metrics (--a_b). mppi.horizon is
+always the test split's horizon_steps.
+"""
+
 
 def add_eval_commands(commands: Any) -> None:
-    """Add evaluate and table to the `riskmap` subparsers (``--method``: the registry's
-    methods when they are added)."""
-    import riskmap.costmaps.registry as registry
-
+    """Add evaluate (parsed by ``evaluate_parser`` when it runs) and table to the `riskmap`
+    subparsers."""
     evaluate = commands.add_parser(
-        "evaluate", help="MHD between MPPI plans on a method's costmaps and the expert (Table I)"
+        "evaluate", help=EVALUATE_HELP, add_help=False, prefix_chars="\x00"
     )
-    evaluate.add_argument("--data", required=True, type=Path, help="a test split folder")
-    evaluate.add_argument(
-        "--method",
-        default="learned",
-        choices=registry.names(),
-        help="a method of riskmap.costmaps.registry: learned (needs --run), occupancy (threshold "
-        "fit on --train), occupancy_fixed (the authors' 0.5 m), oracle (the true cost), zero "
-        "(all-zero costmap: the floor), supervised (per-cell regressor fit on --train's true "
-        "cost: the ceiling, sees the truth), and any registered since (default learned)",
-    )
-    evaluate.add_argument("--run", type=Path, default=None, help="a run folder (learned)")
-    evaluate.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        help="folder for the JSON (default: RUN; required for occupancy and oracle)",
-    )
-    evaluate.add_argument("--nu", type=float, default=0.0, help="CVaR risk level in [-1, 1]")
-    evaluate.add_argument(
-        "--train",
-        type=Path,
-        default=None,
-        help="training split the occupancy threshold or the supervised ceiling is fit "
-        "on (default: the 'train' folder beside --data)",
-    )
-    evaluate.add_argument(
-        "--save-costmaps",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help="write each test sample's costmap to DIR/<sample_id>.npz (cost, ensemble members, "
-        "grid origin and resolution); not inside a dataset folder",
-    )
-    evaluate.add_argument(
-        "--truth-metrics",
-        action="store_true",
-        help="require the quality against the truth (Spearman, lethal AUROC); without it they "
-        "are computed wherever the test split has truth",
-    )
-    evaluate.add_argument("--samples", type=int, default=2048, help="MPPI samples K")
-    evaluate.add_argument("--iterations", type=int, default=10, help="MPPI iterations")
-    evaluate.add_argument("--batch-size", type=int, default=8, help="problems B per MPPI call")
-    evaluate.add_argument("--seed", type=int, default=0, help="seed of the MPPI solves")
+    evaluate.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     evaluate.set_defaults(handler=_evaluate)
 
     table = commands.add_parser(
@@ -99,24 +83,57 @@ def add_eval_commands(commands: Any) -> None:
     table.set_defaults(handler=_table)
 
 
-def _evaluate(args: argparse.Namespace) -> int:
-    from riskmap.experiments.evaluation import EvaluateRequest, evaluate_method
+def evaluate_parser() -> Any:
+    """The jsonargparse parser of ``riskmap evaluate``: every field of ``EvaluateRequest``, its
+    ``mppi`` the whole ``MPPIConfig`` (``--mppi.*``, defaults of ``MPPIConfig.irl()``);
+    ``--method`` takes the registry's methods as they are when it is built."""
+    import riskmap.costmaps.registry as registry
+    from riskmap.experiments.evaluation import EvaluateRequest
 
-    request = EvaluateRequest(
-        data=Path(args.data),
-        method=args.method,
-        run=args.run,
-        out=args.out,
-        nu=args.nu,
-        train=args.train,
-        save_costmaps=args.save_costmaps,
-        truth_metrics=args.truth_metrics,
-        samples=args.samples,
-        iterations=args.iterations,
-        batch_size=args.batch_size,
-        seed=args.seed,
+    parser = config_parser("riskmap evaluate", EVALUATE_HELP + ".", EVALUATE_EPILOG)
+    parser.add_argument(
+        "--method",
+        type=str,
+        default="learned",
+        choices=registry.names(),
+        help="a method of riskmap.costmaps.registry: learned (needs --run), occupancy (threshold "
+        "fit on --train), occupancy_fixed (the authors' 0.5 m), oracle (the true cost), zero "
+        "(all-zero costmap: the floor), supervised (per-cell regressor fit on --train's true "
+        "cost: the ceiling, sees the truth), and any registered since",
     )
-    written = evaluate_method(request)
+    parser.add_argument(
+        "--nu", type=real_number, default=0.0, help="CVaR risk level in [-1, 1] (default: 0.0)"
+    )
+    parser.add_argument(
+        "--truth_metrics",
+        action="store_true",
+        help="alias --truth-metrics: require the quality against the truth (Spearman, lethal "
+        "AUROC); without it they are computed wherever the test split has truth",
+    )
+    parser.add_class_arguments(
+        EvaluateRequest,
+        nested_key=None,
+        fail_untyped=True,
+        sub_configs=True,
+        skip={"method", "nu", "truth_metrics"},
+    )
+    return parser
+
+
+def parse_evaluate(argv: Sequence[str]) -> Any:
+    """The ``EvaluateRequest`` of ``riskmap evaluate`` arguments (old flags included)."""
+    from riskmap.experiments.evaluation import EvaluateRequest
+
+    translated, _ = translate_legacy("riskmap evaluate", argv, EVALUATE_LEGACY)
+    parser = evaluate_parser()
+    values = parser.instantiate(parser.parse_args(translated))
+    return build_dataclass(EvaluateRequest, values)
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from riskmap.experiments.evaluation import evaluate_method
+
+    written = evaluate_method(parse_evaluate(args.argv))
     print(json.dumps(summary_of(written.data) | {"written": str(written.path)}, indent=2))
     return 0
 
@@ -135,9 +152,12 @@ def _table(args: argparse.Namespace) -> int:
 
 
 __all__ = [
+    "EVALUATE_LEGACY",
     "add_eval_commands",
     "collect",
+    "evaluate_parser",
     "evaluation_filename",
+    "parse_evaluate",
     "read_run",
     "summary_of",
 ]

@@ -13,11 +13,12 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from riskmap.io import check_same_settings, write_text_atomic
+from riskmap.mppi.config import MPPIConfig
 
 DEFAULT_ALGO = "maxent_mppi"
 """A run's ``algo`` when its config names none: ours (MaxEnt IRL with MPPI)."""
@@ -46,10 +47,9 @@ class EvaluateRequest:
     """Write each test sample's costmap to ``save_costmaps/<sample_id>.npz``."""
     truth_metrics: bool = False
     """Require the quality against the truth (else computed where the split has truth)."""
-    samples: int = 2048
-    """MPPI samples K."""
-    iterations: int = 10
-    """MPPI iterations per solve."""
+    mppi: MPPIConfig = field(default_factory=MPPIConfig.irl)
+    """The MPPI solve on each costmap (default the irl preset: K 2048, 10 iterations);
+    ``mppi.horizon`` is always the test split's ``horizon_steps``."""
     batch_size: int = 8
     """Problems B per MPPI call."""
     seed: int = 0
@@ -79,7 +79,6 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
     import riskmap.costmaps.registry as registry
     from riskmap.costmaps.cvar import check_nu
     from riskmap.eval.offline import evaluate
-    from riskmap.mppi import MPPIConfig
 
     torch.set_num_threads(min(os.cpu_count() or 1, EVAL_THREADS))
     check_flag_nu(request.nu, check_nu)
@@ -105,7 +104,7 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
             f"--method {request.method} needs the true cost; test folder {request.data} has none"
         )
     costmaps_dir = _costmaps_folder(request.save_costmaps) if request.save_costmaps else None
-    mppi = MPPIConfig.irl().with_(num_samples=request.samples, iterations=request.iterations)
+    mppi = request.mppi
     context = registry.MethodContext(
         feature_names=tuple(test.manifest.feature_names),
         features_from=f"test folder {test.root}",
@@ -157,7 +156,7 @@ settings, the test data's fingerprint, features and horizon); a run's newer epoc
 
 
 def _evaluation_settings(
-    request: EvaluateRequest, mppi: Any, test: Any, extra: dict[str, Any]
+    request: EvaluateRequest, mppi: MPPIConfig, test: Any, extra: dict[str, Any]
 ) -> dict[str, Any]:
     """What ``evaluate`` will record that decides its result, known before the solve."""
     from dataclasses import asdict
