@@ -7,20 +7,86 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from riskmap.cli.config import (
+    LegacyFlag,
+    add_dataclass,
+    build_dataclass,
+    config_parser,
+    real_number,
+    translate_legacy,
+)
+
+INGEST_HELP = "read ROS 1/2 bags or KITTI folders into a dataset split"
+DEFAULT_PRESET = "default"
+"""``--preset`` when none is given (``IngestConfig.default()``: no topics)."""
+
+
+def _sensor_to_base(text: Any) -> str:
+    """``--sensor-to-base x,y,z,roll,pitch,yaw`` (m, rad) as the field's YAML text."""
+    from riskmap.ingest.frames import Transform
+
+    transform = Transform.from_xyz_rpy(_numbers(str(text), 6, "--sensor-to-base"))
+    return json.dumps({"translation": transform.translation, "rotation": transform.rotation})
+
+
+LOG_LEGACY: tuple[LegacyFlag, ...] = (
+    LegacyFlag("--preset", "preset"),
+    LegacyFlag("--points", "points_topic"),
+    LegacyFlag("--odom", "odom_topic"),
+    LegacyFlag("--steer", "steer_topic"),
+    LegacyFlag("--sensor-to-base", "sensor_to_base", convert=_sensor_to_base),
+    LegacyFlag("--map-size", "map.size_m", type=float, convert=lambda v: f"[{v!r}, {v!r}]"),
+    LegacyFlag("--resolution", "map.resolution", type=float),
+    LegacyFlag("--horizon", "horizon_steps", type=int),
+)
+"""Flags of the argparse CLI, kept as aliases of ``IngestConfig`` fields: ``--points``,
+``--odom``, ``--steer`` = ``--points_topic``, ``--odom_topic``, ``--steer_topic``;
+``--sensor-to-base x,y,z,roll,pitch,yaw`` = ``--sensor_to_base`` (a transform);
+``--map-size S`` = ``--map.size_m [S, S]``; ``--resolution`` = ``--map.resolution``;
+``--horizon`` = ``--horizon_steps``; ``--preset`` is read first (it decides the defaults)."""
+
+LOG_ALIASES = """\
+aliases kept from earlier versions: --points, --odom, --steer (--*_topic), --sensor-to-base
+x,y,z,roll,pitch,yaw [m, rad] (--sensor_to_base), --map-size S (--map.size_m [S, S]),
+--resolution (--map.resolution), --horizon (--horizon_steps).
+"""
+
+INGEST_EPILOG = (
+    """\
+examples:
+  riskmap ingest log.bag --out data/real --preset tartandrive2
+  riskmap ingest a.bag b.bag --out data/r --points /points --odom /odom --map-size 40
+  riskmap ingest log.bag --out data/r --preset rellis3d --n_scans 20 --map.resolution 0.25
+  riskmap ingest log.bag --out data/r --config ingest.yaml    # a YAML file of the same fields
+
+"""
+    + LOG_ALIASES
+)
+
+
+COSTMAP_HELP = "run a trained ensemble over a bag; write GridMaps to a bag"
+COSTMAP_EPILOG = (
+    """\
+examples:
+  riskmap costmap --run runs/r0 --bag log.bag --out costmaps.bag --nu -0.9 0 0.9
+  riskmap costmap --run runs/r0 --bag log.bag --out c.bag --preset tartandrive2 --occupancy-grid
+  riskmap costmap --run runs/r0 --bag log.bag --out c.bag --points /p --odom /o --n_scans 20
+
+The map is the run's training map (size and resolution) unless a flag or --config sets it.
+"""
+    + LOG_ALIASES
+)
+
 
 def add_ingest_commands(commands: Any) -> None:
-    """Add ingest, map and costmap to the `riskmap` subparsers."""
-    ingest = commands.add_parser(
-        "ingest", help="read ROS 1/2 bags or KITTI folders into a dataset split"
-    )
-    ingest.add_argument("logs", nargs="+", type=Path, metavar="BAG", help="bags or KITTI folders")
-    ingest.add_argument("--out", required=True, type=Path, help="the split's folder")
-    ingest.add_argument("--split", default="train", choices=("train", "test"))
-    _add_log_options(ingest)
-    ingest.add_argument("--horizon", type=int, default=None, help="expert states T per sample")
+    """Add ingest (parsed by ``ingest_parser`` when it runs), map and costmap to the `riskmap`
+    subparsers."""
+    ingest = commands.add_parser("ingest", help=INGEST_HELP, add_help=False, prefix_chars="\x00")
+    ingest.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     ingest.set_defaults(handler=_ingest)
 
     mapping = commands.add_parser("map", help="one point cloud file (LAS/LAZ, .bin) to features")
@@ -32,38 +98,9 @@ def add_ingest_commands(commands: Any) -> None:
     mapping.add_argument("--pose", default=None, help="x,y,z,yaw the map is built around")
     mapping.set_defaults(handler=_map)
 
-    costmap = commands.add_parser(
-        "costmap", help="run a trained ensemble over a bag; write GridMaps to a bag"
-    )
-    costmap.add_argument("--run", required=True, type=Path, help="run folder or checkpoint")
-    costmap.add_argument("--bag", required=True, type=Path, help="input bag")
-    costmap.add_argument(
-        "--out", required=True, type=Path, help="output bag, a new path (never replaced)"
-    )
-    costmap.add_argument("--nu", type=float, nargs="+", default=[0.0], help="CVaR levels")
-    costmap.add_argument("--features", action="store_true", help="add the 12 feature layers")
-    costmap.add_argument(
-        "--format", default=None, choices=("ros1", "sqlite3", "mcap"), help="default: input's"
-    )
-    costmap.add_argument("--topic", default="/riskmap/costmap", help="GridMap topic")
-    costmap.add_argument(
-        "--occupancy-grid", nargs="?", const="", default=None, metavar="COST_LAYER",
-        help="also write nav_msgs/OccupancyGrid of a cost layer (default: the first --nu's)",
-    )  # fmt: skip
-    _add_log_options(costmap)
+    costmap = commands.add_parser("costmap", help=COSTMAP_HELP, add_help=False, prefix_chars="\x00")
+    costmap.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     costmap.set_defaults(handler=_costmap)
-
-
-def _add_log_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--preset", default="default", help="default, tartandrive2 or rellis3d")
-    parser.add_argument("--points", default=None, help="sensor_msgs/PointCloud2 topic")
-    parser.add_argument("--odom", default=None, help="nav_msgs/Odometry topic")
-    parser.add_argument("--steer", default=None, help="optional std_msgs/Float32|64 steer [rad]")
-    parser.add_argument(
-        "--sensor-to-base", default=None, help="x,y,z,roll,pitch,yaw cloud frame -> base (m, rad)"
-    )
-    parser.add_argument("--map-size", type=float, default=None, help="map edge [m] (80)")
-    parser.add_argument("--resolution", type=float, default=None, help="[m/cell] (0.5)")
 
 
 def _numbers(text: str, n: int, flag: str) -> list[float]:
@@ -121,27 +158,106 @@ def _bytes(n: float) -> str:
     return f"{n:.3g} PiB"
 
 
-def _log_config(args: argparse.Namespace, needs_cloud_topic: bool = True) -> Any:
-    from riskmap.ingest.config import IngestConfig
-    from riskmap.ingest.frames import Transform
+def _add_ingest_config(parser: Any, preset: str, trained: dict[str, Any] | None = None) -> None:
+    """``--preset`` and every ``IngestConfig`` field as a flag, defaults those of ``preset``
+    (its map's ``trained`` size and resolution, if given)."""
+    from dataclasses import replace
 
-    config = IngestConfig.from_preset(args.preset)
-    changes: dict[str, Any] = {"map": _map_config(args, config.map)}
-    if args.points:
-        changes["points_topic"] = args.points
-    if args.odom:
-        changes["odom_topic"] = args.odom
-    if args.steer:
-        changes["steer_topic"] = args.steer
-    if args.sensor_to_base:
-        changes["sensor_to_base"] = Transform.from_xyz_rpy(
-            _numbers(args.sensor_to_base, 6, "--sensor-to-base")
-        )
-    if getattr(args, "horizon", None) is not None:
-        changes["horizon_steps"] = args.horizon
-    if getattr(args, "split", None) is not None:
-        changes["split"] = args.split
-    return config.with_(**changes)
+    from riskmap.ingest.config import PRESETS, IngestConfig
+
+    default = IngestConfig.from_preset(preset)
+    if trained is not None:
+        default = default.with_(map=replace(default.map, **trained))
+    parser.add_argument(
+        "--preset",
+        type=str,
+        default=preset,
+        help=f"{', '.join(PRESETS)}: the IngestConfig (topics) the fields start from",
+    )
+    add_dataclass(parser, IngestConfig, None, default=default)
+
+
+def ingest_parser(preset: str = DEFAULT_PRESET) -> Any:
+    """The jsonargparse parser of ``riskmap ingest``: the logs, ``--out`` and every field of
+    ``IngestConfig`` (``--map.*`` the ``MapConfig``), its defaults those of ``preset``."""
+    parser = config_parser("riskmap ingest", INGEST_HELP + ".", INGEST_EPILOG)
+    parser.add_argument("logs", nargs="+", type=str, help="bags or KITTI folders")
+    parser.add_argument("--out", type=str | None, default=None, help="the split's folder")
+    _add_ingest_config(parser, preset)
+    return parser
+
+
+def parse_ingest(argv: Sequence[str]) -> tuple[Any, list[Path], Path]:
+    """(``IngestConfig``, the logs, the split's folder) from ``riskmap ingest`` arguments."""
+    from riskmap.ingest.config import IngestConfig
+
+    if any(a in ("-h", "--help") for a in argv):  # help needs no valid preset
+        ingest_parser().parse_args(["--help"])
+    translated, legacy = translate_legacy("riskmap ingest", argv, LOG_LEGACY)
+    parser = ingest_parser(str(legacy.get("--preset", DEFAULT_PRESET)))
+    parsed = parser.parse_args(translated)
+    if parsed.out is None:
+        parser.error("--out is required (the split's folder)")
+    values = parser.instantiate(parsed)
+    config = build_dataclass(IngestConfig, values)
+    _check_map_cells(config.map)
+    return config, [Path(p) for p in values.logs], Path(values.out)
+
+
+def costmap_parser(preset: str = DEFAULT_PRESET, trained: dict[str, Any] | None = None) -> Any:
+    """The jsonargparse parser of ``riskmap costmap``: the run, bags and export flags and every
+    field of ``IngestConfig``, its defaults those of ``preset`` with the ``trained`` map."""
+    parser = config_parser("riskmap costmap", COSTMAP_HELP + ".", COSTMAP_EPILOG)
+    parser.add_argument("--run", type=str | None, default=None, help="run folder or checkpoint")
+    parser.add_argument("--bag", type=str | None, default=None, help="input bag")
+    parser.add_argument(
+        "--out", type=str | None, default=None, help="output bag, a new path (never replaced)"
+    )
+    parser.add_argument(
+        "--nu", type=real_number, nargs="+", default=[0.0], help="CVaR levels (default: 0.0)"
+    )
+    parser.add_argument("--features", action="store_true", help="add the 12 feature layers")
+    parser.add_argument(
+        "--format", type=str | None, default=None, choices=("ros1", "sqlite3", "mcap", None),
+        help="the output bag's format (default: the input's)",
+    )  # fmt: skip
+    parser.add_argument("--topic", type=str, default="/riskmap/costmap", help="GridMap topic")
+    parser.add_argument(
+        "--occupancy_grid", nargs="?", const="", default=None, metavar="COST_LAYER",
+        help="alias --occupancy-grid: also write nav_msgs/OccupancyGrid of a cost layer "
+        "(default: the first --nu's)",
+    )  # fmt: skip
+    _add_ingest_config(parser, preset, trained)
+    return parser
+
+
+def parse_costmap(argv: Sequence[str], trained: dict[str, Any] | None = None) -> tuple[Any, Any]:
+    """(the command's settings, ``IngestConfig``) from ``riskmap costmap`` arguments; the map
+    defaults to ``trained`` (size_m, resolution) where given."""
+    from riskmap.ingest.config import IngestConfig
+
+    if any(a in ("-h", "--help") for a in argv):  # help needs no valid preset
+        costmap_parser().parse_args(["--help"])
+    translated, legacy = translate_legacy("riskmap costmap", argv, LOG_LEGACY)
+    parser = costmap_parser(str(legacy.get("--preset", DEFAULT_PRESET)), trained)
+    parsed = parser.parse_args(translated)
+    for name, what in (("run", "run folder or checkpoint"), ("bag", "input"), ("out", "output")):
+        if parsed[name] is None:
+            parser.error(f"--{name} is required (the {what})")
+    values = parser.instantiate(parsed)
+    config = build_dataclass(IngestConfig, values)
+    _check_map_cells(config.map)
+    settings = argparse.Namespace(
+        run=Path(values.run),
+        bag=Path(values.bag),
+        out=Path(values.out),
+        nu=list(values.nu),
+        features=bool(values.features),
+        format=values.format,
+        topic=values.topic,
+        occupancy_grid=values.occupancy_grid,
+    )
+    return settings, config
 
 
 def _ingest(args: argparse.Namespace) -> int:
@@ -151,17 +267,17 @@ def _ingest(args: argparse.Namespace) -> int:
     from riskmap.ingest.kitti import ingest_kitti, is_kitti_folder
     from riskmap.ingest.rosbag import ingest_bag
 
-    config = _log_config(args)
-    bags = [p for p in args.logs if not is_kitti_folder(p)]
+    config, logs, out = parse_ingest(args.argv)
+    bags = [p for p in logs if not is_kitti_folder(p)]
     if bags and not (config.points_topic and config.odom_topic):
         raise ValueError("bags need --points TOPIC and --odom TOPIC (or a --preset)")
     writer = DatasetWriter(
-        args.out, config.split, config.settings(), dt_s=config.dt_s,
+        out, config.split, config.settings(), dt_s=config.dt_s,
         horizon_steps=config.horizon_steps,
     )  # fmt: skip
     totals: dict[str, Any] = {"clouds": 0, "written": 0, "skipped": 0, "seconds": 0.0}
     longest_s = 0.0
-    for log in args.logs:
+    for log in logs:
         with tqdm(unit="scan", desc=f"ingest {log.name}") as bar:
 
             def total(n: int, bar: Any = bar) -> None:
@@ -181,7 +297,7 @@ def _ingest(args: argparse.Namespace) -> int:
             f"{log.name}: {report.clouds_read} clouds, {report.samples_written} samples written, "
             f"{report.samples_skipped_existing} already there; {report.scans_per_s:.1f} scans/s"
         )
-        _append_report(Path(args.out) / "ingest_report.jsonl", report.to_json())
+        _append_report(out / "ingest_report.jsonl", report.to_json())
         totals["clouds"] += report.clouds_read
         totals["written"] += report.samples_written
         totals["skipped"] += report.samples_skipped_existing
@@ -190,7 +306,7 @@ def _ingest(args: argparse.Namespace) -> int:
     if totals["written"] == 0 and totals["skipped"] == 0:
         window_s = config.horizon_steps * config.dt_s
         raise ValueError(
-            f"no samples from {len(args.logs)} log(s) ({totals['clouds']} clouds): a sample needs "
+            f"no samples from {len(logs)} log(s) ({totals['clouds']} clouds): a sample needs "
             f"a full map ({config.used_scans} clouds) and then --horizon T = "
             f"{config.horizon_steps} expert states ({window_s:g} s at {config.dt_s:g} s) of "
             f"odometry without a gap; the longest log's odometry spans {longest_s:.1f} s. "
@@ -201,7 +317,7 @@ def _ingest(args: argparse.Namespace) -> int:
     rate = totals["clouds"] / totals["seconds"] if totals["seconds"] > 0 else float("nan")
     print(
         f"{config.split}: {totals['written']} samples written, {totals['skipped']} already there, "
-        f"{totals['clouds']} clouds at {rate:.1f} scans/s -> {args.out}"
+        f"{totals['clouds']} clouds at {rate:.1f} scans/s -> {out}"
     )
     return 0
 
@@ -249,32 +365,30 @@ def _training_map(run: Path) -> dict[str, Any] | None:
     return {"size_m": tuple(float(s) for s in grid.size_m), "resolution": float(grid.resolution)}
 
 
-def _costmap(args: argparse.Namespace) -> int:
-    from dataclasses import replace
-
+def _costmap(argv: argparse.Namespace) -> int:
     from riskmap.costmaps.cvar import check_nu
     from riskmap.export.costmap import check_new_output, export_costmaps
     from riskmap.ingest.rosbag import bag_path
 
+    args, config = parse_costmap(argv.argv)
     for nu in args.nu:  # every argument is checked before anything is written
         try:
             check_nu(nu)
         except ValueError:
             raise ValueError(f"--nu must be CVaR risk levels in [-1, 1], got {nu!r}") from None
     bag_path(args.bag)
-    check_new_output(Path(args.out), args.bag)
-    if not Path(args.run).exists():
+    check_new_output(args.out, args.bag)
+    if not args.run.exists():
         raise ValueError(f"--run {str(args.run)!r} does not exist (a run folder or checkpoint)")
-    config = _log_config(args)
     if not (config.points_topic and config.odom_topic):
         raise ValueError("costmap needs --points TOPIC and --odom TOPIC (or a --preset)")
-    trained = _training_map(Path(args.run))
-    if trained is not None:
-        config = config.with_(map=_map_config(args, replace(config.map, **trained)))
+    trained = _training_map(args.run)
+    if trained is not None:  # the run's map is the default; a flag or --config overrides it
+        _, config = parse_costmap(argv.argv, trained)
         print(f"map as the run was trained: {trained} (flags override)")
     from riskmap.costmaps.run_folder import RunFolder
 
-    checkpoint = RunFolder(args.run).checkpoint if Path(args.run).is_dir() else args.run
+    checkpoint = RunFolder(args.run).checkpoint if args.run.is_dir() else args.run
     report = export_costmaps(
         checkpoint, args.bag, args.out, config, list(args.nu),
         with_features=args.features, kind=args.format, topic=args.topic,
