@@ -116,10 +116,20 @@ def translate_legacy(
     return out, parsed
 
 
-def real_number(text: str) -> float:
+class _RealNumber:
     """``float(text)``, ``nan`` and ``inf`` included (jsonargparse's ``float`` refuses them), so
-    that the command's own check names the flag and the allowed range."""
-    return float(text)
+    that the command's own check names the flag and the allowed range; ``--help`` shows it as
+    ``float``."""
+
+    def __call__(self, text: str) -> float:
+        return float(text)
+
+    def __repr__(self) -> str:
+        return "float"
+
+
+real_number = _RealNumber()
+"""The type of a float flag that the command checks itself (``--nu``)."""
 
 
 def _underscored(token: str) -> str:

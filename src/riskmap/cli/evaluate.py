@@ -58,6 +58,9 @@ always the test split's horizon_steps.
 """
 
 
+TABLE_HELP = "Tables I (MHD per method) and II (time per sample) as Markdown and JSON"
+
+
 def add_eval_commands(commands: Any) -> None:
     """Add evaluate (parsed by ``evaluate_parser`` when it runs) and table to the `riskmap`
     subparsers."""
@@ -67,19 +70,8 @@ def add_eval_commands(commands: Any) -> None:
     evaluate.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     evaluate.set_defaults(handler=_evaluate)
 
-    table = commands.add_parser(
-        "table", help="Tables I (MHD per method) and II (time per sample) as Markdown and JSON"
-    )
-    table.add_argument(
-        "--runs",
-        required=True,
-        nargs="+",
-        type=Path,
-        metavar="PATH",
-        help="run folders, folders of eval_*.json, or evaluation JSON files",
-    )
-    table.add_argument("--nu", type=float, default=0.0, help="the risk level Table I shows")
-    table.add_argument("--out", type=Path, default=None, help="folder for table.md, table.json")
+    table = commands.add_parser("table", help=TABLE_HELP, add_help=False, prefix_chars="\x00")
+    table.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     table.set_defaults(handler=_table)
 
 
@@ -101,9 +93,7 @@ def evaluate_parser() -> Any:
         "(all-zero costmap: the floor), supervised (per-cell regressor fit on --train's true "
         "cost: the ceiling, sees the truth), and any registered since",
     )
-    parser.add_argument(
-        "--nu", type=real_number, default=0.0, help="CVaR risk level in [-1, 1] (default: 0.0)"
-    )
+    parser.add_argument("--nu", type=real_number, default=0.0, help="CVaR risk level in [-1, 1]")
     parser.add_argument(
         "--truth_metrics",
         action="store_true",
@@ -138,13 +128,48 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def table_parser() -> Any:
+    """The jsonargparse parser of ``riskmap table``: the fields of ``TablesRequest``."""
+    from riskmap.experiments.tables import TablesRequest
+
+    parser = config_parser("riskmap table", TABLE_HELP + ".")
+    parser.add_argument(
+        "--runs",
+        nargs="+",
+        type=str,
+        default=None,
+        metavar="PATH",
+        help="run folders, folders of eval_*.json, or evaluation JSON files (required)",
+    )
+    parser.add_argument("--nu", type=real_number, default=0.0, help="the risk level Table I shows")
+    parser.add_class_arguments(
+        TablesRequest, nested_key=None, fail_untyped=True, skip={"runs", "nu"}
+    )
+    return parser
+
+
+def parse_table(argv: Sequence[str]) -> Any:
+    """The ``TablesRequest`` of ``riskmap table`` arguments."""
+    from riskmap.experiments.tables import TablesRequest
+
+    translated, _ = translate_legacy("riskmap table", argv, ())
+    parser = table_parser()
+    parsed = parser.parse_args(translated)
+    if not parsed.runs:
+        parser.error("--runs is required (run folders, evaluation folders or JSON files)")
+    values = parser.instantiate(parsed)
+    runs = tuple(Path(p) for p in values.runs)
+    return TablesRequest(runs=runs, nu=values.nu, out=values.out)
+
+
 def _table(args: argparse.Namespace) -> int:
     from riskmap.costmaps.cvar import check_nu
     from riskmap.experiments.evaluation import check_flag_nu
     from riskmap.experiments.tables import write_tables
 
-    check_flag_nu(args.nu, check_nu)
-    markdown, _, written = write_tables(list(args.runs), args.nu, args.out)
+    request = parse_table(args.argv)
+    check_flag_nu(request.nu, check_nu)
+    markdown, _, written = write_tables(list(request.runs), request.nu, request.out)
     print(markdown)
     if written:
         print(f"written: {', '.join(str(p) for p in written)}")
@@ -158,6 +183,8 @@ __all__ = [
     "evaluate_parser",
     "evaluation_filename",
     "parse_evaluate",
+    "parse_table",
     "read_run",
     "summary_of",
+    "table_parser",
 ]

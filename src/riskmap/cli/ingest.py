@@ -213,9 +213,7 @@ def costmap_parser(preset: str = DEFAULT_PRESET, trained: dict[str, Any] | None 
     parser.add_argument(
         "--out", type=str | None, default=None, help="output bag, a new path (never replaced)"
     )
-    parser.add_argument(
-        "--nu", type=real_number, nargs="+", default=[0.0], help="CVaR levels (default: 0.0)"
-    )
+    parser.add_argument("--nu", type=real_number, nargs="+", default=[0.0], help="CVaR levels")
     parser.add_argument("--features", action="store_true", help="add the 12 feature layers")
     parser.add_argument(
         "--format", type=str | None, default=None, choices=("ros1", "sqlite3", "mcap", None),

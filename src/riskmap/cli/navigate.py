@@ -42,6 +42,9 @@ examples:
 """
 
 
+NAV_TABLE_HELP = "mean and spread of navigation metrics per method over courses"
+
+
 def add_nav_commands(commands: Any) -> None:
     """Add navigate (parsed by ``navigate_parser`` when it runs) and nav-table."""
     nav = commands.add_parser("navigate", help=NAV_HELP, add_help=False, prefix_chars="\x00")
@@ -49,10 +52,9 @@ def add_nav_commands(commands: Any) -> None:
     nav.set_defaults(handler=_navigate)
 
     table = commands.add_parser(
-        "nav-table", help="mean and spread of navigation metrics per method over courses"
+        "nav-table", help=NAV_TABLE_HELP, add_help=False, prefix_chars="\x00"
     )
-    table.add_argument("paths", nargs="+", type=Path, help="nav_*.json files or their folders")
-    table.add_argument("--out", type=Path, default=None, help="folder for nav_table.json")
+    table.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     table.set_defaults(handler=_nav_table)
 
 
@@ -170,10 +172,35 @@ class _Bar:
         self.bar.close()
 
 
+def nav_table_parser() -> Any:
+    """The jsonargparse parser of ``riskmap nav-table``: the fields of ``NavTableRequest``."""
+    from riskmap.cli.config import config_parser
+    from riskmap.experiments.tables import NavTableRequest
+
+    parser = config_parser("riskmap nav-table", NAV_TABLE_HELP + ".")
+    parser.add_argument("paths", nargs="*", type=str, help="nav_*.json files or their folders")
+    parser.add_class_arguments(NavTableRequest, nested_key=None, fail_untyped=True, skip={"paths"})
+    return parser
+
+
+def parse_nav_table(argv: list[str]) -> Any:
+    """The ``NavTableRequest`` of ``riskmap nav-table`` arguments."""
+    from riskmap.cli.config import translate_legacy
+    from riskmap.experiments.tables import NavTableRequest
+
+    translated, _ = translate_legacy("riskmap nav-table", argv, ())
+    parser = nav_table_parser()
+    values = parser.instantiate(parser.parse_args(translated))
+    if not values.paths:
+        parser.error("PATHS are required (nav_*.json files or their folders)")
+    return NavTableRequest(paths=tuple(Path(p) for p in values.paths), out=values.out)
+
+
 def _nav_table(args: argparse.Namespace) -> int:
     from riskmap.experiments.tables import write_nav_table
 
-    markdown, _ = write_nav_table(list(args.paths), args.out)
+    request = parse_nav_table(list(args.argv))
+    markdown, _ = write_nav_table(list(request.paths), request.out)
     print(markdown)
     return 0
 

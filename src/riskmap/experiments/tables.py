@@ -9,6 +9,7 @@ wrote.
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,28 @@ NAV_PATTERN = "nav_*.json"
 """Navigation results in a folder."""
 NAV_TABLE_FILE = "nav_table.json"
 """What nav-table writes (matches NAV_PATTERN, so a folder's own table is not read as a drive)."""
+
+
+@dataclass(frozen=True)
+class TablesRequest:
+    """One ``riskmap table``: Tables I and II from which files, at which risk level."""
+
+    runs: tuple[Path, ...]
+    """Run folders, folders of eval_*.json, or evaluation JSON files."""
+    nu: float = 0.0
+    """The risk level Table I shows (CVaR nu in [-1, 1])."""
+    out: Path | None = None
+    """Folder for table.md and table.json (None: print only)."""
+
+
+@dataclass(frozen=True)
+class NavTableRequest:
+    """One ``riskmap nav-table``: Table III from which drives."""
+
+    paths: tuple[Path, ...]
+    """nav_*.json files or their folders."""
+    out: Path | None = None
+    """Folder for nav_table.json and nav_table.md (None: print only)."""
 
 
 def write_tables(
@@ -164,6 +187,8 @@ def write_nav_table(paths: list[Path], out: Path | None) -> tuple[str, dict[str,
 __all__ = [
     "EVAL_PATTERN",
     "NAV_TABLE_FILE",
+    "NavTableRequest",
+    "TablesRequest",
     "collect",
     "read_run",
     "write_nav_table",
