@@ -7,10 +7,28 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from riskmap.io import write_text_atomic
+
+STATS_HELP = "print counts; write the dataset-difficulty figure"
+
+
+@dataclass(frozen=True)
+class DatasetStatsRequest:
+    """One ``riskmap dataset stats``: which split, and what to write."""
+
+    dir: Path
+    """A split folder (holding manifest.json)."""
+    out: Path | None = None
+    """The difficulty figure's PNG (None: DIR/difficulty.png)."""
+    no_headroom: bool = False
+    """Skip the headroom (MHD of the zero costmap and of the oracle: two MPPI evaluations)."""
+    json: Path | None = None
+    """Also write the counts and measures as JSON here (None: print only)."""
 
 
 def add_commands(commands: Any) -> None:
@@ -19,17 +37,8 @@ def add_commands(commands: Any) -> None:
     dataset = commands.add_parser("dataset", help="inspect a dataset split folder")
     actions = dataset.add_subparsers(dest="dataset_command", metavar="ACTION")
     actions.required = True
-    stats = actions.add_parser("stats", help="print counts; write the dataset-difficulty figure")
-    stats.add_argument("dir", type=Path, help="a split folder (holding manifest.json)")
-    stats.add_argument("--out", type=Path, default=None, help="PNG (default DIR/difficulty.png)")
-    stats.add_argument(
-        "--no-headroom",
-        action="store_true",
-        help="skip the headroom (MHD of the zero costmap and of the oracle: two MPPI evaluations)",
-    )
-    stats.add_argument(
-        "--json", type=Path, default=None, help="also write the counts and measures as JSON here"
-    )
+    stats = actions.add_parser("stats", help=STATS_HELP, add_help=False, prefix_chars="\x00")
+    stats.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     stats.set_defaults(handler=_dataset_stats)
 
 
@@ -76,7 +85,7 @@ def _demo(args: argparse.Namespace) -> int:
             print(line + (f"\n(kept: {step.done} exists)" if kept else ""), flush=True)
 
         def dataset_stats(self, split: Path) -> None:
-            _dataset_stats(argparse.Namespace(dir=split, out=None, no_headroom=False, json=None))
+            dataset_stats_of(DatasetStatsRequest(dir=split))
 
         def report(self, root: Path) -> Path:
             from riskmap.report.html import write_report
@@ -88,7 +97,46 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def stats_parser() -> Any:
+    """The jsonargparse parser of ``riskmap dataset stats``: the fields of
+    ``DatasetStatsRequest`` (``dir`` positional, ``--no-headroom`` a switch)."""
+    from riskmap.cli.config import config_parser
+
+    parser = config_parser("riskmap dataset stats", STATS_HELP + ".")
+    parser.add_argument("dir", type=str, help="a split folder (holding manifest.json)")
+    parser.add_argument(
+        "--no_headroom",
+        action="store_true",
+        help="alias --no-headroom: skip the headroom (MHD of the zero costmap and of the oracle: "
+        "two MPPI evaluations)",
+    )
+    parser.add_class_arguments(
+        DatasetStatsRequest, nested_key=None, fail_untyped=True, skip={"dir", "no_headroom"}
+    )
+    return parser
+
+
+def parse_stats(argv: Sequence[str]) -> DatasetStatsRequest:
+    """The ``DatasetStatsRequest`` of ``riskmap dataset stats`` arguments."""
+    from riskmap.cli.config import translate_legacy
+
+    translated, _ = translate_legacy("riskmap dataset stats", argv, ())
+    parser = stats_parser()
+    values = parser.instantiate(parser.parse_args(translated))
+    return DatasetStatsRequest(
+        dir=Path(values.dir),
+        out=values.out,
+        no_headroom=bool(values.no_headroom),
+        json=values.json,
+    )
+
+
 def _dataset_stats(args: argparse.Namespace) -> int:
+    return dataset_stats_of(parse_stats(args.argv))
+
+
+def dataset_stats_of(args: DatasetStatsRequest) -> int:
+    """Print a split's counts and informativeness; write its figure (and JSON)."""
     from riskmap.data import dataset_difficulty
     from riskmap.data.validate import check_split
     from riskmap.eval.informativeness import format_informativeness, informativeness
