@@ -116,6 +116,22 @@ def translate_legacy(
     return out, parsed
 
 
+class _RealNumber:
+    """``float(text)``, ``nan`` and ``inf`` included (jsonargparse's ``float`` refuses them), so
+    that the command's own check names the flag and the allowed range; ``--help`` shows it as
+    ``float``."""
+
+    def __call__(self, text: str) -> float:
+        return float(text)
+
+    def __repr__(self) -> str:
+        return "float"
+
+
+real_number = _RealNumber()
+"""The type of a float flag that the command checks itself (``--nu``)."""
+
+
 def _underscored(token: str) -> str:
     if not token.startswith("--") or len(token) <= 2:
         return token
@@ -123,4 +139,11 @@ def _underscored(token: str) -> str:
     return "--" + name.replace("-", "_") + sep + value
 
 
-__all__ = ["LegacyFlag", "add_dataclass", "build_dataclass", "config_parser", "translate_legacy"]
+__all__ = [
+    "LegacyFlag",
+    "add_dataclass",
+    "build_dataclass",
+    "config_parser",
+    "real_number",
+    "translate_legacy",
+]
