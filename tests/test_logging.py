@@ -30,19 +30,24 @@ def test_verbose_and_quiet_together_are_refused(capsys) -> None:
         assert "-v/--verbose and -q/--quiet" in err, argv
 
 
-def test_plain_progress_writes_a_line_every_ten_percent(caplog) -> None:
+def test_plain_progress_writes_a_line_every_ten_percent() -> None:
     configure_logging(0)
-    logging.getLogger("riskmap").propagate = True  # let caplog see the records
-    with caplog.at_level(logging.INFO, logger="riskmap"):
+    records: list[logging.LogRecord] = []
+    catcher = logging.Handler()
+    catcher.emit = records.append  # type: ignore[method-assign]
+    source = logging.getLogger("riskmap.cli.progress")
+    source.addHandler(catcher)  # this logger's own records, whatever other handlers exist
+    try:
         bar = PlainProgress(20, "sample", "epoch 1")
         for _ in range(20):
             bar.update(1)
         bar.close()
-    lines = [r.getMessage() for r in caplog.records]
+    finally:
+        source.removeHandler(catcher)
+    lines = [r.getMessage() for r in records]
     # n = 1..20 is 5n %, shown when 5n // 10 grows: 5%, 10%, 20%, ..., 100%: 11 lines
     assert len(lines) == 11
     assert lines[0] == "epoch 1: 5% (1/20 sample)" and lines[-1] == "epoch 1: 100% (20/20 sample)"
-    logging.getLogger("riskmap").propagate = False
 
 
 def test_quiet_train_prints_only_results(tiny: Path, tmp_path: Path, capsys) -> None:

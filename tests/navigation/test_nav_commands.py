@@ -17,6 +17,7 @@ def test_oracle_run_writes_metrics_trajectory_and_figure(tmp_path: Path) -> None
     assert sorted(p.name for p in out.iterdir()) == [
         "nav_oracle_nu0_course1.json",
         "nav_oracle_nu0_course1.png",
+        "nav_oracle_nu0_course1.svg",  # every figure also as SVG
         "scene_course1.json",  # where the routes part and the course's site, for the report
         "scene_course1.npz",
         "site_course1.json",
