@@ -157,3 +157,41 @@ def test_navigate_tensorboard_needs_a_run(tmp_path: Path, capsys) -> None:
     assert main([*argv, "--tensorboard"]) == 2
     assert "--tensorboard logs into a run's folder: give --run RUN" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())  # refused before driving
+
+
+def test_evaluate_tensorboard_needs_a_run(tmp_path: Path, capsys) -> None:
+    argv = [
+        "evaluate",
+        "--method",
+        "zero",
+        "--data",
+        str(tmp_path / "test"),
+        "--out",
+        str(tmp_path),
+    ]
+    assert main([*argv, "--tensorboard"]) == 2
+    assert "--tensorboard logs into a run's folder: give --run RUN" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # refused before reading or writing anything
+
+
+def test_evaluate_tensorboard_logs_the_summary_into_the_run(tiny: Path, tmp_path: Path) -> None:
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    test = tmp_path / "test"
+    simulate = ["simulate", "-q", "--out", str(test), "--preset", "tiny", "--split", "test"]
+    assert main([*simulate, "--seed", "1"]) == 0
+    run = tmp_path / "run"
+    assert (
+        main(["train", "-q", "--data", str(tiny), *FAST_TRAIN, "--epochs", "1", "--out", str(run)])
+        == 0
+    )
+    fast = ["--samples", "64", "--iterations", "2"]
+    assert (
+        main(["evaluate", "-q", "--run", str(run), "--data", str(test), *fast, "--tensorboard"])
+        == 0
+    )
+    events = EventAccumulator(str(run / "tensorboard" / "evaluate"))
+    events.Reload()
+    evaluation = json.loads((run / "eval_learned_nu0.json").read_text())
+    assert events.Scalars("evaluate/mean_mhd_m")[0].value == pytest.approx(evaluation["mean"])

@@ -100,12 +100,17 @@ def evaluate_parser() -> Any:
         help="alias --truth-metrics: require the quality against the truth (Spearman, lethal "
         "AUROC); without it they are computed wherever the test split has truth",
     )
+    parser.add_argument(
+        "--tensorboard",
+        action="store_true",
+        help="also log the summary into RUN/tensorboard/evaluate (needs --run)",
+    )
     parser.add_class_arguments(
         EvaluateRequest,
         nested_key=None,
         fail_untyped=True,
         sub_configs=True,
-        skip={"method", "nu", "truth_metrics"},
+        skip={"method", "nu", "truth_metrics", "tensorboard"},
     )
     return parser
 

@@ -54,6 +54,9 @@ class EvaluateRequest:
     """Problems B per MPPI call."""
     seed: int = 0
     """Seed of the MPPI solves."""
+    tensorboard: bool = False
+    """Also log the summary into the run's TensorBoard folder, ``RUN/tensorboard/evaluate``
+    (a method with a run only)."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,8 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
     torch.set_num_threads(min(os.cpu_count() or 1, EVAL_THREADS))
     check_flag_nu(request.nu, check_nu)
     out_dir = _output_folder(request)
+    if request.tensorboard and request.run is None:
+        raise ValueError("--tensorboard logs into a run's folder: give --run RUN")
     truth = has_truth(Path(request.data))
     test = _open_test(Path(request.data), with_truth=truth)
     if test.manifest.split != "test":
@@ -143,6 +148,10 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
         data["settings"]["costmaps_saved_to"] = str(costmaps_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(path, json.dumps(data, indent=2) + "\n")
+    if request.tensorboard:
+        from riskmap.irl.tensorboard_log import log_summary
+
+        log_summary(Path(str(request.run)), "evaluate", summary_of(data))
     if request.method == "learned" and truth:  # the report's costmap figures of this run
         from riskmap.eval.scene import write_offline_scene
 
