@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,8 @@ from riskmap.cli.config import (
     real_number,
     translate_legacy,
 )
+
+logger = logging.getLogger(__name__)
 
 INGEST_HELP = "read ROS 1/2 bags or KITTI folders into a dataset split"
 DEFAULT_PRESET = "default"
@@ -289,7 +292,7 @@ def _ingest(args: argparse.Namespace) -> int:
             else:
                 report = ingest_bag(log, writer, config, progress=advance, on_total=total)
         for line in report.warnings():
-            print(f"{log.name}: warning: {line}")
+            logger.warning("%s: %s", log.name, line)
         print(
             f"{log.name}: {report.clouds_read} clouds, {report.samples_written} samples written, "
             f"{report.samples_skipped_existing} already there; {report.scans_per_s:.1f} scans/s"
@@ -382,7 +385,7 @@ def _costmap(argv: argparse.Namespace) -> int:
     trained = _training_map(args.run)
     if trained is not None:  # the run's map is the default; a flag or --config overrides it
         _, config = parse_costmap(argv.argv, trained)
-        print(f"map as the run was trained: {trained} (flags override)")
+        logger.info("map as the run was trained: %s (flags override)", trained)
     from riskmap.costmaps.run_folder import RunFolder
 
     checkpoint = RunFolder(args.run).checkpoint if args.run.is_dir() else args.run
@@ -393,7 +396,7 @@ def _costmap(argv: argparse.Namespace) -> int:
     )  # fmt: skip
     if report.ingest is not None:
         for line in report.ingest.warnings():
-            print(f"{args.bag.name}: warning: {line}")
+            logger.warning("%s: %s", args.bag.name, line)
     print(
         f"{report.maps} GridMaps ({', '.join(report.layers)}) on {args.topic} and "
         f"{report.odometry_copied} odometry messages -> {args.out} ({report.kind})"
