@@ -10,11 +10,14 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from riskmap.io import write_text_atomic
 
 STATS_HELP = "print counts; write the dataset-difficulty figure"
+REPORT_HELP = "write an HTML report of a pipeline folder"
+DEMO_HELP = "the main job: simulate, train, evaluate, drive the course, report"
+REPRODUCE_HELP = "the full-size experiment (paper-sized data, 4 approximators x 3 seeds; hours)"
 
 
 @dataclass(frozen=True)
@@ -31,6 +34,34 @@ class DatasetStatsRequest:
     """Also write the counts and measures as JSON here (None: print only)."""
 
 
+@dataclass(frozen=True)
+class ReportRequest:
+    """One ``riskmap report``: which pipeline folder to draw."""
+
+    dir: Path
+    """A folder laid out as `riskmap demo` writes it (the page goes to DIR/report)."""
+
+
+@dataclass(frozen=True)
+class DemoRequest:
+    """One ``riskmap demo``: which experiment plan, and where."""
+
+    preset: Literal["tiny", "demo"] = "demo"
+    """The plan (``riskmap.experiments.pipeline.PLANS``): tiny (a minute) or demo."""
+    out: Path = Path("runs/demo")
+    """The pipeline folder (rerunning into it resumes)."""
+
+
+@dataclass(frozen=True)
+class ReproduceRequest:
+    """One ``riskmap reproduce``: the paper-sized plan, and where."""
+
+    preset: Literal["paper"] = "paper"
+    """The plan (``riskmap.experiments.pipeline.PLANS``): paper."""
+    out: Path = Path("runs/paper")
+    """The pipeline folder (rerunning into it resumes)."""
+
+
 def add_commands(commands: Any) -> None:
     """Add dataset to the `riskmap` subparsers (simulate and train: ``riskmap.cli.simulate``,
     ``riskmap.cli.train``)."""
@@ -43,35 +74,73 @@ def add_commands(commands: Any) -> None:
 
 
 def add_report_commands(commands: Any) -> None:
-    """Add report and demo (they call the other commands, so they are registered last)."""
-    report = commands.add_parser("report", help="write an HTML report of a pipeline folder")
-    report.add_argument("dir", type=Path, help="a folder laid out as `riskmap demo` writes it")
-    report.set_defaults(handler=_report)
-    demo = commands.add_parser(
-        "demo", help="the main job: simulate, train, evaluate, drive the course, report"
+    """Add report, demo and reproduce (they call the other commands, so they are registered
+    last); each parses its request (``parse_report``, ``parse_demo``) when it runs."""
+    for name, help_line, handler in (
+        ("report", REPORT_HELP, _report),
+        ("demo", DEMO_HELP, _demo),
+        ("reproduce", REPRODUCE_HELP, _reproduce),
+    ):
+        sub = commands.add_parser(name, help=help_line, add_help=False, prefix_chars="\x00")
+        sub.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+        sub.set_defaults(handler=handler)
+
+
+def report_parser() -> Any:
+    """The jsonargparse parser of ``riskmap report``: ``ReportRequest`` (``dir`` positional)."""
+    from riskmap.cli.config import request_parser
+
+    return request_parser(
+        ReportRequest,
+        "riskmap report",
+        REPORT_HELP + ".",
+        {"dir": "a folder laid out as `riskmap demo` writes it"},
     )
-    demo.add_argument("--preset", default="demo", choices=("tiny", "demo"))
-    demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="the pipeline folder")
-    demo.set_defaults(handler=_demo)
-    reproduce = commands.add_parser(
-        "reproduce",
-        help="the full-size experiment (paper-sized data, 4 approximators x 3 seeds; hours)",
-    )
-    reproduce.add_argument("--preset", default="paper", choices=("paper",))
-    reproduce.add_argument(
-        "--out", type=Path, default=Path("runs/paper"), help="the pipeline folder"
-    )
-    reproduce.set_defaults(handler=_demo)
+
+
+def parse_report(argv: Sequence[str]) -> ReportRequest:
+    """The ``ReportRequest`` of ``riskmap report`` arguments."""
+    from riskmap.cli.config import parse_request
+
+    request: ReportRequest = parse_request(ReportRequest, report_parser(), argv)
+    return request
+
+
+def demo_parser(reproduce: bool = False) -> Any:
+    """The jsonargparse parser of ``riskmap demo`` (``DemoRequest``) or, with ``reproduce``,
+    ``riskmap reproduce`` (``ReproduceRequest``)."""
+    from riskmap.cli.config import request_parser
+
+    if reproduce:
+        return request_parser(ReproduceRequest, "riskmap reproduce", REPRODUCE_HELP + ".")
+    return request_parser(DemoRequest, "riskmap demo", DEMO_HELP + ".")
+
+
+def parse_demo(argv: Sequence[str], reproduce: bool = False) -> DemoRequest | ReproduceRequest:
+    """The ``DemoRequest`` (``ReproduceRequest`` with ``reproduce``) of the arguments."""
+    from riskmap.cli.config import parse_request
+
+    cls = ReproduceRequest if reproduce else DemoRequest
+    request: DemoRequest | ReproduceRequest = parse_request(cls, demo_parser(reproduce), argv)
+    return request
 
 
 def _report(args: argparse.Namespace) -> int:
     from riskmap.report.html import write_report
 
-    print(f"report: {write_report(args.dir)}")
+    print(f"report: {write_report(parse_report(args.argv).dir)}")
     return 0
 
 
 def _demo(args: argparse.Namespace) -> int:
+    return run_demo(parse_demo(args.argv))
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    return run_demo(parse_demo(args.argv, reproduce=True))
+
+
+def run_demo(request: DemoRequest | ReproduceRequest) -> int:
     """The experiment through the library (``riskmap.experiments.pipeline``), each step shown
     as the command it equals; rerunning resumes."""
     from riskmap.cli.train import TrainBars
@@ -92,7 +161,7 @@ def _demo(args: argparse.Namespace) -> int:
 
             return Path(write_report(root))
 
-    page = run_pipeline(PLANS[args.preset], Path(args.out), Edge())
+    page = run_pipeline(PLANS[request.preset], Path(request.out), Edge())
     print(f"\ndone: open {page}")
     return 0
 

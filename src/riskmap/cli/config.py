@@ -12,9 +12,10 @@ file. ``LegacyFlag`` keeps the flags the README documented before (``--ensemble 
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields, is_dataclass
-from typing import Any
+from pathlib import Path
+from typing import Any, get_type_hints
 
 import jsonargparse
 
@@ -59,6 +60,41 @@ def add_dataclass(
 def build_dataclass(cls: type, values: Any) -> Any:
     """An instance of ``cls`` from a parsed (and instantiated) namespace holding its fields."""
     return cls(**{f.name: values[f.name] for f in fields(cls)})
+
+
+def request_parser(
+    cls: type, prog: str, description: str, positional: Mapping[str, str] | None = None
+) -> jsonargparse.ArgumentParser:
+    """A command's parser: ``--config`` and every field of the frozen request dataclass
+    ``cls`` as a flag (its docstring and default in ``--help``), except the fields named in
+    ``positional`` (name -> help line), which stay positional arguments, in that order."""
+    positional = dict(positional or {})
+    parser = config_parser(prog, description)
+    for name, help_line in positional.items():
+        parser.add_argument(name, type=str, help=help_line)
+    parser.add_class_arguments(cls, nested_key=None, fail_untyped=True, skip=set(positional))
+    return parser
+
+
+def parse_request(
+    cls: type,
+    parser: jsonargparse.ArgumentParser,
+    argv: Sequence[str],
+    legacy: Sequence[LegacyFlag] = (),
+) -> Any:
+    """The ``cls`` instance of a command's arguments (``--a-b`` read as ``--a_b``; ``legacy``
+    flags translated; a field typed ``Path`` is a ``Path``); a bad flag exits 2 with the
+    parser's message."""
+    translated, _ = translate_legacy(parser.prog or "riskmap", argv, legacy)
+    values = parser.instantiate(parser.parse_args(translated))
+    hints = get_type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for f in fields(cls):
+        value = values[f.name]
+        if hints[f.name] is Path and isinstance(value, str):
+            value = Path(value)
+        kwargs[f.name] = value
+    return cls(**kwargs)
 
 
 def _flat(instance: Any, prefix: str = "") -> dict[str, Any]:
@@ -144,6 +180,8 @@ __all__ = [
     "add_dataclass",
     "build_dataclass",
     "config_parser",
+    "parse_request",
     "real_number",
+    "request_parser",
     "translate_legacy",
 ]

@@ -9,6 +9,7 @@ import argparse
 import json
 import logging
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -17,11 +18,48 @@ from riskmap.cli.config import (
     add_dataclass,
     build_dataclass,
     config_parser,
+    parse_request,
     real_number,
+    request_parser,
     translate_legacy,
 )
 
 logger = logging.getLogger(__name__)
+
+MAP_HELP = "one point cloud file (LAS/LAZ, .bin) to features"
+
+
+@dataclass(frozen=True)
+class MapRequest:
+    """One ``riskmap map``: a point cloud file, the map around it, and where to write it."""
+
+    file: Path
+    """.las, .laz, .bin (KITTI) or .npy."""
+    out: Path
+    """The features .npz."""
+    png: Path | None = None
+    """The layers PNG (None: OUT with .png)."""
+    map_size: float | None = None
+    """Map edge [m] (None: the paper's 80)."""
+    resolution: float | None = None
+    """[m/cell] (None: the paper's 0.5)."""
+    pose: str | None = None
+    """x,y,z,yaw the map is built around (None: the cloud's origin)."""
+
+
+def map_parser() -> Any:
+    """The jsonargparse parser of ``riskmap map``: ``MapRequest`` (``file`` positional;
+    ``--map-size`` is read as ``--map_size``)."""
+    return request_parser(
+        MapRequest, "riskmap map", MAP_HELP + ".", {"file": ".las, .laz, .bin (KITTI) or .npy"}
+    )
+
+
+def parse_map(argv: Sequence[str]) -> MapRequest:
+    """The ``MapRequest`` of ``riskmap map`` arguments."""
+    request: MapRequest = parse_request(MapRequest, map_parser(), argv)
+    return request
+
 
 INGEST_HELP = "read ROS 1/2 bags or KITTI folders into a dataset split"
 DEFAULT_PRESET = "default"
@@ -92,15 +130,9 @@ def add_ingest_commands(commands: Any) -> None:
     ingest.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     ingest.set_defaults(handler=_ingest)
 
-    mapping = commands.add_parser("map", help="one point cloud file (LAS/LAZ, .bin) to features")
-    mapping.add_argument("file", type=Path, help=".las, .laz, .bin (KITTI) or .npy")
-    mapping.add_argument("--out", required=True, type=Path, help="features .npz")
-    mapping.add_argument("--png", type=Path, default=None, help="layers PNG (default OUT.png)")
-    mapping.add_argument("--map-size", type=float, default=None, help="map edge [m] (80)")
-    mapping.add_argument("--resolution", type=float, default=None, help="[m/cell] (0.5)")
-    mapping.add_argument("--pose", default=None, help="x,y,z,yaw the map is built around")
+    mapping = commands.add_parser("map", help=MAP_HELP, add_help=False, prefix_chars="\x00")
+    mapping.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     mapping.set_defaults(handler=_map)
-
     costmap = commands.add_parser("costmap", help=COSTMAP_HELP, add_help=False, prefix_chars="\x00")
     costmap.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     costmap.set_defaults(handler=_costmap)
@@ -123,7 +155,7 @@ FEATURE_BYTES_PER_CELL = 12 * 4
 """Bytes [B] of one cell's 12 float32 feature layers (the mapper needs several times more)."""
 
 
-def _map_config(args: argparse.Namespace, base: Any) -> Any:
+def _map_config(args: Any, base: Any) -> Any:
     from dataclasses import replace
 
     if args.map_size is not None:
@@ -327,12 +359,13 @@ def _append_report(path: Path, entry: dict[str, Any]) -> None:
         handle.write(json.dumps(entry) + "\n")
 
 
-def _map(args: argparse.Namespace) -> int:
+def _map(argv: argparse.Namespace) -> int:
     from riskmap.ingest.mapfile import map_file, save_features
     from riskmap.io import check_output_file
     from riskmap.mapping.features import MapConfig
     from riskmap.report.features import plot_features
 
+    args = parse_map(argv.argv)
     config = _map_config(args, MapConfig.paper())
     pose = tuple(_numbers(args.pose, 4, "--pose")) if args.pose else None
     png = args.png if args.png is not None else Path(args.out).with_suffix(".png")

@@ -6,6 +6,8 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
 
 import riskmap
 from riskmap.cli.commands import add_commands, add_report_commands
@@ -42,6 +44,30 @@ BENCHMARKS = {
 """Benchmark name -> (module with configure(parser) and run(args) -> int, help line)."""
 
 
+RENDER_HELP = "draw a world, one lidar scan, the mapper's features and the true cost as a PNG"
+
+
+@dataclass(frozen=True)
+class SimRenderRequest:
+    """One ``riskmap sim render``: which world, and where to draw it."""
+
+    seed: int = 0
+    """World seed (integer >= 0)."""
+    out: Path = Path("world.png")
+    """The PNG's path."""
+    preset: str = "default"
+    """World preset: default or tiny."""
+
+
+def parse_sim_render(argv: Sequence[str]) -> SimRenderRequest:
+    """The ``SimRenderRequest`` of ``riskmap sim render`` arguments."""
+    from riskmap.cli.config import parse_request, request_parser
+
+    parser = request_parser(SimRenderRequest, "riskmap sim render", RENDER_HELP + ".")
+    request: SimRenderRequest = parse_request(SimRenderRequest, parser, argv)
+    return request
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="riskmap",
@@ -64,12 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim_commands = sim.add_subparsers(dest="sim_command", metavar="COMMAND")
     sim_commands.required = True
     render = sim_commands.add_parser(
-        "render",
-        help="draw a world, one lidar scan, the mapper's features and the true cost as a PNG",
+        "render", help=RENDER_HELP, add_help=False, prefix_chars="\x00"
     )
-    render.add_argument("--seed", type=int, default=0, help="world seed (integer >= 0)")
-    render.add_argument("--out", default="world.png", help="PNG path")
-    render.add_argument("--preset", default="default", help="world preset: default or tiny")
+    render.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     render.set_defaults(handler=_sim_render)
     add_simulate_command(commands)
     add_commands(commands)
@@ -137,7 +160,8 @@ def _sim_render(args: argparse.Namespace) -> int:
     from riskmap.eval.world_view import world_view
     from riskmap.report.world import plot_world_view
 
-    summary = plot_world_view(world_view(args.seed, preset=args.preset), args.out)
+    request = parse_sim_render(args.argv)
+    summary = plot_world_view(world_view(request.seed, preset=request.preset), request.out)
     x, y, _, yaw = summary.pose
     print(
         f"wrote {summary.out}: scan at ({x:.1f}, {y:.1f}) m, yaw {yaw:.2f} rad, "
