@@ -83,7 +83,8 @@ def test_map(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     text = help_of(["map"], capsys)
     assert "file .las, .laz, .bin (KITTI) or .npy" in text
     assert "--out OUT The features .npz. (required" in text
-    assert "--map_size MAP_SIZE Map edge [m]" in text and "default: null)" in text
+    assert "--map_size MAP_SIZE alias --map-size: map edge [m] (null: the paper's 80)" in text
+    assert "(type: float, default: null)" in text
     old = ["c.las", "--out", "f.npz", "--map-size", "40", "--resolution", "0.25"]
     assert parse_map([*old, "--pose", "1,2,3,0"]) == MapRequest(
         file=Path("c.las"), out=Path("f.npz"), map_size=40.0, resolution=0.25, pose="1,2,3,0"
@@ -104,3 +105,12 @@ def test_map_config_reaches_the_mapper(tmp_path: Path, capsys: pytest.CaptureFix
     assert main(["map", str(tmp_path / "c.las"), "--config", str(path)]) == 2
     assert "--map-size 100000 m at --resolution 0.5 m/cell" in capsys.readouterr().err
     assert not (tmp_path / "f.npz").exists()
+
+
+def test_a_map_size_of_nan_reaches_the_map_check(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``nan`` is a float to the parser (as with argparse's ``float``): MapConfig names it."""
+    argv = ["map", str(tmp_path / "c.npy"), "--out", str(tmp_path / "f.npz"), "--map-size", "nan"]
+    assert main(argv) == 2
+    assert "size_m must be two finite lengths > 0 [m], got (nan, nan)" in capsys.readouterr().err

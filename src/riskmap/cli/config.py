@@ -63,16 +63,25 @@ def build_dataclass(cls: type, values: Any) -> Any:
 
 
 def request_parser(
-    cls: type, prog: str, description: str, positional: Mapping[str, str] | None = None
+    cls: type,
+    prog: str,
+    description: str,
+    positional: Mapping[str, str] | None = None,
+    reals: Mapping[str, str] | None = None,
 ) -> jsonargparse.ArgumentParser:
     """A command's parser: ``--config`` and every field of the frozen request dataclass
     ``cls`` as a flag (its docstring and default in ``--help``), except the fields named in
-    ``positional`` (name -> help line), which stay positional arguments, in that order."""
-    positional = dict(positional or {})
+    ``positional`` (name -> help line), which stay positional arguments, in that order, and
+    those in ``reals`` (name -> help line): ``float | None`` fields (default None) read by
+    ``real_number``, so that ``nan`` and ``inf`` reach the command's own check."""
+    positional, reals = dict(positional or {}), dict(reals or {})
     parser = config_parser(prog, description)
     for name, help_line in positional.items():
         parser.add_argument(name, type=str, help=help_line)
-    parser.add_class_arguments(cls, nested_key=None, fail_untyped=True, skip=set(positional))
+    for name, help_line in reals.items():
+        parser.add_argument(f"--{name}", type=real_number, default=None, help=help_line)
+    skip = set(positional) | set(reals)
+    parser.add_class_arguments(cls, nested_key=None, fail_untyped=True, skip=skip)
     return parser
 
 

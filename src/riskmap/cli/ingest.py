@@ -51,7 +51,14 @@ def map_parser() -> Any:
     """The jsonargparse parser of ``riskmap map``: ``MapRequest`` (``file`` positional;
     ``--map-size`` is read as ``--map_size``)."""
     return request_parser(
-        MapRequest, "riskmap map", MAP_HELP + ".", {"file": ".las, .laz, .bin (KITTI) or .npy"}
+        MapRequest,
+        "riskmap map",
+        MAP_HELP + ".",
+        positional={"file": ".las, .laz, .bin (KITTI) or .npy"},
+        reals={
+            "map_size": "alias --map-size: map edge [m] (null: the paper's 80)",
+            "resolution": "[m/cell] (null: the paper's 0.5)",
+        },
     )
 
 
