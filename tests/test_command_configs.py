@@ -114,3 +114,23 @@ def test_a_map_size_of_nan_reaches_the_map_check(
     argv = ["map", str(tmp_path / "c.npy"), "--out", str(tmp_path / "f.npz"), "--map-size", "nan"]
     assert main(argv) == 2
     assert "size_m must be two finite lengths > 0 [m], got (nan, nan)" in capsys.readouterr().err
+
+
+def test_bench_reads_its_settings_from_flags_or_a_config_file(
+    tmp_path, capsys, monkeypatch
+) -> None:
+    """``riskmap bench NAME``: the benchmark's flags with defaults in --help, --config sets them."""
+    import argparse
+
+    from riskmap.bench import costmap
+    from riskmap.cli import main as cli_main
+
+    with pytest.raises(SystemExit):
+        cli_main(["bench", "costmap", "--help"])
+    assert "--repeats REPEATS" in capsys.readouterr().out
+    seen: list[argparse.Namespace] = []
+    monkeypatch.setattr(costmap, "run", lambda args: seen.append(args) or 0)
+    config = tmp_path / "bench.yaml"
+    config.write_text("repeats: 3\nthreads: 1\n")
+    assert cli_main(["bench", "costmap", "--config", str(config), "--threads", "2"]) == 0
+    assert (seen[0].repeats, seen[0].threads, seen[0].out) == (3, 2, "benchmarks/costmap.json")

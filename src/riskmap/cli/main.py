@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import riskmap
 from riskmap.cli.commands import add_commands, add_report_commands
@@ -80,11 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="run a benchmark, print its table, write JSON")
     names = bench.add_subparsers(dest="benchmark", metavar="NAME")
     names.required = True
-    for name, (module_name, help_line) in BENCHMARKS.items():
-        sub = names.add_parser(name, help=help_line, description=help_line)
-        module = importlib.import_module(module_name)
-        module.configure(sub)
-        sub.set_defaults(handler=module.run)
+    for name, (_, help_line) in BENCHMARKS.items():
+        sub = names.add_parser(name, help=help_line, add_help=False, prefix_chars="\x00")
+        sub.add_argument("argv", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+        sub.set_defaults(handler=_bench)
 
     sim = commands.add_parser("sim", help="the procedural off-road world and its lidar")
     sim_commands = sim.add_subparsers(dest="sim_command", metavar="COMMAND")
@@ -154,6 +154,26 @@ def verbosity(args: argparse.Namespace) -> int:
             "-v/--verbose and -q/--quiet contradict each other: give one of them (or neither)"
         )
     return -1 if quiet else verbose
+
+
+def bench_parser(name: str) -> Any:
+    """The jsonargparse parser of ``riskmap bench NAME``: the benchmark's own flags
+    (``configure(parser)`` of its module), ``--config FILE.yaml`` and ``--print_config``."""
+    from riskmap.cli.config import config_parser
+
+    module_name, help_line = BENCHMARKS[name]
+    parser = config_parser(f"riskmap bench {name}", help_line + ".")
+    importlib.import_module(module_name).configure(parser)
+    return parser
+
+
+def _bench(args: argparse.Namespace) -> int:
+    """Parse the benchmark's settings (one config object: flags, or a YAML file) and run it."""
+    parser = bench_parser(args.benchmark)
+    values = parser.parse_args(list(args.argv)).as_dict()
+    values.pop("config", None)
+    module = importlib.import_module(BENCHMARKS[args.benchmark][0])
+    return int(module.run(argparse.Namespace(**values)))
 
 
 def _sim_render(args: argparse.Namespace) -> int:
