@@ -304,7 +304,7 @@ def _difficulty_section(root: Path, out: Path) -> str:
 def _navigation_section(root: Path, out: Path) -> str:
     """Table III over every course driven, the paper's claims checked, and per course the routes
     of every method over the world (the closed-loop counterpart of the paper's Fig. 4)."""
-    from riskmap.eval.navigation import PAIRED_HEADER, findings_text, nav_table, paired_rows
+    from riskmap.eval.nav_table import PAIRED_HEADER, findings_text, nav_table, paired_rows
     from riskmap.report.tables import table_three, to_html, write_table
 
     title = "Table III: closed-loop navigation"
@@ -338,7 +338,7 @@ def _course_figures(root: Path, results: list[dict[str, Any]], out: Path) -> str
     """Per course: every method's route over the world (occupancy, IRL by nu, oracle); for the
     first course also the close-up where the routes part, with each method's costmap there (the
     site and scene ``riskmap navigate`` wrote beside the drives)."""
-    from riskmap.eval.navigation import method_order
+    from riskmap.eval.nav_summary import method_order
     from riskmap.report.navigation import plot_navigation, plot_scene
 
     folder = root / "navigation"
