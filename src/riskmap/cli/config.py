@@ -58,8 +58,14 @@ def add_dataclass(
 
 
 def build_dataclass(cls: type, values: Any) -> Any:
-    """An instance of ``cls`` from a parsed (and instantiated) namespace holding its fields."""
-    return cls(**{f.name: values[f.name] for f in fields(cls)})
+    """An instance of ``cls`` from a parsed (and instantiated) namespace holding its fields; a
+    field typed ``Path`` given as text becomes a ``Path``."""
+    hints = get_type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for f in fields(cls):
+        value = values[f.name]
+        kwargs[f.name] = Path(value) if hints[f.name] is Path and isinstance(value, str) else value
+    return cls(**kwargs)
 
 
 def request_parser(
@@ -95,15 +101,7 @@ def parse_request(
     flags translated; a field typed ``Path`` is a ``Path``); a bad flag exits 2 with the
     parser's message."""
     translated, _ = translate_legacy(parser.prog or "riskmap", argv, legacy)
-    values = parser.instantiate(parser.parse_args(translated))
-    hints = get_type_hints(cls)
-    kwargs: dict[str, Any] = {}
-    for f in fields(cls):
-        value = values[f.name]
-        if hints[f.name] is Path and isinstance(value, str):
-            value = Path(value)
-        kwargs[f.name] = value
-    return cls(**kwargs)
+    return build_dataclass(cls, parser.instantiate(parser.parse_args(translated)))
 
 
 def _flat(instance: Any, prefix: str = "") -> dict[str, Any]:
