@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,bench,tensorboard,ros]'
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[dev,bench,tensorboard,ros,ray]'
 	touch $(STAMP)
 
 demo: $(STAMP)  ## the main job: simulate, train, evaluate, drive the courses, report; then the planner benchmark
