@@ -57,6 +57,7 @@ def test_occupancy_records_its_threshold_source(tmp_path: Path, capsys) -> None:
     ("extra", "message"),
     [
         (["--nu", "1.5"], "nu"),
+        (["--nu", "nan"], "must be in [-1, 1], got nan"),
         (["--course-seed", "4"], "even"),
         (["--course-seed", "3"], "training split"),
         (["--method", "learned", "--run", "MISSING"], "does not exist"),

@@ -62,7 +62,7 @@ def navigate_parser(preset: str) -> Any:
     """The jsonargparse parser of ``riskmap navigate``: the request's flags and every field of
     ``NavigationConfig``, its defaults those of ``preset``."""
     import riskmap.costmaps.registry as registry
-    from riskmap.cli.config import add_dataclass, config_parser
+    from riskmap.cli.config import add_dataclass, config_parser, real_number
     from riskmap.eval.navigation import NavigationConfig
 
     parser = config_parser("riskmap navigate", NAV_HELP + ".", NAV_EPILOG)
@@ -74,7 +74,7 @@ def navigate_parser(preset: str) -> Any:
         choices=(*registry.names(navigates=True), None),
         help="a method of riskmap.costmaps.registry (default: learned with --run)",
     )
-    parser.add_argument("--nu", type=float, default=0.0, help="CVaR risk level in [-1, 1]")
+    parser.add_argument("--nu", type=real_number, default=0.0, help="CVaR risk level in [-1, 1]")
     parser.add_argument(
         "--course_seed",
         type=int,
