@@ -137,30 +137,39 @@ def _novel_world() -> list[dict]:
     return out
 
 
-def test_members_on_disjoint_data_disagree_more_where_neither_saw_data() -> None:
-    """Seeded (seed 0). Not a property of every seed in this toy: the trail-grass gap is not
-    pinned by these few MaxEnt steps, so over seeds 0-4 the unseen value's disagreement exceeds
-    the seen one's in 1 of 5 (prior 1; 2 of 5 without it). It checks the mechanism end to end:
-    a disjoint fixed bootstrap, priors, and a rubble weight no gradient reaches."""
+@pytest.mark.parametrize("seed", range(5))
+def test_members_on_disjoint_data_disagree_more_where_neither_saw_data(seed: int) -> None:
+    """Two linear_sigmoid members with priors, each trained on its own half of the toy trail
+    samples (a disjoint fixed bootstrap), then asked about a trail cell (a value both halves
+    hold) and a rubble-only cell (rubble 1, every other layer 0 but the constant: a value neither
+    saw). The data drives the trail's and the grass's logits to the sigmoid's ends in every
+    member (gaps of 7-9 logits after these steps), so both members put the trail at the same
+    cost below the grass; no gradient reaches the rubble weight and the constant's weight gets
+    next to none (both visitations sum to 1), so the rubble cell keeps each member's random
+    initial and prior logit, mid-sigmoid. Holds at every seed 0-9 with unseen/seen >= 3.5
+    (without priors at 9 of 10, with half the unseen disagreement)."""
     names = (*NAMES, "rubble")
     data = _novel_world()
     config = dataclasses.replace(
-        _config(prior_scale=1.0, bootstrap=0.5, anchor="median"),
+        _config(),
         model=CostmapNetConfig(
-            kind="linear", members=2, prior_scale=1.0, bootstrap=0.5, anchor="median"
+            kind="linear_sigmoid", members=2, prior_scale=1.0, bootstrap=0.5, anchor="median"
         ),
+        mppi=MPPIConfig.irl().with_(num_samples=64, iterations=2),
+        seed=seed,
     )
     trainer = Trainer(config, names)
     trainer.set_bootstrap(np.array([[True, False]] * 3 + [[False, True]] * 3))  # disjoint halves
     for _ in range(config.epochs):
         trainer.train_epoch(data)
-    # A query map: grass (the median), a trail stripe (both saw it) and a rubble patch (neither).
+    # A query map: grass (the median), a trail stripe (both saw it), a rubble patch (neither).
     trail, grass, one, rubble = (torch.zeros(12, 12) for _ in range(4))
     grass[:] = 1.0
     one[:] = 1.0
     trail[:, 5] = 1.0
     grass[:, 5] = 0.0
     rubble[8:, 8:] = 1.0
+    grass[8:, 8:] = 0.0
     features = torch.stack([trail, grass, one, rubble])[None]  # [1, 4, 12, 12]
     trainer.net.eval()
     with torch.no_grad():

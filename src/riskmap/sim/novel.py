@@ -5,10 +5,15 @@ smooth patch field of corner wavelength ``RUBBLE_PATCH_M`` is highest) into rubb
 ``RUBBLE`` (``riskmap.sim.config``), no vegetation, and a heap of stones in the ground itself,
 ``RUBBLE_RELIEF_M`` times |a smooth field of wavelength ``RUBBLE_STONE_M``| added to the
 heightfield, so the lidar sees solid, bumpy ground: steps of a few decimetres within a cell that
-no training class has (grass is soft and tall, dirt and trails smooth, rocks sparse). Its hidden
-true cost is ``RUBBLE_COST`` per cell (``riskmap.sim.truth.CLASS_COST``) plus the slope its bumps
-make. Everything else (trails, trees, rocks, tall grass's risk) is the world as generated; rocks
-inside a patch keep their height above the original ground (the bumps are a few decimetres).
+no training class has: a solid heap, as tall as tall grass above the ground beneath, but opaque
+(grass is soft and tall, so its returns scatter through a volume; dirt and trails are smooth;
+rocks are sparse). Measured on demo worlds (README, ensembles section): standardized ``diff``
++1.4 as on tall grass, but scattering (``svd3``) 0.0 where tall grass reads +1.5, and the
+highest linearity (``svd1``) of any class. Its hidden true cost is ``RUBBLE_COST`` per cell
+(``riskmap.sim.truth.CLASS_COST``) plus the slope of the ground *beneath* the stones
+(``RubbleWorld.truth``): loose stones are crawled over at that price, so the bumps make no cell
+lethal. Everything else (trails, trees, rocks, tall grass's risk) is the world as generated;
+rocks inside a patch keep their height above the original ground.
 
 Training presets never call this; ``riskmap simulate --world novel`` refuses the train split.
 ``terrain_ids(world, grid)`` is the truth files' ``terrain`` layer: uint8 class ids per grid
@@ -17,7 +22,7 @@ cell, ``OUTSIDE_ID`` outside the site.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -32,10 +37,10 @@ RUBBLE_PATCH_M = 30.0
 """Corner wavelength of the field whose highest part is rubble [m] (patches of ~10-20 m)."""
 RUBBLE_STONE_M = 0.5
 """Corner wavelength of the rubble's bumps [m] (stones of a quarter to half a metre)."""
-RUBBLE_RELIEF_M = 0.25
-"""Scale of the bumps [m]: heights 0.25 |N(0, 1)| above the ground (0.2 m mean, 0.64 m at the
-99th percentile; a 0.5 m cell spans 0.44 m of height on average, other ground 0.10 m); about 9%
-of rubble cells are steeper than the slope limit (lethal)."""
+RUBBLE_RELIEF_M = 0.8
+"""Scale of the stones [m]: heights 0.8 |N(0, 1)| above the ground (0.64 m mean, about 2 m at
+the 99th percentile): the lidar's geometry signature above. (0.25 m, the first choice, read like
+low grass in the features; 0.5 and 0.6 m in between: README.)"""
 RUBBLE_COST = 1.8
 """Hidden true cost of a rubble cell (between tall grass's mean and a bush)."""
 RUBBLE_SEED_TAG = 31_337
@@ -46,7 +51,22 @@ WORLD_VARIANTS: tuple[str, ...] = ("standard", "novel")
 """``riskmap simulate --world``: the presets' worlds, or with rubble (test splits only)."""
 
 
-def add_rubble(world: World, share: float = RUBBLE_SHARE) -> World:
+@dataclass(frozen=True, eq=False)
+class RubbleWorld(World):
+    """A world with rubble: the lidar sees ``heights`` (stones included); the truth prices the
+    slope of ``ground``, the heights without the stones."""
+
+    ground: np.ndarray
+    """float64 [n + 1, n + 1] vertex heights [m] of the ground beneath the stones."""
+
+    def truth(self, grid: GridSpec) -> tuple[np.ndarray, np.ndarray]:
+        """True cost and lethal mask (``World.truth``) with the slope of the ground beneath the
+        stones: rubble costs ``RUBBLE_COST`` plus that slope's cost, wherever it lies."""
+        beneath = {f.name: getattr(self, f.name) for f in fields(World)}
+        return World(**(beneath | {"heights": self.ground})).truth(grid)
+
+
+def add_rubble(world: World, share: float = RUBBLE_SHARE) -> RubbleWorld:
     """The world with rubble patches (module docstring); a pure function of the world's seed."""
     if not 0.0 < share < 1.0:
         raise ValueError(
@@ -69,13 +89,14 @@ def add_rubble(world: World, share: float = RUBBLE_SHARE) -> World:
     veg_density = world.veg_density.copy()
     veg_height[rubble] = 0.0
     veg_density[rubble] = 0.0
-    return replace(
-        world,
-        heights=world.heights + np.where(inner, stones, 0.0),
-        classes=classes,
-        veg_height=veg_height,
-        veg_density=veg_density,
-    )
+    kept = {f.name: getattr(world, f.name) for f in fields(World)}
+    changed = {
+        "heights": world.heights + np.where(inner, stones, 0.0),
+        "classes": classes,
+        "veg_height": veg_height,
+        "veg_density": veg_density,
+    }
+    return RubbleWorld(**(kept | changed), ground=world.heights)
 
 
 def make_variant(world: World, variant: str) -> World:

@@ -14,7 +14,8 @@ tall grass         ``tall_grass_cost[0] + (tall_grass_cost[1] - tall_grass_cost[
                    (default 0.3 to 2.0; risk in [0, 1] is the world's hidden per-cell field, only
                    partly visible in the grass's height and density; mean about 1.15)
 bush               4.0 (passable, but it scratches, hides the ground and slows the vehicle)
-rubble             1.8 (``--world novel`` test worlds only: ``riskmap.sim.novel``)
+rubble             1.8 (``--world novel`` test worlds only: ``riskmap.sim.novel``; its slope
+                   term is the ground's beneath the stones, ``RubbleWorld.truth``)
 + slope            ``SLOPE_COST * (slope / SLOPE_LIMIT_RAD)^2`` (slope [rad] over
                    ``SLOPE_BASELINE_M``; +3 just below the limit): low ground can still be risky
 + near a rock      ``ROCK_NEAR_COST`` within ``ROCK_NEAR_M`` of a rock's lethal footprint
