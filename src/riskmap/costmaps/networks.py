@@ -73,12 +73,13 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {
 class CostmapNetConfig:
     """Which function approximator, its size, and the ensemble's uncertainty options.
 
-    Defaults (measured in the README's "Ensembles and uncertainty"): the independent layout;
-    levels anchored by the per-map median (``anchor="median"``: on one trained ensemble it raised
-    cvar_reshape from 0.91 with raw levels to 1.32, ``reference`` gave 0.83); randomized priors at
-    ``prior_scale=1.0``, a per-member bootstrap of half the samples and per-member Adam state
-    (Osband et al.'s and Bootstrapped DQN's settings: on the uninformative demonstrations they
-    were measured on they neither helped nor cost anything, nu = 0 MHD within 0.01 m).
+    Defaults (measured in the README's "Ensembles and uncertainty", informative simulator, demo
+    training split, rubble test worlds): the independent layout; levels anchored by the per-map
+    median (``anchor="median"``: cvar_reshape 1.30 against 0.95 with raw levels and 0.93 with
+    ``reference``); no randomized prior (``prior_scale=0``: priors 0.3, 1 and 3 moved none of the
+    three uncertainty numbers beyond run-to-run noise and double the forward pass); a per-member
+    bootstrap of half the samples and per-member Adam state (free, no measured effect either way,
+    kept for the mechanism the disjoint-data test shows).
     """
 
     kind: Kind = "resnet"
@@ -92,9 +93,10 @@ class CostmapNetConfig:
     layout: Layout = "independent"
     """One of ``LAYOUTS``: ``independent`` (every weight per member) or ``shared`` (the
     authors': per-member stem, shared residual block and head; resnet kinds only)."""
-    prior_scale: float = 1.0
+    prior_scale: float = 0.0
     """Randomized prior functions: member cost = trainable net + prior_scale * a fixed,
-    untrained random net of the same kind (before the sigmoid). 0 turns the prior off; >= 0."""
+    untrained random net of the same kind (before the sigmoid). 0 (the default) turns the prior
+    off; >= 0. Osband et al.'s 1 and 3 were measured and did not help here (README)."""
     anchor: Anchor = "median"
     """How each member's level is removed before fusion (one of ``ANCHORS``): ``median`` (its
     per-map median), ``reference`` (its cost at standardized features 0), ``none`` (raw)."""
