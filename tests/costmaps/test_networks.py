@@ -127,3 +127,13 @@ def test_old_checkpoints_read_with_the_options_they_were_trained_with() -> None:
 def test_bad_configs_are_refused(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         CostmapNetConfig(**kwargs)
+
+
+def test_the_default_ensemble_is_the_measured_one_without_a_prior() -> None:
+    """README "Ensembles and uncertainty": priors did not help there and double the forward
+    pass, so the default builds none; half bootstrap, per-member Adam, median anchor."""
+    config = CostmapNetConfig()
+    assert (config.prior_scale, config.bootstrap, config.per_member_optimizer) == (0.0, 0.5, True)
+    assert config.anchor == "median"
+    assert build_costmap_net(config, in_channels=12).prior is None
+    assert build_costmap_net(CostmapNetConfig(prior_scale=1.0), in_channels=12).prior is not None
