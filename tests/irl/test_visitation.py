@@ -6,7 +6,11 @@ import torch
 
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.grid import GridSpec
-from riskmap.irl.visitation import maxent_costmap_gradient, state_visitation
+from riskmap.irl.visitation import (
+    maxent_costmap_gradient,
+    state_visitation,
+    torch_state_visitation,
+)
 from riskmap.mppi import MPPI, MPPIConfig
 
 
@@ -84,3 +88,37 @@ def test_one_gradient_step_lowers_expert_cells_and_raises_learner_cells() -> Non
     assert expert_only.any() and learner_only.any()
     assert change[expert_only].mean() < 0, "cost must drop where the expert drove"
     assert change[learner_only].mean() > 0, "cost must rise where the learner drove"
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("origin", [(0.0, 0.0), (-3.3, 1.7)])
+def test_compiled_visitation_equals_torch_bit_for_bit(
+    dtype: torch.dtype, origin: tuple[float, float]
+) -> None:
+    """The CPU's compiled counts add the same numbers in the same order as index_add_."""
+    grid = GridSpec(origin=origin, resolution=0.3, shape=(7, 5))
+    rng = np.random.default_rng(4)
+    raw = rng.uniform(-2.0, 4.0, size=(3, 9, 5, 40)).astype(np.float64)
+    raw[0, 0, 0, 0] = np.nan  # never on the map
+    raw[1, 2, 1, 3] = np.inf
+    raw[2, :2, :, 5] = 0.3 * 7 + origin[0]  # exactly the high edge: off the map
+    states = torch.from_numpy(raw).to(dtype)  # [B, T, 5, K] as MPPI stores it
+    trajectories = states.permute(0, 3, 1, 2)  # [B, K, T, 5], strided like solution.samples
+    weights = torch.from_numpy(rng.dirichlet(np.ones(40), size=3)).to(dtype)
+    fast = state_visitation(trajectories, grid, weights)
+    reference = torch_state_visitation(trajectories, grid, weights)
+    assert fast.dtype == reference.dtype
+    assert torch.equal(fast, reference)
+    assert torch.equal(
+        state_visitation(trajectories, grid), torch_state_visitation(trajectories, grid)
+    )
+
+
+def test_compiled_visitation_equals_torch_on_mppi_samples() -> None:
+    grid = GridSpec(origin=(0.0, 0.0), resolution=0.5, shape=(80, 80))
+    solver = MPPI(MPPIConfig.irl().with_(num_samples=256, iterations=2), seed=3)
+    x0 = torch.tensor([[5.0, 20.0, 0.0, 4.0, 0.0], [30.0, 10.0, 1.0, 3.0, 0.0]])
+    goal = torch.tensor([[35.0, 22.0], [38.0, 37.0]])
+    solution = solver.solve(x0, goal, torch.rand(2, 80, 80), grid)
+    fast = state_visitation(solution.samples, grid, solution.weights)
+    assert torch.equal(fast, torch_state_visitation(solution.samples, grid, solution.weights))

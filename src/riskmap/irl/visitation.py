@@ -9,10 +9,20 @@ The expert's visitation is the same with one trajectory of weight 1. The gradien
 IRL loss with respect to the costmap is D_E - D_L (Wulfmeier et al. 2015, with cost = -reward):
 descending it lowers the cost where the expert drove more than the learner and raises it where
 the learner drove more than the expert.
+
+On the CPU the counts come from one compiled pass (``_count_kernel``: cell, bounds and the
+weighted count per step, the problems in parallel), which adds the same numbers in the same order
+as torch's ``index_add_`` over the flattened [B, K, T] steps, so the visitation is bit for bit
+the one ``torch_state_visitation`` computes (tested) at about 1/20 of its time (issue 18: 6.7 ms
+of a 42.8 ms training sample at 1 thread). Other devices run ``torch_state_visitation``.
 """
 
 from __future__ import annotations
 
+import math
+
+import numba
+import numpy as np
 import torch
 
 from riskmap.grid import GridSpec
@@ -26,15 +36,27 @@ def state_visitation(
     weights None means 1 for every sample (the expert). Each row sums to 1, or is 0 when no step
     of that problem lies on the map.
     """
-    if trajectories.ndim != 4 or trajectories.shape[-1] < 2:
-        raise ValueError(
-            f"trajectories must have shape [B, K, T, S>=2], got {tuple(trajectories.shape)}"
-        )
+    weights = _checked_weights(trajectories, weights)
+    if trajectories.device.type != "cpu" or weights.device.type != "cpu":
+        return torch_state_visitation(trajectories, grid, weights)
+    B = trajectories.shape[0]
+    xy = trajectories.detach()[..., :2].numpy()  # [B, K, T, 2], any strides (no copy)
+    w = weights.detach().numpy()
+    counts = np.zeros((B, grid.num_cells), dtype=w.dtype)
+    origin_zero = grid.origin == (0.0, 0.0)
+    # torch's world_to_cell divides in the points' dtype in a grid's own frame, else in float64
+    res = np.array([grid.resolution], dtype=xy.dtype if origin_zero else np.float64)
+    origin = np.array(grid.origin, dtype=np.float64)
+    _count_kernel(xy, w, origin_zero, origin, res, grid.shape[0], grid.shape[1], counts)
+    return _normalized(torch.from_numpy(counts).reshape(B, *grid.shape))
+
+
+def torch_state_visitation(
+    trajectories: torch.Tensor, grid: GridSpec, weights: torch.Tensor | None = None
+) -> torch.Tensor:
+    """``state_visitation`` in torch operations (any device; the CPU's reference)."""
+    weights = _checked_weights(trajectories, weights)
     B, K, T = trajectories.shape[:3]
-    if weights is None:
-        weights = torch.ones(B, K, dtype=trajectories.dtype, device=trajectories.device)
-    if tuple(weights.shape) != (B, K):
-        raise ValueError(f"weights must have shape [B, K] = {(B, K)}, got {tuple(weights.shape)}")
     flat = grid.flat_index(trajectories[..., :2])  # [B, K, T], -1 off the map
     on_map = flat >= 0
     step_weight = torch.where(on_map, weights[:, :, None].expand(B, K, T), 0.0)
@@ -42,9 +64,7 @@ def state_visitation(
     index = (problem * grid.num_cells + flat.clamp(min=0)).reshape(-1)  # [B*K*T]
     counts = torch.zeros(B * grid.num_cells, dtype=weights.dtype, device=weights.device)
     counts.index_add_(0, index, step_weight.reshape(-1).to(weights.dtype))
-    counts = counts.reshape(B, *grid.shape)
-    total = counts.sum(dim=(1, 2), keepdim=True)
-    return torch.where(total > 0, counts / total.clamp(min=torch.finfo(counts.dtype).tiny), 0.0)
+    return _normalized(counts.reshape(B, *grid.shape))
 
 
 def maxent_costmap_gradient(expert: torch.Tensor, learner: torch.Tensor) -> torch.Tensor:
@@ -55,3 +75,58 @@ def maxent_costmap_gradient(expert: torch.Tensor, learner: torch.Tensor) -> torc
             f"{tuple(learner.shape)}"
         )
     return expert - learner
+
+
+def _checked_weights(trajectories: torch.Tensor, weights: torch.Tensor | None) -> torch.Tensor:
+    """The weights [B, K] (ones for None) after checking both shapes."""
+    if trajectories.ndim != 4 or trajectories.shape[-1] < 2:
+        raise ValueError(
+            f"trajectories must have shape [B, K, T, S>=2], got {tuple(trajectories.shape)}"
+        )
+    B, K = trajectories.shape[:2]
+    if weights is None:
+        return torch.ones(B, K, dtype=trajectories.dtype, device=trajectories.device)
+    if tuple(weights.shape) != (B, K):
+        raise ValueError(f"weights must have shape [B, K] = {(B, K)}, got {tuple(weights.shape)}")
+    return weights
+
+
+def _normalized(counts: torch.Tensor) -> torch.Tensor:
+    """Counts [B, nx, ny] -> each problem's counts over their sum (0 where the sum is 0)."""
+    total = counts.sum(dim=(1, 2), keepdim=True)
+    return torch.where(total > 0, counts / total.clamp(min=torch.finfo(counts.dtype).tiny), 0.0)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+def _count_kernel(
+    xy: np.ndarray,
+    weights: np.ndarray,
+    origin_zero: bool,
+    origin: np.ndarray,
+    res: np.ndarray,
+    nx: int,
+    ny: int,
+    counts: np.ndarray,
+) -> None:
+    """counts [B, nx*ny] += weights [B, K] over the cells of xy [B, K, T, 2] [m] on the map.
+
+    A cell is floor(xy / res[0]) in xy's dtype when ``origin_zero``, else floor((xy - origin)
+    / res[0]) in float64 (``GridSpec.world_to_cell``); a step is on the map when 0 <= ix < nx
+    and 0 <= iy < ny (NaN never is). Each problem's steps are added in (k, t) order, as torch's
+    ``index_add_`` adds them; the problems run in parallel (disjoint rows).
+    """
+    B, K, T = xy.shape[0], xy.shape[1], xy.shape[2]
+    r = res[0]
+    ox, oy = origin[0], origin[1]
+    for b in numba.prange(B):
+        for k in range(K):
+            w = weights[b, k]
+            for t in range(T):
+                if origin_zero:
+                    fx = xy[b, k, t, 0] / r
+                    fy = xy[b, k, t, 1] / r
+                else:
+                    fx = (np.float64(xy[b, k, t, 0]) - ox) / r
+                    fy = (np.float64(xy[b, k, t, 1]) - oy) / r
+                if fx >= 0 and fx < nx and fy >= 0 and fy < ny:
+                    counts[b, math.floor(fx) * ny + math.floor(fy)] += w
