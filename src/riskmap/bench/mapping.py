@@ -5,6 +5,9 @@ with range (uniform in range and bearing out to 56 m, so points reach past the 8
 mostly rolling ground with a little noise, plus tree trunks with crowns and boulders. Reports the
 median, min and max over repeats after a warm-up (which also compiles the numba kernels), the
 ratio of the two sizes' medians, and the map's own figures (known cells, points in the map).
+Growth (``growth``): the same build over ``GROWTH_POINTS`` (75 000 ... 1 200 000), wall and
+process CPU times, and the time ratio over the points ratio (below 1: the per-cell part is fixed).
+The machine's load average before and after is recorded (a shared machine: quote CPU times).
 """
 
 from __future__ import annotations
@@ -15,11 +18,13 @@ import platform
 import time
 from typing import Any
 
-from riskmap.bench import threading_layer
+from riskmap.bench import growth_ratio, threading_layer
 from riskmap.io import write_json_atomic
 
 SIZES = (300_000, 1_200_000)
 """Cloud sizes [points] timed."""
+GROWTH_POINTS = (75_000, 150_000, 300_000, 600_000, 1_200_000)
+"""Cloud sizes [points] of the growth sweep (``SIZES`` among them)."""
 TARGET_MS = 25.0
 """Target median [ms] for 300 000 points: room for a 10 Hz loop."""
 SEED = 0
@@ -91,25 +96,33 @@ def run(args: argparse.Namespace) -> int:
     config = MapConfig.paper()
     pose = (0.2, -0.1, 0.0, 0.3)
 
+    load_before = os.getloadavg()[0]
     results: dict[str, Any] = {}
-    for n in SIZES:
+    for n in sorted(set(SIZES) | set(GROWTH_POINTS)):
         cloud = synthetic_cloud(n)
         for _ in range(3):  # warm-up: compile, caches
             features = build_features(cloud, pose, config)
-        times_ms = []
-        for _ in range(args.repeats):
-            start = time.perf_counter()
+        times_ms, cpu_ms = [], []
+        repeats = args.repeats if n in SIZES else max(args.repeats // 3, 1)
+        for _ in range(repeats):
+            start, start_cpu = time.perf_counter(), time.process_time()
             build_features(cloud, pose, config)
             times_ms.append((time.perf_counter() - start) * 1e3)
+            cpu_ms.append((time.process_time() - start_cpu) * 1e3)
         results[str(n)] = {
             "points": n,
             "median_ms": float(np.median(times_ms)),
             "min_ms": float(np.min(times_ms)),
             "max_ms": float(np.max(times_ms)),
+            "cpu_median_ms": float(np.median(cpu_ms)),
+            "cpu_min_ms": float(np.min(cpu_ms)),
+            "cpu_max_ms": float(np.max(cpu_ms)),
+            "repeats": repeats,
             "points_in_map": features.n_points,
             "known_cells": int(features.known.sum()),
         }
     small, large = (results[str(n)] for n in SIZES)
+    rows = [results[str(n)] for n in GROWTH_POINTS]
     report = {
         "benchmark": "mapping",
         "map": {
@@ -124,6 +137,11 @@ def run(args: argparse.Namespace) -> int:
         # The cost is affine in N: a per-cell part (terrain, eigenvalues) plus a per-point part.
         "marginal_ms_per_million_points": (large["median_ms"] - small["median_ms"])
         / ((SIZES[1] - SIZES[0]) / 1e6),
+        "growth": {
+            "over_points": rows,
+            "points_time_ratio_over_size_ratio": growth_ratio(rows, "points"),
+            "points_cpu_ratio_over_size_ratio": growth_ratio(rows, "points", "cpu_median_ms"),
+        },
         "target_ms_300k": TARGET_MS,
         "meets_target": small["median_ms"] <= TARGET_MS,
         "machine": {
@@ -136,14 +154,17 @@ def run(args: argparse.Namespace) -> int:
             "numba_threading_layer": threading_layer(),
             "numpy": np.__version__,
             "numba": numba.__version__,
+            "load_average_1min": {"before": load_before, "after": os.getloadavg()[0]},
         },
     }
 
-    print(f"{'points':>10} {'median ms':>10} {'min ms':>8} {'max ms':>8} {'in map':>9}")
+    print(
+        f"{'points':>10} {'median ms':>10} {'min ms':>8} {'max ms':>8} {'cpu ms':>8} {'in map':>9}"
+    )
     for r in results.values():
         print(
             f"{r['points']:>10} {r['median_ms']:>10.2f} {r['min_ms']:>8.2f} {r['max_ms']:>8.2f} "
-            f"{r['points_in_map']:>9}"
+            f"{r['cpu_median_ms']:>8.2f} {r['points_in_map']:>9}"
         )
     print(
         f"ratio {report['ratio_large_over_small']:.2f} for {report['points_ratio']:.0f}x points; "

@@ -12,16 +12,31 @@ step, 2 threads:
   10x target is checked on;
 - the value-iteration baseline's inner solve alone on the same maps (soft value iteration to the
   goal cell + expected visitation, the trainer's sweeps), for reference;
-- a 16-member forward + CVaR_0.9 on one 160 x 160 map, for both ensembles.
+- a 16-member forward + CVaR_0.9 on one 160 x 160 map, for both ensembles;
+- ``profile``: the issue-18 model (resnet_sigmoid, E 16, batch 12) step by stage, ms per sample
+  of wall and process CPU time: the MPPI solve, the two state visitations, the members' forward,
+  the backward, the optimizer step and the rest (the real ``Trainer.train_step``, its callees
+  timed in place);
+- ``growth``: one ``Trainer.train_epoch`` over N = 12, 24, 48 samples (``GROWTH_SAMPLES``),
+  ms per epoch and per sample (linear: the per-sample time stays flat); ``--skip-growth`` skips
+  it.
+
+Every entry has median, min and max wall and CPU times; ``machine`` holds the thread count and
+the load average before and after (the machine is shared: at 1 thread the CPU time is the
+robust figure).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
-from riskmap.bench.mppi import _summary, _time
+from riskmap.bench import growth_ratio, machine
+from riskmap.bench.mppi import _summary, _time_wall_and_cpu
 from riskmap.io import write_json_atomic
 
 if TYPE_CHECKING:
@@ -31,22 +46,34 @@ if TYPE_CHECKING:
 TARGET_RESNET_MS_PER_SAMPLE = 40.0
 TARGET_ENSEMBLE_CVAR_MS = 50.0
 BATCH = 12
+TARGET_PROFILE_MS_PER_SAMPLE = 12.0
+"""Issue 18's target [ms per sample] for resnet_sigmoid, E 16 (the ``profile`` entry)."""
+GROWTH_SAMPLES = (12, 24, 48)
+"""Training-set sizes of the growth sweep (one epoch each)."""
+STAGES = ("mppi", "visitation", "forward", "backward", "optimizer")
+"""The stages of a training step the profile times (the rest is ``other``)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="benchmarks/train.json", help="JSON result path")
     parser.add_argument("--repeats", type=int, default=5, help="timed steps per entry")
     parser.add_argument("--threads", type=int, default=2, help="torch and numba threads")
+    parser.add_argument(
+        "--skip-growth", action="store_true", help="do not time the growth over dataset size"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     import numba
     import torch
 
-    numba.set_num_threads(args.threads)
+    numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     torch.set_num_threads(args.threads)
+    load_before = os.getloadavg()[0]
     repeats = max(int(args.repeats), 1)
     samples = synthetic_samples(BATCH)
+    profile = _profile("resnet_sigmoid", samples, repeats)
+    growth = None if args.skip_growth else _growth(max(repeats // 2, 1))
     results: dict[str, Any] = {}
     kinds: tuple[Kind, ...] = ("linear", "resnet")
     for kind in kinds:
@@ -61,7 +88,13 @@ def run(args: argparse.Namespace) -> int:
     report: dict[str, Any] = {
         "benchmark": "train",
         "results": results,
+        "profile": profile,
         "targets": {
+            "resnet_sigmoid_ms_per_sample": {
+                "target": TARGET_PROFILE_MS_PER_SAMPLE,
+                "got": profile["median_ms_per_problem"],
+                "met": profile["median_ms_per_problem"] <= TARGET_PROFILE_MS_PER_SAMPLE,
+            },
             "resnet_ms_per_sample": {
                 "target": TARGET_RESNET_MS_PER_SAMPLE,
                 "got": ours,
@@ -74,17 +107,31 @@ def run(args: argparse.Namespace) -> int:
             },
             "value_iteration_over_ours": {"target": 10.0, "got": vi / ours, "met": vi / ours >= 10},
         },
-        "machine": {"threads": args.threads, "torch": torch.__version__},
+        "machine": machine(args.threads),
         "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
+    report["machine"]["load_average_1min"] = {"before": load_before, "after": os.getloadavg()[0]}
+    if growth is not None:
+        report["growth"] = growth
     for name, entry in results.items():
         print(
             f"{name:<26} median {entry['median_ms']:8.1f} ms  (min {entry['min_ms']:.1f}, "
             f"max {entry['max_ms']:.1f})  per sample {entry['median_ms_per_problem']:.1f} ms"
+            f"  (cpu median {entry['cpu_median_ms']:.1f} ms)"
         )
     for name, target in report["targets"].items():
         got, goal, met = target["got"], target["target"], target["met"]
         print(f"target {name}: got {got:.2f}, target {goal}, met: {met}")
+    stages = profile["stages_ms_per_sample"]
+    print(
+        "profile (resnet_sigmoid, ms per sample, wall / cpu): "
+        + ", ".join(f"{k} {v['wall']:.2f} / {v['cpu']:.2f}" for k, v in stages.items())
+    )
+    if growth is not None:
+        cells = ", ".join(
+            f"N {r['samples']}: {r['median_ms_per_sample']:.1f} ms" for r in growth["over_samples"]
+        )
+        print(f"growth over dataset size (per sample): {cells}")
     print(f"threads: {args.threads}")
     write_json_atomic(args.out, report)
     print(f"wrote {args.out}")
@@ -135,11 +182,118 @@ def _bench_train_step(
         counter["step"] += 1
         trainer.train_step(samples, members, mppi_seed=counter["step"])
 
-    entry = _summary(_time(step, repeats, warmup=1), len(samples))
+    wall, cpu = _time_wall_and_cpu(step, repeats, warmup=1)
+    entry = _summary(wall, len(samples), cpu)
     entry.update(
         {"kind": kind, "algo": algo, "batch": len(samples), "members": config.model.members}
     )
     return entry
+
+
+def _profile(kind: Kind, samples: list[DrivingItem], repeats: int) -> dict[str, Any]:
+    """One ``Trainer.train_step`` per batch, its stages timed in place (module docstring)."""
+    import numpy as np
+
+    from riskmap.costmaps.networks import CostmapNetConfig
+    from riskmap.irl.trainer import TrainConfig, Trainer
+
+    trainer = Trainer(TrainConfig(model=CostmapNetConfig(kind=kind)), [str(i) for i in range(12)])
+    members = np.arange(len(samples)) % trainer.config.model.members
+    spent: dict[str, list[float]] = {name: [0.0, 0.0] for name in STAGES}
+    step_seed = iter(range(1, 10_000))
+    with _timed_stages(trainer, spent):
+        trainer.train_step(samples, members, mppi_seed=0)  # warm-up
+        for total in spent.values():
+            total[:] = [0.0, 0.0]
+        wall, cpu = _time_wall_and_cpu(
+            lambda: trainer.train_step(samples, members, mppi_seed=next(step_seed)), repeats, 0
+        )
+    n = len(samples) * repeats
+    stages = {name: {"wall": w * 1e3 / n, "cpu": c * 1e3 / n} for name, (w, c) in spent.items()}
+    stages["other"] = {
+        "wall": sum(wall) / n - sum(v["wall"] for v in stages.values()),
+        "cpu": sum(cpu) / n - sum(v["cpu"] for v in stages.values()),
+    }
+    entry = _summary(wall, len(samples), cpu)
+    entry.update(
+        {
+            "kind": kind,
+            "batch": len(samples),
+            "members": trainer.config.model.members,
+            "cpu_median_ms_per_problem": entry["cpu_median_ms"] / len(samples),
+            "stages_ms_per_sample": stages,
+        }
+    )
+    return entry
+
+
+@contextmanager
+def _timed_stages(trainer: Any, spent: dict[str, list[float]]) -> Iterator[None]:
+    """Within the block, the trainer's callees add their [wall s, cpu s] to ``spent``."""
+    import torch
+
+    import riskmap.irl.trainer as trainer_module
+
+    def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            wall, cpu = time.perf_counter(), time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[name][0] += time.perf_counter() - wall
+                spent[name][1] += time.process_time() - cpu
+
+        return wrapper
+
+    saved = (
+        trainer_module.state_visitation,
+        torch.Tensor.backward,
+        trainer.solver.solve,
+        trainer.net.member,
+        trainer.optimizer.step,
+    )
+    trainer_module.state_visitation = timed("visitation", saved[0])  # type: ignore[assignment]
+    torch.Tensor.backward = timed("backward", saved[1])  # type: ignore[method-assign]
+    trainer.solver.solve = timed("mppi", saved[2])
+    trainer.net.member = timed("forward", saved[3])
+    trainer.optimizer.step = timed("optimizer", saved[4])
+    try:
+        yield
+    finally:
+        trainer_module.state_visitation = saved[0]  # type: ignore[assignment]
+        torch.Tensor.backward = saved[1]  # type: ignore[method-assign]
+        del trainer.solver.solve, trainer.net.member, trainer.optimizer.step
+
+
+def _growth(repeats: int) -> dict[str, Any]:
+    """``Trainer.train_epoch`` over ``GROWTH_SAMPLES`` samples (resnet_sigmoid, E 16)."""
+    from riskmap.costmaps.networks import CostmapNetConfig
+    from riskmap.irl.trainer import TrainConfig, Trainer
+
+    config = TrainConfig(model=CostmapNetConfig(kind="resnet_sigmoid"))
+    rows = []
+    for count in GROWTH_SAMPLES:
+        samples = synthetic_samples(count)
+        trainer = Trainer(config, [str(i) for i in range(12)])
+        wall, cpu = _time_wall_and_cpu(
+            lambda t=trainer, s=samples: t.train_epoch(s), repeats, warmup=1
+        )
+        entry = _summary(wall, count, cpu)
+        entry.update(
+            {
+                "samples": count,
+                "median_ms_per_sample": entry["median_ms"] / count,
+                "cpu_median_ms_per_sample": entry["cpu_median_ms"] / count,
+            }
+        )
+        rows.append(entry)
+    return {
+        "over_samples": rows,
+        "samples_time_ratio_over_size_ratio": growth_ratio(rows, "samples"),
+        "samples_cpu_ratio_over_size_ratio": growth_ratio(rows, "samples", "cpu_median_ms"),
+        "kind": "resnet_sigmoid",
+        "batch": config.batch_size,
+    }
 
 
 def _bench_ensemble(kind: Kind, repeats: int) -> dict[str, Any]:
@@ -155,7 +309,8 @@ def _bench_ensemble(kind: Kind, repeats: int) -> dict[str, Any]:
         with torch.no_grad():
             cvar(net(features)[0], 0.9)
 
-    entry = _summary(_time(forward, repeats, warmup=2), 1)
+    wall, cpu = _time_wall_and_cpu(forward, repeats, warmup=2)
+    entry = _summary(wall, 1, cpu)
     entry.update({"kind": kind, "members": 16, "map": [12, 160, 160]})
     return entry
 
@@ -179,6 +334,7 @@ def _bench_value_iteration(samples: list[DrivingItem], repeats: int) -> dict[str
             log_policy = soft_value_iteration(costmaps[b], target, iterations)
             expected_visitation(log_policy, start, target, steps=iterations)
 
-    entry = _summary(_time(solve_all, max(repeats // 2, 1), warmup=0), len(samples))
+    wall, cpu = _time_wall_and_cpu(solve_all, max(repeats // 2, 1), warmup=0)
+    entry = _summary(wall, len(samples), cpu)
     entry.update({"iterations": iterations, "what": "inner solve only (no network step)"})
     return entry
