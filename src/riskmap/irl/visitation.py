@@ -10,11 +10,12 @@ IRL loss with respect to the costmap is D_E - D_L (Wulfmeier et al. 2015, with c
 descending it lowers the cost where the expert drove more than the learner and raises it where
 the learner drove more than the expert.
 
-On the CPU the counts come from one compiled pass (``_count_kernel``: cell, bounds and the
-weighted count per step, the problems in parallel), which adds the same numbers in the same order
-as torch's ``index_add_`` over the flattened [B, K, T] steps, so the visitation is bit for bit
-the one ``torch_state_visitation`` computes (tested) at about 1/20 of its time (issue 18: 6.7 ms
-of a 42.8 ms training sample at 1 thread). Other devices run ``torch_state_visitation``.
+On the CPU the counts come from one compiled kernel (``_count_kernel``, the problems in
+parallel: each step's cell, read in MPPI's storage order, then the weighted counts), which adds
+the same numbers in the same order as torch's ``index_add_`` over the flattened [B, K, T] steps,
+so the visitation is bit for bit the one ``torch_state_visitation`` computes (tested), in about
+1/8 of its time (a batch of 12, K 2048, T 75, 1 thread: 9.4 ms against 82 ms; it was 5.7-6.7 ms
+of a 38-43 ms training sample, issue 18). Other devices run ``torch_state_visitation``.
 """
 
 from __future__ import annotations
@@ -119,14 +120,20 @@ def _count_kernel(
     r = res[0]
     ox, oy = origin[0], origin[1]
     for b in numba.prange(B):
-        for k in range(K):
-            w = weights[b, k]
-            for t in range(T):
+        # cells first, steps outer: MPPI stores samples [B, T, 5, K], so k is the fast axis
+        cell = np.empty((K, T), dtype=np.int64)
+        for t in range(T):
+            for k in range(K):
                 if origin_zero:
                     fx = xy[b, k, t, 0] / r
                     fy = xy[b, k, t, 1] / r
                 else:
                     fx = (np.float64(xy[b, k, t, 0]) - ox) / r
                     fy = (np.float64(xy[b, k, t, 1]) - oy) / r
-                if fx >= 0 and fx < nx and fy >= 0 and fy < ny:
-                    counts[b, math.floor(fx) * ny + math.floor(fy)] += w
+                on_map = fx >= 0 and fx < nx and fy >= 0 and fy < ny
+                cell[k, t] = math.floor(fx) * ny + math.floor(fy) if on_map else -1
+        for k in range(K):  # then the sums in index_add_'s order
+            w = weights[b, k]
+            for t in range(T):
+                if cell[k, t] >= 0:
+                    counts[b, cell[k, t]] += w
