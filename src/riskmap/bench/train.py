@@ -252,7 +252,7 @@ def _timed_stages(trainer: Any, spent: dict[str, list[float]]) -> Iterator[None]
         trainer.net.member,
         trainer.optimizer.step,
     )
-    trainer_module.state_visitation = timed("visitation", saved[0])  # type: ignore[assignment]
+    trainer_module.state_visitation = timed("visitation", saved[0])
     torch.Tensor.backward = timed("backward", saved[1])  # type: ignore[method-assign]
     trainer.solver.solve = timed("mppi", saved[2])
     trainer.net.member = timed("forward", saved[3])
@@ -260,7 +260,7 @@ def _timed_stages(trainer: Any, spent: dict[str, list[float]]) -> Iterator[None]
     try:
         yield
     finally:
-        trainer_module.state_visitation = saved[0]  # type: ignore[assignment]
+        trainer_module.state_visitation = saved[0]
         torch.Tensor.backward = saved[1]  # type: ignore[method-assign]
         del trainer.solver.solve, trainer.net.member, trainer.optimizer.step
 
@@ -275,9 +275,11 @@ def _growth(repeats: int) -> dict[str, Any]:
     for count in GROWTH_SAMPLES:
         samples = synthetic_samples(count)
         trainer = Trainer(config, [str(i) for i in range(12)])
-        wall, cpu = _time_wall_and_cpu(
-            lambda t=trainer, s=samples: t.train_epoch(s), repeats, warmup=1
-        )
+
+        def epoch(t: Trainer = trainer, s: list[DrivingItem] = samples) -> None:
+            t.train_epoch(s)
+
+        wall, cpu = _time_wall_and_cpu(epoch, repeats, warmup=1)
         entry = _summary(wall, count, cpu)
         entry.update(
             {
