@@ -163,3 +163,28 @@ def test_trails_bend_within_a_window_and_brush_lines_them(tiny_world: World) -> 
     bush = tiny_world.classes == cfg.BUSH
     near, far = (dist > 2.5) & (dist < 8.0), dist > 25.0
     assert bush[near].mean() > 1.5 * bush[far].mean()
+
+
+def test_compiled_height_at_equals_numpy_bit_for_bit() -> None:
+    """The compiled surface pass does the NumPy arithmetic in the same order: the same bits."""
+    from riskmap.sim.terrain import height_at, height_at_numpy
+
+    rng = np.random.default_rng(7)
+    heights = rng.normal(size=(41, 41)) * 3.0
+    origin, res = (-5.0, 2.5), 0.25
+    xy = rng.uniform([-5.0, 2.5], [5.0, 12.5], size=(30, 40, 2))
+    xy[0, 0] = (5.0, 12.5)  # the far corner: the last cell
+    xy[0, 1] = (-5.0, 2.5)
+    xy[0, 2] = origin[0] + 3 * res, origin[1] + 7 * res  # a vertex: u = v = 0
+    xy[0, 3] = origin[0] + 3.5 * res, origin[1] + 6.5 * res  # on a diagonal: u = v
+    fast = height_at(heights, origin, res, xy)
+    assert fast.shape == (30, 40)
+    assert np.array_equal(fast, height_at_numpy(heights, origin, res, xy))
+    strided = xy.transpose(1, 0, 2)  # non-contiguous points
+    assert np.array_equal(
+        height_at(heights, origin, res, strided), height_at_numpy(heights, origin, res, strided)
+    )
+    low = xy.astype(np.float32)  # other dtypes take the NumPy path itself
+    assert np.array_equal(
+        height_at(heights, origin, res, low), height_at_numpy(heights, origin, res, low)
+    )

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -116,6 +117,63 @@ def height_at(
     heights: np.ndarray, origin: tuple[float, float], resolution: float, xy: np.ndarray
 ) -> np.ndarray:
     """Terrain height [m] of the triangulated heightfield at world points xy [..., 2] [m].
+
+    heights: [n + 1, n + 1] vertex heights (module docstring). Points must lie inside the world
+    (the caller checks); points on the far edge belong to the last cell. Returns float64 [...].
+    float64 points on float64 heights (every caller's case) go through one compiled pass
+    (``_height_kernel``: the same operations in the same order, so the same bits, tested);
+    anything else, and any non-finite point, through ``height_at_numpy``.
+    """
+    points = np.asarray(xy)
+    if (
+        points.dtype == np.float64
+        and heights.dtype == np.float64
+        and points.ndim >= 1
+        and points.shape[-1] == 2
+        and points.size >= 2 * MIN_KERNEL_POINTS
+    ):
+        flat = points.reshape(-1, 2)
+        out = np.empty(flat.shape[0])
+        ox, oy = float(origin[0]), float(origin[1])
+        if _height_kernel(heights, ox, oy, float(resolution), flat, out):
+            return out.reshape(points.shape[:-1])
+    return height_at_numpy(heights, origin, resolution, xy)
+
+
+MIN_KERNEL_POINTS = 64
+"""Points below which ``height_at`` stays in NumPy (a compiled call is not free)."""
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _height_kernel(
+    heights: np.ndarray, ox: float, oy: float, res: float, xy: np.ndarray, out: np.ndarray
+) -> bool:
+    """out [N] = the surface at xy [N, 2] (``height_at_numpy``'s arithmetic, point by point);
+    False, leaving out partly written, at the first non-finite cell coordinate."""
+    n = heights.shape[0] - 1
+    for p in range(xy.shape[0]):
+        fx = (xy[p, 0] - ox) / res
+        fy = (xy[p, 1] - oy) / res
+        if not (math.isfinite(fx) and math.isfinite(fy)):
+            return False
+        i = int(min(max(np.floor(fx), 0.0), n - 1.0))
+        j = int(min(max(np.floor(fy), 0.0), n - 1.0))
+        u, v = fx - i, fy - j
+        h00 = heights[i, j]
+        h10 = heights[i + 1, j]
+        h01 = heights[i, j + 1]
+        h11 = heights[i + 1, j + 1]
+        if u >= v:
+            out[p] = h00 + (h10 - h00) * u + (h11 - h10) * v
+        else:
+            out[p] = h00 + (h11 - h01) * u + (h01 - h00) * v
+    return True
+
+
+def height_at_numpy(
+    heights: np.ndarray, origin: tuple[float, float], resolution: float, xy: np.ndarray
+) -> np.ndarray:
+    """``height_at`` in NumPy operations (any dtype; the compiled pass's reference).
 
     heights: [n + 1, n + 1] vertex heights (module docstring). Points must lie inside the world
     (the caller checks); points on the far edge belong to the last cell. Returns float64 [...].
