@@ -51,13 +51,14 @@ _NUM_SCRATCH = 14
 
 
 @numba.njit(inline="always")
-def _init_lanes(b, k0, width, x0, noise, key, constants, scratch, keys, row, K):
-    """Keys, initial state and initial noise rates of samples k0 .. k0 + width of problem b."""
+def _init_lanes(b, k0, width, x0, noise, key, constants, scratch, keys, row, K, first):
+    """Keys, initial state and initial noise rates of samples k0 .. k0 + width of problem b
+    (problem first + b of the larger batch whose noise this solve draws)."""
     L = LANES
     cos0, sin0 = np.cos(x0[b, 2]), np.sin(x0[b, 2])
     zero = scratch.dtype.type(0.0)
     for lane in range(width):
-        keys[row, lane] = sample_key(key, b * K + k0 + lane)
+        keys[row, lane] = sample_key(key, (first + b) * K + k0 + lane)
         n_v, n_d = normal_pair(keys[row, lane], 0, constants)
         scratch[row, _S_X * L + lane] = x0[b, 0]
         scratch[row, _S_Y * L + lane] = x0[b, 1]
@@ -189,10 +190,11 @@ def _rollout_chunk(
     keys,
     cells,
     row,
+    first,
 ):
     """Sample, roll out and score samples k0 .. k0 + width of problem b (scratch row ``row``)."""
     K = costs.shape[1]
-    _init_lanes(b, k0, width, x0, noise, key, constants, scratch, keys, row, K)
+    _init_lanes(b, k0, width, x0, noise, key, constants, scratch, keys, row, K, first)
     for t in range(u_nom.shape[1]):
         _step_lanes(b, t, width, grid, p, noise, constants, u_nom, scratch, keys, cells, row)
         _store_lanes(_S_VT, width, scratch, row, u_samples, b, t, 0, k0)
@@ -311,13 +313,15 @@ def solve_kernel(
     weights,
     lambdas,
     ess,
+    first=0,
 ):
     """Run ``keys.shape[0]`` MPPI iterations on B problems; updates u_nom in place.
 
     x0 [B, 5], goal [B, 2], costmap [B, nx * ny + 1] (flat, ix * ny + iy, then the cost of a step
     off the map), grid [5] = (ox, oy, res, nx, ny), p (model params), noise [4, 2], keys uint64
     [iterations], constants (``NORMAL_CONSTANTS``), goal_weight, fixed_lambda, target_ess
-    (samples; <= 0 for the fixed lambda). Outputs: u_nom [B, T, 2], u_samples [B, T, 2, K],
+    (samples; <= 0 for the fixed lambda), first (these are problems first .. first + B of a
+    larger batch: problem b draws that batch's noise of problem first + b). Outputs: u_nom [B, T, 2], u_samples [B, T, 2, K],
     states [B, T, 5, K] (last iteration only), costs, weights [B, K], lambdas, ess [B].
 
     Problems in parallel when B >= numba's thread count, else samples in parallel (module
@@ -344,6 +348,7 @@ def solve_kernel(
         weights,
         lambdas,
         ess,
+        first,
     )
 
 
@@ -367,6 +372,7 @@ def _solve_over_samples(
     weights,
     lambdas,
     ess,
+    first=0,
 ):
     """``solve_kernel`` with the problems in sequence, the samples of each in parallel."""
     B, K = costs.shape
@@ -404,6 +410,7 @@ def _solve_over_samples(
                     lane_keys,
                     cells,
                     chunk,
+                    first,
                 )
             c_min = np.min(costs[b])
             lambdas[b] = _temperature(costs[b], c_min, fixed_lambda, target_ess)
@@ -433,6 +440,7 @@ def _solve_over_problems(
     weights,
     lambdas,
     ess,
+    first=0,
 ):
     """``solve_kernel`` with the problems in parallel, the samples of each in sequence."""
     B, K = costs.shape
@@ -470,6 +478,7 @@ def _solve_over_problems(
                     lane_keys,
                     cells,
                     b,
+                    first,
                 )
             c_min = np.min(costs[b])
             lambdas[b] = _temperature(costs[b], c_min, fixed_lambda, target_ess)

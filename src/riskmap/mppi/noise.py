@@ -52,13 +52,17 @@ def sample_controls(
     iteration_key: int,
     num_samples: int,
     constants: torch.Tensor,
+    first_problem: int = 0,
 ) -> torch.Tensor:
     """Sampled controls u_nom + eps, within [u_min, u_max]: [B, K, T, 2].
 
-    u_nom: [B, T, 2]; coefficients: [4, 2] (``noise_coefficients``); u_min, u_max: [2].
+    u_nom: [B, T, 2]; coefficients: [4, 2] (``noise_coefficients``); u_min, u_max: [2];
+    first_problem: problem b draws the noise of problem first_problem + b.
     """
     B, T, _ = u_nom.shape
-    draws = normals_torch(iteration_key, B, num_samples, draws_per_sample(T), constants)
+    draws = normals_torch(
+        iteration_key, B, num_samples, draws_per_sample(T), constants, first_problem
+    )
     draws = draws.to(u_nom.dtype)  # [B, K, 2 + 2T]
     dz = coefficients[INIT] * draws[..., 0:2]  # [B, K, 2]
     driving = draws[..., 2:].reshape(B, num_samples, T, 2)  # [B, K, T, 2]

@@ -230,15 +230,16 @@ def _cos_sin_torch(h: torch.Tensor, coef: torch.Tensor) -> tuple[torch.Tensor, t
 
 
 def normals_torch(
-    iteration_key: int, B: int, K: int, num_draws: int, coef: torch.Tensor
+    iteration_key: int, B: int, K: int, num_draws: int, coef: torch.Tensor, first: int = 0
 ) -> torch.Tensor:
     """The draws of every sample of one iteration: float32 [B, K, num_draws] on coef's device.
 
     num_draws is even (draws come in Box-Muller pairs). coef: ``NORMAL_CONSTANTS`` as a float32
-    tensor. Equal to ``normal_pair`` in the kernel.
+    tensor. first: problem b draws problem first + b's stream. Equal to ``normal_pair`` in the
+    kernel.
     """
     device = coef.device
-    stream = torch.arange(B * K, dtype=torch.int64, device=device)  # [B*K]
+    stream = torch.arange(first * K, (first + B) * K, dtype=torch.int64, device=device)  # [B*K]
     keys = _hash32_torch(iteration_key + _hash32_torch(stream))  # [B*K]
     m = torch.arange(num_draws // 2, dtype=torch.int64, device=device)  # pairs
     h_radius = _hash32_torch(keys[:, None] + (2 * m)[None, :] * GOLDEN)  # [B*K, num_draws / 2]

@@ -132,12 +132,17 @@ class MPPI:
         grid: GridSpec,
         warm_start: MPPISolution | None = None,
         seed: int | None = None,
+        first_problem: int = 0,
     ) -> MPPISolution:
         """Solve B problems. x0: [B, 5] states; goal: [B, 2] [m]; costmap: [B, nx, ny] on grid.
 
         warm_start: a previous solution of the same B problems (its controls are shifted one
-        step). seed: if given, the noise of this solve depends on it alone.
+        step). seed: if given, the noise of this solve depends on it alone. first_problem: these
+        are problems first_problem .. first_problem + B of a larger batch, and draw that batch's
+        noise (a data-parallel rank solving its share gets the one-process solve's samples).
         """
+        if not (isinstance(first_problem, int) and first_problem >= 0):
+            raise ValueError(f"first_problem must be an integer >= 0, got {first_problem!r}")
         as_numpy = not isinstance(x0, torch.Tensor)
         x0_t, goal_t, costmap_t = _validated(x0, goal, costmap, grid, self._torch_dtype)
         _check_cost_range(costmap_t, self.config.horizon, self._torch_dtype)
@@ -152,7 +157,9 @@ class MPPI:
         else:
             out_of_map = torch.full((x0_t.shape[0],), self.config.out_of_map_cost)
         run = self._solve_numba if self.backend == "numba" else self._solve_torch
-        solution = run(x0_t, goal_t, costmap_t, grid, u_init, keys, out_of_map.to(x0_t.dtype))
+        solution = run(
+            x0_t, goal_t, costmap_t, grid, u_init, keys, out_of_map.to(x0_t.dtype), first_problem
+        )
         _check_finite_solution(solution)
         return _to_numpy(solution) if as_numpy else solution
 
@@ -185,6 +192,7 @@ class MPPI:
         u_init: torch.Tensor,
         keys: np.ndarray,
         out_of_map: torch.Tensor,
+        first_problem: int = 0,
     ) -> MPPISolution:
         cfg, dtype = self.config, self._np_dtype
         B, K, T = x0.shape[0], cfg.num_samples, cfg.horizon
@@ -221,6 +229,7 @@ class MPPI:
             weights,
             lambdas,
             ess,
+            first_problem,
         )
         trajectory = np.empty((B, T, STATE_DIM), dtype=dtype)
         rollout_kernel(x0_np, u_nom, self._params, trajectory)
@@ -254,6 +263,7 @@ class MPPI:
         u_init: torch.Tensor,
         keys: np.ndarray,
         out_of_map: torch.Tensor,
+        first_problem: int = 0,
     ) -> MPPISolution:
         cfg, device, dtype = self.config, self.device, self._torch_dtype
         shift = torch.from_numpy(_origin_shift(grid)).to(device)  # float64 [5]
@@ -270,7 +280,9 @@ class MPPI:
         B, K = x0.shape[0], cfg.num_samples
         x0_samples = x0[:, None, :].expand(B, K, STATE_DIM)
         for key in keys.tolist():
-            controls = sample_controls(u_nom, coefficients, u_min, u_max, key, K, constants)
+            controls = sample_controls(
+                u_nom, coefficients, u_min, u_max, key, K, constants, first_problem
+            )
             states = rollout(x0_samples, controls, cfg.dt, cfg.model)  # [B, K, T, 5]
             costs = trajectory_cost(states, goal, costmap, grid, cfg.goal_weight, out_of_map)
             if cfg.target_ess is None:
