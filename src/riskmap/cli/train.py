@@ -56,6 +56,8 @@ examples:
   riskmap train --data D --out runs/x --mppi.num_samples 4096 --model.hidden 64
   riskmap train --config runs/x/config.yaml --out runs/y     # rerun x's settings
   riskmap train --config runs/x/config.yaml --out runs/x --epochs 10 --resume
+  torchrun --nproc-per-node 2 -m riskmap.cli.main train --data D --out runs/x   # data-parallel
+  riskmap train --data D --out runs/x --device cuda --loader-workers 2
 
 aliases kept from earlier versions: --model KIND (--model.kind), --ensemble (--model.members),
 --batch-size (--batch_size), --lr (--learning_rate), --val-data (--val_data), --layout,
@@ -86,6 +88,11 @@ def train_parser() -> Any:
         action="store_true",
         help="continue the run in --out (if it has begun) with the same settings",
     )
+    parser.add_argument("--device", type=str, default="cpu", help=docs["device"])
+    parser.add_argument("--threads", type=int | None, default=None, help=docs["threads"])
+    parser.add_argument(
+        "--loader_workers", "--loader-workers", type=int, default=0, help=docs["loader_workers"]
+    )
     add_dataclass(parser, TrainConfig, nested_key=None)
     return parser
 
@@ -113,6 +120,9 @@ def parse_train(argv: Sequence[str]) -> tuple[Any, Path, bool]:
         data=Path(values.data),
         val_data=None if values.val_data is None else Path(values.val_data),
         train=build_dataclass(TrainConfig, values),
+        device=values.device,
+        threads=values.threads,
+        loader_workers=values.loader_workers,
     )
     return config, Path(values.out), bool(values.resume)
 
@@ -156,8 +166,11 @@ def _train(args: argparse.Namespace) -> int:
         resume=resume,
         val_data=config.val_data,
         progress=TrainBars(),
+        device=config.device,
+        threads=config.threads,
+        loader_workers=config.loader_workers,
     )
-    if not result.entries:
+    if not result.entries and result.rank == 0:
         print(
             f"{out}: already trained {result.epochs_done} of {result.config.epochs} epochs; "
             f"nothing to do"

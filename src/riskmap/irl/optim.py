@@ -80,6 +80,7 @@ class MemberAdam:
                 steps = state["step"][owner]
             if not rows.any():
                 continue
+            rows, steps = rows.to(p.device), steps.to(p.device)  # the step counts stay on the CPU
             shape = (-1,) + (1,) * (p.ndim - 1)
             grad = p.grad
             m, v = state["exp_avg"], state["exp_avg_sq"]
@@ -115,6 +116,6 @@ class MemberAdam:
             for key, value in tensors.items():
                 if tuple(value.shape) != tuple(self.state[name][key].shape):
                     raise ValueError(f"optimizer state {name}.{key} has shape {tuple(value.shape)}")
-                self.state[name][key] = value.clone()
+                self.state[name][key] = value.clone().to(self.state[name][key].device)
         if not math.isclose(float(saved["lr"]), self.lr):
             raise ValueError(f"optimizer was saved with lr {saved['lr']}, now {self.lr}")

@@ -23,13 +23,13 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 from riskmap.costmaps.run_folder import RunFolder
 from riskmap.io import write_text_atomic
+from riskmap.irl.run_log import append_jsonl, reconcile_log
 from riskmap.irl.tensorboard_log import (
     TENSORBOARD_IMAGE_EVERY,
     costmap_images,
@@ -48,8 +48,6 @@ logger = logging.getLogger(__name__)
 MAX_ENSEMBLE_MEMBERS = 1024
 """Most ensemble members a run takes (the paper uses 16); beyond, the weights and their
 optimizer state would not fit in memory."""
-TRAIN_THREADS = 2
-"""torch threads a run uses at most (the machine's cores if fewer)."""
 
 
 @dataclass(frozen=True)
@@ -65,9 +63,20 @@ class TrainRunConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
     """The model, the inner MPPI solve and the optimization (``mppi.horizon`` is taken from
     the data's manifest)."""
+    device: str = "cpu"
+    """Where the networks, the CVaR fusion and the inner MPPI solve run: cpu (the numba
+    kernel), cuda or cuda:N (the MPPI torch backend on that GPU; under torchrun ``cuda`` gives
+    each process the GPU of its LOCAL_RANK). Not a training setting: a run resumes on any."""
+    threads: int | None = None
+    """torch and numba threads per process; None: the machine's cores divided among the
+    processes torchrun starts on it (LOCAL_WORLD_SIZE), at least 1."""
+    loader_workers: int = 0
+    """DataLoader worker processes loading the training samples while a step trains (0: load
+    in the training process)."""
 
     def to_yaml_dict(self) -> dict[str, Any]:
-        """config.yaml's mapping: data, val_data, then every TrainConfig field at top level."""
+        """config.yaml's mapping: data, val_data, then every TrainConfig field at top level
+        (the machine's settings, device, threads and loader_workers, are not recorded)."""
         return {
             "data": None if self.data is None else str(self.data),
             "val_data": None if self.val_data is None else str(self.val_data),
@@ -89,6 +98,9 @@ class TrainRunResult:
     """The log entries of the epochs this call trained (empty for a no-op resume)."""
     notes: tuple[str, ...]
     """Warnings (log repairs, no tensorboard), as also passed to ``progress.note``."""
+    rank: int = 0
+    """This process's rank in a data-parallel run (0 alone writes the folder and its log
+    entries; other ranks return no entries)."""
 
 
 class TrainProgress(Protocol):
@@ -105,6 +117,22 @@ class TrainProgress(Protocol):
 
     def epoch_done(self, entry: dict[str, Any]) -> None:
         """An epoch's log entry was written (after its checkpoint)."""
+
+
+class _Quiet:
+    """No progress and no notes (the ranks of a data-parallel run other than 0)."""
+
+    def note(self, text: str) -> None:
+        pass
+
+    def epoch_started(self, epoch: int, samples: int) -> None:
+        pass
+
+    def step_done(self, step: StepMetrics) -> None:
+        pass
+
+    def epoch_done(self, entry: dict[str, Any]) -> None:
+        pass
 
 
 class _Silent:
@@ -130,6 +158,9 @@ def train_run(
     resume: bool = False,
     val_data: Path | str | None = None,
     progress: TrainProgress | None = None,
+    device: str = "cpu",
+    threads: int | None = None,
+    loader_workers: int = 0,
 ) -> TrainRunResult:
     """Train ``config`` on the split folder ``data`` into the run folder ``out``.
 
@@ -138,26 +169,70 @@ def train_run(
     from its checkpoint, exactly as an uninterrupted run would, and a run already at
     ``config.epochs`` is a no-op that rewrites nothing. ValueError (naming the flag a user of
     ``riskmap train`` would change) for bad settings, other data, or fewer epochs than trained.
+
+    Under torchrun (WORLD_SIZE > 1) the run is data-parallel (``riskmap.irl.distributed``):
+    every rank trains its share of each batch, rank 0 alone writes the folder; the checkpoint
+    is the same whatever the number of processes, so a run resumes with any. device, threads,
+    loader_workers: ``TrainRunConfig``'s fields of those names.
     """
+    from riskmap.device import resolve_device
+    from riskmap.irl.distributed import DataParallel, check_world_size, world_size_of_environment
+
+    if threads is not None and not (isinstance(threads, int) and threads >= 1):
+        raise ValueError(f"--threads must be an integer >= 1 (or unset), got {threads!r}")
+    if not (isinstance(loader_workers, int) and loader_workers >= 0):
+        raise ValueError(f"--loader-workers must be an integer >= 0, got {loader_workers!r}")
+    where = resolve_device(device)
+    check_world_size(world_size_of_environment(), config.batch_size, config.batch_size)
+    parallel = DataParallel.from_environment(where)
+    try:
+        return _train_run(
+            config, data, out, resume, val_data, progress, where, parallel, threads, loader_workers
+        )
+    finally:
+        if parallel is not None:
+            parallel.close()
+
+
+def _train_run(
+    config: TrainConfig,
+    data: Path | str,
+    out: Path | str,
+    resume: bool,
+    val_data: Path | str | None,
+    progress: TrainProgress | None,
+    device: Any,
+    parallel: Any,
+    threads: int | None,
+    loader_workers: int,
+) -> TrainRunResult:
+    """``train_run`` once the device and the process group are settled."""
     import numpy as np
-    import torch
 
     from riskmap.costmaps.checkpoint import load_checkpoint, save_checkpoint
     from riskmap.data.dataset import DrivingDataset
     from riskmap.data.splits import data_fingerprint
+    from riskmap.irl.distributed import check_world_size, rank_device, set_threads
     from riskmap.irl.trainer import Trainer
     from riskmap.provenance import git_revision
 
+    writer = parallel is None or parallel.is_writer
+    rank = 0 if parallel is None else parallel.rank
     events: TrainProgress = progress if progress is not None else _Silent()
+    if not writer:
+        events = _Quiet()
     notes: list[str] = []
 
     def note(text: str) -> None:
         notes.append(text)
         events.note(text)
 
-    torch.set_num_threads(min(os.cpu_count() or 1, TRAIN_THREADS))
+    device = rank_device(device, parallel)
+    set_threads(threads, 1 if parallel is None else parallel.local_world_size)
     check_members(config.model.members, "model.members (members E)")
     dataset = DrivingDataset(Path(data))
+    if parallel is not None:
+        check_world_size(parallel.world_size, config.batch_size, len(dataset))
     config = replace(config, mppi=config.mppi.with_(horizon=dataset.manifest.horizon_steps))
     validation, validation_on = validation_samples(
         dataset, Path(data), None if val_data is None else Path(val_data), config
@@ -180,10 +255,13 @@ def train_run(
         if config.epochs == done:
             for text in reconcile_log(run.log, done, saved, dry_run=True):
                 note(text)
-            return TrainRunResult(run, config, done, (), tuple(notes))  # rewrites nothing
-    trainer = Trainer(config, dataset.manifest.feature_names)
+            return TrainRunResult(run, config, done, (), tuple(notes), rank)  # rewrites nothing
+    trainer = Trainer(config, dataset.manifest.feature_names, device, parallel)
+    trainer.loader_workers = loader_workers
     if saved is not None:
         trainer.load_state_dict(saved, source=str(run.checkpoint))
+    if not writer:
+        return _train_epochs(trainer, dataset, config, run, rank)
     run.root.mkdir(parents=True, exist_ok=True)
     resolved = TrainRunConfig(Path(data), None if val_data is None else Path(val_data), config)
     write_run_config(run, resolved)
@@ -230,7 +308,7 @@ def train_run(
                 "log_entry": entry,  # the log's last line, restored from here if it was lost
             }
             save_checkpoint(state, run.checkpoint)  # then the log: an entry implies its checkpoint
-            _append_jsonl(run.log, entry)
+            append_jsonl(run.log, entry)
             write_text_atomic(
                 run.provenance, json.dumps(provenance | {"epoch": trainer.epoch}, indent=2) + "\n"
             )
@@ -262,7 +340,16 @@ def train_run(
         for writer in (scalars, step_scalars):
             if writer is not None:
                 writer.close()
-    return TrainRunResult(run, config, trainer.epoch, tuple(entries), tuple(notes))
+    return TrainRunResult(run, config, trainer.epoch, tuple(entries), tuple(notes), rank)
+
+
+def _train_epochs(
+    trainer: Any, dataset: Any, config: TrainConfig, run: RunFolder, rank: int
+) -> TrainRunResult:
+    """A rank other than 0: train its shares of the epochs, write nothing."""
+    for _ in range(trainer.epoch, config.epochs):
+        trainer.train_epoch(dataset)
+    return TrainRunResult(run, config, trainer.epoch, (), (), rank)
 
 
 def check_members(members: int, name: str) -> None:
@@ -363,61 +450,10 @@ def write_run_config(run: RunFolder, config: TrainRunConfig) -> None:
     write_text_atomic(run.config, header + text)
 
 
-def reconcile_log(
-    path: Path, epoch: int, state: dict[str, Any] | None, dry_run: bool = False
-) -> list[str]:
-    """Make the log hold the entries of epochs 1..epoch, the checkpoint's: entries past it are
-    dropped (they replay), a partial last line (a write cut short) is dropped, a lost last entry
-    is restored from the checkpoint's ``log_entry``. Returns what was repaired or is still
-    missing, naming the file; ValueError naming the file and line for a damaged line elsewhere.
-    dry_run: report only, rewrite nothing."""
-    lines = path.read_text(encoding="utf-8").splitlines() if path.exists() else []
-    notes: list[str] = []
-    entries: list[dict[str, Any]] = []
-    for number, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        try:
-            entry = json.loads(line)
-            if not isinstance(entry, dict) or not isinstance(entry.get("epoch"), int):
-                raise ValueError("not an object with an integer 'epoch'")
-        except ValueError as error:  # json.JSONDecodeError is a ValueError
-            if number == len(lines):
-                notes.append(f"{path} line {number} is a partial entry (an interrupted write)")
-                continue
-            raise ValueError(
-                f"{path} line {number} is not a log entry ({error}); fix or remove that line"
-            ) from error
-        if entry["epoch"] <= epoch:
-            entries.append(entry)
-    logged = {e["epoch"] for e in entries}
-    last = (state or {}).get("log_entry")
-    if epoch >= 1 and epoch not in logged and isinstance(last, dict) and last.get("epoch") == epoch:
-        entries.append(last)
-        logged.add(epoch)
-        done = "restored" if not dry_run else "restorable (the next resume that trains does it)"
-        notes.append(f"{path} lacked epoch {epoch}'s entry: {done} from the checkpoint")
-    missing = sorted(set(range(1, epoch + 1)) - logged)
-    if missing:
-        notes.append(
-            f"{path} lacks the entries of epochs {missing} (the checkpoint is at epoch {epoch}); "
-            f"they cannot be restored"
-        )
-    if not dry_run and (path.exists() or entries):
-        entries.sort(key=lambda e: int(e["epoch"]))
-        write_text_atomic(path, "".join(json.dumps(e) + "\n" for e in entries))
-    return notes
-
-
 def _mean_or_none(values: list[float], weights: list[int]) -> float | None:
     """Weighted mean, or None where the values are NaN (the "vi" baseline has no ESS)."""
     total = sum(v * w for v, w in zip(values, weights, strict=True)) / sum(weights)
     return None if math.isnan(total) else total
-
-
-def _append_jsonl(path: Path, entry: dict[str, Any]) -> None:
-    with path.open("a", encoding="utf-8") as handle:
-        handle.write(json.dumps(entry) + "\n")
 
 
 __all__ = [

@@ -38,7 +38,11 @@ from riskmap.costmaps.checkpoint import CHECKPOINT_FORMAT
 from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.data.item import DrivingItem, as_item
+from riskmap.device import mppi_backend
 from riskmap.grid import GridSpec
+from riskmap.irl import distributed
+from riskmap.irl.distributed import DataParallel
+from riskmap.irl.loading import load_batches
 from riskmap.irl.optim import MemberAdam
 from riskmap.irl.value_iteration import expected_visitation, soft_value_iteration
 from riskmap.irl.visitation import maxent_costmap_gradient, state_visitation
@@ -118,20 +122,37 @@ class StepMetrics:
 class Trainer:
     """Holds the ensemble, its optimizer and the MPPI solver between steps."""
 
-    def __init__(self, config: TrainConfig, feature_names: Sequence[str]) -> None:
+    def __init__(
+        self,
+        config: TrainConfig,
+        feature_names: Sequence[str],
+        device: torch.device | str | None = None,
+        parallel: DataParallel | None = None,
+    ) -> None:
+        """device: where the networks, the fusion and the inner solve run (default the CPU; off
+        the CPU the MPPI torch backend runs there). parallel: this process's rank in a
+        data-parallel run (``riskmap.irl.distributed``; None: one process)."""
         self.config = config
         self.feature_names = tuple(feature_names)
+        self.device = torch.device("cpu") if device is None else torch.device(device)
         torch.manual_seed(config.seed)
         self.net = build_costmap_net(
             config.model, in_channels=len(self.feature_names), prior_seed=config.seed
-        )
+        ).to(self.device)
         trainable = [p for p in self.net.parameters() if p.requires_grad]
         self.optimizer: MemberAdam | torch.optim.Adam = (
             MemberAdam(self.net, lr=config.learning_rate)
             if config.model.per_member_optimizer
             else torch.optim.Adam(trainable, lr=config.learning_rate)
         )
-        self.solver = MPPI(config.mppi, seed=config.seed)
+        backend = mppi_backend(self.device)
+        on = None if backend == "numba" else self.device
+        self.solver = MPPI(config.mppi, backend=backend, device=on, seed=config.seed)
+        self.parallel = parallel
+        self.loader_workers = 0
+        """DataLoader worker processes that load the training samples (0: this process)."""
+        self._ddp = None if parallel is None else distributed.wrap(self.net, self.device)
+        self._replay = parallel is not None and distributed.needs_replay(self.net)
         self.epoch = 0
         self.bootstrap: np.ndarray | None = None
         """[N, E] bool: which members own which training samples (None until the first epoch
@@ -170,53 +191,96 @@ class Trainer:
     def train_epoch(
         self, samples: Samples, on_step: Callable[[StepMetrics], None] | None = None
     ) -> list[StepMetrics]:
-        """One pass over samples in a seeded order; returns each batch's metrics."""
+        """One pass over samples in a seeded order; returns each batch's metrics (of the global
+        batch in a data-parallel run: every rank draws the same order and members)."""
         rng = np.random.default_rng([self.config.seed, self.epoch])
         torch.manual_seed(self.config.seed * 100_003 + self.epoch)
         order = rng.permutation(len(samples))
         size = self.config.batch_size
         mask = self.bootstrap_mask(len(samples))
-        metrics = []
-        for step, first in enumerate(range(0, len(order), size)):
+        plan = []  # (sample indices, members) of each step, in the generator's order
+        for first in range(0, len(order), size):
             chosen = order[first : first + size]
-            batch = [samples[int(i)] for i in chosen]
             if mask is None:
-                members = rng.integers(0, self.config.model.members, size=len(batch))
+                members = rng.integers(0, self.config.model.members, size=len(chosen))
             else:
                 members = np.array([_draw_owner(mask[int(i)], rng) for i in chosen], dtype=np.int64)
-            result = self.train_step(batch, members, mppi_seed=self._mppi_seed(step))
+            plan.append((chosen, members))
+        positions = [self._positions(len(chosen)) for chosen, _ in plan]
+        loads = [
+            [int(chosen[p]) for p in where]
+            for (chosen, _), where in zip(plan, positions, strict=True)
+        ]
+        metrics = []
+        batches = load_batches(samples, loads, self.loader_workers, self.config.seed, self.epoch)
+        for step, ((_, members), where, batch) in enumerate(
+            zip(plan, positions, batches, strict=True)
+        ):
+            if self.parallel is None:
+                result = self.train_step(batch, members, mppi_seed=self._mppi_seed(step))
+            else:
+                result = self._parallel_step(
+                    dict(zip(where, batch, strict=True)), members, self._mppi_seed(step)
+                )
             metrics.append(result)
             if on_step is not None:
                 on_step(result)
         self.epoch += 1
         return metrics
 
+    def _positions(self, batch: int) -> list[int]:
+        """Positions in a batch of ``batch`` whose samples this process loads: all in one
+        process; in a data-parallel run its share, every position if it replays the others'
+        forwards, the first if its share is empty."""
+        if self.parallel is None or self._replay:
+            return list(range(batch))
+        first, stop = self.parallel.share(batch)
+        return list(range(first, stop)) if stop > first else [0]
+
     def train_step(
         self, batch: Sequence[Sample], members: np.ndarray, mppi_seed: int
     ) -> StepMetrics:
-        """Algorithm 2 on one batch, with member members[b] for sample b."""
+        """Algorithm 2 on one batch, with member members[b] for sample b (one process)."""
         start = time.perf_counter()
         self.net.train()
         items = [as_item(s) for s in batch]
         features = torch.stack([torch.as_tensor(s.features) for s in items])  # [B, C, nx, ny]
+        features = features.to(self.device)
         costmaps = torch.cat(
             [self.net.member(features[b : b + 1], int(e)) for b, e in enumerate(members)]
         )  # [B, nx, ny]
+        d_expert, d_learner, ess = self._visitations(items, costmaps, mppi_seed, 0)
+        gradient = maxent_costmap_gradient(d_expert, d_learner) / len(batch)
+        self.optimizer.zero_grad()
+        costmaps.backward(gradient=gradient)
+        grad_norm = self._optimizer_step(members)
+        mismatch = 0.5 * (d_expert - d_learner).abs().sum(dim=(1, 2)).mean()
+        seconds = time.perf_counter() - start
+        return StepMetrics(float(mismatch), ess, seconds, len(batch), grad_norm)
+
+    def _visitations(
+        self, items: Sequence[DrivingItem], costmaps: torch.Tensor, mppi_seed: int, first: int
+    ) -> tuple[torch.Tensor, torch.Tensor, float]:
+        """(D_E, D_L) [B, nx, ny] on costmaps' device and dtype and the mean ESS of items'
+        problems, solved as problems first .. first + B of the step's batched solve."""
         grid, x0, goal, expert = local_problems(items)
         if self.config.algo == "mppi":
-            solution = self.solver.solve(x0, goal, costmaps.detach(), grid, seed=mppi_seed)
+            solution = self.solver.solve(
+                x0, goal, costmaps.detach(), grid, seed=mppi_seed, first_problem=first
+            )
             d_learner = state_visitation(solution.samples, grid, solution.weights)
             ess = float(solution.ess.mean())
         else:
             d_learner = _value_iteration_visitation(
-                costmaps.detach(), grid, x0, goal, self.config.vi_iterations
+                costmaps.detach().cpu(), grid, x0, goal, self.config.vi_iterations
             )
             ess = math.nan
-        d_learner = d_learner.to(costmaps.dtype)
-        d_expert = state_visitation(expert[:, None], grid).to(costmaps.dtype)
-        gradient = maxent_costmap_gradient(d_expert, d_learner) / len(batch)
-        self.optimizer.zero_grad()
-        costmaps.backward(gradient=gradient)
+        d_learner = d_learner.to(device=costmaps.device, dtype=costmaps.dtype)
+        d_expert = state_visitation(expert[:, None].to(costmaps.device), grid)
+        return d_expert.to(costmaps.dtype), d_learner, ess
+
+    def _optimizer_step(self, members: np.ndarray) -> float:
+        """Clip (if set) and step on the gradients in place; returns their norm before clipping."""
         grad_norm = _gradient_norm(self.net.parameters())  # reads only: results unchanged
         if self.config.grad_clip is not None:
             torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.config.grad_clip)
@@ -224,9 +288,57 @@ class Trainer:
             self.optimizer.step([int(e) for e in members])
         else:
             self.optimizer.step()
-        mismatch = 0.5 * (d_expert - d_learner).abs().sum(dim=(1, 2)).mean()
+        return grad_norm
+
+    def _parallel_step(
+        self, loaded: dict[int, Sample], members: np.ndarray, mppi_seed: int
+    ) -> StepMetrics:
+        """``train_step`` as one rank of a data-parallel run (``riskmap.irl.distributed``).
+
+        loaded: the batch's samples this rank loaded, by position in the global batch (its
+        share, or every position when it replays the others' forwards); members: the global
+        batch's members [B]. Returns the global batch's metrics (summed over the ranks).
+        """
+        assert self.parallel is not None and self._ddp is not None
+        start = time.perf_counter()
+        self.net.train()
+        B = len(members)
+        first, stop = self.parallel.share(B)
+        items = {b: as_item(s) for b, s in loaded.items()}
+
+        def features(positions: Sequence[int]) -> torch.Tensor:
+            stacked = torch.stack([torch.as_tensor(items[b].features) for b in positions])
+            return stacked.to(self.device)  # [len(positions), C, nx, ny]
+
+        def replay(positions: Sequence[int]) -> None:  # the others' forwards, without gradient
+            if self._replay and positions:
+                with torch.no_grad():
+                    chosen = features(positions)
+                    for i, b in enumerate(positions):
+                        self.net.member(chosen[i : i + 1], int(members[b]))
+
+        own = list(range(first, stop))
+        replay(list(range(first)))
+        if own:
+            costmaps = self._ddp(features(own), [int(members[b]) for b in own])  # [n, nx, ny]
+            share = [items[b] for b in own]
+            d_expert, d_learner, ess = self._visitations(share, costmaps, mppi_seed, first)
+            gradient = maxent_costmap_gradient(d_expert, d_learner) / B
+            mismatch = 0.5 * (d_expert - d_learner).abs().sum(dim=(1, 2)).sum()
+            sums = torch.tensor([float(mismatch), ess * len(own)], dtype=torch.float64)
+        else:  # an empty share: zeros through an eval forward (no dropout, no statistics)
+            self.net.eval()
+            costmaps = self._ddp(features([0]), [int(members[0])])
+            self.net.train()
+            gradient = torch.zeros_like(costmaps)
+            sums = torch.zeros(2, dtype=torch.float64)
+        replay(list(range(stop, B)))
+        self.optimizer.zero_grad()
+        costmaps.backward(gradient=gradient)  # DDP sums the ranks' gradients
+        grad_norm = self._optimizer_step(members)
+        totals = self.parallel.sum(sums.to(self.device)).cpu()
         seconds = time.perf_counter() - start
-        return StepMetrics(float(mismatch), ess, seconds, len(batch), grad_norm)
+        return StepMetrics(float(totals[0]) / B, float(totals[1]) / B, seconds, B, grad_norm)
 
     @torch.no_grad()
     def costmaps(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
