@@ -52,8 +52,7 @@ _NUM_SCRATCH = 14
 
 @numba.njit(inline="always")
 def _init_lanes(b, k0, width, x0, noise, key, constants, scratch, keys, row, K, first):
-    """Keys, initial state and initial noise rates of samples k0 .. k0 + width of problem b
-    (problem first + b of the larger batch whose noise this solve draws)."""
+    """Keys (of problem first + b), initial state and noise rates of samples k0 .. k0 + width."""
     L = LANES
     cos0, sin0 = np.cos(x0[b, 2]), np.sin(x0[b, 2])
     zero = scratch.dtype.type(0.0)
@@ -320,12 +319,10 @@ def solve_kernel(
     x0 [B, 5], goal [B, 2], costmap [B, nx * ny + 1] (flat, ix * ny + iy, then the cost of a step
     off the map), grid [5] = (ox, oy, res, nx, ny), p (model params), noise [4, 2], keys uint64
     [iterations], constants (``NORMAL_CONSTANTS``), goal_weight, fixed_lambda, target_ess
-    (samples; <= 0 for the fixed lambda), first (these are problems first .. first + B of a
-    larger batch: problem b draws that batch's noise of problem first + b). Outputs: u_nom [B, T, 2], u_samples [B, T, 2, K],
-    states [B, T, 5, K] (last iteration only), costs, weights [B, K], lambdas, ess [B].
-
-    Problems in parallel when B >= numba's thread count, else samples in parallel (module
-    docstring); both give the same bits.
+    (samples; <= 0 for the fixed lambda), first (problem b draws problem first + b's noise).
+    Outputs: u_nom [B, T, 2], u_samples [B, T, 2, K], states [B, T, 5, K] (last iteration
+    only), costs, weights [B, K], lambdas, ess [B]. Problems in parallel when B >= numba's
+    thread count, else samples in parallel (module docstring); both give the same bits.
     """
     over_problems = costs.shape[0] >= numba.get_num_threads()
     run = _solve_over_problems if over_problems else _solve_over_samples
