@@ -50,6 +50,9 @@ class DemoRequest:
     """The plan (``riskmap.experiments.pipeline.PLANS``): tiny (a minute) or demo."""
     out: Path = Path("runs/demo")
     """The pipeline folder (rerunning into it resumes)."""
+    device: str = "cpu"
+    """Where training, evaluation and the drives run: cpu, cuda or cuda:N (``riskmap train
+    --device``)."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,9 @@ class ReproduceRequest:
     """The plan (``riskmap.experiments.pipeline.PLANS``): paper."""
     out: Path = Path("runs/paper")
     """The pipeline folder (rerunning into it resumes)."""
+    device: str = "cpu"
+    """Where training, evaluation and the drives run: cpu, cuda or cuda:N (``riskmap train
+    --device``)."""
 
 
 def add_commands(commands: Any) -> None:
@@ -161,7 +167,7 @@ def run_demo(request: DemoRequest | ReproduceRequest) -> int:
 
             return Path(write_report(root))
 
-    page = run_pipeline(PLANS[request.preset], Path(request.out), Edge())
+    page = run_pipeline(PLANS[request.preset], Path(request.out), Edge(), request.device)
     print(f"\ndone: open {page}")
     return 0
 

@@ -267,6 +267,10 @@ def costmap_parser(preset: str = DEFAULT_PRESET, trained: dict[str, Any] | None 
         help="alias --occupancy-grid: also write nav_msgs/OccupancyGrid of a cost layer "
         "(default: the first --nu's)",
     )  # fmt: skip
+    parser.add_argument(
+        "--device", type=str, default="cpu",
+        help="where the ensemble and its CVaR fusion run: cpu, cuda or cuda:N",
+    )  # fmt: skip
     _add_ingest_config(parser, preset, trained)
     return parser
 
@@ -296,6 +300,7 @@ def parse_costmap(argv: Sequence[str], trained: dict[str, Any] | None = None) ->
         format=values.format,
         topic=values.topic,
         occupancy_grid=values.occupancy_grid,
+        device=values.device,
     )
     return settings, config
 
@@ -407,10 +412,12 @@ def _training_map(run: Path) -> dict[str, Any] | None:
 
 def _costmap(argv: argparse.Namespace) -> int:
     from riskmap.costmaps.cvar import check_nu
+    from riskmap.device import resolve_device
     from riskmap.export.costmap import check_new_output, export_costmaps
     from riskmap.ingest.rosbag import bag_path
 
     args, config = parse_costmap(argv.argv)
+    device = resolve_device(args.device)
     for nu in args.nu:  # every argument is checked before anything is written
         try:
             check_nu(nu)
@@ -432,7 +439,7 @@ def _costmap(argv: argparse.Namespace) -> int:
     report = export_costmaps(
         checkpoint, args.bag, args.out, config, list(args.nu),
         with_features=args.features, kind=args.format, topic=args.topic,
-        occupancy_layer=args.occupancy_grid,
+        occupancy_layer=args.occupancy_grid, device=device,
     )  # fmt: skip
     if report.ingest is not None:
         for line in report.ingest.warnings():

@@ -41,6 +41,10 @@ BENCHMARKS = {
         "riskmap.bench.costmap",
         "time one closed-loop costmap refresh (E 16 ensemble + CVaR): network vs inference path",
     ),
+    "ddp": (
+        "riskmap.bench.ddp",
+        "time training per sample in 1 process against N torchrun processes (gloo, CPU)",
+    ),
 }
 """Benchmark name -> (module with configure(parser) and run(args) -> int, help line)."""
 

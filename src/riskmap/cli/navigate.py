@@ -98,6 +98,13 @@ def navigate_parser(preset: str) -> Any:
     )
     parser.add_argument("--no_figure", action="store_true", help="do not write the PNG")
     parser.add_argument(
+        "--device",
+        type=str,
+        default="cpu",
+        help="where the ensemble, its CVaR fusion and the MPPI solves run: cpu (the numba "
+        "kernel), cuda or cuda:N (the MPPI torch backend on that GPU)",
+    )
+    parser.add_argument(
         "--tensorboard",
         action="store_true",
         help="also log the summary into RUN/tensorboard/navigate (needs --run)",
@@ -132,6 +139,7 @@ def parse_navigate(argv: list[str]) -> tuple[Any, bool]:
         seed=values.seed,
         force=bool(values.force),
         config=build_dataclass(NavigationConfig, values),
+        device=values.device,
     )
     return request, bool(values.no_figure)
 

@@ -60,35 +60,53 @@ class LearnedCostmapper(Costmapper):
 
     method = "learned"
 
-    def __init__(self, net: CostmapEnsemble, stats: NormalizationStats, name: str) -> None:
-        self.net = net.eval()
+    def __init__(
+        self,
+        net: CostmapEnsemble,
+        stats: NormalizationStats,
+        name: str,
+        device: torch.device | str | None = None,
+    ) -> None:
+        """device: where the ensemble and the CVaR fusion run (default the CPU); features come
+        in and costmaps go out on the CPU either way."""
+        self.device = torch.device("cpu") if device is None else torch.device(device)
+        self.net = net.to(self.device).eval()
         self.stats = stats
         self.name = name
         self._forward = InferenceEnsemble(self.net)  # the same costmaps, faster (inference.py)
 
     @classmethod
     def from_checkpoint(
-        cls, state: dict[str, Any], source: str = "checkpoint"
+        cls,
+        state: dict[str, Any],
+        source: str = "checkpoint",
+        device: torch.device | str | None = None,
     ) -> LearnedCostmapper:
-        """From a training checkpoint that carries ``normalization`` (see ``riskmap train``)."""
+        """From a training checkpoint that carries ``normalization`` (see ``riskmap train``),
+        run on ``device`` (default the CPU)."""
         if "normalization" not in state:
             raise ValueError(f"{source} holds no normalization statistics")
         model = CostmapNetConfig.from_dict(dict(state["config"]["model"]))
         net = build_costmap_net(model, in_channels=len(state["feature_names"]))
         net.load_state_dict(state["net"])
         stats = NormalizationStats(**state["normalization"])
-        return cls(net, stats, name=model.kind)
+        return cls(net, stats, name=model.kind, device=device)
 
     @torch.inference_mode()
     def members(self, features: torch.Tensor) -> torch.Tensor:
         """Each member's costmap, on the scale the planner uses: raw [B, C, nx, ny] ->
         [B, E, nx, ny] (equal to ``net(stats.apply(features))`` to float32 rounding)."""
-        return self._forward(self.stats.apply(features))
+        return self._members(features).cpu()
+
+    def _members(self, features: torch.Tensor) -> torch.Tensor:
+        """``members`` on the costmapper's device."""
+        return self._forward(self.stats.apply(features).to(self.device))
 
     @torch.inference_mode()
     def costmap(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
-        ensemble = self.members(features)  # [B, E, nx, ny]
-        return torch.stack([torch.as_tensor(cvar(members, nu)) for members in ensemble])
+        ensemble = self._members(features)  # [B, E, nx, ny] on the device
+        fused = torch.stack([torch.as_tensor(cvar(members, nu)) for members in ensemble])
+        return fused.cpu()
 
 
 class OccupancyCostmapper(Costmapper):
@@ -151,9 +169,9 @@ class ZeroCostmapper(Costmapper):
         return torch.zeros((batch, nx, ny), dtype=torch.float32)
 
 
-def load_learned(path: str | Path) -> LearnedCostmapper:
-    """A ``LearnedCostmapper`` from a checkpoint file."""
-    return LearnedCostmapper.from_checkpoint(load_checkpoint(path), source=str(path))
+def load_learned(path: str | Path, device: torch.device | str | None = None) -> LearnedCostmapper:
+    """A ``LearnedCostmapper`` from a checkpoint file, run on ``device`` (default the CPU)."""
+    return LearnedCostmapper.from_checkpoint(load_checkpoint(path), str(path), device)
 
 
 RUN_CHECKPOINT = CHECKPOINT_FILE
@@ -169,13 +187,17 @@ def training_split(run: Path) -> Path | None:
 
 
 def load_run(
-    run: Path, feature_names: Sequence[str], features_from: str
+    run: Path,
+    feature_names: Sequence[str],
+    features_from: str,
+    device: torch.device | str | None = None,
 ) -> tuple[LearnedCostmapper, dict[str, Any]]:
     """The ``LearnedCostmapper`` of a run folder and its provenance (run, model, train seed,
     algo, epoch, members, the checkpoint's git revision).
 
     feature_names: what the caller will feed it, from ``features_from`` (named in the error when
-    the run was trained on other features). Raises ValueError for a missing folder or checkpoint.
+    the run was trained on other features). device: where it runs (default the CPU). Raises
+    ValueError for a missing folder or checkpoint.
     """
     if not run.is_dir():
         raise ValueError(f"run folder {run} does not exist")
@@ -192,7 +214,7 @@ def load_run(
             f"{features_from} has features {names} ({len(names)}); the run {run} was "
             f"trained on {trained} ({len(trained)})"
         )
-    costmapper = LearnedCostmapper.from_checkpoint(state, source=str(checkpoint))
+    costmapper = LearnedCostmapper.from_checkpoint(state, str(checkpoint), device)
     config = dict(state.get("config", {}))
     return costmapper, {
         "run": str(run),

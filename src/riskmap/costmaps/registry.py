@@ -60,6 +60,8 @@ class MethodContext:
     open_train: Callable[[str, bool], DrivingDataset] = _no_training_split
     """``open_train(purpose, with_truth)``: the training split with raw features (``needs_train``
     methods); the command resolves and checks it and words its errors (ValueError)."""
+    device: Any = None
+    """The ``torch.device`` a learned costmapper runs on (None: the CPU)."""
 
 
 @dataclass(frozen=True)
@@ -197,7 +199,7 @@ def _occupancy_fixed(context: MethodContext) -> Built:
 def _learned(context: MethodContext) -> Built:
     if context.run is None:
         raise ValueError("--method learned needs --run RUN (a folder from riskmap train)")
-    return load_run(context.run, context.feature_names, context.features_from)
+    return load_run(context.run, context.feature_names, context.features_from, context.device)
 
 
 def _supervised(context: MethodContext) -> Built:

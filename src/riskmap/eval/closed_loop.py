@@ -51,6 +51,7 @@ import torch
 from scipy import ndimage
 
 from riskmap.costmaps.costmapper import Costmapper
+from riskmap.device import mppi_backend
 from riskmap.eval.course import NONE, Course, HazardMap, RouteMap
 from riskmap.eval.exposure import Exposure, ExposureMap
 from riskmap.eval.nav_config import (
@@ -91,12 +92,15 @@ def navigate(
     hazards: HazardMap | None = None,
     routes: RouteMap | None = None,
     progress: Callable[[Progress], None] | None = None,
+    device: torch.device | str | None = None,
 ) -> NavigationResult:
     """Drive ``course`` in ``world`` on ``costmapper``'s costmaps at CVaR level ``nu``.
 
     seed: the MPPI noise and the lidar's scan indices. hazards, routes: the world's
     ``hazard_map`` (with ``config.safety.footprint_m``) and ``RouteMap`` if already built (a
     hazard map of another footprint is refused). progress: called once per map refresh.
+    device: where the MPPI solves run (default the CPU's numba kernel; elsewhere the torch
+    backend on that device).
     """
     from riskmap.eval.course import hazard_map
 
@@ -112,7 +116,7 @@ def navigate(
     if routes is None:
         routes = RouteMap.of(world)
     exposure = ExposureMap.of(world, hazards.distance)
-    loop = _Loop(world, course, costmapper, nu, config, seed, hazards, routes, exposure)
+    loop = _Loop(world, course, costmapper, nu, config, seed, hazards, routes, exposure, device)
     wall0 = time.perf_counter()
     loop.stage["setup"] = wall0 - t0
     with _threads(config.threads):
@@ -151,11 +155,14 @@ class _Loop:
         hazards: HazardMap,
         routes: RouteMap,
         exposure: ExposureMap,
+        device: torch.device | str | None = None,
     ) -> None:
         self.world, self.course, self.costmapper, self.nu = world, course, costmapper, float(nu)
         self.config, self.seed, self.hazards, self.routes = config, int(seed), hazards, routes
         self.lidar = Lidar(config.lidar)
-        self.mppi = MPPI(config.mppi, seed=self.seed)
+        where = torch.device("cpu") if device is None else torch.device(device)
+        on = None if mppi_backend(where) == "numba" else where
+        self.mppi = MPPI(config.mppi, backend=mppi_backend(where), device=on, seed=self.seed)
         self.params = kernel_params(config.mppi.model, config.sim_dt, np.float64)
         self.needs_truth = costmapper.needs_truth
         self.exposure_map = exposure

@@ -34,6 +34,7 @@ from riskmap.costmaps.occupancy import DIFF, expert_cell_diffs, fit_occupancy_co
 from riskmap.data.dataset import DrivingDataset
 from riskmap.data.item import DrivingItem
 from riskmap.data.splits import data_fingerprint
+from riskmap.device import mppi_backend
 from riskmap.eval.statistics import (
     TRUTH_BORDER_CELLS,
     bootstrap_mean_ci,
@@ -136,6 +137,7 @@ def evaluate(
     seed: int = 0,
     on_costmaps: CostmapSink | None = None,
     truth_border: int = TRUTH_BORDER_CELLS,
+    device: torch.device | str | None = None,
 ) -> EvaluationResult:
     """MHD [m] between the expert and the lowest-cost MPPI sample on each sample's costmap.
 
@@ -150,6 +152,8 @@ def evaluate(
     on_costmaps: called per batch with (the batch's samples, the evaluated costmaps [B, nx, ny],
     each member's costmap [B, E, nx, ny] for a ``LearnedCostmapper``, else None); e.g. to save them.
     truth_border: cells left out on each side by the truth metrics (if ``dataset.with_truth``).
+    device: where the MPPI solves run (default the CPU: the numba kernel; elsewhere the torch
+    backend on it).
     """
     check_nu(nu)
     if batch_size < 1:
@@ -168,7 +172,9 @@ def evaluate(
         )
     horizon = dataset.manifest.horizon_steps
     config = (mppi_config or MPPIConfig.irl()).with_(horizon=horizon)
-    solver = MPPI(config, seed=seed)
+    where = torch.device("cpu") if device is None else torch.device(device)
+    backend = mppi_backend(where)
+    solver = MPPI(config, backend=backend, device=None if backend == "numba" else where, seed=seed)
     start = time.perf_counter()
     rows: list[dict[str, Any]] = []
     for j, first in enumerate(range(0, len(dataset), batch_size)):
@@ -190,7 +196,7 @@ def evaluate(
             on_costmaps(batch, costmaps, members)
         grid, x0, goal, expert = local_problems(batch)
         solution = solver.solve(x0, goal, costmaps, grid, seed=seed * BATCH_SEED_STRIDE + j)
-        best = solution.best_trajectory  # [B, T, 5]
+        best = solution.best_trajectory.cpu()  # [B, T, 5]
         for b, sample in enumerate(batch):
             mhd = modified_hausdorff(best[b], expert[b])
             row: dict[str, Any] = {"sample_id": sample.sample_id, "mhd_m": mhd}

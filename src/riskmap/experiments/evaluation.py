@@ -57,6 +57,9 @@ class EvaluateRequest:
     tensorboard: bool = False
     """Also log the summary into the run's TensorBoard folder, ``RUN/tensorboard/evaluate``
     (a method with a run only)."""
+    device: str = "cpu"
+    """Where the ensemble, the CVaR fusion and the MPPI solves run: cpu (the numba kernel),
+    cuda or cuda:N (the MPPI torch backend on that GPU). Not recorded in the settings."""
 
 
 @dataclass(frozen=True)
@@ -81,9 +84,11 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
 
     import riskmap.costmaps.registry as registry
     from riskmap.costmaps.cvar import check_nu
+    from riskmap.device import resolve_device
     from riskmap.eval.offline import evaluate
 
     torch.set_num_threads(min(os.cpu_count() or 1, EVAL_THREADS))
+    device = resolve_device(request.device)
     check_flag_nu(request.nu, check_nu)
     out_dir = _output_folder(request)
     if request.tensorboard and request.run is None:
@@ -115,6 +120,7 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
         features_from=f"test folder {test.root}",
         run=Path(request.run) if request.run is not None else None,
         open_train=lambda purpose, with_truth: _training_split(request, test, purpose, with_truth),
+        device=device,
     )
     costmapper, extra = method.build(context)
     if "algo" in extra:  # a run's training algorithm; older configs name none
@@ -135,6 +141,7 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
         batch_size=request.batch_size,
         seed=request.seed,
         on_costmaps=sink,
+        device=device,
     )
     data = result.to_json()
     if method.uses_nu:  # an ensemble, where the split has truth: does the spread follow the data?

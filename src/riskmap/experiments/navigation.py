@@ -51,6 +51,9 @@ class NavigateRequest:
     """Allow a course seed that a training split used."""
     config: Any = None
     """The ``NavigationConfig`` (None: the ``preset``'s; ``preset`` is recorded either way)."""
+    device: str = "cpu"
+    """Where the ensemble, its CVaR fusion and the MPPI solves run: cpu (the numba kernel),
+    cuda or cuda:N (the MPPI torch backend on that GPU). Not recorded in the settings."""
 
 
 @dataclass(frozen=True)
@@ -100,6 +103,7 @@ def navigate_course(
 
     import riskmap.costmaps.registry as registry
     from riskmap.costmaps.cvar import check_nu
+    from riskmap.device import resolve_device
     from riskmap.eval.course import RouteMap, hazard_map, make_course
     from riskmap.eval.navigation import (
         NavigationConfig,
@@ -110,6 +114,7 @@ def navigate_course(
     from riskmap.sim.config import WorldConfig
     from riskmap.sim.world import World
 
+    device = resolve_device(request.device)
     method = request.method or ("learned" if request.run is not None else None)
     if method is None:
         others = [m.name for m in registry.methods() if m.navigates and not m.needs_run]
@@ -129,7 +134,7 @@ def navigate_course(
     out = _output_folder(request, run)
     train_dir = _train_folder(request, run)
     _check_course_seed(request.course_seed, train_dir, request.force)
-    costmapper, extra = _costmapper(method, run, train_dir)
+    costmapper, extra = _costmapper(method, run, train_dir, device)
     from riskmap.io import check_same_settings
 
     target = out / result_filename(method, float(request.nu), request.course_seed)
@@ -159,6 +164,7 @@ def navigate_course(
         hazards=hazards,
         routes=routes,
         progress=None if progress is None else progress.update,
+        device=device,
     )
     if progress is not None:
         progress.finished(result.completed)
@@ -249,9 +255,10 @@ def _check_course_seed(seed: int, train_dir: Path | None, force: bool) -> None:
 
 
 def _costmapper(
-    method: str, run: Path | None, train_dir: Path | None
+    method: str, run: Path | None, train_dir: Path | None, device: Any = None
 ) -> tuple[Any, dict[str, Any]]:
-    """The registry method's costmapper and provenance (``riskmap.costmaps.registry``)."""
+    """The registry method's costmapper (a learned one on ``device``) and provenance
+    (``riskmap.costmaps.registry``)."""
     import riskmap.costmaps.registry as registry
     from riskmap.mapping.features import FEATURE_NAMES
 
@@ -271,6 +278,7 @@ def _costmapper(
         features_from="the navigation mapper",
         run=run,
         open_train=open_train,
+        device=device,
     )
     costmapper, provenance = registry.get(method).build(context)
     if "git_revision" in provenance:  # a run's checkpoint revision, beside the drive's own

@@ -143,8 +143,11 @@ class PipelineEdge(Protocol):
         """Write the HTML report of the experiment folder; returns its path."""
 
 
-def plan_steps(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> list[Step]:
-    """Every step of the experiment, in order."""
+def plan_steps(
+    plan: PipelinePlan, out: Path, edge: PipelineEdge, device: str = "cpu"
+) -> list[Step]:
+    """Every step of the experiment, in order; training, evaluation and driving on ``device``
+    (``--device``: cpu, cuda or cuda:N; shown in the commands where it is not cpu)."""
     from riskmap.costmaps.networks import CostmapNetConfig
     from riskmap.experiments.evaluation import EvaluateRequest, evaluate_method
     from riskmap.experiments.generate import simulate_split
@@ -173,11 +176,12 @@ def plan_steps(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> list[Step]:
         Step(("dataset", "stats", str(at.train)), lambda: edge.dataset_stats(at.train)),
     ]
     size = ("--ensemble", str(plan.ensemble), "--val-data", str(at.val), "--resume")
+    on = [] if device == "cpu" else ["--device", device]
 
     def train(model: str, seed: int, epochs: int, algo: str, run: Path) -> Step:
         argv = ["train", "--data", str(at.train), "--model", model]
         argv += ["--algo", "vi"] if algo == "vi" else ["--seed", str(seed)]
-        argv += ["--epochs", str(epochs), *size, "--out", str(run)]
+        argv += ["--epochs", str(epochs), *size, "--out", str(run), *on]
         config = TrainConfig(
             model=CostmapNetConfig(kind=model, members=plan.ensemble),  # type: ignore[arg-type]
             epochs=epochs,
@@ -193,6 +197,7 @@ def plan_steps(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> list[Step]:
                 resume=True,
                 val_data=at.val,
                 progress=edge.train_progress,
+                device=device,
             ),
         )
 
@@ -202,7 +207,8 @@ def plan_steps(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> list[Step]:
     steps.append(train(plan.vi_model, 0, plan.vi_epochs, "vi", vi_run))
 
     def evaluate(argv: list[str], request: EvaluateRequest) -> Step:
-        return Step(tuple(argv), lambda: evaluate_method(request))
+        request = _with(request, device=device)
+        return Step((*argv, *on), lambda: evaluate_method(request))
 
     for _, _, run in learned:
         argv = ["evaluate", "--run", str(run), "--data", str(at.test)]
@@ -224,7 +230,7 @@ def plan_steps(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> list[Step]:
             lambda: write_tables(table_inputs, 0.0, at.tables),
         )
     )
-    steps += _navigation_steps(plan, at)
+    steps += _navigation_steps(plan, at, device)
     steps.append(
         Step(
             ("nav-table", str(at.navigation), "--out", str(at.tables)),
@@ -235,7 +241,7 @@ def plan_steps(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> list[Step]:
     return steps
 
 
-def _navigation_steps(plan: PipelinePlan, at: ExperimentLayout) -> list[Step]:
+def _navigation_steps(plan: PipelinePlan, at: ExperimentLayout, device: str) -> list[Step]:
     """One drive per method per course, all on the same course seed and MPPI seed: the zero
     costmap, occupancy (threshold fit on train), occupancy at the authors' fixed 0.5 m, the
     learned run at each of ``plan.nav_nus``, and the oracle."""
@@ -248,7 +254,9 @@ def _navigation_steps(plan: PipelinePlan, at: ExperimentLayout) -> list[Step]:
     def drive(argv: list[str], request: NavigateRequest) -> Step:
         method = request.method or "learned"
         done = at.navigation / result_filename(method, request.nu, request.course_seed)
-        return Step(tuple(argv), lambda: navigate_course(request), done)
+        request = _with(request, device=device)
+        on = [] if device == "cpu" else ["--device", device]
+        return Step((*argv, *on), lambda: navigate_course(request), done)
 
     for course in plan.course_seeds:
         common = ["--preset", plan.nav_preset, "--course-seed", str(course), "--seed", "0"]
@@ -322,10 +330,13 @@ def navigation_result_path(step: list[str]) -> Path | None:
     return Path(value("--out", "")) / result_filename(method, nu, int(value("--course-seed", "1")))
 
 
-def run_pipeline(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> Path:
+def run_pipeline(plan: PipelinePlan, out: Path, edge: PipelineEdge, device: str = "cpu") -> Path:
     """Run ``plan_steps`` in order (a failing step raises: ValueError names what to change);
-    returns the report's path."""
-    for step in plan_steps(plan, out, edge):
+    returns the report's path. ``device`` is checked before the first step."""
+    from riskmap.device import resolve_device
+
+    resolve_device(device)
+    for step in plan_steps(plan, out, edge, device):
         kept = step.done is not None and step.done.exists()
         edge.announce(step, kept)
         if not kept:

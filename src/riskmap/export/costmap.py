@@ -141,6 +141,7 @@ def export_costmaps(
     topic: str = COSTMAP_TOPIC,
     occupancy_layer: str | None = None,
     occupancy_range: tuple[float, float] | None = None,
+    device: Any = None,
 ) -> ExportReport:
     """Write ``out`` (a new bag of ``kind``): GridMaps of the ensemble over ``bag`` + its odometry
     and tf.
@@ -149,6 +150,7 @@ def export_costmaps(
     occupancy_range: the costs (lo, hi) shown as 0 and 100, None: each map's known min and max.
     ValueError, before anything is written, if ``out`` exists (it is never replaced or deleted),
     its folder does not, a nu is outside [-1, 1], or ``occupancy_layer`` is not a cost layer.
+    device: the ``torch.device`` the ensemble and its fusion run on (None: the CPU).
     """
     from riskmap.costmaps.costmapper import load_learned
     from riskmap.costmaps.cvar import check_nu
@@ -158,7 +160,7 @@ def export_costmaps(
     for nu in nus:
         check_nu(nu)
     occupancy = check_occupancy_layer(occupancy_layer, nus)
-    costmapper = load_learned(checkpoint)
+    costmapper = load_learned(checkpoint, device)
     kind = kind or bag_kind(bag)
     report = ExportReport(kind=kind, occupancy_layer=occupancy or "")
     grids = _Occupancy(occupancy, occupancy_range, topic + OCCUPANCY_SUFFIX)
