@@ -187,7 +187,7 @@ class MemberCostmaps(torch.nn.Module):
         self.net = net
 
     def forward(self, features: torch.Tensor, members: list[int]) -> torch.Tensor:
-        member = self.net.member
+        member: Any = self.net.member  # CostmapEnsemble.member
         return torch.cat([member(features[b : b + 1], e) for b, e in enumerate(members)])
 
 
@@ -201,8 +201,11 @@ def wrap(net: torch.nn.Module, device: torch.device) -> Any:
     ids = [device.index] if device.type == "cuda" and device.index is not None else None
     options = inspect.signature(DistributedDataParallel.__init__).parameters
     no_sync = "forward_sync_buffers" if "forward_sync_buffers" in options else "broadcast_buffers"
+    keywords: dict[str, Any] = {no_sync: False}  # torch >= 2.13 renamed broadcast_buffers
+    # find_unused_parameters=False: a member is rows of tensors every member shares, so each
+    # forward reads every trainable tensor (an empty share's zero forward too)
     model = DistributedDataParallel(
-        MemberCostmaps(net), device_ids=ids, find_unused_parameters=True, **{no_sync: False}
+        MemberCostmaps(net), device_ids=ids, find_unused_parameters=False, **keywords
     )
     model.register_comm_hook(None, sum_hook)
     return model

@@ -343,10 +343,10 @@ class Trainer:
     @torch.no_grad()
     def costmaps(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
         """CVaR_nu of the anchored members: features [B, C, nx, ny] (standardized) ->
-        [B, nx, ny]."""
+        [B, nx, ny] on the CPU (computed on the trainer's device)."""
         self.net.eval()
-        ensemble = self.net(features)  # [B, E, nx, ny]
-        return torch.stack([torch.as_tensor(cvar(e, nu)) for e in ensemble])
+        ensemble = self.net(features.to(self.device))  # [B, E, nx, ny]
+        return torch.stack([torch.as_tensor(cvar(e, nu)) for e in ensemble]).cpu()
 
     def validation_mhd(self, samples: Samples, seed: int = 0) -> float:
         """Mean MHD [m] between the expert and the lowest-cost MPPI sample on CVaR_0 costmaps."""
@@ -359,7 +359,7 @@ class Trainer:
         features = torch.stack([torch.as_tensor(s.features) for s in chosen])
         grid, x0, goal, expert = local_problems(chosen)
         solution = self.solver.solve(x0, goal, self.costmaps(features), grid, seed=seed)
-        best = solution.best_trajectory
+        best = solution.best_trajectory.cpu()
         return [float(modified_hausdorff(best[b], expert[b])) for b in range(len(chosen))]
 
     def state_dict(self) -> dict[str, Any]:
