@@ -68,7 +68,11 @@ def run(args: argparse.Namespace) -> int:
             "speedup": one / many,
         },
         "targets": {
-            "per_process_ratio": {"target": TARGET_RATIO, "got": ratio, "met": ratio <= TARGET_RATIO}
+            "per_process_ratio": {
+                "target": TARGET_RATIO,
+                "got": ratio,
+                "met": ratio <= TARGET_RATIO,
+            }
         },
         "settings": {
             "data": str(args.data) if args.data else f"synthetic ({args.samples} samples)",
