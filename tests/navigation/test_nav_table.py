@@ -49,14 +49,32 @@ def _drive(
     }
 
 
-def test_mean_ci_is_the_student_t_interval() -> None:
-    got = mean_ci([1.0, 2.0, 3.0])
-    # mean 2, std 1, t(0.975, 2) = 4.302653: half width 4.302653 / sqrt(3) = 2.484138.
-    assert got.mean == 2.0 and got.std == pytest.approx(1.0)
-    assert got.lo == pytest.approx(2.0 - 2.484138, abs=1e-5)
-    assert got.hi == pytest.approx(2.0 + 2.484138, abs=1e-5)
+def test_mean_ci_is_the_percentile_bootstrap_over_courses() -> None:
+    # Two courses 0 and 2: a resample's mean is 0, 1 or 2 with chances 1/4, 1/2, 1/4, so the
+    # 2.5% and 97.5% quantiles are 0 and 2 (a Student-t interval: 1 +- 12.7 * sqrt(2) / sqrt(2)).
+    got = mean_ci([0.0, 2.0])
+    assert (got.mean, got.lo, got.hi, got.n) == (1.0, 0.0, 2.0, 2)
+    assert got.std == pytest.approx(math.sqrt(2.0))
     one = mean_ci([4.0])
     assert (one.mean, one.lo, one.hi, one.std) == (4.0, None, None, 0.0)
+
+
+def test_the_ci_of_a_count_never_reaches_below_zero() -> None:
+    # 0, 0, 0, 4 interventions: mean 1, Student-t interval 1 +- 3.18 * 2 / 2 = [-2.18, 4.18].
+    got = mean_ci([0.0, 0.0, 0.0, 4.0])
+    assert got.mean == 1.0 and got.lo == 0.0 and got.hi is not None and 0.0 < got.hi <= 4.0
+    same = mean_ci([3.0, 3.0, 3.0])
+    assert (same.lo, same.hi) == (3.0, 3.0)
+
+
+def test_table_iii_and_table_i_share_one_resampler() -> None:
+    # The same seed and resamples: Table III's mean_ci is Table I's bootstrap_mean_ci.
+    from riskmap.eval.statistics import bootstrap_mean_ci
+
+    values = [1.0, 5.0, 2.0, 8.0, 0.0]
+    interval = bootstrap_mean_ci(values, resamples=500, seed=3)
+    got = mean_ci(values, resamples=500, seed=3)
+    assert (got.lo, got.hi) == (interval.low, interval.high)
 
 
 def test_the_paired_ci_of_identical_results_is_zero_and_makes_no_claim() -> None:
@@ -105,7 +123,8 @@ def test_summarize_gives_a_ci_per_column_and_orders_rows() -> None:
     ]
     oracle = rows[-1]["interventions"]
     assert oracle["mean"] == 0.5 and oracle["n"] == 2
-    assert oracle["hi"] - oracle["mean"] == pytest.approx(12.706205 * math.sqrt(0.5) / math.sqrt(2))
+    # Courses 0 and 1: resampled means 0, 0.5, 1 (chances 1/4, 1/2, 1/4): the interval [0, 1].
+    assert (oracle["lo"], oracle["hi"]) == (0.0, 1.0)
     assert rows[0]["interventions_by_cause"]["obstacle"]["mean"] == 9.0
     assert rows[0]["interventions_by_cause"]["hidden_rock"]["mean"] == 0.0  # an absent cause
 

@@ -1,7 +1,7 @@
 """Table III's rows and paired comparisons: drives grouped per (method, nu) over courses.
 
-``summarize`` gives per (method, nu) the mean of each metric with its 95% Student-t CI over
-courses (``riskmap.eval.nav_stats.mean_ci``); ``paired_comparisons`` every row against every
+``summarize`` gives per (method, nu) the mean of each metric with its 95% bootstrap CI over
+courses (``riskmap.eval.statistics.mean_ci``); ``paired_comparisons`` every row against every
 baseline present (the registry's ``baseline`` methods: the zero costmap, both occupancy
 baselines), per metric of ``PAIRED_METRICS``, the mean per-course difference with its paired
 bootstrap CI over the courses both drove. Which methods ignore nu, the baselines and the row
@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from riskmap.costmaps import registry
-from riskmap.eval.nav_stats import mean_ci, paired_bootstrap
 from riskmap.eval.safety import CAUSES
+from riskmap.eval.statistics import mean_ci, paired_bootstrap
 
 SUMMARY_METRICS: tuple[str, ...] = (
     "interventions",

@@ -3,7 +3,7 @@
 ``nav_table(results)`` takes drive JSONs (``NavigationResult.to_json``) and returns:
 
 - ``rows`` (``summarize``): per (method, nu) the courses and, per metric of ``SUMMARY_METRICS``,
-  the mean with its 95% Student-t CI over courses (``riskmap.eval.nav_stats.mean_ci``).
+  the mean with its 95% bootstrap CI over courses (``riskmap.eval.statistics.mean_ci``).
 - ``paired``: every row against every baseline present (the registry's ``baseline`` methods:
   the zero costmap, both occupancy baselines), per metric of ``PAIRED_METRICS``, the mean
   per-course difference with its paired bootstrap CI, over the courses both drove.
@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 
 from riskmap.costmaps import registry
-from riskmap.eval.nav_stats import mean_ci, paired_bootstrap
 from riskmap.eval.nav_summary import (
     PAIRED_METRICS,
     SETTINGS_IGNORED,
@@ -44,6 +43,7 @@ from riskmap.eval.nav_summary import (
     summarize,
 )
 from riskmap.eval.safety import CAUSES
+from riskmap.eval.statistics import mean_ci, paired_bootstrap
 
 ORACLE_TARGET = 0.5
 """Most interventions per course the oracle (true cost) may need: else the stack, not the

@@ -1,6 +1,13 @@
-"""Statistics of Table I as pure functions: bootstrap confidence intervals of a mean MHD, paired
-differences between two methods on the same test samples, and the quality of a costmap against
-the hidden truth (Spearman correlation, AUROC of lethal cells).
+"""Statistics of Tables I and III as pure functions: bootstrap confidence intervals of a mean,
+paired differences between two methods on the same test samples or courses, and the quality of a
+costmap against the hidden truth (Spearman correlation, AUROC of lethal cells).
+
+One resampler serves every interval (``resample_indices``: items drawn with replacement). Table
+III's are over courses, the unit of replication there: ``mean_ci`` (a column's mean) and
+``paired_bootstrap`` (a - b course by course, and the relative change sum(a) / sum(b) - 1 on the
+same resamples). A percentile interval lies inside the range of the resampled statistic, so the
+interval of a mean count never reaches below 0 (a Student-t interval of 0, 0, 0, 4 does). With
+few courses (4) a percentile interval is narrower than its nominal 95%; read it as such.
 
 Every bootstrap takes an explicit ``seed`` (``numpy.random.default_rng(seed)``), so a table is
 reproducible. Intervals are percentile bootstrap intervals (Efron and Tibshirani 1993, ch. 13):
@@ -15,7 +22,7 @@ statistic is the mean of the resampled matrix. With S = 1 it is the plain bootst
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -26,6 +33,8 @@ BOOTSTRAP_RESAMPLES = 2000
 """Bootstrap resamples per interval."""
 BOOTSTRAP_SEED = 0
 """Default seed of the bootstrap generator."""
+COURSE_RESAMPLES = 10_000
+"""Resamples of the courses per Table III interval (courses are few, so resampling is cheap)."""
 TRUTH_BORDER_CELLS = 10
 """Cells left out on each side of a map by the truth metrics (the normalization's border)."""
 
@@ -65,6 +74,14 @@ class Interval:
         }
 
 
+def resample_indices(rng: np.random.Generator, n: int, resamples: int) -> np.ndarray:
+    """int [R, n]: ``resamples`` draws of n of the items 0..n-1 with replacement, the one
+    resampler of every interval in this module (test samples, seeds, groups or courses)."""
+    if n < 1:
+        raise ValueError(f"n (items to resample) must be >= 1, got {n}")
+    return rng.integers(0, n, size=(resamples, n))
+
+
 def bootstrap_mean_ci(
     values: np.ndarray | Sequence[float] | Sequence[Sequence[float]],
     level: float = CONFIDENCE,
@@ -83,8 +100,8 @@ def bootstrap_mean_ci(
     seeds, samples = matrix.shape
     if samples < 2:
         return Interval(estimate, None, None, level, seeds, samples)
-    rows = rng.integers(0, seeds, size=(resamples, seeds))  # [R, S]
-    columns = rng.integers(0, samples, size=(resamples, samples))  # [R, N]
+    rows = resample_indices(rng, seeds, resamples)  # [R, S]
+    columns = resample_indices(rng, samples, resamples)  # [R, N]
     draws = _resampled_means(matrix, rows, columns)  # [R]
     low, high = _quantiles(draws, level)
     return Interval(estimate, low, high, level, seeds, samples)
@@ -105,7 +122,7 @@ def bootstrap_ci(
     if n == 0:
         return (float("nan"), float("nan"))
     rng = np.random.default_rng(seed)
-    picks = rng.integers(0, n, size=(resamples, n))  # [R, N]
+    picks = resample_indices(rng, n, resamples)  # [R, N]
     draws = np.array([statistic(data[p]) for p in picks])  # [R]
     return _quantiles(draws, level)
 
@@ -136,7 +153,7 @@ def cluster_bootstrap_ci(
     _, index = np.unique(np.asarray([str(g) for g in labels]), return_inverse=True)
     members = [np.flatnonzero(index == g) for g in range(int(index.max()) + 1)]  # G x [n_g]
     rng = np.random.default_rng(seed)
-    picks = rng.integers(0, len(members), size=(resamples, len(members)))  # [R, G]
+    picks = resample_indices(rng, len(members), resamples)  # [R, G]
     draws = np.array([statistic(data[np.concatenate([members[g] for g in p])]) for p in picks])
     return _quantiles(draws, level)
 
@@ -167,9 +184,9 @@ def paired_difference_ci(
     seeds = max(first.shape[0], second.shape[0])
     if samples < 2:
         return Interval(estimate, None, None, level, seeds, samples)
-    rows_a = rng.integers(0, first.shape[0], size=(resamples, first.shape[0]))  # [R, S_a]
-    rows_b = rng.integers(0, second.shape[0], size=(resamples, second.shape[0]))  # [R, S_b]
-    columns = rng.integers(0, samples, size=(resamples, samples))  # [R, N]
+    rows_a = resample_indices(rng, first.shape[0], resamples)  # [R, S_a]
+    rows_b = resample_indices(rng, second.shape[0], resamples)  # [R, S_b]
+    columns = resample_indices(rng, samples, resamples)  # [R, N]
     draws = _resampled_means(first, rows_a, columns) - _resampled_means(second, rows_b, columns)
     low, high = _quantiles(draws, level)
     return Interval(estimate, low, high, level, seeds, samples)
@@ -184,6 +201,120 @@ def improvement_claim(difference: Interval) -> str:
     if not difference.excludes_zero():
         return "no claim"
     return "improvement" if difference.estimate < 0 else "worse"
+
+
+@dataclass(frozen=True)
+class MeanCI:
+    """A mean over courses (Table III) and its CONFIDENCE bootstrap interval (None below two)."""
+
+    mean: float
+    """The mean."""
+    lo: float | None
+    """Lower end of the interval (never below the smallest value: a count's is >= 0)."""
+    hi: float | None
+    """Upper end of the interval."""
+    n: int
+    """Courses."""
+    std: float
+    """Sample standard deviation (0 for one course)."""
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class PairedDiff:
+    """Mean of per-course differences a - b with its bootstrap interval, over n shared courses."""
+
+    mean: float
+    """Mean of a - b."""
+    lo: float
+    """Lower end of the interval of the mean difference."""
+    hi: float
+    """Upper end."""
+    n: int
+    """Courses both drove."""
+    mean_a: float
+    """Mean of a."""
+    mean_b: float
+    """Mean of b."""
+    relative: float | None
+    """sum(a) / sum(b) - 1 (e.g. -0.6: 60% fewer), None where sum(b) is 0."""
+    relative_lo: float | None
+    """Lower end of its interval (resamples with sum(b) = 0 are left out), None as above."""
+    relative_hi: float | None
+    """Upper end."""
+
+    @property
+    def resolved(self) -> bool:
+        """Whether the interval of the difference excludes 0."""
+        return resolved(self.lo, self.hi)
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self) | {"resolved": self.resolved}
+
+
+def mean_ci(
+    values: np.ndarray | Sequence[float],
+    level: float = CONFIDENCE,
+    resamples: int = COURSE_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> MeanCI:
+    """The mean of values [n] (n >= 1, finite: one per course) and its percentile bootstrap
+    interval over the courses (``bootstrap_mean_ci``), inside [min, max] of the values."""
+    x = _finite_1d(values, "values")
+    interval = bootstrap_mean_ci(x, level, resamples, seed)
+    std = float(x.std(ddof=1)) if len(x) > 1 else 0.0
+    return MeanCI(interval.estimate, interval.low, interval.high, len(x), std)
+
+
+def paired_bootstrap(
+    a: np.ndarray | Sequence[float],
+    b: np.ndarray | Sequence[float],
+    level: float = CONFIDENCE,
+    samples: int = COURSE_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> PairedDiff:
+    """Paired bootstrap of a - b over courses: a [n], b [n], course i of both the same; each
+    resample draws n courses (``resample_indices``) for both. Identical a and b give [0, 0]."""
+    a_, b_ = _finite_1d(a, "a"), _finite_1d(b, "b")
+    if a_.shape != b_.shape:
+        raise ValueError(f"a and b must pair course by course, got {len(a_)} and {len(b_)} values")
+    _check_level(level, samples)
+    n = len(a_)
+    rows = resample_indices(np.random.default_rng(seed), n, samples)  # [R, n] courses
+    lo, hi = _quantiles((a_ - b_)[rows].mean(axis=1), level)  # of [R] mean differences
+    relative = relative_lo = relative_hi = None
+    if b_.sum() > 0:
+        relative = float(a_.sum() / b_.sum() - 1.0)
+        sa, sb = a_[rows].sum(axis=1), b_[rows].sum(axis=1)  # [R], [R]
+        ok = sb > 0
+        relative_lo, relative_hi = _quantiles(sa[ok] / sb[ok] - 1.0, level)
+    return PairedDiff(
+        mean=float((a_ - b_).mean()),
+        lo=lo,
+        hi=hi,
+        n=n,
+        mean_a=float(a_.mean()),
+        mean_b=float(b_.mean()),
+        relative=relative,
+        relative_lo=relative_lo,
+        relative_hi=relative_hi,
+    )
+
+
+def resolved(lo: float | None, hi: float | None) -> bool:
+    """Whether the interval [lo, hi] excludes 0 (False without an interval)."""
+    return lo is not None and hi is not None and (lo > 0 or hi < 0)
+
+
+def _finite_1d(values: np.ndarray | Sequence[float], name: str) -> np.ndarray:
+    x = np.asarray(values, dtype=np.float64)
+    if x.ndim != 1 or len(x) < 1:
+        raise ValueError(f"{name} must be a 1-d array of >= 1 values, got shape {list(x.shape)}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} must be finite, got {x.tolist()}")
+    return x
 
 
 def interior_mask(shape: tuple[int, int], border: int = TRUTH_BORDER_CELLS) -> np.ndarray:
@@ -295,15 +426,22 @@ __all__ = [
     "BOOTSTRAP_RESAMPLES",
     "BOOTSTRAP_SEED",
     "CONFIDENCE",
+    "COURSE_RESAMPLES",
     "TRUTH_BORDER_CELLS",
     "Interval",
+    "MeanCI",
+    "PairedDiff",
     "bootstrap_ci",
     "bootstrap_mean_ci",
     "cluster_bootstrap_ci",
     "improvement_claim",
     "interior_mask",
+    "mean_ci",
     "mean_defined",
+    "paired_bootstrap",
     "paired_difference_ci",
+    "resample_indices",
+    "resolved",
     "truth_auroc_lethal",
     "truth_spearman",
 ]

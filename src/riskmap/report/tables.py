@@ -199,7 +199,7 @@ def _paper_three(method: str, nu: Any) -> tuple[float, float, int] | None:
 
 def table_three(table: dict[str, Any]) -> Table:
     """Table III from ``nav_table``'s dict: per (method, nu) the courses and each metric's mean
-    with its 95% Student-t CI over courses, and the paper's distance, speed and interventions."""
+    with its 95% bootstrap CI over courses, and the paper's distance, speed and interventions."""
     from riskmap.eval.nav_table import method_label, method_order
     from riskmap.eval.safety import CAUSES
 
@@ -227,7 +227,7 @@ def table_three(table: dict[str, Any]) -> Table:
         Column(PAPER + "Interventions", "int"),
     )
     caption = (
-        "Closed-loop drives in simulation: mean [95% Student-t CI] over courses (no interval "
+        "Closed-loop drives in simulation: mean [95% bootstrap CI] over courses (no interval "
         "with one course); distance, speed and exposure exclude tele-operated moves. Paper "
         f"columns: {PAPER_SOURCE}, Table III (a real ATV, one 1.6 km course, one drive per "
         "method; its Baseline is occupancy)."
