@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from riskmap.eval.navigation import Exposure, ExposureMap, footprint_costmap, planner_goal
+from riskmap.eval.navigation import (
+    Exposure,
+    ExposureMap,
+    footprint_costmap,
+    passed_waypoint,
+    planner_goal,
+    waypoint_gate,
+)
 from riskmap.grid import GridSpec
 
 GRID = GridSpec(origin=(0.0, 0.0), resolution=0.25, shape=(200, 40))  # 50 m x 10 m
@@ -70,3 +77,20 @@ def test_a_near_waypoint_is_passed_through_not_circled_to() -> None:
     assert far.tolist() == [20.0, 0.0]
     near = planner_goal(np.array([6.0, 8.0]), np.zeros(2), 13.5)  # 10 m away, along (0.6, 0.8)
     assert near == pytest.approx([0.6 * 13.5, 0.8 * 13.5])
+
+
+def test_the_waypoint_gate_is_the_band_past_the_drivers_line_outside_the_hole() -> None:
+    # 1 m cells, centres at 0.5 .. 9.5; waypoint (5, 5) approached from (0, 5) (along +x).
+    # Band: 0 < x - 5 <= 1.5 (centres x 5.5, 6.5), 1 < distance <= 3 from the waypoint.
+    grid = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(10, 10))
+    got = waypoint_gate(grid, np.array([5.0, 5.0]), np.array([0.0, 5.0]), 1.0, 1.5, 3.0)
+    expected = np.zeros((10, 10), dtype=bool)
+    expected[5, [2, 3, 6, 7]] = True  # x 5.5: y 2.5, 3.5 (2.55, 1.58 m), 6.5, 7.5; not y 5.5 (0.71)
+    expected[6, 2:8] = True  # x 6.5: y 2.5 .. 7.5 (2.92, 2.12, 1.58, 1.58, 2.12, 2.92 m)
+    assert np.array_equal(got, expected)
+    # Every gated cell is one where the safety driver counts the waypoint as driven past.
+    for i, j in zip(*np.nonzero(got), strict=True):
+        xy = grid.cell_to_world(np.array([i, j]))
+        assert passed_waypoint(np.array([5.0, 5.0]), np.array([0.0, 5.0]), xy, 3.0)
+    # No approach (the leg starts at the waypoint): no gate.
+    assert not waypoint_gate(grid, np.array([5.0, 5.0]), np.array([5.0, 5.0]), 1.0, 1.5, 3.0).any()

@@ -126,6 +126,10 @@ def test_bad_navigation_configs_are_refused() -> None:
         NavigationConfig(oracle_lethal_cost=0.0)
     with pytest.raises(ValueError, match="plan_footprint_m"):
         NavigationConfig(plan_footprint_m=-1.0)
+    with pytest.raises(ValueError, match="gate_cost"):
+        NavigationConfig(gate_cost=float("nan"))
+    with pytest.raises(ValueError, match="reach_m"):
+        NavigationConfig(gate_hole_m=4.5)  # wider than the driver's 4 m reach
 
 
 def test_a_hazard_map_of_another_footprint_is_refused(tiny_course: TinyCourse) -> None:

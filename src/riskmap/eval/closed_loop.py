@@ -20,6 +20,17 @@ course's waypoints. Every method runs the same stack; only the costmap differs:
   nearer than the plan's shortest reach, ``planner_goal``), solved every 0.15 s on the latest
   costmap; its first control is held for 0.15 s (three sim steps), so the warm start's one-step
   shift is exact.
+- **Goal on the cost-to-go path** (``riskmap.eval.cost_to_go``): with ``carrot_m`` > 0 the
+  planner's goal is the point ``carrot_m`` along the cheapest path to the waypoint on the
+  planner's own (footprint, gated) costmap, recomputed with each map and waypoint, so a wall
+  between the vehicle and the waypoint is driven around (the straight-line goal left the vehicle
+  circling in front of it: "stuck").
+- **Waypoint gate** (``waypoint_gate``): MPPI scores only where a plan ends, so near a waypoint
+  the cheapest plan to the goal beyond it may arc around it outside the driver's 4 m, which the
+  driver counts as a missed waypoint. The planner's costmap gets ``gate_cost`` per step on the
+  band just past the driver's own line (through the waypoint, square to the leg's approach),
+  outside ``gate_hole_m`` of the waypoint: the rule the driver checks, as a cost the planner
+  sees. The same for every method, like the footprint.
 - **Vehicle**: the planner's own kinematic bicycle (``rollout_kernel`` at sim_dt, float64), no
   process noise. A waypoint counts when the vehicle comes within ``reach_m`` (4 m) of it.
 - **Safety driver** (``riskmap.eval.safety``, checked at every solve): a proxy of a human one
@@ -51,6 +62,7 @@ import torch
 from scipy import ndimage
 
 from riskmap.costmaps.costmapper import Costmapper
+from riskmap.eval.cost_to_go import carrot, cost_to_go_path
 from riskmap.eval.course import NONE, Course, HazardMap, RouteMap
 from riskmap.eval.exposure import Exposure, ExposureMap
 from riskmap.eval.nav_config import (
@@ -78,6 +90,7 @@ __all__ = [
     "footprint_costmap",
     "navigate",
     "planner_goal",
+    "waypoint_gate",
 ]
 
 
@@ -172,6 +185,10 @@ class _Loop:
         self.solution: Any = None
         self.control = np.zeros(2)
         self.scan_count = 0
+        self.gated: tuple[int, np.ndarray] | None = None  # (target, costmap with its gate)
+        self.path: tuple[int, np.ndarray] | None = None  # (target, cost-to-go path [M, 2])
+        m = config.mppi
+        self.step_m = 0.5 * (m.model.v_min + m.model.v_max) * m.dt  # [m/step] at mid speed
 
     def run(self, progress: Callable[[Progress], None] | None, wall0: float) -> NavigationResult:
         c = self.config
@@ -299,17 +316,20 @@ class _Loop:
             raise ValueError(f"the {self.costmapper.name} costmap holds non-finite values")
         self.costmap = footprint_costmap(costmap_np, features.grid, c.plan_footprint_m)
         self.grid = features.grid
+        self.gated = self.path = None
         self.stage["costmap"] += time.perf_counter() - t1
 
     def _solve(self) -> np.ndarray:
         """Re-plan from the current state; returns the plan's xy [T, 2] [m]."""
         t0 = time.perf_counter()
-        goal = self.course.waypoints[min(self.driver.target, len(self.course.waypoints) - 1)]
+        waypoint = self.course.waypoints[min(self.driver.target, len(self.course.waypoints) - 1)]
+        costmap = self._gated_costmap()
+        goal = self._carrot(waypoint, costmap)
         goal = planner_goal(goal, self.state[:2], self.min_travel_m)
         self.solution = self.mppi.solve(
             self.state[None],
             goal[None],
-            self.costmap,
+            costmap,
             self.grid,
             warm_start=self.solution,
         )
@@ -317,6 +337,38 @@ class _Loop:
         predicted = np.asarray(self.solution.trajectory[0, :, :2], np.float64)
         self.stage["mppi"] += time.perf_counter() - t0
         return predicted
+
+    def _carrot(self, waypoint: np.ndarray, costmap: np.ndarray) -> np.ndarray:
+        """The planner's goal [2] [m] on the cost-to-go path (the path cached per map and
+        waypoint); the waypoint itself with ``carrot_m`` 0."""
+        c = self.config
+        if c.carrot_m <= 0 or self.costmap is None:
+            return waypoint
+        if self.path is None or self.path[0] != self.driver.target:
+            path = cost_to_go_path(
+                costmap[0], self.grid, self.state[:2], waypoint, c.mppi.goal_weight, self.step_m
+            )
+            self.path = (self.driver.target, path)
+        return carrot(self.path[1], self.state[:2], waypoint, c.carrot_m)
+
+    def _gated_costmap(self) -> np.ndarray:
+        """The planner's costmap [1, nx, ny] with the current waypoint's gate (cached per map
+        and waypoint)."""
+        c, target = self.config, self.driver.target
+        if c.gate_cost <= 0 or self.driver.done or self.costmap is None:
+            return self.costmap  # type: ignore[return-value]
+        if self.gated is None or self.gated[0] != target:
+            band = waypoint_gate(
+                self.grid,
+                self.course.waypoints[target],
+                self.driver.leg_start,
+                c.gate_hole_m,
+                c.gate_band_m,
+                c.safety.pass_zone_m,
+            )
+            gate = np.where(band, np.float32(c.gate_cost), np.float32(0.0))
+            self.gated = (target, (self.costmap + gate[None]).astype(np.float32))
+        return self.gated[1]
 
     def _step_vehicle(self) -> None:
         """One sim step under the held control; its exposure is added."""
@@ -359,6 +411,30 @@ def planner_goal(waypoint: np.ndarray, xy: np.ndarray, min_travel_m: float) -> n
     if d >= min_travel_m or d < 1e-9:
         return np.asarray(waypoint, np.float64)
     return np.asarray(xy, np.float64) + offset * (min_travel_m / d)
+
+
+def waypoint_gate(
+    grid: GridSpec,
+    waypoint: np.ndarray,
+    leg_start: np.ndarray,
+    hole_m: float,
+    band_m: float,
+    zone_m: float,
+) -> np.ndarray:
+    """bool [nx, ny]: the cells of ``grid`` whose centres lie past the line through waypoint [2]
+    [m] square to the approach leg_start [2] -> waypoint, by at most band_m [m], within zone_m
+    [m] of the waypoint and more than hole_m [m] from it: where a vehicle crossing the line
+    drives past the waypoint (``riskmap.eval.safety.passed_waypoint``). All False when
+    leg_start is the waypoint (no approach)."""
+    waypoint = np.asarray(waypoint, np.float64)
+    approach = waypoint - np.asarray(leg_start, np.float64)
+    norm = float(np.hypot(approach[0], approach[1]))
+    if norm < 1e-9:
+        return np.zeros(grid.shape, dtype=bool)
+    offset = grid.cell_centers() - waypoint  # [nx, ny, 2] [m]
+    along = offset @ (approach / norm)  # [nx, ny] [m] past the line
+    distance = np.hypot(offset[..., 0], offset[..., 1])  # [nx, ny] [m]
+    return (along > 0.0) & (along <= band_m) & (distance > hole_m) & (distance <= zone_m)
 
 
 def footprint_costmap(costmap: np.ndarray, grid: GridSpec, radius_m: float) -> np.ndarray:

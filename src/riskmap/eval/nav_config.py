@@ -56,6 +56,24 @@ class NavigationConfig:
     """Radius [m] of the disc the planner takes each cell's costmap maximum over (0: plan on the
     costmap as it is): the safety driver's 0.6 m footprint plus half a 0.5 m map cell's diagonal
     (0.35 m), the most a lethal world cell (0.25 m) can lie past the map cell that samples it."""
+    carrot_m: float = 25.0
+    """How far [m] along the cheapest path to the waypoint on the planner's costmap the planner's
+    goal lies (``riskmap.eval.cost_to_go``; 0: the waypoint itself). Between the plan's reach at
+    v_min (13.5 m) and at v_max (31.5 m): a goal on the path, so a wall between the vehicle and
+    the waypoint is driven around, not circled in front of (the demo's stuck take-overs)."""
+    gate_cost: float = 100.0
+    """Cost per plan step [cost/step] of the waypoint's gate (``waypoint_gate``; 0: no gate):
+    the band just past the line through the current waypoint square to its approach, outside
+    ``gate_hole_m`` of it, where crossing is the safety driver's missed waypoint. 100 is ten
+    metres of goal progress (goal weight 10 per m) per step, so a plan goes through the hole
+    rather than arcing around the waypoint to the goal beyond it (both misses measured on the
+    demo's courses 21 and 23 were such arcs, 4.8 and 4.4 m from the waypoint)."""
+    gate_hole_m: float = 3.5
+    """Radius [m] of the gate's opening around the waypoint: the driver's ``reach_m`` (4 m)
+    less a margin for the re-planning between the plan and the driven path."""
+    gate_band_m: float = 1.5
+    """Depth [m] of the gate's band past the line: at least two plan steps at the top speed
+    (3.5 m/s x 0.15 s = 0.53 m per step)."""
     lidar_hz: float = 10.0
     """Scan rate [1/s]."""
     map_refresh_hz: float = 2.0
@@ -92,6 +110,17 @@ class NavigationConfig:
         if not (math.isfinite(self.plan_footprint_m) and self.plan_footprint_m >= 0):
             raise ValueError(
                 f"plan_footprint_m must be a finite number >= 0 [m], got {self.plan_footprint_m}"
+            )
+        for name in ("carrot_m", "gate_cost", "gate_hole_m", "gate_band_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(
+                    f"NavigationConfig.{name} must be a finite number >= 0, got {value}"
+                )
+        if self.gate_hole_m > self.safety.reach_m:
+            raise ValueError(
+                f"gate_hole_m ({self.gate_hole_m} m) must be <= safety.reach_m "
+                f"({self.safety.reach_m} m): a plan through the gate must reach the waypoint"
             )
         for name in ("n_scans", "scan_skip"):
             value = getattr(self, name)

@@ -15,7 +15,7 @@ The pieces, one concept per module (this one re-exports their public names):
 
 from __future__ import annotations
 
-from riskmap.eval.closed_loop import footprint_costmap, navigate, planner_goal
+from riskmap.eval.closed_loop import footprint_costmap, navigate, planner_goal, waypoint_gate
 from riskmap.eval.exposure import HIDDEN_RISK_LEVEL, Exposure, ExposureMap
 from riskmap.eval.nav_config import (
     LOG_EVERY_STEPS,
@@ -65,6 +65,7 @@ __all__ = [
     "passed_waypoint",
     "planner_goal",
     "result_filename",
+    "waypoint_gate",
     "within_reach",
     "write_result",
     *_table_names,

@@ -164,6 +164,11 @@ class SafetyDriver:
         return self.target >= len(self.waypoints)
 
     @property
+    def leg_start(self) -> np.ndarray:
+        """[2] [m] where the current leg began (the approach of ``passed_waypoint``)."""
+        return self._leg_start.copy()
+
+    @property
     def counted(self) -> list[Intervention]:
         return [i for i in self.interventions if i.counted]
 
