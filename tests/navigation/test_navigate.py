@@ -84,18 +84,16 @@ def test_each_method_drives_the_tiny_course(
     assert r.real_time_factor > 0
 
 
-def test_the_oracle_hits_nothing_and_misses_at_most_one_waypoint(
+def test_the_oracle_drives_the_tiny_course_without_help(
     results: dict, tiny_course: TinyCourse
 ) -> None:
     # Waypoints are never placed in bush (eval.course), and the oracle plans on the true cost with
-    # lethal cells as walls: it needs no help with obstacles or hidden rocks. On the informative
-    # simulator it still passes the last waypoint of this course about 8 m wide (open ground):
-    # the missed waypoints of issue 14, open. At most one is allowed here, so a regression shows.
+    # lethal cells as walls: it needs no help with obstacles or hidden rocks. Without the waypoint
+    # gate and the cost-to-go goal (gate_cost 0, carrot_m 0) it passed the last waypoint of this
+    # course outside the driver's 4 m (a missed waypoint); with them it reaches all three.
     oracle = results[("oracle", 0.0)]
-    counted = [i for i in oracle.interventions if i.counted]
-    assert all(i.cause == "missed_waypoint" for i in counted)
-    assert len(counted) <= 1
-    assert oracle.waypoints_reached + len(counted) == 3
+    assert [i.cause for i in oracle.interventions if i.counted] == []
+    assert oracle.waypoints_reached == 3
 
 
 def test_a_drive_is_reproducible(results: dict, tiny_course: TinyCourse) -> None:
