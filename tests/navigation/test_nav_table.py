@@ -104,6 +104,11 @@ def test_a_shift_on_every_course_is_resolved_and_stated() -> None:
     assert "40% fewer interventions" in text and "NOT met" in text
 
 
+def test_one_course_resolves_nothing() -> None:
+    diff = paired_bootstrap([0.0], [5.0])  # every resample is the one course: [-5, -5]
+    assert (diff.lo, diff.hi, diff.n) == (-5.0, -5.0, 1) and not diff.resolved
+
+
 def test_a_mixed_difference_is_not_resolved() -> None:
     diff = paired_bootstrap([0.0, 5.0, 1.0, 6.0], [3.0, 2.0, 4.0, 3.0])  # -3, +3, -3, +3
     assert diff.mean == 0.0 and diff.lo < 0 < diff.hi and not diff.resolved

@@ -247,8 +247,9 @@ class PairedDiff:
 
     @property
     def resolved(self) -> bool:
-        """Whether the interval of the difference excludes 0."""
-        return resolved(self.lo, self.hi)
+        """Whether the interval of the difference excludes 0 over two courses or more (one
+        course's resamples are all that course: its interval is a point, not evidence)."""
+        return self.n >= 2 and resolved(self.lo, self.hi)
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self) | {"resolved": self.resolved}
