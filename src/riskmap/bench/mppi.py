@@ -5,14 +5,15 @@ The problem is the paper's inner IRL solve: a 160 x 160 costmap at 0.5 m centred
 5 m/s, goals 30-40 m away in B directions. Timed, each after warm-up solves (which also compile):
 
 - riskmap, numba backend: the irl preset at B = 1 and B = 16, the mpc preset at B = 1 warm-started;
-- riskmap, torch backend: the irl preset at B = 1 (informative: the backend for GPUs);
+- riskmap, torch backend (the backend for GPUs, here on the CPU): the irl preset at B = 1 and
+  B = 16, timed beside pytorch-mppi (target: TARGET_TORCH_SPEEDUP times faster);
 - pytorch-mppi (PyPI; the `bench` extra), the irl problem at B = 1 with the same model (riskmap's
   torch ``step``), costmap lookup, goal cost, K, T, iterations, sigma and lambda = 20.
 
 Quality per entry: distance from the plan's final position to the goal [m], mean and min sample
-cost of the last iteration, ESS. Medians with min and max of the wall time and, for riskmap's
-solves, of the process CPU time (at ``--threads 1`` the compute alone, robust to other load);
-thread counts are set and recorded.
+cost of the last iteration, ESS. Medians with min and max of the wall time and of the process
+CPU time (at ``--threads 1`` the compute alone, robust to other load); the speed-ups are given
+by both; thread counts are set and recorded.
 
 Growth (``growth``): the irl solve at B = 1 over K (512 ... 4096 at T 75) and over T (25 ... 100
 at K 2048), each with its time per sample-step-iteration [ns] and the ratio of the largest to
@@ -40,6 +41,8 @@ TARGET_MPC_MS = 1.0
 """Target [ms] per mpc solve."""
 TARGET_SPEEDUP = 30.0
 """Target speed-up of the irl solve over pytorch-mppi in the same run."""
+TARGET_TORCH_SPEEDUP = 3.0
+"""Target speed-up of the torch backend's irl solve (B = 1, CPU) over pytorch-mppi, same run."""
 SEED = 0
 GROWTH_K = (512, 1024, 2048, 4096)
 """Sample counts of the growth sweep (T 75)."""
@@ -87,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
         "numba_irl_b1": _bench_riskmap("irl", "numba", 1, repeats),
         "numba_irl_b16": _bench_riskmap("irl", "numba", 16, max(repeats // 4, 2)),
         "numba_mpc_b1": _bench_riskmap("mpc", "numba", 1, repeats * 5),
-        "torch_irl_b1": _bench_riskmap("irl", "torch", 1, max(repeats // 5, 2)),
+        "torch_irl_b1": _bench_riskmap("irl", "torch", 1, max(repeats // 2, 2)),
+        "torch_irl_b16": _bench_riskmap("irl", "torch", 16, max(repeats // 8, 2)),
     }
     if not args.skip_pytorch_mppi:
         results["pytorch_mppi_irl_b1"] = _bench_pytorch_mppi(max(repeats // 4, 2))
@@ -252,10 +256,10 @@ def _bench_pytorch_mppi(repeats: int) -> dict[str, Any]:
         state["controller"] = controller
         return controller
 
-    times = _time(solve, repeats, warmup=1)
+    times, cpu = _time_wall_and_cpu(solve, repeats, warmup=1)
     controller = state["controller"]
     plan = torch.stack(_rollout_list(x0, controller.U, config, step))
-    entry = _summary(times, 1)
+    entry = _summary(times, 1, cpu)
     entry.update(
         {
             "final_distance_m": float(torch.linalg.vector_norm(plan[-1, :2] - goal)),
@@ -360,11 +364,20 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
         },
     }
     if "pytorch_mppi_irl_b1" in results:
-        ratio = results["pytorch_mppi_irl_b1"]["median_ms"] / irl["median_ms"]
+        baseline = results["pytorch_mppi_irl_b1"]
+        ratio = baseline["median_ms"] / irl["median_ms"]
         targets["speedup_over_pytorch_mppi"] = {
             "target": TARGET_SPEEDUP,
             "got": ratio,
             "met": ratio >= TARGET_SPEEDUP,
+        }
+        torch_irl = results["torch_irl_b1"]
+        torch_ratio = baseline["median_ms"] / torch_irl["median_ms"]
+        targets["torch_speedup_over_pytorch_mppi"] = {
+            "target": TARGET_TORCH_SPEEDUP,
+            "got": torch_ratio,
+            "met": torch_ratio >= TARGET_TORCH_SPEEDUP,
+            "cpu_time_ratio": baseline["cpu_median_ms"] / torch_irl["cpu_median_ms"],
         }
     import llvmlite.binding as llvm
 

@@ -30,6 +30,8 @@ import numba
 import numpy as np
 import torch
 
+from riskmap.mppi.scratch import Scratch
+
 MASK32 = 0xFFFFFFFF
 GOLDEN = 0x9E3779B9
 """2^32 / golden ratio, odd: j -> j * GOLDEN is a bijection mod 2^32."""
@@ -183,50 +185,120 @@ def _hash32_py(x: int) -> int:
     return x
 
 
-def _hash32_torch(x: torch.Tensor) -> torch.Tensor:
-    """lowbias32 on int64 tensors; int64 products wrap, and the low 32 bits are what we keep."""
-    x = x & MASK32
-    x = x ^ (x >> 16)
-    x = (x * _MUL1) & MASK32
-    x = x ^ (x >> 15)
-    x = (x * _MUL2) & MASK32
-    return x ^ (x >> 15)
+def _signed32(x: int) -> int:
+    """The int32 with the bits of the 32-bit word x (two's complement)."""
+    x &= MASK32
+    return x - (1 << 32) if x >= (1 << 31) else x
 
 
-def _radius_torch(h: torch.Tensor, coef: torch.Tensor) -> torch.Tensor:
-    """``_radius`` on int64 hashes: float32 of the same shape."""
-    n = ((h >> 9) << 1) | 1
-    e = torch.zeros_like(n)
-    for shift in _NORMALIZE_SHIFTS:
-        small = n < (1 << (_UNIFORM_BITS - shift))
-        n = torch.where(small, n << shift, n)
-        e = torch.where(small, e + shift, e)
-    m = n.to(torch.float32) * coef[_T_UNIT]
-    low = m < coef[_T_SQRT_HALF]
-    r = torch.where(low, m + m, m)
-    exponent = torch.where(low, e + 1, e).to(torch.float32)
-    s = (r - coef[_T_ONE]) / (r + coef[_T_ONE])
-    z = s * s
-    c = coef[_T_LOG : _T_LOG + 5]
-    log_r = s * (c[0] + z * (c[1] + z * (c[2] + z * (c[3] + z * c[4]))))
-    minus_log_u = exponent * coef[_T_LN2] - log_r
+_SIGNED_GOLDEN = _signed32(GOLDEN)
+
+
+def _hash32_torch(x: torch.Tensor, work: torch.Tensor | None = None) -> torch.Tensor:
+    """lowbias32 of int32 tensors holding 32-bit words (two's complement), in place on x.
+
+    int32 products and sums wrap mod 2^32, which is the unsigned arithmetic; a right shift is
+    arithmetic on int32, so its top bits are masked off to make it the logical shift. work: an
+    int32 tensor of x's shape for the shifted words (allocated if None).
+    """
+    t = torch.empty_like(x) if work is None else work
+    for shift, multiplier in ((16, _MUL1), (15, _MUL2), (15, None)):
+        torch.bitwise_right_shift(x, shift, out=t)
+        t.bitwise_and_((1 << (32 - shift)) - 1)
+        x.bitwise_xor_(t)
+        if multiplier is not None:
+            x.mul_(multiplier)
+    return x
+
+
+def _horner_(z: torch.Tensor, coefficients: list[float], out: torch.Tensor) -> torch.Tensor:
+    """c0 + z (c1 + z (c2 + ...)) into out, in the kernel's operation order."""
+    torch.mul(z, coefficients[-1], out=out)
+    for i in range(len(coefficients) - 2, 0, -1):
+        out.add_(coefficients[i]).mul_(z)
+    return out.add_(coefficients[0])
+
+
+_CONSTANTS = [float(v) for v in NORMAL_CONSTANTS]
+"""The float32 constants as Python floats (exact): scalars of the torch arithmetic."""
+_SIGN_BIT = -(1 << 31)
+"""The int32 word with only bit 31 set: a float32's sign."""
+
+
+def normals_time_major(
+    iteration_key: int,
+    num_streams: int,
+    num_pairs: int,
+    device: torch.device | str = "cpu",
+    scratch: Scratch | None = None,
+    out: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """Draws 2m and 2m + 1 of every stream: float32 [2, num_pairs, num_streams] on device.
+
+    out[0, m, s] is draw 2m and out[1, m, s] draw 2m + 1 of stream s = b * K + k (pairs, then
+    samples contiguous: the torch backend's layout). Equal to ``normal_pair`` bit for bit: the same
+    float32 operations in the same order; u's mantissa and exponent are read from its float32
+    bits (u = n / 2^24 is exact), and the quadrant's swap and signs are bit operations. Work
+    tensors come from ``scratch`` (fresh ones if None); every pass is in place.
+    """
+    c = _CONSTANTS
+    work = scratch if scratch is not None else Scratch(device)
+    M, S = num_pairs, num_streams
+    if out is None:
+        out = torch.empty((2, M, S), dtype=torch.float32, device=work.device)
+    keys = torch.arange(S, dtype=torch.int32, device=work.device)  # stream s, then its key
+    _hash32_torch(keys).add_(_signed32(iteration_key))
+    _hash32_torch(keys)
+    j = torch.arange(M, dtype=torch.int64, device=work.device)
+    offset = (torch.cat([2 * j, 2 * j + 1]) * GOLDEN) & MASK32  # radius draws, then angles
+    offset = torch.where(offset >= 1 << 31, offset - (1 << 32), offset).to(torch.int32)
+    h = work.get("normals.h", (2 * M, S), torch.int32)
+    torch.add(offset[:, None], keys[None, :], out=h)
+    t = work.get("normals.t", (2 * M, S), torch.int32)
+    _hash32_torch(h, t)
+    h_radius, h_angle, i1, i2 = h[:M], h[M:], t[:M], t[M:]
+    f1, f2, f3, f4 = (work.get(f"normals.f{i}", (M, S), torch.float32) for i in range(4))
+    b1 = f1.view(torch.int32)
+    # Radius sqrt(-2 ln u), u = n / 2^24 with n = ((h >> 9) << 1) | 1 (24 bits).
+    torch.bitwise_right_shift(h_radius, 8, out=i1)
+    i1.bitwise_or_(1).bitwise_and_((1 << _UNIFORM_BITS) - 1)
+    f1.copy_(i1)  # n, exact; its float32 exponent field E gives u = m 2^(E - 150), m in [0.5, 1)
+    torch.bitwise_right_shift(b1, 23, out=i2)
+    b1.bitwise_and_(0x7FFFFF).bitwise_or_(126 << 23)  # f1 = m
+    torch.lt(f1, c[_T_SQRT_HALF], out=i1)  # low: then r = 2m, one more halving in the exponent
+    i2.neg_().add_(150).add_(i1)  # -log2(u / r)
+    b1.bitwise_or_(i1.bitwise_left_shift_(23))  # f1 = r in [sqrt(1/2), sqrt(2))
+    f2.copy_(i2)
+    torch.add(f1, c[_T_ONE], out=f3)
+    f1.sub_(c[_T_ONE]).div_(f3)  # s = (r - 1) / (r + 1)
+    torch.mul(f1, f1, out=f3)
+    _horner_(f3, c[_T_LOG : _T_LOG + 5], f4).mul_(f1)  # ln r
+    f2.mul_(c[_T_LN2]).sub_(f4)  # -ln u
+    f2.add_(f2)
     # torch's float32 sqrt is not correctly rounded; the float64 one, rounded to float32, is.
-    return torch.sqrt((minus_log_u + minus_log_u).to(torch.float64)).to(torch.float32)
-
-
-def _cos_sin_torch(h: torch.Tensor, coef: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """``_cos_sin`` on int64 hashes: two float32 tensors of the same shape."""
-    fraction = ((h >> (32 - 2 - _UNIFORM_BITS)) & ((1 << 24) - 1)).to(torch.float32)
-    a = fraction * coef[_T_ANGLE] - coef[_T_QUARTER_PI]
-    z = a * a
-    s, c = coef[_T_SIN : _T_SIN + 5], coef[_T_COS : _T_COS + 6]
-    sin_a = a * (s[0] + z * (s[1] + z * (s[2] + z * (s[3] + z * s[4]))))
-    cos_a = c[0] + z * (c[1] + z * (c[2] + z * (c[3] + z * (c[4] + z * c[5]))))
-    odd = ((h >> 30) & 1) == 1
-    flip = (h >> 31) == 1
-    cos_q = torch.where(odd, -sin_a, cos_a)
-    sin_q = torch.where(odd, cos_a, sin_a)
-    return torch.where(flip, -cos_q, cos_q), torch.where(flip, -sin_q, sin_q)
+    wide = work.get("normals.wide", (M, S), torch.float64)
+    f2.copy_(wide.copy_(f2).sqrt_())  # radius
+    # Angle q pi/2 + a: a from the next 24 bits, the quadrant q from the top 2 bits of h_angle.
+    torch.bitwise_right_shift(h_angle, 32 - 2 - _UNIFORM_BITS, out=i1)
+    f1.copy_(i1.bitwise_and_((1 << _UNIFORM_BITS) - 1))
+    f1.mul_(c[_T_ANGLE]).sub_(c[_T_QUARTER_PI])  # a
+    z = work.get("normals.z", (M, S), torch.float32)
+    torch.mul(f1, f1, out=z)
+    _horner_(z, c[_T_SIN : _T_SIN + 5], f3).mul_(f1)  # sin a
+    _horner_(z, c[_T_COS : _T_COS + 6], f4)  # cos a
+    b3, b4 = f3.view(torch.int32), f4.view(torch.int32)
+    torch.bitwise_left_shift(h_angle, 1, out=i1)  # bit 31: odd quadrant
+    torch.bitwise_right_shift(i1, 31, out=i2)  # all ones where odd
+    swap = z.view(torch.int32)
+    torch.bitwise_xor(b3, b4, out=swap).bitwise_and_(i2)
+    b3.bitwise_xor_(swap)  # odd: cos a, else sin a
+    b4.bitwise_xor_(swap)  # odd: sin a, else cos a
+    # cos(q pi/2 + a) = -(odd) -(q >= 2) ..., as sign bits: odd xor flip, and flip for sin.
+    b4.bitwise_xor_(i1.bitwise_xor_(h_angle).bitwise_and_(_SIGN_BIT))
+    b3.bitwise_xor_(torch.bitwise_and(h_angle, _SIGN_BIT, out=i2))
+    torch.mul(f2, f4, out=out[0])
+    torch.mul(f2, f3, out=out[1])
+    return out
 
 
 def normals_torch(
@@ -235,15 +307,8 @@ def normals_torch(
     """The draws of every sample of one iteration: float32 [B, K, num_draws] on coef's device.
 
     num_draws is even (draws come in Box-Muller pairs). coef: ``NORMAL_CONSTANTS`` as a float32
-    tensor. Equal to ``normal_pair`` in the kernel.
+    tensor (only its device is used). Equal to ``normal_pair`` in the kernel (a copy of
+    ``normals_time_major`` in this layout).
     """
-    device = coef.device
-    stream = torch.arange(B * K, dtype=torch.int64, device=device)  # [B*K]
-    keys = _hash32_torch(iteration_key + _hash32_torch(stream))  # [B*K]
-    m = torch.arange(num_draws // 2, dtype=torch.int64, device=device)  # pairs
-    h_radius = _hash32_torch(keys[:, None] + (2 * m)[None, :] * GOLDEN)  # [B*K, num_draws / 2]
-    h_angle = _hash32_torch(keys[:, None] + (2 * m + 1)[None, :] * GOLDEN)
-    radius = _radius_torch(h_radius, coef)
-    cos_q, sin_q = _cos_sin_torch(h_angle, coef)
-    draws = torch.stack((radius * cos_q, radius * sin_q), dim=-1)  # [B*K, num_draws / 2, 2]
-    return draws.reshape(B, K, num_draws)
+    draws = normals_time_major(iteration_key, B * K, num_draws // 2, coef.device)  # [2, M, B*K]
+    return draws.permute(2, 1, 0).reshape(B, K, num_draws)

@@ -39,19 +39,12 @@ import torch
 from riskmap.grid import GridSpec, warn_if_float32_far
 from riskmap.mppi import kernel
 from riskmap.mppi.config import STEER_STATE_LIMIT_RAD, MPPIConfig
-from riskmap.mppi.cost import default_out_of_map_cost, trajectory_cost
-from riskmap.mppi.model import (
-    CONTROL_DIM,
-    DELTA,
-    STATE_DIM,
-    V,
-    kernel_params,
-    rollout,
-    rollout_kernel,
-)
-from riskmap.mppi.noise import noise_coefficients, sample_controls
+from riskmap.mppi.cost import default_out_of_map_cost
+from riskmap.mppi.model import CONTROL_DIM, DELTA, STATE_DIM, V, kernel_params, rollout_kernel
+from riskmap.mppi.noise import noise_coefficients
 from riskmap.mppi.random import NORMAL_CONSTANTS, iteration_keys
-from riskmap.mppi.weights import effective_sample_size, softmin_weights, temperature_for_ess
+from riskmap.mppi.torch_backend import TorchBackend
+from riskmap.mppi.weights import effective_sample_size
 
 Array = Any
 """np.ndarray or torch.Tensor, matching the library of the solve's ``x0``."""
@@ -122,6 +115,9 @@ class MPPI:
         self._noise = noise_coefficients(config.noise, config.horizon).astype(np_dtype)
         self._target_ess_samples = (
             config.target_ess * config.num_samples if config.target_ess is not None else 0.0
+        )
+        self._torch = (
+            TorchBackend(config, self.device, self._torch_dtype) if backend == "torch" else None
         )
 
     def solve(
@@ -255,46 +251,36 @@ class MPPI:
         keys: np.ndarray,
         out_of_map: torch.Tensor,
     ) -> MPPISolution:
-        cfg, device, dtype = self.config, self.device, self._torch_dtype
+        assert self._torch is not None  # settled at construction for backend="torch"
+        device, dtype = self.device, self._torch_dtype
         shift = torch.from_numpy(_origin_shift(grid)).to(device)  # float64 [5]
         x0 = (x0.to(device) - shift).to(dtype)  # re-centred in float64, then cast
         goal = (goal.to(device) - shift[:2]).to(dtype)
         costmap = costmap.to(device=device, dtype=dtype)
-        world_grid, grid = grid, grid.local()
         u_nom = u_init.to(device=device, dtype=dtype)
         out_of_map = out_of_map.to(device=device, dtype=dtype)
-        coefficients = torch.as_tensor(self._noise, device=device)
-        u_min = torch.tensor(cfg.model.u_min, dtype=dtype, device=device)
-        u_max = torch.tensor(cfg.model.u_max, dtype=dtype, device=device)
-        constants = torch.as_tensor(NORMAL_CONSTANTS, device=device)
-        B, K = x0.shape[0], cfg.num_samples
-        x0_samples = x0[:, None, :].expand(B, K, STATE_DIM)
-        for key in keys.tolist():
-            controls = sample_controls(u_nom, coefficients, u_min, u_max, key, K, constants)
-            states = rollout(x0_samples, controls, cfg.dt, cfg.model)  # [B, K, T, 5]
-            costs = trajectory_cost(states, goal, costmap, grid, cfg.goal_weight, out_of_map)
-            if cfg.target_ess is None:
-                lambdas = torch.full((B,), cfg.temperature, dtype=dtype, device=device)
-            else:
-                lambdas = temperature_for_ess(costs, self._target_ess_samples, cfg.temperature)
-            weights = softmin_weights(costs, lambdas)
-            u_nom = torch.einsum("bk,bktu->btu", weights, controls)
+        result = self._torch.solve(
+            x0, goal, costmap, grid.local(), u_nom, keys.tolist(), out_of_map
+        )
+        samples = result.states[:, 1:].permute(2, 3, 1, 0)  # [5, T, B, K] -> [B, K, T, 5]
+        costs = result.costs
         best = costs.argmin(dim=1)
-        rows = torch.arange(B, device=device)
-        best_trajectory = states[rows, best].to(torch.float64) + shift  # [B, T, 5], world frame
-        if world_grid.origin != (0.0, 0.0):  # samples back to the world, in the solve's dtype
-            states[..., :2] += shift[:2].to(dtype)
+        rows = torch.arange(costs.shape[0], device=device)
+        best_trajectory = samples[rows, best].to(torch.float64) + shift  # [B, T, 5], world frame
+        if grid.origin != (0.0, 0.0):  # samples back to the world, in the solve's dtype
+            result.states[:2] += shift[:2, None, None, None].to(dtype)
+        plan = result.plan[:, 1:, :, 0].permute(2, 1, 0).to(torch.float64)  # [B, T, 5]
         return MPPISolution(
-            controls=u_nom,
-            trajectory=rollout(x0, u_nom, cfg.dt, cfg.model).to(torch.float64) + shift,
-            samples=states,
-            sample_controls=controls,
+            controls=result.controls.permute(2, 1, 0).contiguous(),
+            trajectory=plan + shift,
+            samples=samples,
+            sample_controls=result.sample_controls.permute(2, 3, 1, 0),
             costs=costs,
-            weights=weights,
+            weights=result.weights,
             best_trajectory=best_trajectory,
             best_cost=costs[rows, best],
-            ess=effective_sample_size(weights),
-            temperature=lambdas,
+            ess=effective_sample_size(result.weights),
+            temperature=result.temperature,
         )
 
 

@@ -29,22 +29,33 @@ def effective_sample_size(weights: torch.Tensor) -> torch.Tensor:
     return 1.0 / (weights * weights).sum(dim=1)
 
 
-def temperature_for_ess(costs: torch.Tensor, target_ess: float, fallback: float) -> torch.Tensor:
+def temperature_for_ess(
+    costs: torch.Tensor, target_ess: float, fallback: float, bits_per_round: int = 1
+) -> torch.Tensor:
     """lambda [B] at which the softmin weights of costs [B, K] have ESS ``target_ess`` samples.
 
     Problems whose samples all cost the same get ``fallback`` (any lambda gives ESS = K).
+    bits_per_round: the search settles this many of the BISECTION_STEPS bits of log(lambda) per
+    round by testing the 2^bits - 1 interior points of the bracket at once (1: plain bisection;
+    more: fewer, larger passes, the same dyadic grid and so the same lambda up to rounding).
     """
+    if bits_per_round < 1 or BISECTION_STEPS % bits_per_round:
+        raise ValueError(
+            f"bits_per_round must divide BISECTION_STEPS = {BISECTION_STEPS}, got {bits_per_round}"
+        )
     excess = costs - costs.amin(dim=1, keepdim=True)  # [B, K]
     spread = excess.mean(dim=1)  # [B]
     flat = ~(spread > 0)
     log_spread = torch.log(torch.where(flat, torch.ones_like(spread), spread))
-    lo, hi = log_spread - LOG_LAMBDA_SPAN, log_spread + LOG_LAMBDA_SPAN
-    for _ in range(BISECTION_STEPS):
-        mid = 0.5 * (lo + hi)
-        z = excess * torch.exp(-mid)[:, None]
+    lo = log_spread - LOG_LAMBDA_SPAN
+    fan = 2**bits_per_round
+    steps = torch.arange(1, fan, dtype=costs.dtype, device=costs.device)  # [fan - 1]
+    width = 2.0 * LOG_LAMBDA_SPAN
+    for _ in range(BISECTION_STEPS // bits_per_round):
+        width /= fan
+        mids = lo[:, None] + width * steps  # [B, fan - 1] interior points of the bracket
+        z = excess[:, None, :] * torch.exp(-mids)[:, :, None]  # [B, fan - 1, K]
         w = torch.where(z < EXP_UNDERFLOW, torch.exp(-z), torch.zeros_like(z))
-        ess = w.sum(dim=1) ** 2 / (w * w).sum(dim=1)
-        below = ess < target_ess
-        lo = torch.where(below, mid, lo)
-        hi = torch.where(below, hi, mid)
-    return torch.where(flat, torch.full_like(spread, fallback), torch.exp(hi))
+        ess = w.sum(dim=2) ** 2 / (w * w).sum(dim=2)  # grows with lambda
+        lo = lo + width * (ess < target_ess).sum(dim=1).to(costs.dtype)
+    return torch.where(flat, torch.full_like(spread, fallback), torch.exp(lo + width))
