@@ -40,9 +40,12 @@ from riskmap.mppi.random import normals_time_major
 from riskmap.mppi.scratch import Scratch
 from riskmap.mppi.weights import softmin_weights, temperature_for_ess
 
-SEARCH_BITS_CPU = 1
-"""Bits of log(lambda) per round of the temperature search on a CPU: plain bisection (wider
-rounds evaluate more exponentials per bit: at B = 16 three bits per round took 3x longer)."""
+SEARCH_BITS_CPU = (2, 1)
+"""Bits of log(lambda) per round of the temperature search on a CPU: 2 (15 rounds of 3 points,
+fewer small operations) up to SMALL_SEARCH samples in all, else plain bisection (wider rounds
+evaluate more exponentials per bit: at B = 16 three bits per round took 3x longer)."""
+SMALL_SEARCH = 8192
+"""B * K up to which the CPU search takes 2 bits per round."""
 SEARCH_BITS_CUDA = 5
 """On a GPU: 6 rounds of 31 points (launches, not arithmetic, bound the time there)."""
 
@@ -121,7 +124,7 @@ class TorchBackend:
         self._target_ess = (
             config.target_ess * config.num_samples if config.target_ess is not None else None
         )
-        self._bits_per_round = SEARCH_BITS_CUDA if device.type == "cuda" else SEARCH_BITS_CPU
+        self._on_cpu = device.type == "cpu"
         self.scratch = Scratch(device)
         self._plan_scratch = Scratch(device)  # K = 1: its own, so neither reallocates the other
 
@@ -191,9 +194,11 @@ class TorchBackend:
             return torch.full(
                 (costs.shape[0],), self.config.temperature, dtype=costs.dtype, device=costs.device
             )
-        return temperature_for_ess(
-            costs, self._target_ess, self.config.temperature, self._bits_per_round
-        )
+        if self._on_cpu:  # the shape, not the data, picks the search: no host synchronisation
+            bits = SEARCH_BITS_CPU[0] if costs.numel() <= SMALL_SEARCH else SEARCH_BITS_CPU[1]
+        else:
+            bits = SEARCH_BITS_CUDA
+        return temperature_for_ess(costs, self._target_ess, self.config.temperature, bits)
 
 
 def padded_costmap(costmap: torch.Tensor, out_of_map: torch.Tensor) -> torch.Tensor:

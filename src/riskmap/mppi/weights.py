@@ -53,9 +53,9 @@ def temperature_for_ess(
     width = 2.0 * LOG_LAMBDA_SPAN
     for _ in range(BISECTION_STEPS // bits_per_round):
         width /= fan
-        mids = lo[:, None] + width * steps  # [B, fan - 1] interior points of the bracket
-        z = excess[:, None, :] * torch.exp(-mids)[:, :, None]  # [B, fan - 1, K]
-        w = torch.where(z < EXP_UNDERFLOW, torch.exp(-z), torch.zeros_like(z))
-        ess = w.sum(dim=2) ** 2 / (w * w).sum(dim=2)  # grows with lambda
-        lo = lo + width * (ess < target_ess).sum(dim=1).to(costs.dtype)
+        scale = torch.exp(-(lo[:, None] + width * steps))  # 1 / lambda at the interior points
+        z = excess[:, None, :] * scale[:, :, None]  # [B, fan - 1, K]
+        w = torch.where(z < EXP_UNDERFLOW, torch.exp(-z), 0.0)
+        below = w.sum(dim=2) ** 2 < target_ess * torch.linalg.vecdot(w, w)  # ESS grows with lambda
+        lo = lo.add(below.sum(dim=1), alpha=width)
     return torch.where(flat, torch.full_like(spread, fallback), torch.exp(lo + width))
