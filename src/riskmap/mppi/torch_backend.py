@@ -45,7 +45,7 @@ SEARCH_BITS_CPU = (2, 1)
 fewer small operations) up to SMALL_SEARCH samples in all, else plain bisection (wider rounds
 evaluate more exponentials per bit: at B = 16 three bits per round took 3x longer)."""
 SMALL_SEARCH = 8192
-"""B * K up to which the CPU search takes 2 bits per round."""
+"""B * K up to which the CPU search takes 2 bits per round (and sums over T are one product)."""
 SEARCH_BITS_CUDA = 5
 """On a GPU: 6 rounds of 31 points (launches, not arithmetic, bound the time there)."""
 
@@ -117,7 +117,7 @@ class TorchBackend:
         self._keep = tensor(coefficients[KEEP])[:, None, None]  # [2, 1, 1]
         G, P = speed_response(config.model, config.dt, T)
         self._speed = (tensor(G), tensor(P)[:, None, None])
-        self._cumsum = cumsum_rows if device.type == "cpu" else cumsum_dim0
+        self._ones = tensor(np.tril(np.ones((T, T))))  # [T, T]: cumulative sums as one product
         model = config.model
         self._u_min = tensor(np.array(model.u_min))[:, None, None]  # [2, 1, 1]
         self._u_max = tensor(np.array(model.u_max))[:, None, None]
@@ -187,7 +187,24 @@ class TorchBackend:
         self, x0: torch.Tensor, controls: torch.Tensor, out: torch.Tensor, scratch: Scratch
     ) -> None:
         cfg = self.config
-        rollout_time_major(x0, controls, cfg.dt, cfg.model, self._speed, self._cumsum, out, scratch)
+        cumsum = self._cumsum_for(controls.shape[2] * controls.shape[3])
+        rollout_time_major(x0, controls, cfg.dt, cfg.model, self._speed, cumsum, out, scratch)
+
+    def _cumsum_for(self, samples: int) -> Callable[[torch.Tensor, torch.Tensor], None]:
+        """Cumulative sums over T for B * K = samples: on a CPU a product with the triangular
+        ones up to SMALL_SEARCH samples (0.15 ms against 0.25 ms row by row at K 2048), row by
+        row beyond (1.0 ms against 2.5 ms at B = 16); ``torch.cumsum`` on a GPU."""
+        if not self._on_cpu:
+            return cumsum_dim0
+        if samples > SMALL_SEARCH:
+            return cumsum_rows
+        ones = self._ones
+
+        def product(increments: torch.Tensor, out: torch.Tensor) -> None:
+            T = increments.shape[0]
+            torch.mm(ones, increments.view(T, -1), out=out.view(T, -1))
+
+        return product
 
     def _temperature(self, costs: torch.Tensor) -> torch.Tensor:
         if self._target_ess is None:
@@ -269,16 +286,17 @@ def rollout_time_major(
     half, rate, k_delta = dt / 2.0, model.steer_rate_limit, model.k_delta
     out[:, 0] = x0.T[:, :, None]
     steer = out[STEER]
-    steer_mid = scratch.get("rollout.steer_mid", (T, B, K), out.dtype)
     pull = scratch.get("rollout.pull", (T, B, K), out.dtype)
     torch.mul(controls[1], k_delta, out=pull)  # K_delta delta_target
-    change = scratch.get("rollout.change", (B, K), out.dtype)
-    rows, pulls, mids = steer.unbind(0), pull.unbind(0), steer_mid.unbind(0)
+    first = scratch.get("rollout.first", (T, B, K), out.dtype)  # the clipped first-stage rates
+    rate_mid = scratch.get("rollout.rate_mid", (B, K), out.dtype)
+    rows, pulls, firsts = steer.unbind(0), pull.unbind(0), first.unbind(0)
     for t in range(T):  # delta' = clip(K_delta (delta_target - delta), +-rate): sequential
-        torch.sub(pulls[t], rows[t], alpha=k_delta, out=change).clamp_(-rate, rate)
-        torch.add(rows[t], change, alpha=half, out=mids[t])
-        torch.sub(pulls[t], mids[t], alpha=k_delta, out=change).clamp_(-rate, rate)
-        torch.add(rows[t], change, alpha=dt, out=rows[t + 1])
+        torch.sub(pulls[t], rows[t], alpha=k_delta, out=rate_mid)  # K_delta (target - delta)
+        torch.clamp(rate_mid, -rate, rate, out=firsts[t])
+        rate_mid.sub_(firsts[t], alpha=k_delta * half).clamp_(-rate, rate)  # at delta_mid
+        torch.add(rows[t], rate_mid, alpha=dt, out=rows[t + 1])
+    steer_mid = first.mul_(half).add_(steer[:-1])  # delta + dt / 2 * the first rate
     v, v_target = out[V], controls[0]  # v_1 .. v_T = P v_0 + G v_target: a linear recursion
     torch.mm(speed[0], v_target.reshape(T, B * K), out=v[1:].view(T, B * K))
     v[1:].addcmul_(speed[1], x0[None, :, V, None])
