@@ -12,7 +12,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "riskmap"
 
 LAYERS: tuple[frozenset[str], ...] = (
-    frozenset({"grid", "io", "provenance", "metrics", "simd"}),
+    frozenset({"grid", "io", "provenance", "metrics", "simd", "parallel"}),
     frozenset({"riskmap"}),
     frozenset({"mppi", "mapping"}),
     frozenset({"sim"}),

@@ -16,8 +16,10 @@ writer.
 
 from __future__ import annotations
 
+import io
 import json
 from collections.abc import Iterator
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -56,6 +58,48 @@ def remove_temp_files(root: str | Path) -> list[Path]:
                     p.unlink(missing_ok=True)
                     removed.append(p)
     return removed
+
+
+@dataclass(frozen=True)
+class EncodedSample:
+    """One sample's files as bytes, ready to write (``DatasetWriter.write_encoded``)."""
+
+    sample_id: str
+    """The sample's id (its file names)."""
+    sample: bytes
+    """The content of ``samples/<sample_id>.npz``."""
+    truth: bytes | None
+    """The content of ``truth/<sample_id>.npz``, or None (no truth)."""
+
+
+def encode_sample(manifest: Manifest, sample: Sample, truth: Truth | None = None) -> EncodedSample:
+    """The files of ``sample`` (and ``truth``) for a split with ``manifest``, as bytes; a
+    worker process encodes, the folder's one writer writes. ValueError if the sample's feature
+    names or number of expert states disagree with the manifest, or the truth is not over the
+    sample's grid."""
+    if sample.feature_names != manifest.feature_names:
+        raise ValueError(
+            f"sample {sample.sample_id!r} has feature_names {sample.feature_names}; this "
+            f"dataset's are {manifest.feature_names}"
+        )
+    if sample.horizon_steps != manifest.horizon_steps:
+        raise ValueError(
+            f"sample {sample.sample_id!r} has {sample.horizon_steps} expert states; this "
+            f"dataset's horizon_steps is {manifest.horizon_steps}"
+        )
+    if truth is not None and truth.cost.shape != sample.grid.shape:
+        raise ValueError(
+            f"truth of sample {sample.sample_id!r} is over {truth.cost.shape} cells; it must "
+            f"be over the sample's grid {sample.grid.shape}"
+        )
+    truth_bytes = None
+    if truth is not None:
+        buffer = io.BytesIO()
+        save_truth(buffer, truth)
+        truth_bytes = buffer.getvalue()
+    buffer = io.BytesIO()
+    save_sample(buffer, sample, manifest.features_dtype)
+    return EncodedSample(sample.sample_id, buffer.getvalue(), truth_bytes)
 
 
 class DatasetWriter:
@@ -138,34 +182,25 @@ class DatasetWriter:
         The first write of a session deletes ``normalization.json`` (it no longer covers the
         folder); ``finalize()`` writes it again.
         """
-        m = self.manifest
-        if sample.feature_names != m.feature_names:
-            raise ValueError(
-                f"sample {sample.sample_id!r} has feature_names {sample.feature_names}; this "
-                f"dataset's are {m.feature_names}"
-            )
-        if sample.horizon_steps != m.horizon_steps:
-            raise ValueError(
-                f"sample {sample.sample_id!r} has {sample.horizon_steps} expert states; this "
-                f"dataset's horizon_steps is {m.horizon_steps}"
-            )
-        if truth is not None and truth.cost.shape != sample.grid.shape:
-            raise ValueError(
-                f"truth of sample {sample.sample_id!r} is over {truth.cost.shape} cells; it must "
-                f"be over the sample's grid {sample.grid.shape}"
-            )
-        path = sample_path(self.root, sample.sample_id)
+        return self.write_encoded(encode_sample(self.manifest, sample, truth))
+
+    def write_encoded(self, encoded: EncodedSample) -> Path:
+        """Write a sample ``encode_sample`` made (in this process or a worker's): the truth
+        file first, then the sample file, each atomically; return the sample's path. ValueError
+        if the id is already in the folder."""
+        path = sample_path(self.root, encoded.sample_id)
         if path.exists():
             raise ValueError(
-                f"sample {sample.sample_id!r} already exists in {str(self.root)!r}; skip the ids "
-                "in existing_ids() when resuming"
+                f"sample {encoded.sample_id!r} already exists in {str(self.root)!r}; skip the "
+                "ids in existing_ids() when resuming"
             )
         if not self._stats_invalidated:
             (self.root / NORMALIZATION_FILE).unlink(missing_ok=True)
             self._stats_invalidated = True
-        if truth is not None:
-            write_atomic(truth_path(self.root, sample.sample_id), lambda f: save_truth(f, truth))
-        write_atomic(path, lambda f: save_sample(f, sample, m.features_dtype))
+        if encoded.truth is not None:
+            truth_bytes = encoded.truth
+            write_atomic(truth_path(self.root, encoded.sample_id), lambda f: f.write(truth_bytes))
+        write_atomic(path, lambda f: f.write(encoded.sample))
         return path
 
     def finalize(self, border_cells: int = DEFAULT_BORDER_CELLS) -> NormalizationStats | None:
@@ -187,4 +222,4 @@ class DatasetWriter:
         return stats
 
 
-__all__ = ["DatasetWriter", "remove_temp_files"]
+__all__ = ["DatasetWriter", "EncodedSample", "encode_sample", "remove_temp_files"]

@@ -20,32 +20,35 @@ from __future__ import annotations
 
 import json
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from riskmap.data.splits import SIMULATE_REPORT_FILE
 from riskmap.data.writer import DatasetWriter
-from riskmap.grid import GridSpec
+from riskmap.experiments.sim_runs import (  # noqa: F401 - re-exported: the names simulate had
+    PLAN_RESOLUTION_M,
+    START_ATTEMPTS,
+    RunOutcome,
+    SimulationReport,
+    _trail_start_and_goal,
+    expert_run,
+    run_samples,
+    run_task,
+    world_and_plan,
+)
 from riskmap.io import write_text_atomic
 from riskmap.mapping.features import FEATURE_NAMES, MapConfig
-from riskmap.mapping.rolling import RollingMapper
+from riskmap.parallel import Fanout, FanoutConfig, Task
 from riskmap.sim.config import LidarConfig, WorldConfig
-from riskmap.sim.expert import ExpertConfig, ExpertRun, drive
-from riskmap.sim.lidar import Lidar
-from riskmap.sim.world import World
+from riskmap.sim.expert import ExpertConfig
 
 SPLITS = ("train", "test")
 PRESETS = ("tiny", "demo", "paper", "heldout")
-PLAN_RESOLUTION_M = 1.0
-"""Cell of the expert's planning grid over the whole world [m]."""
 REPORT_FILE = SIMULATE_REPORT_FILE
 """The split's simulate report (``riskmap.data.splits`` names it)."""
-START_ATTEMPTS = 50
-"""Tries to draw a start and goal on passable ground before a run is given up."""
 
 
 @dataclass(frozen=True)
@@ -154,20 +157,6 @@ class SimulationConfig:
         return preset()
 
 
-@dataclass
-class SimulationReport:
-    """What a `simulate` call did (also written to the split's simulate_report.json)."""
-
-    runs_accepted: int = 0
-    runs_discarded_lethal: int = 0
-    runs_unreachable: int = 0
-    runs_goal_missed: int = 0
-    samples_written: int = 0
-    samples_skipped_existing: int = 0
-    driving_s: float = 0.0
-    worlds: list[int] = field(default_factory=list)
-
-
 def world_seed(seed: int, split: str, world_index: int) -> int:
     """Seed of a split's world: even for train, odd for test, so the splits never share one."""
     return 2 * (seed * 100_000 + world_index) + SPLITS.index(split)
@@ -181,8 +170,12 @@ def simulate(
     progress: Callable[[float], None] | None = None,
     settings_extra: dict[str, Any] | None = None,
     variant: str = "standard",
+    pool: Fanout | None = None,
 ) -> SimulationReport:
     """Generate (or resume) one split into ``out``; returns the report. progress(seconds driven).
+
+    pool: where the runs run (``riskmap.parallel``; default: in this process, one at a time);
+    the files are the same for any pool.
 
     variant: ``"standard"`` (the preset's worlds) or ``"novel"`` (with rubble, a class no training
     split holds: ``riskmap.sim.novel``; test splits only). The manifest's settings name it and
@@ -209,28 +202,56 @@ def simulate(
         horizon_steps=config.horizon_steps,
         feature_names=FEATURE_NAMES,
     )
-    existing = writer.existing_ids()
+    if pool is None:
+        with Fanout() as sequential:
+            return _simulate_runs(out, writer, config, split, seed, variant, progress, sequential)
+    return _simulate_runs(out, writer, config, split, seed, variant, progress, pool)
+
+
+def _simulate_runs(
+    out: str | Path,
+    writer: DatasetWriter,
+    config: SimulationConfig,
+    split: str,
+    seed: int,
+    variant: str,
+    progress: Callable[[float], None] | None,
+    pool: Fanout,
+) -> SimulationReport:
+    """The runs of a split in order until its driving time is reached, each a ``run_task`` on
+    ``pool`` (up to ``2 * workers`` submitted ahead; the sequential pool runs a task only when
+    its result is asked for), written here in run order, so every worker count writes the same
+    files; then the normalization and the report."""
+    existing = frozenset(writer.existing_ids())
     report = SimulationReport()
-    lidar = Lidar(config.lidar)
-    worlds: dict[int, tuple[World, GridSpec, np.ndarray, np.ndarray]] = {}
-    run_index = 0
+    split_index = SPLITS.index(split)
+    worlds: dict[int, Task] = {}  # world seed -> its world_and_plan task (the ones in use)
+    pending: deque[tuple[int, Task]] = deque()  # (world seed, run task) in run order
+    window = 2 * pool.workers
+    next_run = 0
     while report.driving_s < config.driving_s[split]:
-        w_seed = world_seed(seed, split, run_index // config.runs_per_world)
-        if w_seed not in worlds:
-            worlds.clear()  # one world in memory at a time
-            worlds[w_seed] = world_and_plan(w_seed, config.world, variant)
+        while len(pending) < window:
+            w_seed = world_seed(seed, split, next_run // config.runs_per_world)
+            if w_seed not in worlds:
+                worlds[w_seed] = pool.submit(world_and_plan, w_seed, config.world, variant)
+            task = pool.submit(
+                run_task, worlds[w_seed], config, seed, split_index, next_run, existing,
+                writer.manifest,
+            )  # fmt: skip
+            pending.append((w_seed, task))
+            next_run += 1
+        w_seed, task = pending.popleft()
+        if not report.worlds or report.worlds[-1] != w_seed:
             report.worlds.append(w_seed)
-        world, plan_grid, cost, lethal = worlds[w_seed]
-        rng = np.random.default_rng([seed, SPLITS.index(split), run_index])
-        run = expert_run(world, plan_grid, cost, lethal, config, rng, report)
-        if run is not None:
-            duration = (len(run.states) - 1) * config.expert.dt
-            _write_run(writer, existing, world, lidar, run, run_index, config, report)
-            report.runs_accepted += 1
-            report.driving_s += duration
-            if progress is not None:
-                progress(duration)
-        run_index += 1
+        outcome: RunOutcome = pool.result(task)
+        for encoded in outcome.files:
+            writer.write_encoded(encoded)
+        _add_counts(report, outcome.report)
+        if outcome.report.runs_accepted and progress is not None:
+            progress(outcome.duration_s)
+        live = {seed_ for seed_, _ in pending}
+        for old in [k for k in worlds if k not in live]:
+            pool.release(worlds.pop(old))  # one world in memory at a time
     writer.finalize()
     path = Path(out) / REPORT_FILE
     text = json.dumps(asdict(report), indent=2) + "\n"
@@ -247,8 +268,10 @@ def simulate_split(
     variant: str = "standard",
     progress: Callable[[float], None] | None = None,
     config: SimulationConfig | None = None,
+    fanout: FanoutConfig | None = None,
 ) -> SimulationReport:
-    """``riskmap simulate``: ``config`` (default: the ``preset``'s ``SimulationConfig``; the
+    """``riskmap simulate``: ``fanout`` (``--workers``, ``--ray-address``) started first (a
+    refusal writes nothing), ``config`` (default: the ``preset``'s ``SimulationConfig``; the
     manifest names ``preset`` either way), ``driving_s`` [s], if given, replacing the split's
     driving time, ``out`` created, then ``simulate``. ValueError names the flag for a negative
     seed or a driving time that is not > 0."""
@@ -260,168 +283,46 @@ def simulate_split(
         if not (math.isfinite(driving_s) and driving_s > 0):
             raise ValueError(f"--driving-s must be a time > 0 [s], got {driving_s}")
         config = replace(config, driving_s=config.driving_s | {split: driving_s})
-    Path(out).mkdir(parents=True, exist_ok=True)  # an unusable --out fails here, named
-    return simulate(
-        out,
-        config,
-        split,
-        seed=seed,
-        progress=progress,
-        settings_extra={"preset": preset},
-        variant=variant,
-    )
-
-
-def world_and_plan(
-    seed: int, config: WorldConfig, variant: str = "standard"
-) -> tuple[World, GridSpec, np.ndarray, np.ndarray]:
-    """(world, planning grid at PLAN_RESOLUTION_M over the whole world, true cost [nx, ny],
-    lethal mask [nx, ny]) of world ``seed`` in ``variant`` (standard or novel)."""
-    from riskmap.sim.novel import make_variant
-
-    world = make_variant(World.generate(seed, config), variant)
-    x0, x1, y0, _ = world.extent
-    n = round((x1 - x0) / PLAN_RESOLUTION_M)
-    plan_grid = GridSpec(origin=(x0, y0), resolution=PLAN_RESOLUTION_M, shape=(n, n))
-    cost, lethal = world.truth(plan_grid)
-    return world, plan_grid, cost, lethal
-
-
-def expert_run(
-    world: World,
-    plan_grid: GridSpec,
-    cost: np.ndarray,
-    lethal: np.ndarray,
-    config: SimulationConfig,
-    rng: np.random.Generator,
-    report: SimulationReport,
-) -> ExpertRun | None:
-    """One expert drive from a random start to a random goal, or None (counted in report)."""
-    if rng.uniform() < config.trail_run_share:
-        points = _trail_start_and_goal(world, plan_grid, lethal, config, rng)
-    else:
-        points = _start_and_goal(plan_grid, lethal, config, rng)
-    if points is None:
-        report.runs_unreachable += 1
-        return None
-    start_xy, goal = points
-    start = np.array([*start_xy, 0.0, config.expert.model.v_min, 0.0])
-    run = drive(plan_grid, cost, lethal, start, goal, config.expert, rng, face_route=True)
-    if run is None:
-        report.runs_unreachable += 1
-        return None
-    if run.entered_lethal:
-        report.runs_discarded_lethal += 1
-        return None
-    if not run.reached:
-        report.runs_goal_missed += 1
-        return None
-    return run
-
-
-def _start_and_goal(
-    grid: GridSpec, lethal: np.ndarray, config: SimulationConfig, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray] | None:
-    x0, x1, y0, y1 = grid.extent
-    m = config.edge_margin_m
-    lo, hi = config.goal_distance_m
-    for _ in range(START_ATTEMPTS):
-        start = rng.uniform([x0 + m, y0 + m], [x1 - m, y1 - m])
-        bearing, distance = rng.uniform(-math.pi, math.pi), rng.uniform(lo, hi)
-        goal = start + distance * np.array([math.cos(bearing), math.sin(bearing)])
-        inside = (x0 + m <= goal[0] <= x1 - m) and (y0 + m <= goal[1] <= y1 - m)
-        ij = grid.world_to_cell(np.stack([start, goal]))
-        if inside and not lethal[ij[:, 0], ij[:, 1]].any():
-            return start, goal
-    return None
-
-
-def _trail_start_and_goal(
-    world: World,
-    grid: GridSpec,
-    lethal: np.ndarray,
-    config: SimulationConfig,
-    rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """A start on a random trail's centre line and a goal ``goal_distance_m`` along it (either
-    way), both ``edge_margin_m`` inside the site and off lethal cells; None after
-    ``START_ATTEMPTS`` tries."""
-    x0, x1, y0, y1 = grid.extent
-    m = config.edge_margin_m
-    lo, hi = config.goal_distance_m
-    for _ in range(START_ATTEMPTS):
-        line = world.trails[int(rng.integers(len(world.trails)))]  # [P, 2], ~0.1 m apart
-        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
-        s0 = rng.uniform(0.0, arc[-1])
-        s1 = s0 + rng.choice([-1.0, 1.0]) * rng.uniform(lo, hi)
-        if not 0.0 <= s1 <= arc[-1]:
-            continue
-        start, goal = (
-            np.array([np.interp(s, arc, line[:, 0]), np.interp(s, arc, line[:, 1])])
-            for s in (s0, s1)
+    with Fanout(fanout or FanoutConfig()) as pool:
+        Path(out).mkdir(parents=True, exist_ok=True)  # an unusable --out fails here, named
+        return simulate(
+            out,
+            config,
+            split,
+            seed=seed,
+            progress=progress,
+            settings_extra={"preset": preset},
+            variant=variant,
+            pool=pool,
         )
-        inside = all(x0 + m <= p[0] <= x1 - m and y0 + m <= p[1] <= y1 - m for p in (start, goal))
-        ij = grid.world_to_cell(np.stack([start, goal]))
-        if inside and not lethal[ij[:, 0], ij[:, 1]].any():
-            return start, goal
-    return None
+
+
+def _add_counts(report: SimulationReport, run: SimulationReport) -> None:
+    """Add one run's counts (``run_task``'s report) to the split's, as the sequential loop
+    counted them."""
+    report.runs_accepted += run.runs_accepted
+    report.runs_discarded_lethal += run.runs_discarded_lethal
+    report.runs_unreachable += run.runs_unreachable
+    report.runs_goal_missed += run.runs_goal_missed
+    report.samples_written += run.samples_written
+    report.samples_skipped_existing += run.samples_skipped_existing
+    report.driving_s += run.driving_s
 
 
 def _write_run(
     writer: DatasetWriter,
     existing: set[str],
-    world: World,
-    lidar: Lidar,
-    run: ExpertRun,
+    world: Any,
+    lidar: Any,
+    run: Any,
     run_index: int,
     config: SimulationConfig,
     report: SimulationReport,
 ) -> None:
-    """Scan along the run and write its samples that are not on disk yet."""
-    from riskmap.data.format import Sample, Truth
-    from riskmap.data.item import sim_source
-    from riskmap.sim.novel import terrain_ids
-
-    states = run.states
-    every = round(config.sample_every_s * config.lidar_hz)
-    used = config.n_scans // config.scan_skip + (config.n_scans % config.scan_skip > 0)
-    first = (used - 1) * config.scan_skip
-    times = list(range(first, len(states) - config.horizon_steps + 1, every))
-    todo = [t for t in times if _sample_id(world.seed, run_index, t) not in existing]
-    report.samples_skipped_existing += len(times) - len(todo)
-    for t in todo:
-        mapper = RollingMapper(config.map, n_scans=used, skip=1)
-        for step in range(t - (used - 1) * config.scan_skip, t + 1, config.scan_skip):
-            pose = (states[step, 0], states[step, 1], None, states[step, 2])
-            scan = lidar.scan(world, pose, index=run_index * 100_000 + step)
-            mapper.add(scan.points, scan.pose)
-        features = mapper.features()
-        expert = states[t : t + config.horizon_steps]
-        inside = np.clip(expert[:, :2], *_inner_bounds(world))
-        cost, lethal = world.truth(features.grid)
-        sample = Sample(
-            sample_id=_sample_id(world.seed, run_index, t),
-            features=features.data,
-            feature_names=FEATURE_NAMES,
-            grid=features.grid,
-            expert=expert,
-            pose=np.array(scan.pose, dtype=np.float64),
-            source=sim_source(world.seed, run_index),
-            time_s=t * config.expert.dt,
-            expert_z=world.height_at(inside),
-        )
-        terrain = terrain_ids(world, features.grid)
-        writer.write(sample, Truth(cost=cost, lethal=lethal, terrain=terrain))
+    """Scan along the run and write its samples that are not on disk yet (``run_samples``)."""
+    for sample, truth in run_samples(world, lidar, run, run_index, config, existing, report):
+        writer.write(sample, truth)
         report.samples_written += 1
-
-
-def _sample_id(world_seed_: int, run_index: int, step: int) -> str:
-    return f"w{world_seed_:07d}-r{run_index:05d}-s{step:05d}"
-
-
-def _inner_bounds(world: World) -> tuple[np.ndarray, np.ndarray]:
-    x0, x1, y0, y1 = world.extent
-    return np.array([x0, y0]), np.array([x1, y1])
 
 
 def _jsonable(value: Any) -> Any:

@@ -1,0 +1,245 @@
+"""One run of `riskmap simulate` as a pure function, for the fan-out (``riskmap.parallel``).
+
+``world_and_plan(seed, ...)`` makes a world and its planning grid; ``run_task(world, config, seed,
+split_index, run_index, existing, manifest)`` drives the expert from a seeded start to a seeded
+goal (``expert_run``) and, if the run is kept, scans along it and encodes its samples
+(``run_samples``, ``riskmap.data.writer.encode_sample``). Nothing here writes a file: the split's
+one writer (``riskmap.experiments.generate.simulate``) writes what the runs return, in run order,
+so a run in a worker process gives the same bytes as one in the writer's own process.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Iterator
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from riskmap.data.format import Manifest
+from riskmap.data.writer import EncodedSample, encode_sample
+from riskmap.grid import GridSpec
+from riskmap.mapping.features import FEATURE_NAMES
+from riskmap.mapping.rolling import RollingMapper
+from riskmap.sim.config import WorldConfig
+from riskmap.sim.expert import ExpertRun, drive
+from riskmap.sim.lidar import Lidar
+from riskmap.sim.world import World
+
+if TYPE_CHECKING:
+    from riskmap.data.format import Sample, Truth
+    from riskmap.experiments.generate import SimulationConfig
+
+PLAN_RESOLUTION_M = 1.0
+"""Cell of the expert's planning grid over the whole world [m]."""
+START_ATTEMPTS = 50
+"""Tries to draw a start and goal on passable ground before a run is given up."""
+
+
+@dataclass
+class SimulationReport:
+    """What a `simulate` call did (also written to the split's simulate_report.json)."""
+
+    runs_accepted: int = 0
+    runs_discarded_lethal: int = 0
+    runs_unreachable: int = 0
+    runs_goal_missed: int = 0
+    samples_written: int = 0
+    samples_skipped_existing: int = 0
+    driving_s: float = 0.0
+    worlds: list[int] = field(default_factory=list)
+
+
+def world_and_plan(
+    seed: int, config: WorldConfig, variant: str = "standard"
+) -> tuple[World, GridSpec, np.ndarray, np.ndarray]:
+    """(world, planning grid at PLAN_RESOLUTION_M over the whole world, true cost [nx, ny],
+    lethal mask [nx, ny]) of world ``seed`` in ``variant`` (standard or novel)."""
+    from riskmap.sim.novel import make_variant
+
+    world = make_variant(World.generate(seed, config), variant)
+    x0, x1, y0, _ = world.extent
+    n = round((x1 - x0) / PLAN_RESOLUTION_M)
+    plan_grid = GridSpec(origin=(x0, y0), resolution=PLAN_RESOLUTION_M, shape=(n, n))
+    cost, lethal = world.truth(plan_grid)
+    return world, plan_grid, cost, lethal
+
+
+def expert_run(
+    world: World,
+    plan_grid: GridSpec,
+    cost: np.ndarray,
+    lethal: np.ndarray,
+    config: SimulationConfig,
+    rng: np.random.Generator,
+    report: SimulationReport,
+) -> ExpertRun | None:
+    """One expert drive from a random start to a random goal, or None (counted in report)."""
+    if rng.uniform() < config.trail_run_share:
+        points = _trail_start_and_goal(world, plan_grid, lethal, config, rng)
+    else:
+        points = _start_and_goal(plan_grid, lethal, config, rng)
+    if points is None:
+        report.runs_unreachable += 1
+        return None
+    start_xy, goal = points
+    start = np.array([*start_xy, 0.0, config.expert.model.v_min, 0.0])
+    run = drive(plan_grid, cost, lethal, start, goal, config.expert, rng, face_route=True)
+    if run is None:
+        report.runs_unreachable += 1
+        return None
+    if run.entered_lethal:
+        report.runs_discarded_lethal += 1
+        return None
+    if not run.reached:
+        report.runs_goal_missed += 1
+        return None
+    return run
+
+
+def _start_and_goal(
+    grid: GridSpec, lethal: np.ndarray, config: SimulationConfig, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray] | None:
+    x0, x1, y0, y1 = grid.extent
+    m = config.edge_margin_m
+    lo, hi = config.goal_distance_m
+    for _ in range(START_ATTEMPTS):
+        start = rng.uniform([x0 + m, y0 + m], [x1 - m, y1 - m])
+        bearing, distance = rng.uniform(-math.pi, math.pi), rng.uniform(lo, hi)
+        goal = start + distance * np.array([math.cos(bearing), math.sin(bearing)])
+        inside = (x0 + m <= goal[0] <= x1 - m) and (y0 + m <= goal[1] <= y1 - m)
+        ij = grid.world_to_cell(np.stack([start, goal]))
+        if inside and not lethal[ij[:, 0], ij[:, 1]].any():
+            return start, goal
+    return None
+
+
+def _trail_start_and_goal(
+    world: World,
+    grid: GridSpec,
+    lethal: np.ndarray,
+    config: SimulationConfig,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """A start on a random trail's centre line and a goal ``goal_distance_m`` along it (either
+    way), both ``edge_margin_m`` inside the site and off lethal cells; None after
+    ``START_ATTEMPTS`` tries."""
+    x0, x1, y0, y1 = grid.extent
+    m = config.edge_margin_m
+    lo, hi = config.goal_distance_m
+    for _ in range(START_ATTEMPTS):
+        line = world.trails[int(rng.integers(len(world.trails)))]  # [P, 2], ~0.1 m apart
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
+        s0 = rng.uniform(0.0, arc[-1])
+        s1 = s0 + rng.choice([-1.0, 1.0]) * rng.uniform(lo, hi)
+        if not 0.0 <= s1 <= arc[-1]:
+            continue
+        start, goal = (
+            np.array([np.interp(s, arc, line[:, 0]), np.interp(s, arc, line[:, 1])])
+            for s in (s0, s1)
+        )
+        inside = all(x0 + m <= p[0] <= x1 - m and y0 + m <= p[1] <= y1 - m for p in (start, goal))
+        ij = grid.world_to_cell(np.stack([start, goal]))
+        if inside and not lethal[ij[:, 0], ij[:, 1]].any():
+            return start, goal
+    return None
+
+
+def run_samples(
+    world: World,
+    lidar: Lidar,
+    run: ExpertRun,
+    run_index: int,
+    config: SimulationConfig,
+    existing: Collection[str],
+    report: SimulationReport,
+) -> Iterator[tuple[Sample, Truth]]:
+    """Scan along the run and yield its samples (with their truth) that are not in
+    ``existing`` yet, in time order; counts the skipped ones in ``report``."""
+    from riskmap.data.format import Sample, Truth
+    from riskmap.data.item import sim_source
+    from riskmap.sim.novel import terrain_ids
+
+    states = run.states
+    every = round(config.sample_every_s * config.lidar_hz)
+    used = config.n_scans // config.scan_skip + (config.n_scans % config.scan_skip > 0)
+    first = (used - 1) * config.scan_skip
+    times = list(range(first, len(states) - config.horizon_steps + 1, every))
+    todo = [t for t in times if _sample_id(world.seed, run_index, t) not in existing]
+    report.samples_skipped_existing += len(times) - len(todo)
+    for t in todo:
+        mapper = RollingMapper(config.map, n_scans=used, skip=1)
+        for step in range(t - (used - 1) * config.scan_skip, t + 1, config.scan_skip):
+            pose = (states[step, 0], states[step, 1], None, states[step, 2])
+            scan = lidar.scan(world, pose, index=run_index * 100_000 + step)
+            mapper.add(scan.points, scan.pose)
+        features = mapper.features()
+        expert = states[t : t + config.horizon_steps]
+        inside = np.clip(expert[:, :2], *_inner_bounds(world))
+        cost, lethal = world.truth(features.grid)
+        sample = Sample(
+            sample_id=_sample_id(world.seed, run_index, t),
+            features=features.data,
+            feature_names=FEATURE_NAMES,
+            grid=features.grid,
+            expert=expert,
+            pose=np.array(scan.pose, dtype=np.float64),
+            source=sim_source(world.seed, run_index),
+            time_s=t * config.expert.dt,
+            expert_z=world.height_at(inside),
+        )
+        terrain = terrain_ids(world, features.grid)
+        yield sample, Truth(cost=cost, lethal=lethal, terrain=terrain)
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What one run of a split gave (``run_task``): its counts and its samples' files."""
+
+    run_index: int
+    """The run's index in the split."""
+    report: SimulationReport
+    """This run's counts alone (accepted or why not; samples encoded and skipped)."""
+    duration_s: float
+    """Driving time of the run [s] (0 unless accepted)."""
+    files: tuple[EncodedSample, ...]
+    """The samples not on disk yet, encoded, in time order."""
+
+
+def run_task(
+    world: tuple[World, GridSpec, np.ndarray, np.ndarray],
+    config: SimulationConfig,
+    seed: int,
+    split_index: int,
+    run_index: int,
+    existing: frozenset[str],
+    manifest: Manifest,
+) -> RunOutcome:
+    """Run ``run_index`` of a split, a pure function of (world, config, seed, split, index):
+    the expert's drive and, if accepted, the encoded samples not in ``existing``. ``world``:
+    ``world_and_plan``'s tuple; ``split_index``: 0 train, 1 test. Runs in a worker or here."""
+    report = SimulationReport()
+    rng = np.random.default_rng([seed, split_index, run_index])
+    run = expert_run(*world, config, rng, report)
+    if run is None:
+        return RunOutcome(run_index, report, 0.0, ())
+    report.runs_accepted = 1
+    duration = (len(run.states) - 1) * config.expert.dt
+    report.driving_s = duration
+    lidar = Lidar(config.lidar)
+    files = tuple(
+        encode_sample(manifest, sample, truth)
+        for sample, truth in run_samples(world[0], lidar, run, run_index, config, existing, report)
+    )
+    report.samples_written = len(files)
+    return RunOutcome(run_index, report, duration, files)
+
+
+def _sample_id(world_seed_: int, run_index: int, step: int) -> str:
+    return f"w{world_seed_:07d}-r{run_index:05d}-s{step:05d}"
+
+
+def _inner_bounds(world: World) -> tuple[np.ndarray, np.ndarray]:
+    x0, x1, y0, y1 = world.extent
+    return np.array([x0, y0]), np.array([x1, y1])
