@@ -154,6 +154,13 @@ class Fanout:
         self._outstanding.append(task)
         return task
 
+    def share(self, value: Any) -> Task:
+        """``value`` as a task argument sent to the workers once (Ray's object store), not once
+        per task (a costmapper, a dataset)."""
+        if self._remote is None:
+            return Task(None, value=value, done=True)
+        return Task(None, ref=self._ray.put(value))
+
     def result(self, task: Task) -> Any:
         """The task's value (computed now on the sequential path; the task's own exception,
         e.g. a ValueError, is raised here)."""

@@ -50,6 +50,11 @@ class DemoRequest:
     """The plan (``riskmap.experiments.pipeline.PLANS``): tiny (a minute) or demo."""
     out: Path = Path("runs/demo")
     """The pipeline folder (rerunning into it resumes)."""
+    workers: int = 1
+    """Worker processes (an integer >= 1) for simulate's runs, evaluate's batches and the
+    drives; 1 runs without Ray, N > 1 on one local Ray runtime (``riskmap[ray]``)."""
+    ray_address: str | None = None
+    """Join this Ray cluster (``host:port`` or ``auto``) instead of a local runtime."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,11 @@ class ReproduceRequest:
     """The plan (``riskmap.experiments.pipeline.PLANS``): paper."""
     out: Path = Path("runs/paper")
     """The pipeline folder (rerunning into it resumes)."""
+    workers: int = 1
+    """Worker processes (an integer >= 1) for simulate's runs, evaluate's batches and the
+    drives; 1 runs without Ray, N > 1 on one local Ray runtime (``riskmap[ray]``)."""
+    ray_address: str | None = None
+    """Join this Ray cluster (``host:port`` or ``auto``) instead of a local runtime."""
 
 
 def add_commands(commands: Any) -> None:
@@ -161,7 +171,10 @@ def run_demo(request: DemoRequest | ReproduceRequest) -> int:
 
             return Path(write_report(root))
 
-    page = run_pipeline(PLANS[request.preset], Path(request.out), Edge())
+    from riskmap.parallel import FanoutConfig
+
+    fanout = FanoutConfig(request.workers, request.ray_address)
+    page = run_pipeline(PLANS[request.preset], Path(request.out), Edge(), fanout)
     print(f"\ndone: open {page}")
     return 0
 

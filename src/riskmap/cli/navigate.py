@@ -39,6 +39,7 @@ examples:
   riskmap navigate --run runs/r0 --nu 0.9 --course-seed 1 --preset demo
   riskmap navigate --method oracle --out nav/ --preset tiny --mppi.num_samples 1024
   riskmap navigate --method zero --out nav/ --preset tiny --safety.footprint_m 0.8
+  riskmap navigate --method oracle --out nav/ --preset tiny --course-seeds 1 3 5 7 --workers 2
 """
 
 
@@ -64,6 +65,7 @@ def navigate_parser(preset: str) -> Any:
     import riskmap.costmaps.registry as registry
     from riskmap.cli.config import add_dataclass, config_parser
     from riskmap.eval.navigation import NavigationConfig
+    from riskmap.parallel import FanoutConfig
 
     parser = config_parser("riskmap navigate", NAV_HELP + ".", NAV_EPILOG)
     parser.add_argument("--run", type=str | None, default=None, help="a run folder (learned)")
@@ -102,15 +104,31 @@ def navigate_parser(preset: str) -> Any:
         action="store_true",
         help="also log the summary into RUN/tensorboard/navigate (needs --run)",
     )
+    parser.add_argument(
+        "--course_seeds",
+        type=list[int] | None,
+        default=None,
+        help="alias --course-seeds: drive these courses (world seeds, odd and unused by "
+        "training) instead of --course-seed, one result file each, spread over --workers",
+    )
     add_dataclass(parser, NavigationConfig, None, default=NavigationConfig.from_preset(preset))
+    add_dataclass(parser, FanoutConfig, None)  # --workers N, --ray-address ADDR
     return parser
 
 
 def parse_navigate(argv: list[str]) -> tuple[Any, bool]:
     """(``NavigateRequest`` with its ``NavigationConfig``, whether to skip the figure)."""
+    request, no_figure, _, _ = parse_navigate_drives(argv)
+    return request, no_figure
+
+
+def parse_navigate_drives(argv: list[str]) -> tuple[Any, bool, list[int] | None, Any]:
+    """(``NavigateRequest``, whether to skip the figure, the ``--course-seeds`` or None, the
+    ``FanoutConfig`` of ``--workers`` and ``--ray-address``)."""
     from riskmap.cli.config import LegacyFlag, build_dataclass, translate_legacy
     from riskmap.eval.navigation import NavigationConfig
     from riskmap.experiments.navigation import NavigateRequest
+    from riskmap.parallel import FanoutConfig
 
     translated, legacy = translate_legacy(
         "riskmap navigate", argv, (LegacyFlag("--preset", "preset"),)
@@ -133,7 +151,8 @@ def parse_navigate(argv: list[str]) -> tuple[Any, bool]:
         force=bool(values.force),
         config=build_dataclass(NavigationConfig, values),
     )
-    return request, bool(values.no_figure)
+    seeds = None if values.course_seeds is None else list(values.course_seeds)
+    return request, bool(values.no_figure), seeds, build_dataclass(FanoutConfig, values)
 
 
 def _navigate(args: argparse.Namespace) -> int:
@@ -141,11 +160,25 @@ def _navigate(args: argparse.Namespace) -> int:
 
     if any(a in ("-h", "--help") for a in args.argv):  # help needs no valid preset
         navigate_parser(DEFAULT_PRESET).parse_args(["--help"])
-    request, no_figure = parse_navigate(list(args.argv))
+    request, no_figure, seeds, fanout = parse_navigate_drives(list(args.argv))
     tensorboard = "--tensorboard" in args.argv  # parsed (and so valid) by navigate_parser
     if tensorboard and request.run is None:
         raise ValueError("--tensorboard logs into a run's folder: give --run RUN")
+    if seeds is not None or fanout.uses_ray:
+        from riskmap.experiments.navigation import navigate_courses
+
+        drives = navigate_courses(request, seeds or [request.course_seed], fanout)
+        summaries = [_finish(d, request, no_figure, tensorboard) for d in drives]
+        print(json.dumps(summaries if seeds is not None else summaries[0], indent=2))
+        return 0
     drive = navigate_course(request, progress=_Bar())
+    print(json.dumps(_finish(drive, request, no_figure, tensorboard), indent=2))
+    return 0
+
+
+def _finish(drive: Any, request: Any, no_figure: bool, tensorboard: bool) -> dict[str, Any]:
+    """A drive's summary, after its figure and TensorBoard record (drawn here, not in a
+    worker)."""
     summary = dict(drive.summary)
     if not no_figure:
         from riskmap.report.navigation import plot_navigation
@@ -156,8 +189,7 @@ def _navigate(args: argparse.Namespace) -> int:
         from riskmap.irl.tensorboard_log import log_summary
 
         summary["tensorboard"] = str(log_summary(request.run, "navigate", drive.summary))
-    print(json.dumps(summary, indent=2))
-    return 0
+    return summary
 
 
 class _Bar:

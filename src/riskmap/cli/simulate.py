@@ -43,6 +43,7 @@ examples:
   riskmap simulate --out data/val --preset demo --split test --seed 1 --driving-s 20
   riskmap simulate --out data/t --preset tiny --expert.cruise_speed 4 --runs_per_world 2
   riskmap simulate --out data/t --preset tiny --world novel --split test   # rubble
+  riskmap simulate --out data/train --preset demo --workers 2   # runs on a local Ray runtime
 """
 
 
@@ -56,6 +57,7 @@ def add_simulate_command(commands: Any) -> None:
 def simulate_parser(preset: str) -> Any:
     """The jsonargparse parser of ``riskmap simulate``, its defaults those of ``preset``."""
     from riskmap.experiments.generate import SPLITS, SimulationConfig
+    from riskmap.parallel import FanoutConfig
 
     parser = config_parser("riskmap simulate", HELP + ".", EPILOG)
     parser.add_argument("--out", type=str | None, default=None, help="the split's folder")
@@ -84,12 +86,14 @@ def simulate_parser(preset: str) -> Any:
         "preset's); e.g. a small validation split: --split test --seed 1 --driving-s 30",
     )
     add_dataclass(parser, SimulationConfig, None, default=SimulationConfig.from_preset(preset))
+    add_dataclass(parser, FanoutConfig, None)  # --workers N, --ray-address ADDR
     return parser
 
 
 def parse_simulate(argv: Sequence[str]) -> tuple[Any, argparse.Namespace]:
     """(``SimulationConfig``, the command's other settings) from ``riskmap simulate`` argv."""
     from riskmap.experiments.generate import SimulationConfig
+    from riskmap.parallel import FanoutConfig
 
     translated, legacy = translate_legacy("riskmap simulate", argv, LEGACY)
     parser = simulate_parser(str(legacy.get("--preset", DEFAULT_PRESET)))
@@ -104,6 +108,7 @@ def parse_simulate(argv: Sequence[str]) -> tuple[Any, argparse.Namespace]:
         split=values.split,
         world=values.variant,
         driving_s=values.split_driving_s,
+        fanout=build_dataclass(FanoutConfig, values),
     )
     return build_dataclass(SimulationConfig, values), settings
 
@@ -136,6 +141,7 @@ def _simulate(args: argparse.Namespace) -> int:
             variant=run.world,
             progress=advance,
             config=config,
+            fanout=run.fanout,
         )
     finally:
         for bar in bars:

@@ -44,6 +44,7 @@ from riskmap.eval.statistics import (
 from riskmap.irl.trainer import local_problems
 from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
+from riskmap.parallel import Fanout
 
 EVALUATION_FORMAT = 1
 """Version of the evaluation JSON layout (``EvaluationResult.to_json``)."""
@@ -136,6 +137,7 @@ def evaluate(
     seed: int = 0,
     on_costmaps: CostmapSink | None = None,
     truth_border: int = TRUTH_BORDER_CELLS,
+    pool: Fanout | None = None,
 ) -> EvaluationResult:
     """MHD [m] between the expert and the lowest-cost MPPI sample on each sample's costmap.
 
@@ -150,6 +152,8 @@ def evaluate(
     on_costmaps: called per batch with (the batch's samples, the evaluated costmaps [B, nx, ny],
     each member's costmap [B, E, nx, ny] for a ``LearnedCostmapper``, else None); e.g. to save them.
     truth_border: cells left out on each side by the truth metrics (if ``dataset.with_truth``).
+    pool: where the batches run (``riskmap.parallel.Fanout``; default here, in order), each an
+    ``evaluate_batch``; the rows are the same for any pool.
     """
     check_nu(nu)
     if batch_size < 1:
@@ -168,37 +172,23 @@ def evaluate(
         )
     horizon = dataset.manifest.horizon_steps
     config = (mppi_config or MPPIConfig.irl()).with_(horizon=horizon)
-    solver = MPPI(config, seed=seed)
     start = time.perf_counter()
     rows: list[dict[str, Any]] = []
-    for j, first in enumerate(range(0, len(dataset), batch_size)):
-        batch = [dataset[i] for i in range(first, min(first + batch_size, len(dataset)))]
-        features = torch.stack([torch.as_tensor(s.features) for s in batch])  # [B, C, nx, ny]
-        truth = (
-            torch.stack([torch.as_tensor(s.truth_cost) for s in batch])  # [B, nx, ny]
-            if dataset.with_truth
-            else None
-        )
-        mapper = costmapper.with_truth(truth) if truth is not None else costmapper
-        costmaps = mapper.costmap(features, nu)  # [B, nx, ny]
+    n = len(dataset)
+    batches = [tuple(range(f, min(f + batch_size, n))) for f in range(0, n, batch_size)]
+    run = pool if pool is not None else Fanout()
+    shared_mapper, shared_data = run.share(costmapper), run.share(dataset)
+    keep = on_costmaps is not None
+    tasks = [
+        run.submit(evaluate_batch, shared_mapper, shared_data, indices, nu, config,
+                   seed * BATCH_SEED_STRIDE + j, truth_border, keep)
+        for j, indices in enumerate(batches)
+    ]  # fmt: skip
+    for indices, task in zip(batches, tasks, strict=True):
+        batch_rows, costmaps, members = run.result(task)
         if on_costmaps is not None:
-            members = (
-                costmapper.members(features)  # [B, E, nx, ny]
-                if isinstance(costmapper, LearnedCostmapper)
-                else None
-            )
-            on_costmaps(batch, costmaps, members)
-        grid, x0, goal, expert = local_problems(batch)
-        solution = solver.solve(x0, goal, costmaps, grid, seed=seed * BATCH_SEED_STRIDE + j)
-        best = solution.best_trajectory  # [B, T, 5]
-        for b, sample in enumerate(batch):
-            mhd = modified_hausdorff(best[b], expert[b])
-            row: dict[str, Any] = {"sample_id": sample.sample_id, "mhd_m": mhd}
-            if truth is not None:
-                cost, lethal = costmaps[b].numpy(), np.asarray(sample.truth_lethal)
-                row["spearman"] = truth_spearman(cost, truth[b].numpy(), lethal, truth_border)
-                row["auroc_lethal"] = truth_auroc_lethal(cost, lethal, truth_border)
-            rows.append(row)
+            on_costmaps([dataset[i] for i in indices], costmaps, members)
+        rows += batch_rows
     seconds = time.perf_counter() - start
     values = np.array([row["mhd_m"] for row in rows], dtype=np.float64)
     interval = bootstrap_mean_ci(values)
@@ -226,6 +216,48 @@ def evaluate(
         ci95_m=(interval.low, interval.high),
         truth=_truth_summary(rows, truth_border) if dataset.with_truth else None,
     )
+
+
+def evaluate_batch(
+    costmapper: Costmapper,
+    dataset: DrivingDataset,
+    indices: Sequence[int],
+    nu: float,
+    config: MPPIConfig,
+    seed: int,
+    truth_border: int = TRUTH_BORDER_CELLS,
+    keep_costmaps: bool = False,
+) -> tuple[list[dict[str, Any]], torch.Tensor | None, torch.Tensor | None]:
+    """One batch of ``evaluate``, a pure function (it runs in a worker or here): the rows
+    (``sample_id``, ``mhd_m`` and, where ``dataset`` carries truth, ``spearman`` and
+    ``auroc_lethal``) of the samples at ``indices``, their plans solved with ``seed``; and, if
+    ``keep_costmaps``, the costmaps [B, nx, ny] and each member's [B, E, nx, ny] (a
+    ``LearnedCostmapper``; else None)."""
+    batch = [dataset[i] for i in indices]
+    features = torch.stack([torch.as_tensor(s.features) for s in batch])  # [B, C, nx, ny]
+    truth = (
+        torch.stack([torch.as_tensor(s.truth_cost) for s in batch])  # [B, nx, ny]
+        if dataset.with_truth
+        else None
+    )
+    mapper = costmapper.with_truth(truth) if truth is not None else costmapper
+    costmaps = mapper.costmap(features, nu)  # [B, nx, ny]
+    members = None
+    if keep_costmaps and isinstance(costmapper, LearnedCostmapper):
+        members = costmapper.members(features)  # [B, E, nx, ny]
+    grid, x0, goal, expert = local_problems(batch)
+    solution = MPPI(config, seed=seed).solve(x0, goal, costmaps, grid, seed=seed)
+    best = solution.best_trajectory  # [B, T, 5]
+    rows: list[dict[str, Any]] = []
+    for b, sample in enumerate(batch):
+        mhd = modified_hausdorff(best[b], expert[b])
+        row: dict[str, Any] = {"sample_id": sample.sample_id, "mhd_m": mhd}
+        if truth is not None:
+            cost, lethal = costmaps[b].numpy(), np.asarray(sample.truth_lethal)
+            row["spearman"] = truth_spearman(cost, truth[b].numpy(), lethal, truth_border)
+            row["auroc_lethal"] = truth_auroc_lethal(cost, lethal, truth_border)
+        rows.append(row)
+    return rows, (costmaps if keep_costmaps else None), members
 
 
 def _truth_summary(rows: Sequence[dict[str, Any]], border: int) -> dict[str, Any]:

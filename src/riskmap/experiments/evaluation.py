@@ -19,6 +19,7 @@ from typing import Any
 
 from riskmap.io import check_same_settings, write_text_atomic
 from riskmap.mppi.config import MPPIConfig
+from riskmap.parallel import Fanout, FanoutConfig
 
 DEFAULT_ALGO = "maxent_mppi"
 """A run's ``algo`` when its config names none: ours (MaxEnt IRL with MPPI)."""
@@ -57,6 +58,11 @@ class EvaluateRequest:
     tensorboard: bool = False
     """Also log the summary into the run's TensorBoard folder, ``RUN/tensorboard/evaluate``
     (a method with a run only)."""
+    workers: int = 1
+    """Worker processes the MPPI batches are spread over (an integer >= 1); 1 runs without
+    Ray, N > 1 on a local Ray runtime (``riskmap[ray]``); the JSON is the same."""
+    ray_address: str | None = None
+    """Join this Ray cluster (``host:port`` or ``auto``) instead of a local runtime."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +90,7 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
     from riskmap.eval.offline import evaluate
 
     torch.set_num_threads(min(os.cpu_count() or 1, EVAL_THREADS))
+    fanout = FanoutConfig(request.workers, request.ray_address)
     check_flag_nu(request.nu, check_nu)
     out_dir = _output_folder(request)
     if request.tensorboard and request.run is None:
@@ -127,15 +134,17 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
         "pass --out ANOTHER_FOLDER to keep both, or remove the file to replace it",
     )
     sink = _costmap_writer(costmaps_dir, test) if costmaps_dir is not None else None
-    result = evaluate(
-        costmapper,
-        test,
-        request.nu,
-        mppi_config=mppi,
-        batch_size=request.batch_size,
-        seed=request.seed,
-        on_costmaps=sink,
-    )
+    with Fanout(fanout) as pool:
+        result = evaluate(
+            costmapper,
+            test,
+            request.nu,
+            mppi_config=mppi,
+            batch_size=request.batch_size,
+            seed=request.seed,
+            on_costmaps=sink,
+            pool=pool,
+        )
     data = result.to_json()
     if method.uses_nu:  # an ensemble, where the split has truth: does the spread follow the data?
         from riskmap.eval.uncertainty import split_uncertainty

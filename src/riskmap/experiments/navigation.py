@@ -16,9 +16,12 @@ import json
 import os
 import re
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
+
+from riskmap.parallel import Fanout, FanoutConfig
 
 """What ``navigate --method`` accepts."""
 DEFAULT_COURSE_SEED = 1
@@ -175,6 +178,30 @@ def navigate_course(
     return NavigationRun(path, result, world, site, summary)
 
 
+def navigate_courses(
+    request: NavigateRequest, course_seeds: Sequence[int], fanout: FanoutConfig | None = None
+) -> list[NavigationRun]:
+    """``navigate_course`` for ``request`` on each of ``course_seeds``, in that order, spread
+    over ``fanout``'s workers (``--workers``, ``--ray-address``; default one at a time here).
+    Each drive writes its own result file atomically, so the files are those of drives one
+    after another; every course seed is checked (odd, unused by training) before any drive."""
+    from dataclasses import replace
+
+    if not course_seeds:
+        raise ValueError("--course-seeds must name at least one course seed")
+    if len(set(course_seeds)) != len(course_seeds):
+        raise ValueError(f"--course-seeds must not repeat a seed, got {list(course_seeds)}")
+    run = Path(request.run) if request.run is not None else None
+    for seed in course_seeds:
+        if not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"--course-seeds must be integers >= 0, got {seed!r}")
+        if run is None or run.is_dir():  # a missing run is named by navigate_course
+            _check_course_seed(seed, _train_folder(request, run), request.force)
+    requests = [replace(request, course_seed=seed) for seed in course_seeds]
+    with Fanout(fanout or FanoutConfig()) as pool:
+        return list(pool.map(navigate_course, requests))
+
+
 def _output_folder(request: NavigateRequest, run: Path | None) -> Path:
     """The output folder, checked writable now (it is created only when the result is written)."""
     if request.out is not None:
@@ -303,5 +330,6 @@ __all__ = [
     "NavigationProgress",
     "NavigationRun",
     "navigate_course",
+    "navigate_courses",
     "training_world_seeds",
 ]

@@ -15,11 +15,12 @@ What lies above this stage (the dataset summary and the report draw figures) com
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
 from riskmap.experiments.layout import ExperimentLayout, run_name
+from riskmap.parallel import Fanout, FanoutConfig
 
 NAV_NUS: tuple[float, ...] = (-0.9, 0.0, 0.9)
 """Risk levels the learned costmap drives the courses at in the demo (the paper's Table III)."""
@@ -125,6 +126,9 @@ class Step:
     """The library call that does it."""
     done: Path | None = None
     """A file whose existence means the step is done and is kept (navigation results)."""
+    independent: bool = False
+    """The step shares nothing with its independent neighbours (a closed-loop drive writing its
+    own result file), so a run of such steps may go to the workers at once."""
 
 
 class PipelineEdge(Protocol):
@@ -143,8 +147,11 @@ class PipelineEdge(Protocol):
         """Write the HTML report of the experiment folder; returns its path."""
 
 
-def plan_steps(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> list[Step]:
-    """Every step of the experiment, in order."""
+def plan_steps(
+    plan: PipelinePlan, out: Path, edge: PipelineEdge, fanout: FanoutConfig | None = None
+) -> list[Step]:
+    """Every step of the experiment, in order; ``fanout`` (``--workers``, ``--ray-address``)
+    spreads simulate's runs and evaluate's batches (the drives: ``run_pipeline``)."""
     from riskmap.costmaps.networks import CostmapNetConfig
     from riskmap.experiments.evaluation import EvaluateRequest, evaluate_method
     from riskmap.experiments.generate import simulate_split
@@ -154,21 +161,23 @@ def plan_steps(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> list[Step]:
 
     at = ExperimentLayout(out)
     data = plan.data_preset
+    fan = fanout or FanoutConfig()
+    flags = fanout_flags(fan)
     steps = [
         Step(
-            ("simulate", "--out", str(at.train), "--preset", data),
-            lambda: simulate_split(at.train, data, "train"),
+            ("simulate", "--out", str(at.train), "--preset", data, *flags),
+            lambda: simulate_split(at.train, data, "train", fanout=fan),
         ),
         Step(
-            ("simulate", "--out", str(at.test), "--preset", data, "--split", "test"),
-            lambda: simulate_split(at.test, data, "test"),
+            ("simulate", "--out", str(at.test), "--preset", data, "--split", "test", *flags),
+            lambda: simulate_split(at.test, data, "test", fanout=fan),
         ),
         Step(
             (
                 *("simulate", "--out", str(at.val), "--preset", data, "--split", "test"),
-                *("--seed", str(VAL_SEED), "--driving-s", f"{plan.val_driving_s:g}"),
+                *("--seed", str(VAL_SEED), "--driving-s", f"{plan.val_driving_s:g}", *flags),
             ),
-            lambda: simulate_split(at.val, data, "test", VAL_SEED, plan.val_driving_s),
+            lambda: simulate_split(at.val, data, "test", VAL_SEED, plan.val_driving_s, fanout=fan),
         ),
         Step(("dataset", "stats", str(at.train)), lambda: edge.dataset_stats(at.train)),
     ]
@@ -202,7 +211,8 @@ def plan_steps(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> list[Step]:
     steps.append(train(plan.vi_model, 0, plan.vi_epochs, "vi", vi_run))
 
     def evaluate(argv: list[str], request: EvaluateRequest) -> Step:
-        return Step(tuple(argv), lambda: evaluate_method(request))
+        spread = replace(request, workers=fan.workers, ray_address=fan.ray_address)
+        return Step((*argv, *flags), lambda: evaluate_method(spread))
 
     for _, _, run in learned:
         argv = ["evaluate", "--run", str(run), "--data", str(at.test)]
@@ -248,7 +258,7 @@ def _navigation_steps(plan: PipelinePlan, at: ExperimentLayout) -> list[Step]:
     def drive(argv: list[str], request: NavigateRequest) -> Step:
         method = request.method or "learned"
         done = at.navigation / result_filename(method, request.nu, request.course_seed)
-        return Step(tuple(argv), lambda: navigate_course(request), done)
+        return Step(tuple(argv), lambda: navigate_course(request), done, independent=True)
 
     for course in plan.course_seeds:
         common = ["--preset", plan.nav_preset, "--course-seed", str(course), "--seed", "0"]
@@ -283,8 +293,6 @@ def _navigation_steps(plan: PipelinePlan, at: ExperimentLayout) -> list[Step]:
 
 
 def _with(request: Any, **changes: Any) -> Any:
-    from dataclasses import replace
-
     return replace(request, **changes)
 
 
@@ -303,9 +311,18 @@ class _Quiet:
         return ExperimentLayout(root).report_page
 
 
-def pipeline_steps(plan: PipelinePlan, out: Path) -> list[list[str]]:
+def pipeline_steps(
+    plan: PipelinePlan, out: Path, fanout: FanoutConfig | None = None
+) -> list[list[str]]:
     """Every step's `riskmap` command, in order (argv lists without ``riskmap``)."""
-    return [list(step.argv) for step in plan_steps(plan, out, _Quiet())]
+    return [list(step.argv) for step in plan_steps(plan, out, _Quiet(), fanout)]
+
+
+def fanout_flags(fanout: FanoutConfig) -> tuple[str, ...]:
+    """The ``--workers`` / ``--ray-address`` flags of ``fanout`` (none for the default)."""
+    flags = ("--workers", str(fanout.workers)) if fanout.workers != 1 else ()
+    address = ("--ray-address", fanout.ray_address) if fanout.ray_address is not None else ()
+    return (*flags, *address)
 
 
 def navigation_result_path(step: list[str]) -> Path | None:
@@ -322,15 +339,39 @@ def navigation_result_path(step: list[str]) -> Path | None:
     return Path(value("--out", "")) / result_filename(method, nu, int(value("--course-seed", "1")))
 
 
-def run_pipeline(plan: PipelinePlan, out: Path, edge: PipelineEdge) -> Path:
+def run_pipeline(
+    plan: PipelinePlan, out: Path, edge: PipelineEdge, fanout: FanoutConfig | None = None
+) -> Path:
     """Run ``plan_steps`` in order (a failing step raises: ValueError names what to change);
-    returns the report's path."""
-    for step in plan_steps(plan, out, edge):
-        kept = step.done is not None and step.done.exists()
-        edge.announce(step, kept)
-        if not kept:
-            step.call()
+    returns the report's path. ``fanout``: one Ray runtime for the whole pipeline (started
+    before any step, so a refused address writes nothing); simulate and evaluate spread their
+    runs and batches over it, and each stretch of independent steps (the drives) goes to the
+    workers at once, announced and finished in order."""
+    fan = fanout or FanoutConfig()
+    with Fanout(fan) as pool:
+        steps = plan_steps(plan, out, edge, fan)
+        index = 0
+        while index < len(steps):
+            stretch = [steps[index]]
+            while stretch[-1].independent and index + len(stretch) < len(steps):
+                if not steps[index + len(stretch)].independent:
+                    break
+                stretch.append(steps[index + len(stretch)])
+            index += len(stretch)
+            todo = [s for s in stretch if not (s.done is not None and s.done.exists())]
+            tasks = {id(s): pool.submit(_call, s.call) for s in todo} if len(todo) > 1 else {}
+            for step in stretch:
+                edge.announce(step, step not in todo)
+                if id(step) in tasks:
+                    pool.result(tasks[id(step)])
+                elif step in todo:
+                    step.call()
     return ExperimentLayout(out).report_page
+
+
+def _call(call: Callable[[], Any]) -> None:
+    """Run a step's call (in a worker); its result stays there."""
+    call()
 
 
 __all__ = [
