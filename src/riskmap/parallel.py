@@ -174,6 +174,9 @@ class Fanout:
         try:
             value = self._ray.get(task.ref)
         except self._ray.exceptions.RayTaskError as error:
+            cause = getattr(error, "cause", None)
+            if isinstance(cause, ValueError | OSError):  # bad input: the worker's own message
+                raise cause from None
             raise error.as_instanceof_cause() from None
         if task in self._outstanding:
             self._outstanding.remove(task)

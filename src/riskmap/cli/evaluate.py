@@ -105,12 +105,20 @@ def evaluate_parser() -> Any:
         action="store_true",
         help="also log the summary into RUN/tensorboard/evaluate (needs --run)",
     )
+    parser.add_argument(
+        "--data",
+        type=str,
+        nargs="+",
+        required=True,
+        help="the test split folder, or several: shards of one test split (they must agree on "
+        "features and settings)",
+    )
     parser.add_class_arguments(
         EvaluateRequest,
         nested_key=None,
         fail_untyped=True,
         sub_configs=True,
-        skip={"method", "nu", "truth_metrics", "tensorboard"},
+        skip={"data", "method", "nu", "truth_metrics", "tensorboard"},
     )
     return parser
 
@@ -122,6 +130,8 @@ def parse_evaluate(argv: Sequence[str]) -> Any:
     translated, _ = translate_legacy("riskmap evaluate", argv, EVALUATE_LEGACY)
     parser = evaluate_parser()
     values = parser.instantiate(parser.parse_args(translated))
+    data = [values.data] if isinstance(values.data, str | Path) else list(values.data)
+    values.data = Path(data[0]) if len(data) == 1 else tuple(Path(d) for d in data)
     return build_dataclass(EvaluateRequest, values)
 
 

@@ -106,7 +106,8 @@ def navigate_parser(preset: str) -> Any:
     )
     parser.add_argument(
         "--course_seeds",
-        type=list[int] | None,
+        type=int,
+        nargs="+",
         default=None,
         help="alias --course-seeds: drive these courses (world seeds, odd and unused by "
         "training) instead of --course-seed, one result file each, spread over --workers",

@@ -78,7 +78,7 @@ def train_parser() -> Any:
 
     parser = config_parser("riskmap train", HELP + ".", EPILOG)
     docs = _field_docs(TrainRunConfig)
-    parser.add_argument("--data", type=str | None, default=None, help=docs["data"])
+    parser.add_argument("--data", type=str, nargs="+", default=None, help=docs["data"])
     parser.add_argument("--val_data", type=str | None, default=None, help=docs["val_data"])
     parser.add_argument("--out", type=str | None, default=None, help="the run's folder (required)")
     parser.add_argument(
@@ -109,8 +109,9 @@ def parse_train(argv: Sequence[str]) -> tuple[Any, Path, bool]:
     if parsed.out is None:
         parser.error("--out is required (the run's folder)")
     values = parser.instantiate(parsed)
+    data = [values.data] if isinstance(values.data, str) else list(values.data)
     config = TrainRunConfig(
-        data=Path(values.data),
+        data=Path(data[0]) if len(data) == 1 else tuple(Path(d) for d in data),
         val_data=None if values.val_data is None else Path(values.val_data),
         train=build_dataclass(TrainConfig, values),
     )

@@ -75,10 +75,12 @@ class RunFolder:
         return loaded if isinstance(loaded, dict) else None
 
     def training_split(self) -> Path | None:
-        """The training split config.yaml names (``data``), or None. The folder may no longer
-        exist; callers check."""
+        """The training split config.yaml names (``data``; of shards, the first), or None. The
+        folder may no longer exist; callers check."""
         loaded = self.read_config()
         named = loaded.get("data") if loaded is not None else None
+        if isinstance(named, list):  # shards (riskmap.data.shards)
+            named = named[0] if named else None
         return Path(str(named)) if named else None
 
     def train_settings(self) -> dict[str, Any]:

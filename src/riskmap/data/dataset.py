@@ -23,13 +23,17 @@ from riskmap.data.format import (
 )
 from riskmap.data.item import DrivingItem, SampleInfo, as_item
 from riskmap.data.normalization import NormalizationStats
+from riskmap.data.shards import check_shards, sample_roots, shard_roots
 from riskmap.data.validate import expert_off_map
 
 
 class DrivingDataset(Dataset[DrivingItem]):
     """The samples of one split folder (see ``riskmap.data.format``), sorted by id.
 
-    root: the split folder; ValueError if it or its manifest is missing or damaged.
+    root: the split folder; ValueError if it or its manifest is missing or damaged. Or several
+    folders, shards of one dataset (``riskmap.data.shards``): their manifests must agree (else
+    ValueError naming the field), their ids are read as one sorted list, and their statistics
+    are computed over all their samples (what one folder holding them all would hold).
     normalize: standardize the features with ``stats`` (default True); False gives them raw.
     stats: the statistics to standardize with; default: the folder's own ``normalization.json``
     (training split). For a test split pass the training split's
@@ -56,14 +60,21 @@ class DrivingDataset(Dataset[DrivingItem]):
 
     def __init__(
         self,
-        root: str | Path,
+        root: str | Path | Sequence[str | Path],
         normalize: bool = True,
         stats: NormalizationStats | None = None,
         with_truth: bool = False,
     ) -> None:
-        self.root = Path(root)
-        self.manifest: Manifest = read_manifest(self.root)
-        self.sample_ids: list[str] = list_sample_ids(self.root)
+        self.roots: tuple[Path, ...] = shard_roots(root)
+        """The folder, or the shards (``riskmap.data.shards``: they must agree)."""
+        self.root = self.roots[0]
+        self.manifests: list[Manifest] = (
+            check_shards(self.roots) if len(self.roots) > 1 else [read_manifest(self.root)]
+        )
+        self.manifest: Manifest = self.manifests[0]
+        ids = [list_sample_ids(r) for r in self.roots]
+        self._where = sample_roots(self.roots, ids) if len(self.roots) > 1 else None
+        self.sample_ids: list[str] = sorted(self._where) if self._where is not None else ids[0]
         self.with_truth = with_truth
         self.stats: NormalizationStats | None = None
         if normalize:
@@ -74,7 +85,13 @@ class DrivingDataset(Dataset[DrivingItem]):
                     f"{str(self.root)!r} has {self.manifest.feature_names}"
                 )
 
+    def folder_of(self, sample_id: str) -> Path:
+        """The folder (shard) holding ``sample_id``."""
+        return self.root if self._where is None else self._where[sample_id]
+
     def _own_stats(self) -> NormalizationStats:
+        if len(self.roots) > 1:
+            return self._shard_stats()
         path = self.root / NORMALIZATION_FILE
         if not path.is_file():
             hint = (
@@ -93,12 +110,39 @@ class DrivingDataset(Dataset[DrivingItem]):
             )
         return stats
 
+    def _shard_stats(self) -> NormalizationStats:
+        """The statistics over every shard's samples, computed as ``DatasetWriter.finalize``
+        would over one folder holding them all (each shard must be finalized: its border and
+        clip are used, and must agree)."""
+        own = [NormalizationStats.load(r / NORMALIZATION_FILE) for r in self._finalized()]
+        settings = {(s.border_cells, s.clip) for s in own}
+        if len(settings) > 1:
+            raise ValueError(
+                f"--data shards normalize with different (border_cells, clip) {sorted(settings)}"
+            )
+        border, clip = settings.pop()
+        features = (
+            load_sample(sample_path(self.folder_of(i), i)).features for i in self.sample_ids
+        )
+        return NormalizationStats.compute(features, self.manifest.feature_names, border, clip)
+
+    def _finalized(self) -> tuple[Path, ...]:
+        for root in self.roots:
+            if not (root / NORMALIZATION_FILE).is_file():
+                raise ValueError(
+                    f"normalize=True but shard {str(root)!r} has no {NORMALIZATION_FILE}; run "
+                    "DatasetWriter.finalize() on it (riskmap simulate and ingest do), or pass "
+                    "normalize=False"
+                )
+        return self.roots
+
     def __len__(self) -> int:
         return len(self.sample_ids)
 
     def __getitem__(self, index: int) -> DrivingItem:
         sample_id = self.sample_ids[index]
-        path = sample_path(self.root, sample_id)
+        folder = self.folder_of(sample_id)
+        path = sample_path(folder, sample_id)
         sample = load_sample(path)
         if sample.feature_names != self.manifest.feature_names:
             raise ValueError(
@@ -118,10 +162,10 @@ class DrivingDataset(Dataset[DrivingItem]):
             features = self.stats.apply(features)
         truth: dict[str, torch.Tensor] = {}
         if self.with_truth:
-            loaded = load_truth(truth_path(self.root, sample_id))
+            loaded = load_truth(truth_path(folder, sample_id))
             if loaded.cost.shape != sample.grid.shape:
                 raise ValueError(
-                    f"truth file {str(truth_path(self.root, sample_id))!r} is over "
+                    f"truth file {str(truth_path(folder, sample_id))!r} is over "
                     f"{loaded.cost.shape} cells; its sample's grid is {sample.grid.shape}"
                 )
             truth["truth_cost"] = torch.from_numpy(loaded.cost)
@@ -143,7 +187,7 @@ class DrivingDataset(Dataset[DrivingItem]):
     def infos(self) -> Iterator[SampleInfo]:
         """Each sample's small members (``load_sample_info``), in id order, without features."""
         for sample_id in self.sample_ids:
-            yield load_sample_info(sample_path(self.root, sample_id))
+            yield load_sample_info(sample_path(self.folder_of(sample_id), sample_id))
 
 
 STACKED_KEYS: tuple[str, ...] = (

@@ -19,7 +19,8 @@ SIMULATE_REPORT_FILE = "simulate_report.json"
 
 
 def data_fingerprint(dataset: DrivingDataset) -> str:
-    """sha256 (16 hex digits) of a split's manifest settings, split, features and sample ids."""
+    """sha256 (16 hex digits) of a split's manifest settings, split, features and sample ids
+    (for shards, every shard's settings too; one folder's fingerprint is as before)."""
     manifest = dataset.manifest
     identity = {
         "split": manifest.split,
@@ -28,6 +29,9 @@ def data_fingerprint(dataset: DrivingDataset) -> str:
         "horizon_steps": manifest.horizon_steps,
         "sample_ids": list(dataset.sample_ids),
     }
+    shards = getattr(dataset, "manifests", [manifest])
+    if len(shards) > 1:  # shards (riskmap.data.shards): every writer's settings count
+        identity["shard_settings"] = [m.settings for m in shards]
     text = json.dumps(identity, sort_keys=True)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 

@@ -190,13 +190,14 @@ def evaluate(
             on_costmaps([dataset[i] for i in indices], costmaps, members)
         rows += batch_rows
     seconds = time.perf_counter() - start
+    roots = getattr(dataset, "roots", (dataset.root,))  # one folder, or shards
     values = np.array([row["mhd_m"] for row in rows], dtype=np.float64)
     interval = bootstrap_mean_ci(values)
     settings = {
         "mppi": json.loads(json.dumps(asdict(config))),
         "batch_size": batch_size,
         "seed": seed,
-        "data": str(dataset.root),
+        "data": str(dataset.root) if len(roots) == 1 else [str(r) for r in roots],
         "data_split": dataset.manifest.split,
         "data_fingerprint": data_fingerprint(dataset),
         "feature_names": list(dataset.manifest.feature_names),

@@ -198,9 +198,10 @@ def split_uncertainty(
     net = getattr(costmapper, "net", None)
     if net is None or getattr(net, "num_members", 1) < 2:
         return None
-    dataset = DrivingDataset(Path(data), normalize=False, with_truth=True)
+    folders = tuple(data) if isinstance(data, tuple | list) else Path(data)  # shards, or one
+    dataset = DrivingDataset(folders, normalize=False, with_truth=True)
     if len(dataset) == 0 or not all(
-        truth_path(dataset.root, i).is_file() for i in dataset.sample_ids
+        truth_path(dataset.folder_of(i), i).is_file() for i in dataset.sample_ids
     ):
         return None
     return uncertainty_metrics(costmapper, dataset, border)

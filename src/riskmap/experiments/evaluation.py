@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from riskmap.data.shards import shard_roots
 from riskmap.io import check_same_settings, write_text_atomic
 from riskmap.mppi.config import MPPIConfig
 from riskmap.parallel import Fanout, FanoutConfig
@@ -31,8 +32,9 @@ EVAL_THREADS = 2
 class EvaluateRequest:
     """One ``riskmap evaluate``: which method, on which test split, with which solve."""
 
-    data: Path
-    """The test split folder."""
+    data: Path | tuple[Path, ...]
+    """The test split folder, or several: shards of one test split (``riskmap.data.shards``;
+    they must agree on features and settings)."""
     method: str = "learned"
     """A method of the registry (``riskmap.costmaps.registry.names()``)."""
     run: Path | None = None
@@ -95,8 +97,9 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
     out_dir = _output_folder(request)
     if request.tensorboard and request.run is None:
         raise ValueError("--tensorboard logs into a run's folder: give --run RUN")
-    truth = has_truth(Path(request.data))
-    test = _open_test(Path(request.data), with_truth=truth)
+    roots = shard_roots(request.data)  # one folder, or shards (riskmap.data.shards)
+    truth = all(has_truth(root) for root in roots)
+    test = _open_test(roots, with_truth=truth)
     if test.manifest.split != "test":
         raise ValueError(
             f"--data {request.data} is a {test.manifest.split!r} split (its manifest.json says "
@@ -149,7 +152,7 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
     if method.uses_nu:  # an ensemble, where the split has truth: does the spread follow the data?
         from riskmap.eval.uncertainty import split_uncertainty
 
-        uncertainty = split_uncertainty(costmapper, Path(request.data))
+        uncertainty = split_uncertainty(costmapper, roots if len(roots) > 1 else roots[0])
         if uncertainty is not None:
             data["uncertainty"] = uncertainty
     data["settings"] = data["settings"] | extra | {"model": extra.get("model", request.method)}
@@ -164,7 +167,7 @@ def evaluate_method(request: EvaluateRequest) -> EvaluationRun:
     if request.method == "learned" and truth:  # the report's costmap figures of this run
         from riskmap.eval.scene import write_offline_scene
 
-        write_offline_scene(Path(str(request.run)), Path(request.data), mppi)
+        write_offline_scene(Path(str(request.run)), roots[0], mppi)  # drawn from shard 1
     return EvaluationRun(path, data)
 
 
@@ -229,14 +232,15 @@ def _training_split(
     method's ``MethodContext.open_train``."""
     from riskmap.data.dataset import DrivingDataset
 
-    data = Path(request.data)
+    roots = shard_roots(request.data)
+    data = roots[0]
     train_dir = Path(request.train) if request.train is not None else data.parent / "train"
     if with_truth and train_dir.is_dir() and not has_truth(train_dir):
         raise ValueError(
             f"--method {request.method} fits on the training split's true cost; {train_dir} has "
             f"no truth files (truth/<sample_id>.npz)"
         )
-    if train_dir.resolve() == data.resolve():
+    if any(train_dir.resolve() == root.resolve() for root in roots):
         raise ValueError(
             f"--train {train_dir} is the test folder itself; the {purpose} is fit on "
             f"the training split only"
@@ -260,17 +264,19 @@ def _training_split(
     return train
 
 
-def _open_test(data: Path, with_truth: bool) -> Any:
+def _open_test(roots: tuple[Path, ...], with_truth: bool) -> Any:
     from riskmap.data.dataset import DrivingDataset
 
-    if data.is_dir() and not any(data.iterdir()):
-        raise ValueError(
-            f"test folder {data} is empty (no manifest.json, no samples); make one with "
-            f"riskmap simulate --split test --out {data}"
-        )
-    test = DrivingDataset(data, normalize=False, with_truth=with_truth)
+    for data in roots:
+        if data.is_dir() and not any(data.iterdir()):
+            raise ValueError(
+                f"test folder {data} is empty (no manifest.json, no samples); make one with "
+                f"riskmap simulate --split test --out {data}"
+            )
+    folders = roots if len(roots) > 1 else roots[0]
+    test = DrivingDataset(folders, normalize=False, with_truth=with_truth)
     if len(test) == 0:
-        raise ValueError(f"test folder {data} holds no samples")
+        raise ValueError(f"test folder {' '.join(str(r) for r in roots)} holds no samples")
     return test
 
 

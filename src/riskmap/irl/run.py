@@ -24,11 +24,13 @@ import json
 import logging
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 from riskmap.costmaps.run_folder import RunFolder
+from riskmap.data.shards import shard_roots
 from riskmap.io import write_text_atomic
 from riskmap.irl.tensorboard_log import (
     TENSORBOARD_IMAGE_EVERY,
@@ -56,8 +58,10 @@ TRAIN_THREADS = 2
 class TrainRunConfig:
     """One ``riskmap train`` run: the data and the ``TrainConfig`` (what config.yaml holds)."""
 
-    data: Path | None = None
-    """The training split folder (``riskmap simulate`` or ``riskmap ingest`` wrote it)."""
+    data: Path | tuple[Path, ...] | None = None
+    """The training split folder (``riskmap simulate`` or ``riskmap ingest`` wrote it), or
+    several: shards of one split (``riskmap.data.shards``; they must agree on features and
+    settings)."""
     val_data: Path | None = None
     """A validation split of worlds disjoint from ``data`` (e.g. ``riskmap simulate --split
     test --seed 1``), for the logged validation MHD; None: the log says it validates on
@@ -69,7 +73,7 @@ class TrainRunConfig:
     def to_yaml_dict(self) -> dict[str, Any]:
         """config.yaml's mapping: data, val_data, then every TrainConfig field at top level."""
         return {
-            "data": None if self.data is None else str(self.data),
+            "data": None if self.data is None else _folder_text(self.data),
             "val_data": None if self.val_data is None else str(self.val_data),
             **json.loads(json.dumps(asdict(self.train))),
         }
@@ -123,9 +127,14 @@ class _Silent:
         pass
 
 
+def _folder_text(data: Path | tuple[Path, ...]) -> str | list[str]:
+    """config.yaml's ``data``: the folder, or the list of shards."""
+    return str(data) if isinstance(data, str | Path) else [str(p) for p in data]
+
+
 def train_run(
     config: TrainConfig,
-    data: Path | str,
+    data: Path | str | Sequence[Path | str],
     out: Path | str,
     resume: bool = False,
     val_data: Path | str | None = None,
@@ -157,10 +166,12 @@ def train_run(
 
     torch.set_num_threads(min(os.cpu_count() or 1, TRAIN_THREADS))
     check_members(config.model.members, "model.members (members E)")
-    dataset = DrivingDataset(Path(data))
+    folders = shard_roots(data)  # one folder, or shards
+    data = folders[0] if len(folders) == 1 else folders
+    dataset = DrivingDataset(data)
     config = replace(config, mppi=config.mppi.with_(horizon=dataset.manifest.horizon_steps))
     validation, validation_on = validation_samples(
-        dataset, Path(data), None if val_data is None else Path(val_data), config
+        dataset, data, None if val_data is None else Path(val_data), config
     )
     run = RunFolder(Path(out))
     if run.checkpoint.exists() and not resume:
@@ -185,7 +196,7 @@ def train_run(
     if saved is not None:
         trainer.load_state_dict(saved, source=str(run.checkpoint))
     run.root.mkdir(parents=True, exist_ok=True)
-    resolved = TrainRunConfig(Path(data), None if val_data is None else Path(val_data), config)
+    resolved = TrainRunConfig(data, None if val_data is None else Path(val_data), config)
     write_run_config(run, resolved)
     for text in reconcile_log(run.log, trainer.epoch, saved):  # later entries replay
         note(text)
@@ -272,7 +283,10 @@ def check_members(members: int, name: str) -> None:
 
 
 def validation_samples(
-    train: DrivingDataset, train_dir: Path, val_dir: Path | None, config: TrainConfig
+    train: DrivingDataset,
+    train_dir: Path | tuple[Path, ...],
+    val_dir: Path | None,
+    config: TrainConfig,
 ) -> tuple[list[Any], str]:
     """(``config.validation_samples`` validation samples spread evenly over the split, what
     they are, for the log).
@@ -291,7 +305,8 @@ def validation_samples(
     if val_dir is None:
         chosen = [train[i] for i in range(min(count, len(train)))]
         return chosen, f"training samples ({len(chosen)}; no --val-data: not held out)"
-    if val_dir.resolve() == train_dir.resolve():
+    train_dirs = shard_roots(train_dir)  # one folder, or shards
+    if any(val_dir.resolve() == t.resolve() for t in train_dirs):
         raise ValueError(f"--val-data {val_dir} is the training folder; pass a held-out split")
     try:
         val = DrivingDataset(val_dir, stats=train.stats)
@@ -299,7 +314,8 @@ def validation_samples(
         raise ValueError(f"cannot read --val-data {val_dir}: {error}") from error
     if len(val) == 0:
         raise ValueError(f"--val-data {val_dir} holds no samples")
-    shared_worlds = sorted(set(split_worlds(val_dir)) & set(split_worlds(train_dir)))
+    train_worlds = {w for t in train_dirs for w in split_worlds(t)}
+    shared_worlds = sorted(set(split_worlds(val_dir)) & train_worlds)
     shared_ids = sorted(set(val.sample_ids) & set(train.sample_ids))
     if shared_worlds or shared_ids:
         raise ValueError(
