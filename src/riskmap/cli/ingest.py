@@ -226,12 +226,22 @@ def ingest_parser(preset: str = DEFAULT_PRESET) -> Any:
     parser.add_argument("logs", nargs="+", type=str, help="bags or KITTI folders")
     parser.add_argument("--out", type=str | None, default=None, help="the split's folder")
     _add_ingest_config(parser, preset)
+    from riskmap.parallel import FanoutConfig
+
+    add_dataclass(parser, FanoutConfig, None)  # --workers N (one log per task), --ray-address
     return parser
 
 
 def parse_ingest(argv: Sequence[str]) -> tuple[Any, list[Path], Path]:
     """(``IngestConfig``, the logs, the split's folder) from ``riskmap ingest`` arguments."""
+    config, logs, out, _ = parse_ingest_fanout(argv)
+    return config, logs, out
+
+
+def parse_ingest_fanout(argv: Sequence[str]) -> tuple[Any, list[Path], Path, Any]:
+    """``parse_ingest``'s values and the ``FanoutConfig`` (``--workers``, ``--ray-address``)."""
     from riskmap.ingest.config import IngestConfig
+    from riskmap.parallel import FanoutConfig
 
     if any(a in ("-h", "--help") for a in argv):  # help needs no valid preset
         ingest_parser().parse_args(["--help"])
@@ -243,7 +253,8 @@ def parse_ingest(argv: Sequence[str]) -> tuple[Any, list[Path], Path]:
     values = parser.instantiate(parsed)
     config = build_dataclass(IngestConfig, values)
     _check_map_cells(config.map)
-    return config, [Path(p) for p in values.logs], Path(values.out)
+    fanout = build_dataclass(FanoutConfig, values)
+    return config, [Path(p) for p in values.logs], Path(values.out), fanout
 
 
 def costmap_parser(preset: str = DEFAULT_PRESET, trained: dict[str, Any] | None = None) -> Any:
@@ -301,35 +312,52 @@ def parse_costmap(argv: Sequence[str], trained: dict[str, Any] | None = None) ->
 
 
 def _ingest(args: argparse.Namespace) -> int:
-    from riskmap.cli.progress import progress_bar
     from riskmap.data.writer import DatasetWriter
-    from riskmap.ingest.kitti import ingest_kitti, is_kitti_folder
-    from riskmap.ingest.rosbag import ingest_bag
+    from riskmap.ingest.kitti import is_kitti_folder
+    from riskmap.ingest.logs import ingest_log, ingest_logs
+    from riskmap.parallel import Fanout
 
-    config, logs, out = parse_ingest(args.argv)
+    config, logs, out, fanout = parse_ingest_fanout(args.argv)
     bags = [p for p in logs if not is_kitti_folder(p)]
     if bags and not (config.points_topic and config.odom_topic):
         raise ValueError("bags need --points TOPIC and --odom TOPIC (or a --preset)")
-    writer = DatasetWriter(
-        out, config.split, config.settings(), dt_s=config.dt_s,
-        horizon_steps=config.horizon_steps,
-    )  # fmt: skip
+    with Fanout(fanout) as pool:  # started first: a refused --ray-address writes nothing
+        writer = DatasetWriter(
+            out, config.split, config.settings(), dt_s=config.dt_s,
+            horizon_steps=config.horizon_steps,
+        )  # fmt: skip
+        done = (
+            ingest_logs(logs, out, config, pool)  # a task per log; a line per log, no bars
+            if fanout.uses_ray
+            else ((log, _ingest_with_bar(log, writer, config, ingest_log)) for log in logs)
+        )
+        totals = _report_logs(done, out)
+    if totals["written"] == 0 and totals["skipped"] == 0:
+        window_s = config.horizon_steps * config.dt_s
+        raise ValueError(
+            f"no samples from {len(logs)} log(s) ({totals['clouds']} clouds): a sample needs "
+            f"a full map ({config.used_scans} clouds) and then --horizon T = "
+            f"{config.horizon_steps} expert states ({window_s:g} s at {config.dt_s:g} s) of "
+            f"odometry without a gap; the longest log's odometry spans "
+            f"{totals['longest_s']:.1f} s. Give a shorter --horizon or longer logs (see the "
+            "warnings above)"
+        )
+    if config.split == "train" and writer.existing_ids():
+        writer.finalize()
+    rate = totals["clouds"] / totals["seconds"] if totals["seconds"] > 0 else float("nan")
+    print(
+        f"{config.split}: {totals['written']} samples written, {totals['skipped']} already there, "
+        f"{totals['clouds']} clouds at {rate:.1f} scans/s -> {out}"
+    )
+    return 0
+
+
+def _report_logs(done: Any, out: Path) -> dict[str, Any]:
+    """Print each (log, report) of ``done`` and append it to the split's ingest_report.jsonl
+    as it finishes, in log order; the totals."""
     totals: dict[str, Any] = {"clouds": 0, "written": 0, "skipped": 0, "seconds": 0.0}
-    longest_s = 0.0
-    for log in logs:
-        with progress_bar(None, unit="scan", desc=f"ingest {log.name}") as bar:
-
-            def total(n: int, bar: Any = bar) -> None:
-                bar.total = n
-                bar.refresh()
-
-            def advance(n: int, bar: Any = bar) -> None:
-                bar.update(n)
-
-            if is_kitti_folder(log):
-                report = ingest_kitti(log, writer, config, progress=advance, on_total=total)
-            else:
-                report = ingest_bag(log, writer, config, progress=advance, on_total=total)
+    totals["longest_s"] = 0.0
+    for log, report in done:
         for line in report.warnings():
             logger.warning("%s: %s", log.name, line)
         print(
@@ -341,24 +369,21 @@ def _ingest(args: argparse.Namespace) -> int:
         totals["written"] += report.samples_written
         totals["skipped"] += report.samples_skipped_existing
         totals["seconds"] += report.seconds
-        longest_s = max(longest_s, report.odom_span_s)
-    if totals["written"] == 0 and totals["skipped"] == 0:
-        window_s = config.horizon_steps * config.dt_s
-        raise ValueError(
-            f"no samples from {len(logs)} log(s) ({totals['clouds']} clouds): a sample needs "
-            f"a full map ({config.used_scans} clouds) and then --horizon T = "
-            f"{config.horizon_steps} expert states ({window_s:g} s at {config.dt_s:g} s) of "
-            f"odometry without a gap; the longest log's odometry spans {longest_s:.1f} s. "
-            f"Give a shorter --horizon or longer logs (see the warnings above)"
-        )
-    if config.split == "train" and writer.existing_ids():
-        writer.finalize()
-    rate = totals["clouds"] / totals["seconds"] if totals["seconds"] > 0 else float("nan")
-    print(
-        f"{config.split}: {totals['written']} samples written, {totals['skipped']} already there, "
-        f"{totals['clouds']} clouds at {rate:.1f} scans/s -> {out}"
-    )
-    return 0
+        totals["longest_s"] = max(totals["longest_s"], report.odom_span_s)
+    return totals
+
+
+def _ingest_with_bar(log: Path, writer: Any, config: Any, ingest_log: Any) -> Any:
+    """``ingest_log`` of one log with a progress bar over its clouds."""
+    from riskmap.cli.progress import progress_bar
+
+    with progress_bar(None, unit="scan", desc=f"ingest {log.name}") as bar:
+
+        def total(n: int) -> None:
+            bar.total = n
+            bar.refresh()
+
+        return ingest_log(log, writer, config, progress=bar.update, on_total=total)
 
 
 def _append_report(path: Path, entry: dict[str, Any]) -> None:

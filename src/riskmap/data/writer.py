@@ -170,6 +170,19 @@ class DatasetWriter:
         remove_temp_files(self.root)
         self._stats_invalidated = False
 
+    @classmethod
+    def attach(cls, root: str | Path) -> DatasetWriter:
+        """A writer into the split folder ``root`` that another writer (the command's) has
+        opened: its manifest read, nothing created or cleaned up (so it never touches another
+        writer's temporary files). For workers writing disjoint sample ids into one folder, each
+        file atomically under a temporary name of its own. ValueError if ``root`` has no
+        manifest."""
+        writer = cls.__new__(cls)
+        writer.root = Path(root)
+        writer.manifest = read_manifest(writer.root)
+        writer._stats_invalidated = False
+        return writer
+
     def existing_ids(self) -> set[str]:
         """Ids of the complete samples already in the folder (temporary files never count)."""
         return set(list_sample_ids(self.root))
