@@ -1,0 +1,91 @@
+"""The Ray path gives what the sequential path gives: simulate's files byte for byte, the same
+evaluation JSON, the same ingested samples; a worker's ValueError comes back as itself. One
+local runtime serves every test (``ray_runtime``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from riskmap.experiments.generate import simulate_split
+from riskmap.parallel import Fanout, FanoutConfig
+from tests.fault.test_sigkill import assert_same_files
+
+TWO = FanoutConfig(workers=2)
+
+TIMING_KEYS = ("seconds", "ms_per_sample", "torch_threads")
+"""Keys of an evaluation JSON that measure the machine, not the result."""
+
+
+def _square(x: int) -> int:
+    return x * x
+
+
+def _refuse(x: int) -> int:
+    raise ValueError(f"--thing {x} is not allowed")
+
+
+def test_ray_map_keeps_the_order_and_a_workers_value_error_is_itself(ray_runtime: Any) -> None:
+    with Fanout(TWO) as pool:
+        assert list(pool.map(_square, range(7))) == [0, 1, 4, 9, 16, 25, 36]
+        task = pool.submit(_refuse, 3)
+        with pytest.raises(ValueError, match=r"^--thing 3 is not allowed$"):
+            pool.result(task)
+    assert ray_runtime.is_initialized()  # a runtime it did not start is left running
+
+
+@pytest.fixture(scope="module")
+def sequential_train(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("sequential") / "train"
+    simulate_split(root, "tiny", "train")
+    return root
+
+
+def test_simulate_with_two_workers_writes_the_same_files(
+    ray_runtime: Any, sequential_train: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "train"
+    report = simulate_split(out, "tiny", "train", fanout=TWO)
+    assert report.samples_written > 3
+    assert_same_files(sequential_train, out, "normalization.json", "simulate_report.json")
+    assert not list(out.rglob(".tmp-*"))
+    again = simulate_split(out, "tiny", "train", fanout=TWO)  # resumed: nothing left to write
+    assert (again.samples_written, again.samples_skipped_existing) == (0, report.samples_written)
+    assert_same_files(sequential_train, out, "normalization.json")
+
+
+@pytest.fixture(scope="module")
+def tiny_test(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("tiny") / "test"
+    simulate_split(root, "tiny", "test")
+    return root
+
+
+def _without_timing(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _without_timing(v) for k, v in value.items() if k not in TIMING_KEYS}
+    if isinstance(value, list):
+        return [_without_timing(v) for v in value]
+    return value
+
+
+def test_evaluate_with_two_workers_writes_the_same_json(
+    ray_runtime: Any, tiny_test: Path, tmp_path: Path
+) -> None:
+    from riskmap.experiments.evaluation import EvaluateRequest, evaluate_method
+    from riskmap.mppi.config import MPPIConfig
+
+    mppi = MPPIConfig.irl().with_(num_samples=64, iterations=2)
+    written = []
+    for workers in (1, 2):
+        request = EvaluateRequest(
+            data=tiny_test, method="oracle", out=tmp_path / f"w{workers}", mppi=mppi,
+            batch_size=3, workers=workers,
+        )  # fmt: skip
+        written.append(json.loads(evaluate_method(request).path.read_text()))
+    one, two = written
+    assert one["n"] == two["n"] >= 4  # several batches, so the workers share them
+    assert _without_timing(one) == _without_timing(two)
