@@ -251,7 +251,7 @@ def _run_with_threads(threads: int, fn: Callable[..., Any], *args: Any) -> Any:
     if "numba" in sys.modules:
         import numba
 
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     return fn(*args)
 
 

@@ -37,6 +37,10 @@ BENCHMARKS = {
         "riskmap.bench.sim",
         "time world generation and one 32 x 1800-ray lidar scan of the simulated site",
     ),
+    "fanout": (
+        "riskmap.bench.fanout",
+        "1 worker against N on Ray: simulate samples/s and closed-loop drives/s, speed-up",
+    ),
     "costmap": (
         "riskmap.bench.costmap",
         "time one closed-loop costmap refresh (E 16 ensemble + CVaR): network vs inference path",
