@@ -184,7 +184,9 @@ def navigate_courses(
     """``navigate_course`` for ``request`` on each of ``course_seeds``, in that order, spread
     over ``fanout``'s workers (``--workers``, ``--ray-address``; default one at a time here).
     Each drive writes its own result file atomically, so the files are those of drives one
-    after another; every course seed is checked (odd, unused by training) before any drive."""
+    after another; every course seed is checked (odd, unused by training) before any drive.
+    The runs come back without their ``world`` (None: a default world is tens of MB to ship
+    back from a worker; ``site`` holds what a figure needs)."""
     from dataclasses import replace
 
     if not course_seeds:
@@ -199,7 +201,14 @@ def navigate_courses(
             _check_course_seed(seed, _train_folder(request, run), request.force)
     requests = [replace(request, course_seed=seed) for seed in course_seeds]
     with Fanout(fanout or FanoutConfig()) as pool:
-        return list(pool.map(navigate_course, requests))
+        return list(pool.map(_drive, requests))
+
+
+def _drive(request: NavigateRequest) -> NavigationRun:
+    """``navigate_course`` (in a worker), its world left out of what comes back."""
+    from dataclasses import replace
+
+    return replace(navigate_course(request), world=None)
 
 
 def _output_folder(request: NavigateRequest, run: Path | None) -> Path:
