@@ -89,3 +89,32 @@ def test_evaluate_with_two_workers_writes_the_same_json(
     one, two = written
     assert one["n"] == two["n"] >= 4  # several batches, so the workers share them
     assert _without_timing(one) == _without_timing(two)
+
+
+@pytest.fixture(scope="module")
+def kitti_logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[Path], list[str]]:
+    """Two KITTI folders of simulated expert runs, and the ingest flags for them."""
+    from riskmap.experiments.generate import SimulationConfig
+    from riskmap.experiments.simlog import simulate_log, write_sim_kitti
+
+    root = tmp_path_factory.mktemp("kitti")
+    logs = []
+    for seed in (0, 1):
+        log = simulate_log(SimulationConfig.tiny(), seed=seed, max_steps=80)
+        logs.append(write_sim_kitti(root / f"0{seed}", log))
+    mount = SimulationConfig.tiny().lidar.mount_height_m
+    return logs, ["--map-size", "40", "--horizon", "10", "--sensor-to-base", f"0,0,{mount},0,0,0"]
+
+
+def test_ingest_with_two_workers_writes_the_same_files(
+    ray_runtime: Any, kitti_logs: tuple[list[Path], list[str]], tmp_path: Path
+) -> None:
+    from riskmap.cli import main
+
+    logs, flags = kitti_logs
+    for workers in ("1", "2"):
+        argv = ["ingest", *map(str, logs), "--out", str(tmp_path / workers), *flags]
+        assert main([*argv, "--workers", workers]) == 0
+    assert_same_files(tmp_path / "1", tmp_path / "2", "normalization.json")
+    names = {p.name.split("-")[0] for p in (tmp_path / "2" / "samples").iterdir()}
+    assert names == {"00", "01"}  # both logs' samples, one task each
