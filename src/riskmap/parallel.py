@@ -29,6 +29,8 @@ INSTALL_HINT = "pip install 'riskmap[ray]'"
 """How to install the optional Ray extra (said by every refusal that needs it)."""
 CONNECT_TIMEOUT_S = 5.0
 """How long a ``--ray-address host:port`` may take to accept a TCP connection [s]."""
+CANCEL_WAIT_S = 30.0
+"""How long ``close`` waits for cancelled tasks to stop [s]."""
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 """Environment variables that cap a worker's threads (set for Ray's local workers)."""
 
@@ -209,8 +211,9 @@ class Fanout:
         for task in self._outstanding:
             with contextlib.suppress(Exception):  # already finished or gone: nothing to cancel
                 self._ray.cancel(task.ref, force=True)
-        if self._outstanding:
-            self._ray.wait([t.ref for t in self._outstanding], num_returns=len(self._outstanding))
+        refs = [t.ref for t in self._outstanding if t.ref is not None]
+        if refs:  # let the cancellations land before a runtime we own goes down
+            self._ray.wait(refs, num_returns=len(refs), timeout=CANCEL_WAIT_S)
         self._outstanding.clear()
         if self._started:
             self._ray.shutdown()

@@ -12,6 +12,7 @@ file. ``LegacyFlag`` keeps the flags the README documented before (``--ensemble 
 from __future__ import annotations
 
 import argparse
+import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
@@ -175,6 +176,27 @@ real_number = _RealNumber()
 """The type of a float flag that the command checks itself (``--nu``)."""
 
 
+def gather_list_flag(argv: Sequence[str], flag: str) -> list[str]:
+    """argv with ``FLAG A B C`` (several values up to the next ``--option``) written as
+    ``FLAG ["A", "B", "C"]``, the list form jsonargparse reads for a ``str | list[str]`` field
+    (one value, and a list in a ``--config`` file, are read as they are)."""
+    out: list[str] = []
+    tokens = list(argv)
+    i = 0
+    while i < len(tokens):
+        out.append(tokens[i])
+        if tokens[i] != flag:
+            i += 1
+            continue
+        j = i + 1
+        while j < len(tokens) and not tokens[j].startswith("--"):
+            j += 1
+        values = tokens[i + 1 : j]
+        out += [json.dumps(values)] if len(values) > 1 else values
+        i = j
+    return out
+
+
 def _underscored(token: str) -> str:
     if not token.startswith("--") or len(token) <= 2:
         return token
@@ -187,6 +209,7 @@ __all__ = [
     "add_dataclass",
     "build_dataclass",
     "config_parser",
+    "gather_list_flag",
     "parse_request",
     "real_number",
     "request_parser",

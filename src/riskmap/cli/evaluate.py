@@ -31,6 +31,7 @@ from riskmap.cli.config import (
     LegacyFlag,
     build_dataclass,
     config_parser,
+    gather_list_flag,
     real_number,
     translate_legacy,
 )
@@ -107,8 +108,7 @@ def evaluate_parser() -> Any:
     )
     parser.add_argument(
         "--data",
-        type=str,
-        nargs="+",
+        type=str | list[str],
         required=True,
         help="the test split folder, or several: shards of one test split (they must agree on "
         "features and settings)",
@@ -128,6 +128,7 @@ def parse_evaluate(argv: Sequence[str]) -> Any:
     from riskmap.experiments.evaluation import EvaluateRequest
 
     translated, _ = translate_legacy("riskmap evaluate", argv, EVALUATE_LEGACY)
+    translated = gather_list_flag(translated, "--data")  # --data A B: shards
     parser = evaluate_parser()
     values = parser.instantiate(parser.parse_args(translated))
     data = [values.data] if isinstance(values.data, str | Path) else list(values.data)

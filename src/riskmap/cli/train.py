@@ -20,6 +20,7 @@ from riskmap.cli.config import (
     add_dataclass,
     build_dataclass,
     config_parser,
+    gather_list_flag,
     translate_legacy,
 )
 
@@ -78,7 +79,7 @@ def train_parser() -> Any:
 
     parser = config_parser("riskmap train", HELP + ".", EPILOG)
     docs = _field_docs(TrainRunConfig)
-    parser.add_argument("--data", type=str, nargs="+", default=None, help=docs["data"])
+    parser.add_argument("--data", type=str | list[str] | None, default=None, help=docs["data"])
     parser.add_argument("--val_data", type=str | None, default=None, help=docs["val_data"])
     parser.add_argument("--out", type=str | None, default=None, help="the run's folder (required)")
     parser.add_argument(
@@ -96,6 +97,7 @@ def parse_train(argv: Sequence[str]) -> tuple[Any, Path, bool]:
     from riskmap.irl.trainer import TrainConfig
 
     translated, legacy = translate_legacy("riskmap train", _older_configs(argv), LEGACY)
+    translated = gather_list_flag(translated, "--data")  # --data A B: shards
     members = legacy.get("--ensemble")
     if members is not None and not 1 <= members <= MAX_ENSEMBLE_MEMBERS:
         raise ValueError(

@@ -222,7 +222,8 @@ def _simulate_runs(
     ``pool`` (up to ``2 * workers`` submitted ahead; the sequential pool runs a task only when
     its result is asked for), written here in run order, so every worker count writes the same
     files; then the normalization and the report."""
-    existing = frozenset(writer.existing_ids())
+    existing = pool.share(frozenset(writer.existing_ids()))  # sent to the workers once
+    manifest = pool.share(writer.manifest)
     report = SimulationReport()
     split_index = SPLITS.index(split)
     worlds: dict[int, Task] = {}  # world seed -> its world_and_plan task (the ones in use)
@@ -235,9 +236,8 @@ def _simulate_runs(
             if w_seed not in worlds:
                 worlds[w_seed] = pool.submit(world_and_plan, w_seed, config.world, variant)
             task = pool.submit(
-                run_task, worlds[w_seed], config, seed, split_index, next_run, existing,
-                writer.manifest,
-            )  # fmt: skip
+                run_task, worlds[w_seed], config, seed, split_index, next_run, existing, manifest
+            )
             pending.append((w_seed, task))
             next_run += 1
         w_seed, task = pending.popleft()
