@@ -65,9 +65,17 @@ def check_workers(workers: Any) -> int:
 
 
 def worker_threads(workers: int, cores: int | None = None) -> int:
-    """Threads each of ``workers`` local workers may use on ``cores`` cores (default: this
-    machine's): ``cores // workers``, at least 1."""
-    return max(1, (cores or os.cpu_count() or 1) // max(workers, 1))
+    """Threads each of ``workers`` local workers may use on ``cores`` cores (default: the cores
+    this process may run on, ``usable_cores``): ``cores // workers``, at least 1."""
+    return max(1, (cores or usable_cores()) // max(workers, 1))
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity, e.g. under ``taskset``), else the
+    machine's."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0)) or 1
+    return os.cpu_count() or 1
 
 
 @dataclass
@@ -265,5 +273,6 @@ __all__ = [
     "Task",
     "check_reachable",
     "check_workers",
+    "usable_cores",
     "worker_threads",
 ]

@@ -48,12 +48,12 @@ def run(args: argparse.Namespace) -> int:
     import numba
     import torch
 
-    from riskmap.parallel import Fanout, FanoutConfig, check_workers, worker_threads
+    from riskmap.parallel import Fanout, FanoutConfig, check_workers, usable_cores, worker_threads
 
     check_workers(args.workers)
     if args.repeats < 1:
         raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
-    cores = os.cpu_count() or 1
+    cores = usable_cores()
     threads = args.threads or cores
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     torch.set_num_threads(threads)
