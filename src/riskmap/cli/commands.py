@@ -53,6 +53,11 @@ class DemoRequest:
     device: str = "cpu"
     """Where training, evaluation and the drives run: cpu, cuda or cuda:N (``riskmap train
     --device``)."""
+    workers: int = 1
+    """Worker processes (an integer >= 1) for simulate's runs, evaluate's batches and the
+    drives; 1 runs without Ray, N > 1 on one local Ray runtime (``riskmap[ray]``)."""
+    ray_address: str | None = None
+    """Join this Ray cluster (``host:port`` or ``auto``) instead of a local runtime."""
 
 
 @dataclass(frozen=True)
@@ -66,6 +71,11 @@ class ReproduceRequest:
     device: str = "cpu"
     """Where training, evaluation and the drives run: cpu, cuda or cuda:N (``riskmap train
     --device``)."""
+    workers: int = 1
+    """Worker processes (an integer >= 1) for simulate's runs, evaluate's batches and the
+    drives; 1 runs without Ray, N > 1 on one local Ray runtime (``riskmap[ray]``)."""
+    ray_address: str | None = None
+    """Join this Ray cluster (``host:port`` or ``auto``) instead of a local runtime."""
 
 
 def add_commands(commands: Any) -> None:
@@ -167,7 +177,10 @@ def run_demo(request: DemoRequest | ReproduceRequest) -> int:
 
             return Path(write_report(root))
 
-    page = run_pipeline(PLANS[request.preset], Path(request.out), Edge(), request.device)
+    from riskmap.parallel import FanoutConfig
+
+    fanout = FanoutConfig(request.workers, request.ray_address)
+    page = run_pipeline(PLANS[request.preset], Path(request.out), Edge(), fanout, request.device)
     print(f"\ndone: open {page}")
     return 0
 
