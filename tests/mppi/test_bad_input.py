@@ -36,7 +36,11 @@ def _with(ok, index, value):
         (0, lambda a: a.astype(np.int64), "x0 must hold floating-point"),
         (0, lambda a: np.where(np.arange(5) == 2, np.nan, a), "x0 must be finite"),
         (0, lambda a: np.where(np.arange(5) == 4, 1.3, a), "steer"),
-        (1, lambda a: np.repeat(a, 2, axis=0), r"goal must have shape \[B, 2\] = \(1, 2\)"),
+        (
+            1,
+            lambda a: np.repeat(a, 2, axis=0),
+            r"goal must have shape \[B, 2\] = \(1, 2\) or \[B, 3\]",
+        ),
         (1, lambda a: np.full_like(a, np.inf), "goal must be finite"),
         (2, lambda a: a[:, :-1], "costmap must have shape"),
         (2, lambda a: a.astype(bool), "costmap must hold floating-point"),

@@ -72,7 +72,8 @@ def test_the_kernel_sees_the_map_frame(monkeypatch: pytest.MonkeyPatch) -> None:
     MPPI(MPPIConfig.tiny()).solve(x0, goal, costmap, grid, seed=3)
     np.testing.assert_array_equal(seen["grid"], [0.0, 0.0, 0.5, 80, 80])
     np.testing.assert_array_equal(seen["x0"][:, :2], x0[:, :2] - grid.origin)
-    np.testing.assert_array_equal(seen["goal"], goal - grid.origin)
+    np.testing.assert_array_equal(seen["goal"][:, :2], goal - grid.origin)
+    np.testing.assert_array_equal(seen["goal"][:, 2:], [[1.0, 0.0], [1.0, 0.0]])  # yaw 0
     assert seen["x0"].dtype == np.float32
 
 

@@ -169,7 +169,7 @@ def _bench_value_iteration(samples: list[DrivingItem], repeats: int) -> dict[str
     iterations = TrainConfig().vi_iterations
 
     grid, x0, goal, _ = local_problems(samples)
-    cells = grid.world_to_cell(torch.cat([x0[:, :2], goal]).double())
+    cells = grid.world_to_cell(torch.cat([x0[:, :2], goal[:, :2]]).double())
     costmaps = torch.rand(len(samples), *grid.shape, dtype=torch.float64)
 
     def solve_all() -> None:

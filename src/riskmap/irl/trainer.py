@@ -329,7 +329,7 @@ def _value_iteration_visitation(
     costmaps: torch.Tensor, grid: GridSpec, x0: torch.Tensor, goal: torch.Tensor, iterations: int
 ) -> torch.Tensor:
     """The baseline's learner visitation [B, nx, ny]: MaxEnt policy to the goal cell, from x0."""
-    cells = grid.world_to_cell(torch.cat([x0[:, :2], goal]))
+    cells = grid.world_to_cell(torch.cat([x0[:, :2], goal[:, :2]]))
     nx, ny = grid.shape
     cells[..., 0].clamp_(0, nx - 1)
     cells[..., 1].clamp_(0, ny - 1)
@@ -349,8 +349,9 @@ def local_problems(
     """The MPPI problems of B items, each in its map's frame (the map's low corner at (0, 0)).
 
     batch: items (``DrivingItem`` or dicts of its fields) whose maps share one resolution and
-    shape. Returns (grid at origin (0, 0), x0 [B, 5] the expert's first state, goal [B, 2] its
-    last xy [m], expert [B, T, 5] its states), float64, in map frames.
+    shape. Returns (grid at origin (0, 0), x0 [B, 5] the expert's first state, goal [B, 3] its
+    last x, y [m] and yaw [rad] (MPPI reads the yaw only with ``goal_heading_weight`` > 0),
+    expert [B, T, 5] its states), float64, in map frames.
     """
     items = [as_item(s) for s in batch]
     grids = [s.grid for s in items]
@@ -366,4 +367,4 @@ def local_problems(
     expert = expert.clone()
     expert[..., :2] -= origins[:, None, :]
     local = GridSpec(origin=(0.0, 0.0), resolution=first.resolution, shape=first.shape)
-    return local, expert[:, 0].clone(), expert[:, -1, :2].clone(), expert
+    return local, expert[:, 0].clone(), expert[:, -1, :3].clone(), expert

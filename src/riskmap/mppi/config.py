@@ -108,6 +108,17 @@ class MPPIConfig:
     """MPPI updates per solve."""
     goal_weight: float = 20.0
     """kappa [cost/m]: weight of ||p(x_T) - goal|| (paper eq. 4; IRL 20, MPC 10)."""
+    goal_heading_weight: float = 0.0
+    """[cost] weight of 1 - cos(yaw_T - goal_yaw), the final heading's miss of the goal's
+    heading; > 0 needs goals [B, 3] (x, y, yaw). 0: the paper's position-only goal. The sample's
+    goal is the expert's last state, so its heading is known offline."""
+    cost_per_metre: bool = False
+    """Pay the costmap per metre travelled: step t costs C[cell(x_t)] v_t dt (v_t [m/s] the
+    speed of state t) instead of C[cell(x_t)] per step (the paper's eq. 4, a price per second,
+    which rewards crossing costly ground fast). The expert prices its route per metre."""
+    length_weight: float = 0.0
+    """[cost/m] price of a metre travelled: step t adds length_weight v_t dt (the expert's
+    ``length_cost``). 0: no term (the paper's eq. 4)."""
     temperature: float = 20.0
     """Fixed lambda (paper table: 20), used when ``target_ess`` is None."""
     target_ess: float | None = 0.05
@@ -133,6 +144,12 @@ class MPPIConfig:
         _require_positive(self, "dt", "temperature")
         if not (math.isfinite(self.goal_weight) and self.goal_weight >= 0):
             raise ValueError(f"goal_weight must be finite and >= 0, got {self.goal_weight}")
+        for name in ("goal_heading_weight", "length_weight"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not isinstance(self.cost_per_metre, bool):
+            raise ValueError(f"cost_per_metre must be True or False, got {self.cost_per_metre!r}")
         if self.target_ess is not None and not 0.0 < self.target_ess <= 1.0:
             raise ValueError(
                 f"target_ess must be None or a fraction of K in (0, 1], got {self.target_ess}"
@@ -170,6 +187,14 @@ class MPPIConfig:
     def tiny(cls) -> MPPIConfig:
         """A small solve for tests: K 256, T 30, 3 iterations."""
         return cls(num_samples=256, horizon=30, iterations=3)
+
+    def objective(self) -> tuple[float, float, float, float, float]:
+        """The cost terms as the backends read them: (goal_weight, a, b, c, goal_heading_weight)
+        with step t costing C[cell(x_t)] (a + b v_t) + c v_t (a = 1, b = 0 per step; a = 0,
+        b = dt per metre; c = length_weight dt)."""
+        a, b = (0.0, self.dt) if self.cost_per_metre else (1.0, 0.0)
+        c = self.length_weight * self.dt
+        return (self.goal_weight, a, b, c, self.goal_heading_weight)
 
     def with_(self, **changes: object) -> MPPIConfig:
         """A copy with some fields changed (validated again)."""

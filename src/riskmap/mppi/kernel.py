@@ -4,12 +4,12 @@ Layout: the samples of one problem are processed ``LANES`` at a time with the la
 loop. Each step runs a SIMD lane loop (noise draws, noise recursion, bicycle step and the costmap
 cell of every lane), one copy loop per stored variable (sampled controls, and states in the last
 iteration), and a scalar loop that gathers the cell costs (indirect loads keep a loop scalar, so
-they get their own short loop). Per-lane state
-lives in per-task rows of scratch arrays allocated once per solve, with fixed offsets per
-variable: as arguments of the parallel loop (indexed, not sliced: a view made inside the loop
-turns numba's no-alias marking of its arguments off) they are known not to alias the other arrays,
-so LLVM vectorizes without runtime checks. Sample indices k0 + lane are cast to unsigned: numba
-wraps negative signed indices, which makes the store address non-affine and the loop scalar.
+they get their own short loop). Per-lane state lives in per-task rows of scratch arrays allocated
+once per solve, with fixed offsets per variable: as arguments of the parallel loop (indexed, not
+sliced: a view made inside the loop turns numba's no-alias marking of its arguments off) they are
+known not to alias the other arrays, so LLVM vectorizes without runtime checks. Sample indices
+k0 + lane are cast to unsigned: numba wraps negative signed indices, which makes the store address
+non-affine and the loop scalar.
 Sampled controls and states are stored lane-contiguous, [B, T, 2, K] and [B, T, 5, K]; the
 solver hands them out as [B, K, T, .] views. The cell costs are one unconditional gather: the
 costmap comes padded with one cell per problem past its last, holding the off-map cost, which
@@ -147,23 +147,31 @@ def _store_lanes(offset, width, scratch, row, out, b, t, j, k0):
 
 
 @numba.njit(inline="always")
-def _add_cell_costs(b, width, costmap, cells, scratch, row):
-    """Add the cost of each lane's cell to its running cost (costmap padded: see the module)."""
+def _add_cell_costs(b, width, costmap, cells, objective, scratch, row):
+    """Add C (a + b v) + c v (cell cost C, speed v, ``MPPIConfig.objective``) to lane costs."""
     L = LANES
+    a, per_v, c = objective[1], objective[2], objective[3]
     for lane in range(width):
-        scratch[row, _S_COST * L + lane] += costmap[b, np.uint32(cells[row, lane])]
+        v = scratch[row, _S_V * L + lane]
+        cell = costmap[b, np.uint32(cells[row, lane])]
+        scratch[row, _S_COST * L + lane] += cell * (a + per_v * v) + c * v
 
 
 @numba.njit(inline="always")
-def _finish_lanes(b, k0, width, goal, goal_weight, scratch, row, costs):
-    """Total cost: running cost plus goal_weight times the final distance to the goal."""
+def _finish_lanes(b, k0, width, goal, objective, scratch, row, costs):
+    """Total: running cost + kappa ||p_T - goal|| + h (1 - cos(yaw_T - goal yaw)); goal [B, 4]
+    = (x, y, cos yaw, sin yaw), objective = (kappa, a, b, c, h)."""
     L = LANES
-    gx, gy = goal[b, 0], goal[b, 1]
+    gx, gy, gc, gs = goal[b, 0], goal[b, 1], goal[b, 2], goal[b, 3]
+    kappa, h, one = objective[0], objective[4], scratch.dtype.type(1.0)
     for lane in range(width):
         dx = scratch[row, _S_X * L + lane] - gx
         dy = scratch[row, _S_Y * L + lane] - gy
         distance = np.sqrt(dx * dx + dy * dy)
-        costs[b, np.uint64(k0 + lane)] = scratch[row, _S_COST * L + lane] + goal_weight * distance
+        miss = one - (scratch[row, _S_C * L + lane] * gc + scratch[row, _S_S * L + lane] * gs)
+        costs[b, np.uint64(k0 + lane)] = (
+            scratch[row, _S_COST * L + lane] + kappa * distance + h * miss
+        )
 
 
 @numba.njit(inline="always")
@@ -179,7 +187,7 @@ def _rollout_chunk(
     noise,
     key,
     constants,
-    goal_weight,
+    objective,
     u_nom,
     u_samples,
     states,
@@ -203,16 +211,14 @@ def _rollout_chunk(
             _store_lanes(_S_YAW, width, scratch, row, states, b, t, 2, k0)
             _store_lanes(_S_V, width, scratch, row, states, b, t, 3, k0)
             _store_lanes(_S_D, width, scratch, row, states, b, t, 4, k0)
-        _add_cell_costs(b, width, costmap, cells, scratch, row)
-    _finish_lanes(b, k0, width, goal, goal_weight, scratch, row, costs)
+        _add_cell_costs(b, width, costmap, cells, objective, scratch, row)
+    _finish_lanes(b, k0, width, goal, objective, scratch, row, costs)
 
 
 @numba.njit(inline="always")
 def _exp_neg(x):
-    """exp(-x) for x >= 0 by (Taylor-8 of exp(-x / 256))^256; 0 beyond EXP_UNDERFLOW.
-
-    Relative error about 3e-8 in float64: it only steers the temperature bisection.
-    """
+    """exp(-x) for x >= 0 by (Taylor-8 of exp(-x / 256))^256; 0 beyond EXP_UNDERFLOW (relative
+    error about 3e-8 in float64: it only steers the temperature bisection)."""
     y = -x * (1.0 / 256.0)
     e = 1.0 + y * (
         1.0
@@ -301,7 +307,7 @@ def solve_kernel(
     noise,
     keys,
     constants,
-    goal_weight,
+    objective,
     fixed_lambda,
     target_ess,
     u_nom,
@@ -314,11 +320,12 @@ def solve_kernel(
 ):
     """Run ``keys.shape[0]`` MPPI iterations on B problems; updates u_nom in place.
 
-    x0 [B, 5], goal [B, 2], costmap [B, nx * ny + 1] (flat, ix * ny + iy, then the cost of a step
-    off the map), grid [5] = (ox, oy, res, nx, ny), p (model params), noise [4, 2], keys uint64
-    [iterations], constants (``NORMAL_CONSTANTS``), goal_weight, fixed_lambda, target_ess
-    (samples; <= 0 for the fixed lambda). Outputs: u_nom [B, T, 2], u_samples [B, T, 2, K],
-    states [B, T, 5, K] (last iteration only), costs, weights [B, K], lambdas, ess [B].
+    x0 [B, 5], goal [B, 4] (x, y, cos yaw, sin yaw), costmap [B, nx * ny + 1] (flat,
+    ix * ny + iy, then the cost of a step off the map), grid [5] = (ox, oy, res, nx, ny), p (model
+    params), noise [4, 2], keys uint64 [iterations], constants (``NORMAL_CONSTANTS``), objective
+    [5] (``MPPIConfig.objective``), fixed_lambda, target_ess (samples; <= 0 for the fixed lambda).
+    Outputs: u_nom [B, T, 2], u_samples [B, T, 2, K], states [B, T, 5, K] (last iteration only),
+    costs, weights [B, K], lambdas, ess [B].
 
     Problems in parallel when B >= numba's thread count, else samples in parallel (module
     docstring); both give the same bits.
@@ -334,7 +341,7 @@ def solve_kernel(
         noise,
         keys,
         constants,
-        goal_weight,
+        objective,
         fixed_lambda,
         target_ess,
         u_nom,
@@ -357,7 +364,7 @@ def _solve_over_samples(
     noise,
     keys,
     constants,
-    goal_weight,
+    objective,
     fixed_lambda,
     target_ess,
     u_nom,
@@ -394,7 +401,7 @@ def _solve_over_samples(
                     noise,
                     np.uint32(keys[it]),
                     constants,
-                    goal_weight,
+                    objective,
                     u_nom,
                     u_samples,
                     states,
@@ -423,7 +430,7 @@ def _solve_over_problems(
     noise,
     keys,
     constants,
-    goal_weight,
+    objective,
     fixed_lambda,
     target_ess,
     u_nom,
@@ -460,7 +467,7 @@ def _solve_over_problems(
                     noise,
                     np.uint32(keys[it]),
                     constants,
-                    goal_weight,
+                    objective,
                     u_nom,
                     u_samples,
                     states,
@@ -481,10 +488,8 @@ def _solve_over_problems(
 
 @numba.njit(cache=True, error_model="numpy")
 def shift_positions(states, ox, oy):
-    """Add (ox, oy) [m] to the x and y rows of states [B, T, 5, K] in place (map -> world frame).
-
-    Run once per solve after ``solve_kernel``, outside it; one sweep over B * T * 2 * K values.
-    """
+    """Add (ox, oy) [m] to the x and y rows of states [B, T, 5, K] in place (map -> world frame),
+    once per solve after ``solve_kernel``, outside it; one sweep over B * T * 2 * K values."""
     B, T, _, K = states.shape
     for b in range(B):
         for t in range(T):

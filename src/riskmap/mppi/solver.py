@@ -133,13 +133,22 @@ class MPPI:
         warm_start: MPPISolution | None = None,
         seed: int | None = None,
     ) -> MPPISolution:
-        """Solve B problems. x0: [B, 5] states; goal: [B, 2] [m]; costmap: [B, nx, ny] on grid.
+        """Solve B problems. x0: [B, 5] states; goal: [B, 2] [m] or [B, 3] (x, y [m], yaw [rad];
+        the yaw is read only with ``goal_heading_weight`` > 0, which needs it); costmap:
+        [B, nx, ny] on grid.
 
         warm_start: a previous solution of the same B problems (its controls are shifted one
         step). seed: if given, the noise of this solve depends on it alone.
         """
         as_numpy = not isinstance(x0, torch.Tensor)
         x0_t, goal_t, costmap_t = _validated(x0, goal, costmap, grid, self._torch_dtype)
+        if goal_t.shape[1] == 2:
+            if self.config.goal_heading_weight > 0:
+                raise ValueError(
+                    "goal must have shape [B, 3] (x, y, yaw) when goal_heading_weight > 0, got "
+                    f"{tuple(goal_t.shape)}"
+                )
+            goal_t = torch.cat([goal_t, torch.zeros_like(goal_t[:, :1])], dim=1)  # [B, 3]
         _check_cost_range(costmap_t, self.config.horizon, self._torch_dtype)
         u_init = self._initial_controls(x0_t, warm_start)
         if seed is None:
@@ -190,7 +199,10 @@ class MPPI:
         B, K, T = x0.shape[0], cfg.num_samples, cfg.horizon
         shift = _origin_shift(grid)  # re-centre in float64, then cast: the kernel sees map frame
         x0_np = np.ascontiguousarray(x0.cpu().numpy() - shift, dtype=dtype)
-        goal_np = np.ascontiguousarray(goal.cpu().numpy() - shift[:2], dtype=dtype)
+        goal64 = goal.cpu().numpy()  # [B, 3]
+        goal_np = np.empty((goal64.shape[0], 4), dtype=dtype)  # x, y, cos yaw, sin yaw
+        goal_np[:, :2] = goal64[:, :2] - shift[:2]
+        goal_np[:, 2], goal_np[:, 3] = np.cos(goal64[:, 2]), np.sin(goal64[:, 2])
         cells = costmap.shape[1] * costmap.shape[2]
         costmap_np = np.empty((B, cells + 1), dtype=dtype)  # padded: the off-map cost last
         costmap_np[:, :cells] = costmap.cpu().numpy().reshape(B, cells)
@@ -211,7 +223,7 @@ class MPPI:
             self._noise,
             keys,
             NORMAL_CONSTANTS,
-            dtype(cfg.goal_weight),
+            np.array(cfg.objective(), dtype=dtype),
             dtype(cfg.temperature),
             float(self._target_ess_samples),
             u_nom,
@@ -258,7 +270,9 @@ class MPPI:
         cfg, device, dtype = self.config, self.device, self._torch_dtype
         shift = torch.from_numpy(_origin_shift(grid)).to(device)  # float64 [5]
         x0 = (x0.to(device) - shift).to(dtype)  # re-centred in float64, then cast
-        goal = (goal.to(device) - shift[:2]).to(dtype)
+        goal_yaw = goal[:, 2].to(device=device, dtype=dtype)
+        goal = (goal[:, :2].to(device) - shift[:2]).to(dtype)
+        kappa, a, b, c, heading_weight = cfg.objective()
         costmap = costmap.to(device=device, dtype=dtype)
         world_grid, grid = grid, grid.local()
         u_nom = u_init.to(device=device, dtype=dtype)
@@ -272,7 +286,9 @@ class MPPI:
         for key in keys.tolist():
             controls = sample_controls(u_nom, coefficients, u_min, u_max, key, K, constants)
             states = rollout(x0_samples, controls, cfg.dt, cfg.model)  # [B, K, T, 5]
-            costs = trajectory_cost(states, goal, costmap, grid, cfg.goal_weight, out_of_map)
+            costs = trajectory_cost(
+                states, goal, costmap, grid, kappa, out_of_map, (a, b, c), heading_weight, goal_yaw
+            )
             if cfg.target_ess is None:
                 lambdas = torch.full((B,), cfg.temperature, dtype=dtype, device=device)
             else:
@@ -318,8 +334,11 @@ def _validated(
     far = max(abs(grid.origin[0]), abs(grid.origin[1]))
     warn_if_float32_far("x0 positions", x0_t.dtype, far)
     warn_if_float32_far("goal positions", goal_t.dtype, far)
-    if tuple(goal_t.shape) != (B, 2):
-        raise ValueError(f"goal must have shape [B, 2] = {(B, 2)}, got {tuple(goal_t.shape)}")
+    if goal_t.ndim != 2 or goal_t.shape[0] != B or goal_t.shape[1] not in (2, 3):
+        raise ValueError(
+            f"goal must have shape [B, 2] = {(B, 2)} or [B, 3] (x, y, yaw), got "
+            f"{tuple(goal_t.shape)}"
+        )
     costmap_t = _float_tensor(costmap, "costmap")
     if tuple(costmap_t.shape) != (B, *grid.shape):
         raise ValueError(
