@@ -29,6 +29,17 @@ def test_hand_counted_visitation(grid: GridSpec) -> None:
     torch.testing.assert_close(d, expected / expected.sum())
 
 
+def test_per_metre_visitation_weighs_speed(grid: GridSpec) -> None:
+    """A step at 3 m/s covers three times the ground of one at 1 m/s: D = 0.25 / 0.75."""
+    states = torch.tensor([[[[0.5, 0.5, 0.0, 1.0], [1.5, 0.5, 0.0, 3.0]]]])  # [1, 1, 2, 4]
+    d = state_visitation(states, grid, per_metre=True)
+    expected = torch.zeros(1, 4, 3)
+    expected[0, 0, 0], expected[0, 1, 0] = 0.25, 0.75
+    torch.testing.assert_close(d, expected)
+    with pytest.raises(ValueError, match="per_metre"):
+        state_visitation(states[..., :2], grid, per_metre=True)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_visitation_sums_to_one_and_lies_on_visited_cells(grid: GridSpec, seed: int) -> None:
     rng = np.random.default_rng(seed)

@@ -205,7 +205,9 @@ class Trainer:
         grid, x0, goal, expert = local_problems(items)
         if self.config.algo == "mppi":
             solution = self.solver.solve(x0, goal, costmaps.detach(), grid, seed=mppi_seed)
-            d_learner = state_visitation(solution.samples, grid, solution.weights)
+            d_learner = state_visitation(
+                solution.samples, grid, solution.weights, self.solver.config.cost_per_metre
+            )
             ess = float(solution.ess.mean())
         else:
             d_learner = _value_iteration_visitation(
@@ -213,7 +215,9 @@ class Trainer:
             )
             ess = math.nan
         d_learner = d_learner.to(costmaps.dtype)
-        d_expert = state_visitation(expert[:, None], grid).to(costmaps.dtype)
+        per_metre = self.config.algo == "mppi" and self.solver.config.cost_per_metre
+        d_expert = state_visitation(expert[:, None], grid, per_metre=per_metre)
+        d_expert = d_expert.to(costmaps.dtype)
         gradient = maxent_costmap_gradient(d_expert, d_learner) / len(batch)
         self.optimizer.zero_grad()
         costmaps.backward(gradient=gradient)

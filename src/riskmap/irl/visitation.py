@@ -19,12 +19,17 @@ from riskmap.grid import GridSpec
 
 
 def state_visitation(
-    trajectories: torch.Tensor, grid: GridSpec, weights: torch.Tensor | None = None
+    trajectories: torch.Tensor,
+    grid: GridSpec,
+    weights: torch.Tensor | None = None,
+    per_metre: bool = False,
 ) -> torch.Tensor:
     """Visitation [B, nx, ny] of trajectories [B, K, T, S] (S >= 2, xy first) with weights [B, K].
 
-    weights None means 1 for every sample (the expert). Each row sums to 1, or is 0 when no step
-    of that problem lies on the map.
+    weights None means 1 for every sample (the expert). per_metre: each step also weighs its
+    speed (column 3, S >= 4), the derivative of a cost paid per metre
+    (``MPPIConfig.cost_per_metre``) with respect to its cell, so D counts distance, not time.
+    Each row sums to 1, or is 0 when no step of that problem lies on the map.
     """
     if trajectories.ndim != 4 or trajectories.shape[-1] < 2:
         raise ValueError(
@@ -38,6 +43,10 @@ def state_visitation(
     flat = grid.flat_index(trajectories[..., :2])  # [B, K, T], -1 off the map
     on_map = flat >= 0
     step_weight = torch.where(on_map, weights[:, :, None].expand(B, K, T), 0.0)
+    if per_metre:
+        if trajectories.shape[-1] < 4:
+            raise ValueError("per_metre needs states with the speed in column 3 (S >= 4)")
+        step_weight = step_weight * trajectories[..., 3].to(step_weight.dtype)  # [B, K, T]
     problem = torch.arange(B, device=flat.device)[:, None, None]
     index = (problem * grid.num_cells + flat.clamp(min=0)).reshape(-1)  # [B*K*T]
     counts = torch.zeros(B * grid.num_cells, dtype=weights.dtype, device=weights.device)

@@ -111,11 +111,14 @@ class MPPIConfig:
     goal_heading_weight: float = 0.0
     """[cost] weight of 1 - cos(yaw_T - goal_yaw), the final heading's miss of the goal's
     heading; > 0 needs goals [B, 3] (x, y, yaw). 0: the paper's position-only goal. The sample's
-    goal is the expert's last state, so its heading is known offline."""
+    goal is the expert's last state, so its heading is known offline. Off in the presets: on
+    held-out seeds 41 + 43 it helps the all-zero costmap as much as the oracle (30: headroom
+    1.20 / 1.22 against 1.21 / 1.21; 100: 1.10 / 1.14; README, Table I)."""
     cost_per_metre: bool = False
     """Pay the costmap per metre travelled: step t costs C[cell(x_t)] v_t dt (v_t [m/s] the
     speed of state t) instead of C[cell(x_t)] per step (the paper's eq. 4, a price per second,
-    which rewards crossing costly ground fast). The expert prices its route per metre."""
+    which rewards crossing costly ground fast). The expert prices its route per metre. Off in
+    the presets: headroom 1.21 / 1.19 on held-out seeds 41 / 43 against 1.21 / 1.21."""
     length_weight: float = 0.0
     """[cost/m] price of a metre travelled: step t adds length_weight v_t dt (the expert's
     ``length_cost``). 0: no term (the paper's eq. 4)."""
