@@ -33,6 +33,7 @@ import torch
 
 from riskmap.grid import GridSpec
 from riskmap.mppi.config import BicycleConfig, MPPIConfig
+from riskmap.mppi.cost import PAPER_OBJECTIVE_STEP_TERMS
 from riskmap.mppi.model import CONTROL_DIM, STATE_DIM, YAW, V, X, Y
 from riskmap.mppi.model import DELTA as STEER
 from riskmap.mppi.noise import ALPHA, DRIVE, INIT, KEEP, noise_coefficients
@@ -138,12 +139,16 @@ class TorchBackend:
         keys: list[int],
         out_of_map: torch.Tensor,
         first_problem: int = 0,
+        goal_yaw: torch.Tensor | None = None,
     ) -> TorchResult:
         """x0 [B, 5], goal [B, 2], costmap [B, nx, ny] on ``grid`` (its own frame, origin 0),
         u_init [B, T, 2], out_of_map [B]; all on the device in the solve's dtype. first_problem:
-        these are problems first_problem .. first_problem + B of a larger batch (their noise)."""
+        these are problems first_problem .. first_problem + B of a larger batch (their noise).
+        goal_yaw: [B] [rad], read only with ``goal_heading_weight`` > 0."""
         with torch.no_grad():
-            return self._solve(x0, goal, costmap, grid, u_init, keys, out_of_map, first_problem)
+            return self._solve(
+                x0, goal, costmap, grid, u_init, keys, out_of_map, first_problem, goal_yaw
+            )
 
     def _solve(
         self,
@@ -155,6 +160,7 @@ class TorchBackend:
         keys: list[int],
         out_of_map: torch.Tensor,
         first_problem: int,
+        goal_yaw: torch.Tensor | None,
     ) -> TorchResult:
         cfg, dtype, scratch = self.config, self.dtype, self.scratch
         B, K, T = x0.shape[0], cfg.num_samples, cfg.horizon
@@ -179,7 +185,7 @@ class TorchBackend:
                 eps_rows[t].clamp_(lo[t], hi[t])
             controls.add_(u_nom[..., None])  # eps -> sampled controls
             self._rollout(x0, controls, states, scratch)
-            costs = sample_costs(states, goal, cells, grid, cfg.goal_weight, scratch)
+            costs = sample_costs(states, goal, cells, grid, cfg.objective(), scratch, goal_yaw)
             lambdas = self._temperature(costs)
             weights = softmin_weights(costs, lambdas)
             u_nom = torch.einsum("ctbk,bk->ctb", controls, weights)
@@ -240,15 +246,19 @@ def sample_costs(
     goal: torch.Tensor,
     cells: torch.Tensor,
     grid: GridSpec,
-    goal_weight: float,
+    objective: tuple[float, float, float, float, float],
     scratch: Scratch,
+    goal_yaw: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Eq. 4 (``cost.py``) of states [5, T + 1, B, K] (grid frame, origin 0): costs [B, K].
 
-    cells: ``padded_costmap`` [B * (nx + 2) * (ny + 2)]; goal [B, 2] [m]. Each term of
-    ``cost.trajectory_cost`` is one block here: the cells of the T steps after x0 (floor
-    convention of ``GridSpec.world_to_cell``), then kappa times the final distance to the goal.
+    cells: ``padded_costmap`` [B * (nx + 2) * (ny + 2)]; goal [B, 2] [m]; objective:
+    ``MPPIConfig.objective()`` (kappa, a, b, c, h); goal_yaw [B] [rad] (needed when h > 0). Each
+    term of ``cost.trajectory_cost`` is one block here: the cells of the T steps after x0 (floor
+    convention of ``GridSpec.world_to_cell``) times (a + b v) plus c v, then kappa times the
+    final distance to the goal, then h (1 - cos) of the final heading's miss.
     """
+    kappa, a, b, c, heading_weight = objective
     _, T1, B, K = states.shape
     nx, ny = grid.shape
     # Cell (ix, iy) by floor, clamped into the padded grid: -1 and nx (ny) are its border. The
@@ -265,10 +275,19 @@ def sample_costs(
     index.copy_(flat)
     step_cost = scratch.get("cost.step", (T1 - 1, B, K), states.dtype)
     torch.take(cells, index, out=step_cost)
+    if (a, b, c) != PAPER_OBJECTIVE_STEP_TERMS:
+        v = states[V, 1:]  # [T, B, K] [m/s]
+        step_cost.mul_(a + b * v).add_(c * v)
     dx = states[X, -1] - goal[:, 0, None]
     dy = states[Y, -1] - goal[:, 1, None]
     distance = torch.sqrt(dx * dx + dy * dy)  # [B, K]
-    return step_cost.sum(dim=0) + goal_weight * distance
+    total = step_cost.sum(dim=0) + kappa * distance
+    if heading_weight > 0.0:
+        if goal_yaw is None:
+            raise ValueError("goal_heading_weight > 0 needs the goal's yaw [B] [rad]")
+        yaw, g = states[YAW, -1], goal_yaw[:, None]  # [B, K], [B, 1]
+        total = total + heading_weight * (1.0 - (yaw.cos() * g.cos() + yaw.sin() * g.sin()))
+    return total
 
 
 def rollout_time_major(
