@@ -60,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
         )
     load_before = os.getloadavg()[0]
     torch.manual_seed(0)
-    net = build_costmap_net(CostmapNetConfig(kind="resnet_sigmoid"), in_channels=CHANNELS).eval()
+    model = CostmapNetConfig(kind="resnet_sigmoid")
+    net = build_costmap_net(model, in_channels=CHANNELS).eval()
     fast = InferenceEnsemble(net)
     results: dict[str, Any] = {}
     saved_threads = torch.get_num_threads()
@@ -89,7 +90,12 @@ def run(args: argparse.Namespace) -> int:
     report = {
         "benchmark": "costmap",
         "results": results,
-        "model": {"kind": "resnet_sigmoid", "members": 16, "hidden": 8, "prior_scale": 1.0},
+        "model": {
+            "kind": model.kind,
+            "members": model.members,
+            "hidden": model.hidden,
+            "prior_scale": model.prior_scale,
+        },
         "machine": {
             "platform": platform.platform(),
             "cpu_count": os.cpu_count(),
