@@ -24,12 +24,13 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check src tests
 	$(BIN)/mypy
 
-bench: $(STAMP)  ## every benchmark, JSON into benchmarks/
+bench: $(STAMP)  ## the one-process benchmarks, JSON into benchmarks/ (bench fanout, bench ddp: by hand)
 	$(BIN)/riskmap bench mppi
 	$(BIN)/riskmap bench mapping
 	$(BIN)/riskmap bench sim
 	$(BIN)/riskmap bench train
 	$(BIN)/riskmap bench ingest
+	$(BIN)/riskmap bench costmap
 
 clean: clean-cache
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -2,7 +2,7 @@
 
 ``riskmap bench costmap [--out benchmarks/costmap.json]`` (or ``python -m
 riskmap.bench.costmap``). What a drive's ``costmap`` stage runs per
-map refresh, on the default resnet_sigmoid ensemble (E 16, H 8, randomized prior, median
+map refresh, on the default resnet_sigmoid ensemble (E 16, H 8, the default prior_scale, median
 anchor) with seeded weights and seeded standardized features (12 channels), CVaR at nu = 0.9:
 
 - ``network``: ``cvar(net(features))``, the ensemble module itself (before issue 18);
