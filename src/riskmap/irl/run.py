@@ -139,20 +139,11 @@ class _Quiet:
         pass
 
 
-class _Silent:
+class _Silent(_Quiet):
     """No progress; notes go to this module's logger as warnings (``progress`` not given)."""
 
     def note(self, text: str) -> None:
         logger.warning("%s", text)
-
-    def epoch_started(self, epoch: int, samples: int) -> None:
-        pass
-
-    def step_done(self, step: StepMetrics) -> None:
-        pass
-
-    def epoch_done(self, entry: dict[str, Any]) -> None:
-        pass
 
 
 def _folder_text(data: Path | tuple[Path, ...]) -> str | list[str]:

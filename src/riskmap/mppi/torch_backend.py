@@ -129,6 +129,7 @@ class TorchBackend:
         self.scratch = Scratch(device)
         self._plan_scratch = Scratch(device)  # K = 1: its own, so neither reallocates the other
 
+    @torch.no_grad()
     def solve(
         self,
         x0: torch.Tensor,
@@ -145,23 +146,6 @@ class TorchBackend:
         u_init [B, T, 2], out_of_map [B]; all on the device in the solve's dtype. first_problem:
         these are problems first_problem .. first_problem + B of a larger batch (their noise).
         goal_yaw: [B] [rad], read only with ``goal_heading_weight`` > 0."""
-        with torch.no_grad():
-            return self._solve(
-                x0, goal, costmap, grid, u_init, keys, out_of_map, first_problem, goal_yaw
-            )
-
-    def _solve(
-        self,
-        x0: torch.Tensor,
-        goal: torch.Tensor,
-        costmap: torch.Tensor,
-        grid: GridSpec,
-        u_init: torch.Tensor,
-        keys: list[int],
-        out_of_map: torch.Tensor,
-        first_problem: int,
-        goal_yaw: torch.Tensor | None,
-    ) -> TorchResult:
         cfg, dtype, scratch = self.config, self.dtype, self.scratch
         B, K, T = x0.shape[0], cfg.num_samples, cfg.horizon
         cells = padded_costmap(costmap, out_of_map)
