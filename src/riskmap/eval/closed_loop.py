@@ -62,7 +62,6 @@ import torch
 from scipy import ndimage
 
 from riskmap.costmaps.costmapper import Costmapper
-from riskmap.device import mppi_backend
 from riskmap.eval.cost_to_go import carrot, cost_to_go_path
 from riskmap.eval.course import NONE, Course, HazardMap, RouteMap
 from riskmap.eval.exposure import Exposure, ExposureMap
@@ -173,9 +172,7 @@ class _Loop:
         self.world, self.course, self.costmapper, self.nu = world, course, costmapper, float(nu)
         self.config, self.seed, self.hazards, self.routes = config, int(seed), hazards, routes
         self.lidar = Lidar(config.lidar)
-        where = torch.device("cpu") if device is None else torch.device(device)
-        on = None if mppi_backend(where) == "numba" else where
-        self.mppi = MPPI(config.mppi, backend=mppi_backend(where), device=on, seed=self.seed)
+        self.mppi = MPPI.on_device(config.mppi, device, seed=self.seed)
         self.params = kernel_params(config.mppi.model, config.sim_dt, np.float64)
         self.needs_truth = costmapper.needs_truth
         self.exposure_map = exposure

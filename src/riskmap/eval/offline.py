@@ -34,7 +34,6 @@ from riskmap.costmaps.occupancy import DIFF, expert_cell_diffs, fit_occupancy_co
 from riskmap.data.dataset import DrivingDataset
 from riskmap.data.item import DrivingItem
 from riskmap.data.splits import data_fingerprint
-from riskmap.device import mppi_backend
 from riskmap.eval.statistics import (
     TRUTH_BORDER_CELLS,
     bootstrap_mean_ci,
@@ -253,10 +252,7 @@ def evaluate_batch(
     if keep_costmaps and isinstance(costmapper, LearnedCostmapper):
         members = costmapper.members(features)  # [B, E, nx, ny]
     grid, x0, goal, expert = local_problems(batch)
-    where = torch.device("cpu") if device is None else torch.device(device)
-    backend = mppi_backend(where)
-    solver = MPPI(config, backend=backend, device=None if backend == "numba" else where, seed=seed)
-    solution = solver.solve(x0, goal, costmaps, grid, seed=seed)
+    solution = MPPI.on_device(config, device, seed=seed).solve(x0, goal, costmaps, grid, seed=seed)
     best = solution.best_trajectory.cpu()  # [B, T, 5]
     rows: list[dict[str, Any]] = []
     for b, sample in enumerate(batch):

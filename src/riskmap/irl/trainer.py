@@ -38,7 +38,6 @@ from riskmap.costmaps.checkpoint import CHECKPOINT_FORMAT
 from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.data.item import DrivingItem, as_item
-from riskmap.device import mppi_backend
 from riskmap.grid import GridSpec
 from riskmap.irl import distributed
 from riskmap.irl.distributed import DataParallel
@@ -145,9 +144,7 @@ class Trainer:
             if config.model.per_member_optimizer
             else torch.optim.Adam(trainable, lr=config.learning_rate)
         )
-        backend = mppi_backend(self.device)
-        on = None if backend == "numba" else self.device
-        self.solver = MPPI(config.mppi, backend=backend, device=on, seed=config.seed)
+        self.solver = MPPI.on_device(config.mppi, self.device, seed=config.seed)
         self.parallel = parallel
         self.loader_workers = 0
         """DataLoader worker processes that load the training samples (0: this process)."""

@@ -36,6 +36,7 @@ from typing import Any, Literal
 import numpy as np
 import torch
 
+from riskmap.device import mppi_backend
 from riskmap.grid import GridSpec, warn_if_float32_far
 from riskmap.mppi import kernel
 from riskmap.mppi.config import STEER_STATE_LIMIT_RAD, MPPIConfig
@@ -119,6 +120,16 @@ class MPPI:
         self._torch = (
             TorchBackend(config, self.device, self._torch_dtype) if backend == "torch" else None
         )
+
+    @classmethod
+    def on_device(
+        cls, config: MPPIConfig, device: torch.device | str | None = None, seed: int = 0
+    ) -> MPPI:
+        """The solver for ``device`` (None: the CPU): the numba kernel on the CPU, the torch
+        backend on any other device (``riskmap.device.mppi_backend``)."""
+        where = torch.device("cpu") if device is None else torch.device(device)
+        backend = mppi_backend(where)
+        return cls(config, backend=backend, device=None if backend == "numba" else where, seed=seed)
 
     def solve(
         self,
