@@ -3,6 +3,9 @@ PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# `make demo` fans simulate, evaluate and the drives out over one Ray worker per core (results are
+# identical to one worker's); `make demo WORKERS=1` runs it in this process, without Ray.
+WORKERS ?= $(shell nproc 2>/dev/null || echo 1)
 
 .PHONY: demo test lint bench clean clean-cache
 
@@ -13,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)  ## the main job: simulate, train, evaluate, drive the courses, report; then the planner benchmark
-	$(BIN)/riskmap demo --preset demo --out runs/demo
+	$(BIN)/riskmap demo --preset demo --workers $(WORKERS) --out runs/demo
 	$(BIN)/riskmap bench mppi --out runs/demo/bench-mppi.json
 
 test: $(STAMP) lint  ## lint, format check, type check, then the tests

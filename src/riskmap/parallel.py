@@ -18,6 +18,7 @@ so N workers do not oversubscribe the machine.
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import socket
 from collections import deque
@@ -55,6 +56,48 @@ class FanoutConfig:
     def uses_ray(self) -> bool:
         """Whether the tasks run on Ray (more than one worker, or a cluster)."""
         return self.workers > 1 or self.ray_address is not None
+
+
+TOKEN_AUTH_LOGGER = "ray._private.authentication.authentication_token_setup"
+"""The Ray logger that announces token authentication at every local start."""
+
+
+def start_local_runtime(ray: Any, workers: int, threads: int) -> None:
+    """A local Ray runtime of ``workers`` CPUs whose workers run ``threads`` threads each. Ray
+    keeps its default (token authentication); only its announcement of that default, printed at
+    every command, is held back."""
+    env = {name: str(threads) for name in THREAD_VARIABLES}
+    announcer = logging.getLogger(TOKEN_AUTH_LOGGER)
+    level = announcer.level
+    announcer.setLevel(logging.ERROR)
+    try:
+        ray.init(
+            address="local",
+            num_cpus=workers,
+            include_dashboard=False,
+            log_to_driver=False,
+            configure_logging=False,
+            runtime_env={"env_vars": env},
+        )
+    except (ConnectionError, RuntimeError, TimeoutError) as error:
+        raise ValueError(
+            f"--workers {workers}: could not start a local Ray runtime ({error}); "
+            "run with --workers 1, or start one with `ray start --head` and pass --ray-address"
+        ) from None
+    finally:
+        announcer.setLevel(level)
+
+
+def join_cluster(ray: Any, address: str) -> None:
+    """Join the Ray cluster at ``address`` (checked reachable first)."""
+    check_reachable(address)
+    try:
+        ray.init(address=address, log_to_driver=False, configure_logging=False)
+    except (ConnectionError, RuntimeError, TimeoutError) as error:
+        raise ValueError(
+            f"--ray-address {address}: could not join a Ray cluster there ({error}); "
+            "start one with `ray start --head` or leave --ray-address out"
+        ) from None
 
 
 def check_workers(workers: Any) -> int:
@@ -131,26 +174,10 @@ class Fanout:
         threads = worker_threads(self.config.workers)
         if not ray.is_initialized():
             address = self.config.ray_address
-            if address is not None:
-                check_reachable(address)
-            env = {name: str(threads) for name in THREAD_VARIABLES}
-            try:
-                if address is None:
-                    ray.init(
-                        address="local",
-                        num_cpus=self.config.workers,
-                        include_dashboard=False,
-                        log_to_driver=False,
-                        configure_logging=False,
-                        runtime_env={"env_vars": env},
-                    )
-                else:
-                    ray.init(address=address, log_to_driver=False, configure_logging=False)
-            except (ConnectionError, RuntimeError, TimeoutError) as error:
-                raise ValueError(
-                    f"--ray-address {address}: could not join a Ray cluster there ({error}); "
-                    "start one with `ray start --head` or leave --ray-address out"
-                ) from None
+            if address is None:
+                start_local_runtime(ray, self.config.workers, threads)
+            else:
+                join_cluster(ray, address)
             self._started = True
         self._remote = ray.remote(num_cpus=1, max_retries=0)(_run_with_threads)
         self._threads = threads

@@ -3,6 +3,7 @@ laziness, and the refusals of the Ray path that need no runtime (not installed, 
 
 from __future__ import annotations
 
+import logging
 import socket
 import sys
 from pathlib import Path
@@ -12,10 +13,12 @@ import pytest
 from riskmap.cli import main
 from riskmap.parallel import (
     INSTALL_HINT,
+    TOKEN_AUTH_LOGGER,
     Fanout,
     FanoutConfig,
     check_reachable,
     check_workers,
+    start_local_runtime,
     worker_threads,
 )
 
@@ -124,3 +127,26 @@ def test_the_commands_refuse_bad_fanout_settings_and_write_nothing(
     assert "--workers must be an integer >= 1" in err or "no Ray cluster answers" in err
     assert "Traceback" not in err
     assert not out.exists()  # nothing half-written
+
+
+class _AnnouncingRay:
+    """A stand-in for ``ray`` whose ``init`` announces token auth as Ray 2.60's does."""
+
+    def __init__(self) -> None:
+        self.init_kwargs: dict[str, object] = {}
+
+    def init(self, **kwargs: object) -> None:
+        self.init_kwargs = kwargs
+        logging.getLogger(TOKEN_AUTH_LOGGER).warning("Token authentication is enabled ...")
+        logging.getLogger(TOKEN_AUTH_LOGGER).error("a real problem")
+
+
+def test_a_local_start_holds_back_only_the_token_auth_announcement(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    fake = _AnnouncingRay()
+    with caplog.at_level(logging.WARNING):
+        start_local_runtime(fake, workers=2, threads=1)
+    assert [r.getMessage() for r in caplog.records] == ["a real problem"]
+    assert fake.init_kwargs["num_cpus"] == 2
+    assert logging.getLogger(TOKEN_AUTH_LOGGER).level == logging.NOTSET  # restored
