@@ -43,7 +43,8 @@ LOG_LAMBDA_SPAN = 12.0
 # Offsets (in lanes) of the per-lane scratch variables.
 _S_X, _S_Y, _S_YAW, _S_C, _S_S, _S_V, _S_D, _S_DZV, _S_DZD, _S_EV, _S_ED, _S_COST = range(12)
 _S_VT, _S_DT = 12, 13  # the sampled controls (v_target, delta_target) of the step
-_NUM_SCRATCH = 14
+_S_CELL = 14  # the cost of the step's cell
+_NUM_SCRATCH = 15
 
 
 @numba.njit(inline="always")
@@ -144,12 +145,18 @@ def _store_lanes(offset, width, scratch, row, out, b, t, j, k0):
 
 @numba.njit(inline="always")
 def _add_cell_costs(b, width, costmap, cells, objective, scratch, row):
-    """Add C (a + b v) + c v (cell cost C, speed v, ``MPPIConfig.objective``) to lane costs."""
+    """Add C (a + b v) + c v (cell cost C, speed v, ``MPPIConfig.objective``) to lane costs.
+
+    Two loops: the indirect loads alone (a scalar loop: LLVM cannot prove the gathered addresses
+    miss scratch), then the arithmetic as a SIMD loop (the same operations, so the same bits).
+    """
     L = LANES
     a, per_v, c = objective[1], objective[2], objective[3]
     for lane in range(width):
+        scratch[row, _S_CELL * L + lane] = costmap[b, np.uint32(cells[row, lane])]
+    for lane in range(width):
         v = scratch[row, _S_V * L + lane]
-        cell = costmap[b, np.uint32(cells[row, lane])]
+        cell = scratch[row, _S_CELL * L + lane]
         scratch[row, _S_COST * L + lane] += cell * (a + per_v * v) + c * v
 
 

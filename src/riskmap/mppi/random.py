@@ -30,6 +30,7 @@ import numba
 import numpy as np
 import torch
 
+from riskmap.mppi.intrinsics import float32_bits, float32_from_bits
 from riskmap.mppi.scratch import Scratch
 
 MASK32 = 0xFFFFFFFF
@@ -39,7 +40,6 @@ _MUL1 = 0x21F0AAAD
 _MUL2 = 0x735A2D97
 _UNIFORM_BITS = 24
 """u and the angle fraction are 24-bit fixed-point numbers: exact in float32."""
-_NORMALIZE_SHIFTS = (16, 8, 4, 2, 1)
 
 # Offsets of the generator's float32 constants in ``NORMAL_CONSTANTS``.
 _T_UNIT, _T_ONE, _T_SQRT_HALF, _T_LN2, _T_ANGLE, _T_QUARTER_PI = range(6)
@@ -89,24 +89,17 @@ def sample_key(iteration_key: np.uint32, stream: int) -> np.uint32:
 
 
 @numba.njit(inline="always")
-def _normalize(n, e, shift):
-    """(n << shift, e + shift) where n < 2^(24 - shift), else (n, e) (uint32)."""
-    small = n < np.uint32(1 << (_UNIFORM_BITS - shift))
-    return (np.uint32(n << np.uint32(shift)) if small else n), (
-        np.uint32(e + np.uint32(shift)) if small else e
-    )
-
-
-@numba.njit(inline="always")
 def _radius(h, coef):
-    """sqrt(-2 ln u) of u = (2 floor(h / 2^9) + 1) / 2^24 (float32)."""
+    """sqrt(-2 ln u) of u = (2 floor(h / 2^9) + 1) / 2^24 (float32).
+
+    u = m 2^-e with m in [0.5, 1): n (24 bits) is exact in float32, whose exponent field E gives
+    e = 150 - E, and m is n's mantissa under the exponent field of 0.5 (bit operations, as in
+    ``normals_time_major``).
+    """
     n0 = np.uint32(((h >> np.uint32(9)) << np.uint32(1)) | np.uint32(1))  # u = n0 / 2^24
-    n1, e1 = _normalize(n0, np.uint32(0), _NORMALIZE_SHIFTS[0])
-    n2, e2 = _normalize(n1, e1, _NORMALIZE_SHIFTS[1])
-    n3, e3 = _normalize(n2, e2, _NORMALIZE_SHIFTS[2])
-    n4, e4 = _normalize(n3, e3, _NORMALIZE_SHIFTS[3])
-    n5, e5 = _normalize(n4, e4, _NORMALIZE_SHIFTS[4])
-    m = np.float32(n5) * coef[_T_UNIT]  # u = m 2^-e5, m in [0.5, 1)
+    bits = float32_bits(np.float32(n0))  # exact: n0 < 2^24
+    e5 = np.uint32(np.uint32(150) - (bits >> np.uint32(23)))
+    m = float32_from_bits(np.uint32((bits & np.uint32(0x7FFFFF)) | np.uint32(126 << 23)))
     low = m < coef[_T_SQRT_HALF]
     r = m + m if low else m  # u = r 2^-exponent, r in [sqrt(1/2), sqrt(2))
     exponent = np.float32(np.uint32(e5 + np.uint32(1)) if low else e5)
