@@ -18,8 +18,9 @@ the rollout and the update), their samples in parallel. ``solve_kernel`` picks.
 
 Everything here is a mirror of a documented pure function elsewhere: the model of ``model.py``,
 the draws of ``random.py``, the cost of ``cost.py`` (nearest cell by the floor convention of
-``GridSpec.world_to_cell``), the weights and temperature of ``weights.py``. Tests hold each mirror
-to its original and the whole kernel to the torch backend.
+``GridSpec.world_to_cell``), the weights and temperature of ``weights.py`` (their passes in
+``kernel_weights.py``). Tests hold each mirror to its original and the whole kernel to the torch
+backend.
 """
 
 from __future__ import annotations
@@ -27,19 +28,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from riskmap.mppi.kernel_weights import _temperature, _weighted_mean, _weights
 from riskmap.mppi.model import P_DMAX, P_VMAX, P_VMIN, rk2_step
 from riskmap.mppi.noise import ALPHA, DRIVE, INIT, KEEP
 from riskmap.mppi.random import normal_pair, sample_key
 
 LANES = 64
 """Samples per inner SIMD loop."""
-EXP_UNDERFLOW = 80.0
-"""Weights exp(-x) with x beyond this are flushed to 0 (float32 denormals slowed the update 23x)."""
-BISECTION_STEPS = 30
-"""Bisection steps on log(lambda) when a target ESS is set."""
-LOG_LAMBDA_SPAN = 12.0
-"""The bracket is mean(c - c_min) * exp(+-LOG_LAMBDA_SPAN)."""
-
 # Offsets (in lanes) of the per-lane scratch variables.
 _S_X, _S_Y, _S_YAW, _S_C, _S_S, _S_V, _S_D, _S_DZV, _S_DZD, _S_EV, _S_ED, _S_COST = range(12)
 _S_VT, _S_DT = 12, 13  # the sampled controls (v_target, delta_target) of the step
@@ -217,89 +212,6 @@ def _rollout_chunk(
             _store_lanes(_S_D, width, scratch, row, states, b, t, 4, k0)
         _add_cell_costs(b, width, costmap, cells, objective, scratch, row)
     _finish_lanes(b, k0, width, goal, objective, scratch, row, costs)
-
-
-@numba.njit(inline="always")
-def _exp_neg(x):
-    """exp(-x) for x >= 0 by (Taylor-8 of exp(-x / 256))^256; 0 beyond EXP_UNDERFLOW (relative
-    error about 3e-8 in float64: it only steers the temperature bisection)."""
-    y = -x * (1.0 / 256.0)
-    e = 1.0 + y * (
-        1.0
-        + y
-        * (
-            0.5
-            + y
-            * (
-                1.0 / 6.0
-                + y
-                * (
-                    1.0 / 24.0
-                    + y
-                    * (1.0 / 120.0 + y * (1.0 / 720.0 + y * (1.0 / 5040.0 + y * (1.0 / 40320.0))))
-                )
-            )
-        )
-    )
-    for _ in range(8):
-        e = e * e
-    return e if x < EXP_UNDERFLOW else 0.0
-
-
-@numba.njit(fastmath=True)
-def _ess_at(costs_b, c_min, inv_lambda):
-    """Effective sample size (sum w)^2 / sum w^2 of the weights exp(-(c - c_min) / lambda)."""
-    total = 0.0
-    total_sq = 0.0
-    for k in range(costs_b.shape[0]):
-        w = _exp_neg((costs_b[k] - c_min) * inv_lambda)
-        total += w
-        total_sq += w * w
-    return total * total / total_sq
-
-
-@numba.njit
-def _temperature(costs_b, c_min, fixed_lambda, target_ess):
-    """lambda of one problem: fixed, or by bisection on log(lambda) so the ESS reaches target."""
-    if target_ess <= 0.0:
-        return fixed_lambda
-    spread = np.mean(costs_b) - c_min
-    if not spread > 0.0:  # every sample costs the same: any lambda gives ESS = K
-        return fixed_lambda
-    lo = np.log(spread) - LOG_LAMBDA_SPAN
-    hi = np.log(spread) + LOG_LAMBDA_SPAN
-    for _ in range(BISECTION_STEPS):
-        mid = 0.5 * (lo + hi)
-        if _ess_at(costs_b, c_min, np.exp(-mid)) < target_ess:
-            lo = mid
-        else:
-            hi = mid
-    return np.exp(hi)
-
-
-@numba.njit
-def _weights(costs_b, lam, out):
-    """Normalized weights exp(-(c - c_min) / lam) into out; returns the ESS 1 / sum(w^2)."""
-    c_min = np.min(costs_b)
-    total = 0.0
-    for k in range(costs_b.shape[0]):
-        z = (costs_b[k] - c_min) / lam
-        w = np.exp(-z) if z < EXP_UNDERFLOW else 0.0
-        out[k] = w
-        total += w
-    total_sq = 0.0
-    for k in range(costs_b.shape[0]):
-        out[k] = out[k] / total
-        total_sq += out[k] * out[k]
-    return 1.0 / total_sq
-
-
-@numba.njit(fastmath=True)
-def _weighted_mean(weights_b, samples_row):
-    acc = 0.0
-    for k in range(weights_b.shape[0]):
-        acc += weights_b[k] * samples_row[k]
-    return acc
 
 
 def solve_kernel(

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import torch
 
-from riskmap.mppi.kernel import BISECTION_STEPS, EXP_UNDERFLOW, LOG_LAMBDA_SPAN
+from riskmap.mppi.kernel_weights import BISECTION_STEPS, EXP_UNDERFLOW, LOG_LAMBDA_SPAN
 
 
 def softmin_weights(costs: torch.Tensor, temperature: torch.Tensor) -> torch.Tensor:
