@@ -2,9 +2,10 @@
 
 Layout: the samples of one problem are processed ``LANES`` at a time, the lane innermost. Each
 step runs a SIMD lane loop (draws, noise recursion, bicycle step, each lane's costmap cell), one
-copy loop per stored variable, and a scalar loop gathering the cell costs (indirect loads keep a
-loop scalar). Per-lane state lives in per-task rows of scratch arrays allocated once per solve:
-as indexed (never sliced) arguments of the parallel loop they are known not to alias, so LLVM
+copy loop per stored variable, a scalar loop gathering the cell costs (indirect loads keep a
+loop scalar: it only loads and stores) and a SIMD loop adding them into the lanes' costs.
+Per-lane state lives in per-task rows of scratch arrays allocated once per solve: as indexed
+(never sliced) arguments of the parallel loop they are known not to alias, so LLVM
 vectorizes without runtime checks; sample indices k0 + lane are unsigned (numba wraps negative
 signed indices, which makes the store address non-affine). Sampled controls and states are
 stored lane-contiguous, [B, T, 2, K] and [B, T, 5, K] (the solver hands out [B, K, T, .] views).

@@ -15,7 +15,7 @@ REFERENCE_NOTES 2).
   gives the angle: its top 2 bits the quadrant q, its next 24 bits a in [-pi/4, pi/4), angle
   q pi/2 + a. Draw 2m is radius * cos(angle), draw 2m + 1 radius * sin(angle).
 - Arithmetic, float32 throughout and in the same operation order in both backends (so they agree
-  bit for bit): u is normalised to [0.5, 1) by exact integer shifts, ln by 2 atanh((u - 1) /
+  bit for bit): u is normalised to [0.5, 1) by its float32 bits (exact), ln by 2 atanh((u - 1) /
   (u + 1)) to degree 9 on [sqrt(1/2), sqrt(2)), sin and cos by Taylor polynomials (degree 9 / 10)
   on [-pi/4, pi/4]. The polynomial errors (below 3e-8) are under float32 rounding; the draws are
   float32 Box-Muller normals up to a few float32 ulps, bounded by |n| <= sqrt(48 ln 2) = 5.77
