@@ -17,6 +17,7 @@ float rounding difference (tested in a subprocess against the default width).
 from __future__ import annotations
 
 import os
+import sys
 
 CPU_FEATURES_ENV = "NUMBA_CPU_FEATURES"
 """numba's variable for the CPU features it compiles for (numba's own interface)."""
@@ -63,6 +64,12 @@ def numba_target_exists() -> bool:
     return "_toplevel_target_context" in vars(cpu_target)
 
 
+def wide_features(features: str) -> str:
+    """The feature string ``features`` with ``prefer-256-bit`` turned off."""
+    kept = ",".join(f for f in features.split(",") if f.lstrip("+-") != PREFER_256)
+    return f"{kept},-{PREFER_256}"
+
+
 def use_wide_vectors() -> int:
     """Let numba use the CPU's widest vectors (512-bit with AVX-512); returns the width [bits].
 
@@ -76,8 +83,7 @@ def use_wide_vectors() -> int:
     features = host_features()
     if host_vector_bits(features) < 512:
         return compiled_vector_bits()
-    wide = ",".join(f for f in features.split(",") if f.lstrip("+-") != PREFER_256)
-    wide += f",-{PREFER_256}"
+    wide = wide_features(features)
     if os.environ.get(CPU_FEATURES_ENV) == wide:
         return 512
     if numba_target_exists():
@@ -90,3 +96,16 @@ def use_wide_vectors() -> int:
     os.environ[CPU_FEATURES_ENV] = wide
     config.reload_config()
     return 512
+
+
+def use_wide_vectors_or_restart() -> int:
+    """``use_wide_vectors()``, or, where numba code is already defined in this process (the
+    ``riskmap`` command imports some before it parses its arguments), the same command started
+    again (``os.execv`` of ``sys.orig_argv``) with ``NUMBA_CPU_FEATURES`` set, which does not
+    return; the restarted process finds the variable set and goes on. Returns the width [bits].
+    """
+    try:
+        return use_wide_vectors()
+    except ValueError:
+        os.environ[CPU_FEATURES_ENV] = wide_features(host_features())
+        os.execv(sys.executable, list(sys.orig_argv))

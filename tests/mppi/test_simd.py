@@ -75,3 +75,28 @@ def test_wide_vectors_give_the_reference_solutions(tmp_path: Path) -> None:
     for key in reference.files:
         rtol, atol = TOLERANCE[key.split("/")[0].split("_")[1]]
         np.testing.assert_allclose(got[key], reference[key], rtol=rtol, atol=atol, err_msg=key)
+
+
+RESTART_SCRIPT = """
+import sys
+sys.path.insert(0, {root!r})
+import riskmap.mppi  # defines numba functions: too late for use_wide_vectors() itself
+from riskmap import simd
+bits = simd.use_wide_vectors_or_restart()
+print("width", bits, simd.compiled_vector_bits())
+"""
+
+
+@pytest.mark.slow
+def test_too_late_restarts_the_command_with_wide_vectors(tmp_path: Path) -> None:
+    """The `riskmap` command defines numba code before it parses --wide-vectors: it restarts."""
+    if simd.host_vector_bits() < 512:
+        pytest.skip("the host has no 512-bit vectors")
+    root = str(Path(__file__).resolve().parents[2] / "src")
+    script = tmp_path / "restart.py"
+    script.write_text(RESTART_SCRIPT.format(root=root))
+    env = {k: v for k, v in os.environ.items() if k != simd.CPU_FEATURES_ENV}
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env, check=True
+    )
+    assert done.stdout.split("\n")[:-1] == ["width 512 512"]

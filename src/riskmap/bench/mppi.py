@@ -76,9 +76,9 @@ def run(args: argparse.Namespace) -> int:
             f"threads={args.threads}"
         )
     if args.wide_vectors:
-        from riskmap.simd import use_wide_vectors
+        from riskmap.simd import use_wide_vectors_or_restart
 
-        use_wide_vectors()  # before numba defines anything
+        use_wide_vectors_or_restart()  # before numba defines anything, else a restart
     load_before = os.getloadavg()
     import numba
     import torch
