@@ -9,7 +9,8 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, cast
 
 from llvmlite import ir
 from numba import types
@@ -17,8 +18,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 
-@intrinsic
-def fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+def _fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
     """a * b + c rounded once (``llvm.fma``); a, b, c of one float type."""
     if not (isinstance(a, types.Float) and a == b == c):
         return None
@@ -33,8 +33,7 @@ def fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
     return a(a, b, c), codegen
 
 
-@intrinsic
-def float32_bits(typingctx: Any, x: Any) -> Any:
+def _float32_bits(typingctx: Any, x: Any) -> Any:
     """The bits of float32 x as a uint32."""
     if x != types.float32:
         return None
@@ -45,8 +44,7 @@ def float32_bits(typingctx: Any, x: Any) -> Any:
     return types.uint32(x), codegen
 
 
-@intrinsic
-def float32_from_bits(typingctx: Any, u: Any) -> Any:
+def _float32_from_bits(typingctx: Any, u: Any) -> Any:
     """The float32 whose bits are uint32 u."""
     if u != types.uint32:
         return None
@@ -55,3 +53,9 @@ def float32_from_bits(typingctx: Any, u: Any) -> Any:
         return builder.bitcast(args[0], ir.FloatType())
 
     return types.float32(u), codegen
+
+
+# The intrinsics, typed for their callers (numba passes typingctx itself).
+fma = cast(Callable[[Any, Any, Any], Any], intrinsic(_fma))
+float32_bits = cast(Callable[[Any], Any], intrinsic(_float32_bits))
+float32_from_bits = cast(Callable[[Any], Any], intrinsic(_float32_from_bits))
