@@ -7,6 +7,7 @@ from scipy import stats
 
 from riskmap.mppi.random import (
     NORMAL_CONSTANTS,
+    _radius,
     iteration_keys,
     normal_pair,
     normals_torch,
@@ -56,3 +57,22 @@ def test_streams_differ_by_problem_sample_and_iteration() -> None:
     assert not np.array_equal(a, b)
     assert not np.array_equal(a[0], a[1])
     assert not np.array_equal(a[0, 0], a[0, 1])
+
+
+@numba.njit
+def _radii(hashes, coef):
+    out = np.empty(hashes.shape[0], dtype=np.float32)
+    for i in range(hashes.shape[0]):
+        out[i] = _radius(hashes[i], coef)
+    return out
+
+
+def test_radius_reads_every_exponent_of_u() -> None:
+    """u = n / 2^24 with n = 2 (h >> 9) + 1 from 1 (u = 6e-8) to 2^24 - 1: each of u's 24
+    binary exponents (read from n's float32 bits) gives sqrt(-2 ln u) to float32 rounding."""
+    n_half = np.array([0] + [2**k for k in range(23)] + [2**k - 1 for k in range(2, 24)])
+    hashes = (n_half << 9).astype(np.uint32)  # (h >> 9) = n_half: n = 2 n_half + 1
+    u = (2.0 * n_half + 1.0) / 2.0**24
+    expected = np.sqrt(-2.0 * np.log(u))
+    got = _radii(hashes, NORMAL_CONSTANTS)
+    np.testing.assert_allclose(got, expected, rtol=2e-6, atol=0)
