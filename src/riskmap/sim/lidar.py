@@ -174,11 +174,15 @@ class Lidar:
         cos = np.empty(n_rays)
         key = scan_key(world.seed, int(index))
         (x0, _, y0, _) = world.extent
+        sky = raycast.sector_tops(
+            origin[0], origin[1], origin[2], scene.tile_top, x0, y0,
+            world.grid.resolution * raycast.TILE_CELLS, cfg.max_range_m, raycast.SKY_SECTORS,
+        )  # fmt: skip
         raycast.cast_scan(
             origin, dirs, cfg.n_beams, world.heights, scene.cell_top, scene.tile_top, scene.top,
             world.veg_height, world.veg_density, x0, y0, world.grid.resolution, scene.objects,
             scene.shapes, scene.kinds, col_start, col_items, cfg.max_range_m, cfg.range_noise_m,
-            np.uint64(key), rng_range, surface, cos,
+            np.uint64(key), rng_range, surface, cos, sky,
         )  # fmt: skip
         keep = (surface != raycast.NONE) & (rng_range >= cfg.min_range_m)
         keep &= rng_range <= cfg.max_range_m

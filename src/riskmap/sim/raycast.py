@@ -17,6 +17,10 @@ Pure kernels over plain arrays; ``riskmap.sim.lidar`` packs a world into them (`
   (``bin_objects``): an object of horizontal radius R at horizontal distance d can only be hit by
   rays whose azimuth is within asin(R / d) of its bearing.
 - The nearest hit wins; the march stops at the nearest object hit or the maximum range.
+- **Sky**: a rising ray stops marching once it is above every tile it could still cross: per
+  scan, ``sector_tops`` bounds the tiles' tops per azimuth sector (about half of the rays point
+  at the sky, and a single bound for the whole world kept them marching over its highest hill).
+  Stopping there changes no result: every tile it skips would have been skipped anyway.
 
 Randomness is counter-based (splitmix64 of a scan key and the ray index): no generator state, the
 same rays give the same draws on any thread count.
@@ -39,6 +43,9 @@ SURFACE_NAMES: tuple[str, ...] = ("none", "terrain", "vegetation", "trunk", "can
 
 CYLINDER, ELLIPSOID = 0, 1
 """Object shape codes."""
+
+SKY_SECTORS = 512
+"""Azimuth sectors of a scan's sky bound (``sector_tops``): 0.7 deg each."""
 
 _GOLDEN64 = np.uint64(0x9E3779B97F4A7C15)
 _INF = 1e300
@@ -112,6 +119,64 @@ def bin_objects(
             items[fill[cc]] = k
             fill[cc] += 1
     return start, items
+
+
+@numba.njit(cache=True)
+def sector_tops(
+    ox: float,
+    oy: float,
+    oz: float,
+    tile_top: np.ndarray,
+    x0: float,
+    y0: float,
+    tile_size: float,
+    max_range: float,
+    n_sectors: int,
+) -> np.ndarray:
+    """float64 [n_sectors]: per azimuth sector, a height [m] no tile a rising ray can reach
+    exceeds; sector s holds the world azimuths [-pi + 2 pi s / S, -pi + 2 pi (s + 1) / S).
+
+    ox, oy, oz: sensor position [m]; tile_top: [nt, nt] highest point per tile [m] (tile (i, j)
+    spans x0 + i tile_size ... + tile_size, likewise y); max_range [m]. A rising ray from the
+    sensor is above every tile beneath oz, so only tiles reaching oz or higher, within
+    max_range + a tile of the sensor, count: each raises the sectors its azimuth span covers
+    (a bound asin(r / d) <= pi r / (2 d) of the tile's half diagonal r at centre distance d,
+    plus a sector either side); tiles within two tiles of the sensor raise every sector. A
+    rising ray above its sector's value can hit no terrain or vegetation within max_range.
+    """
+    out = np.full(n_sectors, oz)
+    nt = tile_top.shape[0]
+    step = 2.0 * math.pi / n_sectors
+    reach = max_range + 2.0 * tile_size
+    half_diag = tile_size * math.sqrt(0.5)
+    i0 = max(math.floor((ox - reach - x0) / tile_size), 0)
+    i1 = min(math.floor((ox + reach - x0) / tile_size), nt - 1)
+    j0 = max(math.floor((oy - reach - y0) / tile_size), 0)
+    j1 = min(math.floor((oy + reach - y0) / tile_size), nt - 1)
+    near = oz
+    for i in range(i0, i1 + 1):
+        cx = x0 + (i + 0.5) * tile_size - ox
+        for j in range(j0, j1 + 1):
+            top = tile_top[i, j]
+            if not top >= oz:
+                continue
+            cy = y0 + (j + 0.5) * tile_size - oy
+            d = math.sqrt(cx * cx + cy * cy)
+            if d > reach:
+                continue
+            if d <= 2.0 * tile_size:
+                near = max(near, top)
+                continue
+            bearing = math.atan2(cy, cx)
+            half = 0.5 * math.pi * half_diag / d
+            s0 = math.floor((bearing - half + math.pi) / step) - 1
+            s1 = math.floor((bearing + half + math.pi) / step) + 1
+            for k in range(s0, s1 + 1):
+                kk = k % n_sectors
+                out[kk] = max(out[kk], top)
+    for k in range(n_sectors):
+        out[k] = max(out[k], near)
+    return out
 
 
 @numba.njit(cache=True, inline="always")
@@ -275,7 +340,7 @@ def _march(
     res: float,
 ) -> tuple[int, float, float]:
     """March one unit ray from t = 0 to t_end over the heightfield: (surface code, t, |cos|)."""
-    n = cell_top.shape[0]
+    n = heights.shape[0] - 1
     nt = tile_top.shape[0]
     size = res * TILE_CELLS
     cx = min(max(math.floor((ox - x0) / size), 0), nt - 1)
@@ -370,16 +435,25 @@ def cast_scan(
     out_range: np.ndarray,
     out_surface: np.ndarray,
     out_cos: np.ndarray,
+    sky: np.ndarray,
 ) -> None:
     """Cast every ray of one scan; fills out_range [R] [m], out_surface int8 [R], out_cos [R].
 
     origin: [3] sensor position [m]. dirs: [R, 3] unit directions, R = n_columns * n_beams, ray
     r = c * n_beams + b (column-major). The range is the exact hit distance plus Gaussian noise of
     ``noise_sigma`` [m]; out_surface is NONE where nothing is hit within ``max_range``.
+    sky: [S] ``sector_tops`` of this origin (a rising ray above its azimuth's sector value
+    stops marching; ``top`` bounds it too).
     """
     ox, oy, oz = origin[0], origin[1], origin[2]
     n_columns = col_start.shape[0] - 1
+    n_sectors = sky.shape[0]
+    sector = 2.0 * math.pi / n_sectors
     for c in numba.prange(n_columns):
+        r0 = c * n_beams
+        bearing = math.atan2(dirs[r0, 1], dirs[r0, 0])
+        s = min(max(math.floor((bearing + math.pi) / sector), 0), n_sectors - 1)
+        top_c = min(top, sky[s])
         for b in range(n_beams):
             r = c * n_beams + b
             dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
@@ -392,7 +466,7 @@ def cast_scan(
             counter = np.uint64(3 * r)
             threshold = -math.log(_uniform(key, counter))
             kind, t, cos = _march(
-                ox, oy, oz, dx, dy, dz, t_obj, threshold, heights, cell_top, tile_top, top,
+                ox, oy, oz, dx, dy, dz, t_obj, threshold, heights, cell_top, tile_top, top_c,
                 veg_height, veg_rate, x0, y0, res,
             )  # fmt: skip
             if kind == NONE and k_obj >= 0:
