@@ -184,19 +184,16 @@ class Lidar:
             scene.shapes, scene.kinds, col_start, col_items, cfg.max_range_m, cfg.range_noise_m,
             np.uint64(key), rng_range, surface, cos, sky,
         )  # fmt: skip
-        keep = (surface != raycast.NONE) & (rng_range >= cfg.min_range_m)
-        keep &= rng_range <= cfg.max_range_m
-        idx = np.flatnonzero(keep)
-        points = origin + rng_range[idx, None] * dirs[idx]
-        kind = surface[idx]
-        refl = REFLECTIVITY[kind]
-        veg = kind == raycast.VEGETATION
-        shade = np.where(veg, 0.5 + 0.5 * _leaf_draws(key, idx), 0.3 + 0.7 * cos[idx])
+        ray, points, ring, kind, shade = raycast.gather_returns(
+            origin, dirs, cfg.n_beams, rng_range, surface, cos, cfg.min_range_m, cfg.max_range_m
+        )
+        veg = np.flatnonzero(kind == raycast.VEGETATION)
+        shade[veg] = 0.5 + 0.5 * _leaf_draws(key, ray)[veg]
         return Scan(
             points=points,
-            intensity=(refl * shade).astype(np.float32),
-            ring=(idx % cfg.n_beams).astype(np.int16),
-            ray=idx.astype(np.int32),
+            intensity=(REFLECTIVITY[kind] * shade).astype(np.float32),
+            ring=ring,
+            ray=ray,
             surface=kind,
             origin=origin,
             pose=(resolved[0], resolved[1], float(resolved[2]), resolved[3]),

@@ -478,3 +478,46 @@ def cast_scan(
             out_range[r] = t
             out_surface[r] = kind
             out_cos[r] = cos
+
+
+@numba.njit(cache=True, nogil=True)
+def gather_returns(
+    origin: np.ndarray,
+    dirs: np.ndarray,
+    n_beams: int,
+    out_range: np.ndarray,
+    out_surface: np.ndarray,
+    out_cos: np.ndarray,
+    min_range: float,
+    max_range: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The rays with a return in [min_range, max_range] [m], in ray order, from ``cast_scan``'s
+    outputs: (ray int32 [N], points float64 [N, 3] = origin + range * direction [m], ring int16
+    [N] = ray % n_beams, surface int8 [N], solid shade float64 [N] = 0.3 + 0.7 |cos|).
+
+    origin: [3] [m]; dirs: [R, 3] unit directions; out_range [R] [m], out_surface int8 [R] and
+    out_cos [R] as ``cast_scan`` fills them. The NumPy expressions this replaces, element by
+    element, so the same bits.
+    """
+    n = 0
+    for r in range(out_range.shape[0]):
+        t = out_range[r]
+        if out_surface[r] != NONE and t >= min_range and t <= max_range:
+            n += 1
+    ray = np.empty(n, dtype=np.int32)
+    points = np.empty((n, 3))
+    ring = np.empty(n, dtype=np.int16)
+    surface = np.empty(n, dtype=np.int8)
+    shade = np.empty(n)
+    k = 0
+    for r in range(out_range.shape[0]):
+        t = out_range[r]
+        if out_surface[r] != NONE and t >= min_range and t <= max_range:
+            ray[k] = r
+            for a in range(3):
+                points[k, a] = origin[a] + t * dirs[r, a]
+            ring[k] = r % n_beams
+            surface[k] = out_surface[r]
+            shade[k] = 0.3 + 0.7 * out_cos[r]
+            k += 1
+    return ray, points, ring, surface, shade
