@@ -328,7 +328,8 @@ def _march(
     dy: float,
     dz: float,
     t_end: float,
-    threshold: float,
+    key: np.uint64,
+    counter: np.uint64,
     heights: np.ndarray,
     cell_top: np.ndarray,
     tile_top: np.ndarray,
@@ -339,8 +340,13 @@ def _march(
     y0: float,
     res: float,
 ) -> tuple[int, float, float]:
-    """March one unit ray from t = 0 to t_end over the heightfield: (surface code, t, |cos|)."""
+    """March one unit ray from t = 0 to t_end over the heightfield: (surface code, t, |cos|).
+
+    The ray's vegetation threshold E ~ Exp(1) is drawn from (key, counter) at the first
+    vegetated cell it meets (most rays meet none: the draw, a logarithm, is skipped for them).
+    """
     n = heights.shape[0] - 1
+    threshold = -1.0  # not drawn yet
     nt = tile_top.shape[0]
     size = res * TILE_CELLS
     cx = min(max(math.floor((ox - x0) / size), 0), nt - 1)
@@ -366,9 +372,12 @@ def _march(
             while True:
                 tb = min(fnx, fny, t_out)
                 if tb > ta and min(oz + dz * ta, oz + dz * tb) <= cell_top[ix, iy]:
+                    rate = veg_rate[ix, iy]
+                    if rate > 0.0 and threshold < 0.0:
+                        threshold = -math.log(_uniform(key, counter))
                     kind, th, cos, tau = _cell(
                         ox, oy, oz, dx, dy, dz, ta, tb, ix, iy, x0, y0, res, heights,
-                        veg_height[ix, iy], veg_rate[ix, iy], tau, threshold,
+                        veg_height[ix, iy], rate, tau, threshold,
                     )  # fmt: skip
                     if kind != NONE:
                         return kind, th, cos
@@ -464,9 +473,8 @@ def cast_scan(
                 if t < t_obj:
                     t_obj, cos_obj, k_obj = t, cos, k
             counter = np.uint64(3 * r)
-            threshold = -math.log(_uniform(key, counter))
             kind, t, cos = _march(
-                ox, oy, oz, dx, dy, dz, t_obj, threshold, heights, cell_top, tile_top, top_c,
+                ox, oy, oz, dx, dy, dz, t_obj, key, counter, heights, cell_top, tile_top, top_c,
                 veg_height, veg_rate, x0, y0, res,
             )  # fmt: skip
             if kind == NONE and k_obj >= 0:
