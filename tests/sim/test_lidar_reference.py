@@ -13,7 +13,7 @@ import hashlib
 import numpy as np
 import pytest
 
-from riskmap.sim import LidarConfig, World, WorldConfig
+from riskmap.sim import LidarConfig, World, WorldConfig, raycast
 from riskmap.sim.lidar import Lidar, Scan
 
 
@@ -79,3 +79,36 @@ def test_scans_equal_the_reference_caster_bit_for_bit(key: tuple[str, int, str])
         for k, pose in enumerate(reference_poses(world, len(GOLDEN[key])))
     )
     assert got == GOLDEN[key]
+
+
+@pytest.mark.parametrize("sensor", ["ultrapuck", "tiny"])
+def test_a_cropped_scan_is_the_full_scan_inside_the_box(sensor: str) -> None:
+    world = World.generate(0, WorldConfig.tiny())
+    lidar = Lidar(getattr(LidarConfig, sensor)())
+    for k, pose in enumerate(reference_poses(world, 3)):
+        x, y = pose[0], pose[1]
+        box = (x - 12.0, x + 20.0, y - 15.0, y + 9.0)
+        full = lidar.scan(world, pose, k)
+        cropped = lidar.scan(world, pose, k, crop=box)
+        p = full.points
+        inside = (p[:, 0] >= box[0]) & (p[:, 0] <= box[1]) & (p[:, 1] >= box[2])
+        inside &= p[:, 1] <= box[3]
+        assert 0 < inside.sum() < len(full)
+        for name in ("points", "ring", "ray", "surface"):
+            assert np.array_equal(getattr(cropped, name), getattr(full, name)[inside]), name
+        assert cropped.pose == full.pose
+        # leaves' intensities are drawn per return in order (fewer returns, other draws);
+        # every solid's is the full scan's
+        solid = cropped.surface != raycast.VEGETATION
+        assert np.array_equal(cropped.intensity[solid], full.intensity[inside][solid])
+        assert not solid.all()
+
+
+@pytest.mark.parametrize(
+    "crop",
+    [(0.0, 1.0, 0.0), (5.0, -5.0, -5.0, 5.0), (-5.0, 5.0, 0.0, np.inf), (10.0, 20.0, -5.0, 5.0)],
+)
+def test_a_bad_crop_is_a_value_error(crop: tuple) -> None:
+    world = World.generate(0, WorldConfig.tiny())
+    with pytest.raises(ValueError, match="crop"):
+        Lidar(LidarConfig.tiny()).scan(world, (0.0, 0.0, None, 0.0), 0, crop=crop)

@@ -20,7 +20,7 @@ import numpy as np
 from riskmap.data.format import Manifest
 from riskmap.data.writer import EncodedSample, encode_sample
 from riskmap.grid import GridSpec
-from riskmap.mapping.features import FEATURE_NAMES
+from riskmap.mapping.features import FEATURE_NAMES, MapConfig, map_grid
 from riskmap.mapping.rolling import RollingMapper
 from riskmap.sim.config import WorldConfig
 from riskmap.sim.expert import ExpertRun, drive
@@ -170,9 +170,10 @@ def run_samples(
     report.samples_skipped_existing += len(times) - len(todo)
     for t in todo:
         mapper = RollingMapper(config.map, n_scans=used, skip=1)
+        crop = map_crop(config.map, states[t])
         for step in range(t - (used - 1) * config.scan_skip, t + 1, config.scan_skip):
             pose = (states[step, 0], states[step, 1], None, states[step, 2])
-            scan = lidar.scan(world, pose, index=run_index * 100_000 + step)
+            scan = lidar.scan(world, pose, index=run_index * 100_000 + step, crop=crop)
             mapper.add(scan.points, scan.pose)
         features = mapper.features()
         expert = states[t : t + config.horizon_steps]
@@ -191,6 +192,17 @@ def run_samples(
         )
         terrain = terrain_ids(world, features.grid)
         yield sample, Truth(cost=cost, lethal=lethal, terrain=terrain)
+
+
+def map_crop(config: MapConfig, state: np.ndarray) -> tuple[float, float, float, float]:
+    """The lidar crop of a sample's scans: the extent of its map (``map_grid`` at the state's
+    xy) grown by a cell each way [m] (x_min, x_max, y_min, y_max). The mapper drops every point
+    outside the map, so cropped scans give the same features, bit for bit (tested), while rays
+    stop marching where the map ends. state: [>= 3] (x [m], y [m], yaw [rad], ...)."""
+    grid = map_grid(config, (float(state[0]), float(state[1]), 0.0, float(state[2])))
+    x0, x1, y0, y1 = grid.extent
+    cell = grid.resolution
+    return (x0 - cell, x1 + cell, y0 - cell, y1 + cell)
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,11 @@ from riskmap.sim.world import World
 REFLECTIVITY = np.array([0.0, 0.30, 0.55, 0.40, 0.60, 0.25], dtype=np.float32)
 """Reflectivity per surface code (none, terrain, vegetation, trunk, canopy, rock)."""
 _MASK64 = (1 << 64) - 1
+CROP_MARGIN_M = 1.0
+"""How far past a crop box a ray still marches [m] (plus 10 range-noise sigmas), so a hit just
+outside it whose noise pulls it back inside is not lost."""
+NO_CROP = np.full(4, np.inf) * np.array([-1.0, 1.0, -1.0, 1.0])
+"""The crop box of an uncropped scan: (x_min, x_max, y_min, y_max) = (-inf, inf, -inf, inf)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,17 +155,24 @@ class Lidar:
         )  # [C, B, 3]
         return np.ascontiguousarray(dirs.reshape(-1, 3))
 
-    def scan(self, world: World, pose: Any, index: int = 0) -> Scan:
+    def scan(self, world: World, pose: Any, index: int = 0, crop: Any = None) -> Scan:
         """One scan of ``world`` from a vehicle at ``pose``.
 
         pose: [4] (x [m], y [m], z [m] or None, yaw [rad]); z None puts the vehicle on the ground
         at xy. The sensor sits ``mount_height_m`` above z. index: scan number >= 0; the random
         draws (vegetation, noise) are keyed by (world.seed, index), so a scan is reproducible.
-        Raises ValueError for a pose outside the world.
+        crop: None, or [4] world box (x_min, x_max, y_min, y_max) [m] holding the sensor: only
+        the returns inside it (closed), their points, rings, rays and surfaces bit-identical to
+        the uncropped scan's, and rays stop marching ``CROP_MARGIN_M`` (+ 10 noise sigmas) past
+        it (a map's extent: the mapper drops every point outside it anyway). Vegetation
+        intensities are drawn per return in order, so a cropped scan's differ from the full
+        scan's (solids' do not). Raises ValueError for a pose outside the world or
+        a crop box that is not 4 ordered finite values around the sensor.
         """
         if isinstance(index, bool) or not isinstance(index, int | np.integer) or index < 0:
             raise ValueError(f"index must be an integer >= 0, got {index!r}")
         origin, resolved = self.sensor_origin(world, pose)
+        box = NO_CROP if crop is None else _check_crop(crop, origin)
         scene = self.scene(world)
         cfg = self.config
         yaw = resolved[3]
@@ -182,11 +194,13 @@ class Lidar:
             origin, dirs, cfg.n_beams, world.heights, scene.cell_top, scene.tile_top, scene.top,
             world.veg_height, world.veg_density, x0, y0, world.grid.resolution, scene.objects,
             scene.shapes, scene.kinds, col_start, col_items, cfg.max_range_m, cfg.range_noise_m,
-            np.uint64(key), rng_range, surface, cos, sky,
+            np.uint64(key), rng_range, surface, cos, sky, box,
+            CROP_MARGIN_M + 10.0 * cfg.range_noise_m,
         )  # fmt: skip
         ray, points, ring, kind, shade = raycast.gather_returns(
-            origin, dirs, cfg.n_beams, rng_range, surface, cos, cfg.min_range_m, cfg.max_range_m
-        )
+            origin, dirs, cfg.n_beams, rng_range, surface, cos, cfg.min_range_m, cfg.max_range_m,
+            box,
+        )  # fmt: skip
         veg = np.flatnonzero(kind == raycast.VEGETATION)
         shade[veg] = 0.5 + 0.5 * _leaf_draws(key, ray)[veg]
         return Scan(
@@ -218,6 +232,24 @@ def _leaf_draws(key: int, rays: np.ndarray) -> np.ndarray:
     """Uniform [0, 1) draws per ray for vegetation intensity, from the scan key (NumPy)."""
     rng = np.random.default_rng([key & 0xFFFFFFFF, key >> 32])
     return np.asarray(rng.uniform(0.0, 1.0, len(rays)))
+
+
+def _check_crop(crop: Any, origin: np.ndarray) -> np.ndarray:
+    """crop as float64 [4] (x_min, x_max, y_min, y_max) [m]; ValueError unless it is 4 finite,
+    ordered values whose box holds the sensor's xy."""
+    try:
+        box = np.array(crop, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as error:
+        raise ValueError(
+            f"crop must be 4 numbers (x_min, x_max, y_min, y_max), got {crop!r}"
+        ) from error
+    if box.shape != (4,) or not np.all(np.isfinite(box)) or box[0] >= box[1] or box[2] >= box[3]:
+        raise ValueError(
+            f"crop must be 4 finite values x_min < x_max, y_min < y_max [m], got {crop!r}"
+        )
+    if not (box[0] <= origin[0] <= box[1] and box[2] <= origin[1] <= box[3]):
+        raise ValueError(f"crop {box.tolist()} must hold the sensor's xy {origin[:2].tolist()}")
+    return box
 
 
 def _check_pose(pose: Any) -> tuple[float, float, float | None, float]:

@@ -328,6 +328,7 @@ def _march(
     dy: float,
     dz: float,
     t_end: float,
+    t_stop: float,
     key: np.uint64,
     counter: np.uint64,
     heights: np.ndarray,
@@ -341,6 +342,9 @@ def _march(
     res: float,
 ) -> tuple[int, float, float]:
     """March one unit ray from t = 0 to t_end over the heightfield: (surface code, t, |cos|).
+
+    The march gives up (NONE) at the first tile it enters at t >= t_stop [m] (``cast_scan``'s
+    crop; inf: never): every hit before t_stop is the one a full march finds, bit for bit.
 
     The ray's vegetation threshold E ~ Exp(1) is drawn from (key, counter) at the first
     vegetated cell it meets (most rays meet none: the draw, a logarithm, is skipped for them).
@@ -358,7 +362,7 @@ def _march(
     while True:
         t_out = min(tnx, tny, t_end)
         z_in, z_out = oz + dz * t, oz + dz * t_out
-        if dz > 0.0 and z_in > top:
+        if (dz > 0.0 and z_in > top) or t >= t_stop:
             return NONE, t_end, 0.0
         if min(z_in, z_out) <= tile_top[cx, cy]:
             # fine march over the tile's cells
@@ -410,6 +414,16 @@ def _march(
 
 
 @numba.njit(cache=True, inline="always")
+def _exit(o: float, d: float, lo: float, hi: float) -> float:
+    """The t at which o + t d leaves [lo, hi] (o inside), inf if never or the bounds are inf."""
+    if d > 0.0:
+        return (hi - o) / d if hi < _INF else _INF
+    if d < 0.0:
+        return (lo - o) / d if lo > -_INF else _INF
+    return _INF
+
+
+@numba.njit(cache=True, inline="always")
 def _dda_axis(o: float, d: float, lo: float, size: float, i: int) -> tuple[int, float, float]:
     """(step, t of the next boundary, t between boundaries) along one axis of a DDA."""
     if d > 0.0:
@@ -445,6 +459,8 @@ def cast_scan(
     out_surface: np.ndarray,
     out_cos: np.ndarray,
     sky: np.ndarray,
+    crop: np.ndarray,
+    crop_margin: float,
 ) -> None:
     """Cast every ray of one scan; fills out_range [R] [m], out_surface int8 [R], out_cos [R].
 
@@ -452,7 +468,9 @@ def cast_scan(
     r = c * n_beams + b (column-major). The range is the exact hit distance plus Gaussian noise of
     ``noise_sigma`` [m]; out_surface is NONE where nothing is hit within ``max_range``.
     sky: [S] ``sector_tops`` of this origin (a rising ray above its azimuth's sector value
-    stops marching; ``top`` bounds it too).
+    stops marching; ``top`` bounds it too). crop: [4] (x_min, x_max, y_min, y_max) [m] holding
+    the origin (or all inf: no crop): a ray stops marching crop_margin [m] after it leaves that
+    box, so every hit inside it is the uncropped one; rays with no hit by then read NONE.
     """
     ox, oy, oz = origin[0], origin[1], origin[2]
     n_columns = col_start.shape[0] - 1
@@ -473,9 +491,11 @@ def cast_scan(
                 if t < t_obj:
                     t_obj, cos_obj, k_obj = t, cos, k
             counter = np.uint64(3 * r)
+            t_stop = min(_exit(ox, dx, crop[0], crop[1]), _exit(oy, dy, crop[2], crop[3]))
+            t_stop += crop_margin
             kind, t, cos = _march(
-                ox, oy, oz, dx, dy, dz, t_obj, key, counter, heights, cell_top, tile_top, top_c,
-                veg_height, veg_rate, x0, y0, res,
+                ox, oy, oz, dx, dy, dz, t_obj, t_stop, key, counter, heights, cell_top,
+                tile_top, top_c, veg_height, veg_rate, x0, y0, res,
             )  # fmt: skip
             if kind == NONE and k_obj >= 0:
                 kind, t, cos = kinds[k_obj], t_obj, cos_obj
@@ -498,20 +518,27 @@ def gather_returns(
     out_cos: np.ndarray,
     min_range: float,
     max_range: float,
+    crop: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The rays with a return in [min_range, max_range] [m], in ray order, from ``cast_scan``'s
     outputs: (ray int32 [N], points float64 [N, 3] = origin + range * direction [m], ring int16
     [N] = ray % n_beams, surface int8 [N], solid shade float64 [N] = 0.3 + 0.7 |cos|).
 
     origin: [3] [m]; dirs: [R, 3] unit directions; out_range [R] [m], out_surface int8 [R] and
-    out_cos [R] as ``cast_scan`` fills them. The NumPy expressions this replaces, element by
-    element, so the same bits.
+    out_cos [R] as ``cast_scan`` fills them. crop: [4] (x_min, x_max, y_min, y_max) [m]: only
+    points inside this closed box are kept (all inf: every point). The NumPy expressions this
+    replaced, element by element, so the same bits.
     """
+    keep = np.zeros(out_range.shape[0], dtype=np.bool_)
     n = 0
     for r in range(out_range.shape[0]):
         t = out_range[r]
         if out_surface[r] != NONE and t >= min_range and t <= max_range:
-            n += 1
+            x = origin[0] + t * dirs[r, 0]
+            y = origin[1] + t * dirs[r, 1]
+            if crop[0] <= x <= crop[1] and crop[2] <= y <= crop[3]:
+                keep[r] = True
+                n += 1
     ray = np.empty(n, dtype=np.int32)
     points = np.empty((n, 3))
     ring = np.empty(n, dtype=np.int16)
@@ -520,7 +547,7 @@ def gather_returns(
     k = 0
     for r in range(out_range.shape[0]):
         t = out_range[r]
-        if out_surface[r] != NONE and t >= min_range and t <= max_range:
+        if keep[r]:
             ray[k] = r
             for a in range(3):
                 points[k, a] = origin[a] + t * dirs[r, a]
