@@ -1,7 +1,7 @@
 """Scans are bit-identical to the ray caster's output before its speed-ups (issue 18).
 
 The hashes below were computed with ``riskmap.sim.lidar`` / ``riskmap.sim.raycast`` at commit
-f040d22 (before the per-sector sky bound of ``raycast.sector_tops``), numpy 2.4.6 and numba
+f040d22 (before the per-sector sky bound of ``scan_bounds.sector_tops``), numpy 2.4.6 and numba
 0.68.1 (constraints.txt). Every speed-up of the caster must leave every bit of every scan array
 as it was: a change here is a change of the simulated sensor, which must update these hashes and
 say so in the CHANGELOG. The scans cover the tiny and the default world (hills, forest, grass),

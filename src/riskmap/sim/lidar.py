@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from riskmap.sim import raycast
+from riskmap.sim import raycast, scan_bounds
 from riskmap.sim.config import LidarConfig
 from riskmap.sim.world import World
 
@@ -186,9 +186,9 @@ class Lidar:
         cos = np.empty(n_rays)
         key = scan_key(world.seed, int(index))
         (x0, _, y0, _) = world.extent
-        sky = raycast.sector_tops(
+        sky = scan_bounds.sector_tops(
             origin[0], origin[1], origin[2], scene.tile_top, x0, y0,
-            world.grid.resolution * raycast.TILE_CELLS, cfg.max_range_m, raycast.SKY_SECTORS,
+            world.grid.resolution * raycast.TILE_CELLS, cfg.max_range_m, scan_bounds.SKY_SECTORS,
         )  # fmt: skip
         raycast.cast_scan(
             origin, dirs, cfg.n_beams, world.heights, scene.cell_top, scene.tile_top, scene.top,
@@ -197,7 +197,7 @@ class Lidar:
             np.uint64(key), rng_range, surface, cos, sky, box,
             CROP_MARGIN_M + 10.0 * cfg.range_noise_m,
         )  # fmt: skip
-        ray, points, ring, kind, shade = raycast.gather_returns(
+        ray, points, ring, kind, shade = scan_bounds.gather_returns(
             origin, dirs, cfg.n_beams, rng_range, surface, cos, cfg.min_range_m, cfg.max_range_m,
             box,
         )  # fmt: skip
