@@ -111,3 +111,29 @@ def test_test_split_uses_training_stats(tmp_path: Path) -> None:
     item = DrivingDataset(test, stats=stats)[0]
     raw = DrivingDataset(test, normalize=False)[0]["features"]
     torch.testing.assert_close(item["features"], stats.apply(raw))
+
+
+def test_sample_members_are_numpys_at_the_fast_zip_level() -> None:
+    import io
+    import zipfile
+    import zlib
+
+    from riskmap.data.npz import ZIP_LEVEL, _savez
+
+    arrays = {
+        "features": np.arange(600, dtype=np.float16).reshape(2, 15, 20),
+        "sample_id": np.asarray("w0000001-r00002-s00030"),
+        "lethal": np.eye(7, dtype=bool),
+    }
+    ours, numpys = io.BytesIO(), io.BytesIO()
+    _savez(ours, arrays)
+    np.savez_compressed(numpys, allow_pickle=False, **arrays)
+    with zipfile.ZipFile(ours) as a, zipfile.ZipFile(numpys) as b:
+        assert a.namelist() == b.namelist() == [f"{k}.npy" for k in arrays]
+        for name in a.namelist():
+            assert a.getinfo(name).compress_type == zipfile.ZIP_DEFLATED
+            assert a.read(name) == b.read(name)  # the same .npy bytes
+        raw = a.read("features.npy")
+        stored = a.getinfo("features.npy").compress_size
+    packer = zlib.compressobj(ZIP_LEVEL, zlib.DEFLATED, -15)  # zipfile's raw deflate
+    assert stored == len(packer.compress(raw) + packer.flush())

@@ -20,6 +20,11 @@ from riskmap.grid import GridSpec
 
 T_ = TypeVar("T_")
 
+ZIP_LEVEL = 1
+"""zlib level of the members of a sample's and a truth's ``.npz`` [1-9]: 1, the fastest. NumPy's
+``savez_compressed`` (level 6) took twice the CPU time for files about 7% smaller (measured on
+paper-preset samples, issue 18); any level reads back the same arrays."""
+
 
 def save_sample(file: IO[bytes], sample: Sample, features_dtype: str = "float16") -> None:
     """Write ``sample`` as a compressed ``.npz`` to the open binary ``file``.
@@ -51,13 +56,24 @@ def save_sample(file: IO[bytes], sample: Sample, features_dtype: str = "float16"
     }
     if sample.expert_z is not None:
         arrays["expert_z"] = sample.expert_z
-    np.savez_compressed(file, allow_pickle=False, **arrays)
+    _savez(file, arrays)
 
 
 def save_truth(file: IO[bytes], truth: Truth) -> None:
     """Write ``truth`` as a compressed ``.npz`` to the open binary ``file``."""
     extra = {} if truth.terrain is None else {"terrain": truth.terrain}
-    np.savez_compressed(file, allow_pickle=False, cost=truth.cost, lethal=truth.lethal, **extra)
+    _savez(file, {"cost": truth.cost, "lethal": truth.lethal, **extra})
+
+
+def _savez(file: IO[bytes], arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez_compressed(file, allow_pickle=False, **arrays)`` at zlib level ``ZIP_LEVEL``:
+    the same members (name.npy, NumPy's format), the same arrays on reading."""
+    with zipfile.ZipFile(
+        file, mode="w", compression=zipfile.ZIP_DEFLATED, allowZip64=True, compresslevel=ZIP_LEVEL
+    ) as archive:
+        for name, value in arrays.items():
+            with archive.open(name + ".npy", mode="w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
 _READ_ERRORS = (
