@@ -45,6 +45,10 @@ BENCHMARKS = {
         "riskmap.bench.costmap",
         "time one closed-loop costmap refresh (E 16 ensemble + CVaR): network vs inference path",
     ),
+    "drive": (
+        "riskmap.bench.drive",
+        "time one closed-loop drive (oracle or a learned run): real-time factor, stage CPU times",
+    ),
     "ddp": (
         "riskmap.bench.ddp",
         "time training per sample in 1 process against N torchrun processes (gloo, CPU)",

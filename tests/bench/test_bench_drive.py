@@ -1,0 +1,37 @@
+"""`riskmap bench drive`: one seeded drive, its real-time factor and stage CPU times as JSON."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from riskmap.cli import main
+
+
+def test_bench_drive_writes_the_real_time_factor_per_process(tmp_path: Path) -> None:
+    out = tmp_path / "drive.json"
+    flags = ["--preset", "tiny", "--course-seed", "1", "--repeats", "2", "--out", str(out)]
+    assert main(["bench", "drive", *flags]) == 0
+    report = json.loads(out.read_text())
+    a, b = report["drives"]
+    assert a["autonomous_distance_m"] == b["autonomous_distance_m"] > 0  # seeded: the same drive
+    assert a["interventions"] == b["interventions"]
+    for d in report["drives"]:
+        assert math.isclose(d["real_time_factor_cpu"], d["autonomous_time_s"] / d["cpu_s"])
+        stages = d["stage_cpu_s"]
+        assert set(stages) >= {"lidar", "mapping", "costmap", "mppi", "vehicle", "setup"}
+        loop = sum(v for k, v in stages.items() if k != "setup")
+        assert 0 < loop <= d["cpu_s"] + 1e-6  # CPU clock: the stages fit in the loop's CPU time
+    factors = [d["real_time_factor_cpu"] for d in report["drives"]]
+    assert report["real_time_factor_cpu"]["min"] == min(factors)
+    assert report["machine"]["threads"] == 1
+    assert report["meets_target"] == (report["real_time_factor_cpu"]["median"] >= 15.0)
+
+
+@pytest.mark.parametrize("flags", [["--repeats", "0"], ["--threads", "0"]])
+def test_bench_drive_refuses_no_repeats(flags: list[str], capsys: pytest.CaptureFixture) -> None:
+    assert main(["bench", "drive", *flags]) == 2
+    assert "--repeats and --threads must be >= 1" in capsys.readouterr().err
