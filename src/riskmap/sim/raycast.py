@@ -261,7 +261,7 @@ def _cell(
     return NONE, tb, 0.0, tau
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")  # a call per ray passed ~60 words of arguments
 def _march(
     ox: float,
     oy: float,
