@@ -4,6 +4,12 @@ World generation: ``World.generate`` of the chosen preset (default: 400 m x 400 
 repeated over seeds. Scans: the UltraPuck lidar (32 x 1800 = 57 600 rays) at poses 5 m apart
 along a trail, after warm-up scans (which also compile the numba kernels and pack the scene).
 Reports the median, min and max, points per scan and the mix of surfaces hit.
+
+``simulate`` (``--simulate-driving-s`` > 0): ``riskmap simulate --preset paper`` writing a
+train split of that much driving into a temporary folder, ``--simulate-repeats`` times, in this
+process at ``--threads``: samples per second of process CPU time, over the whole run and
+without its world generations (each world's ``world_and_plan`` timed once beforehand, the same
+work). Issue 18's target is 20 samples per second per process.
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ from riskmap.io import write_json_atomic
 
 TARGET_MS = 30.0
 """Target median [ms] per 57 600-ray scan on 2 threads."""
+TARGET_SAMPLES_PER_S = 20.0
+"""Target `simulate --preset paper` samples per second per process (issue 18)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -27,6 +35,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=50, help="timed scans")
     parser.add_argument("--worlds", type=int, default=3, help="timed world generations (seeds)")
     parser.add_argument("--threads", type=int, default=2, help="numba threads")
+    parser.add_argument(
+        "--simulate-driving-s",
+        type=float,
+        default=60.0,
+        help="driving time [s] of the timed paper-preset simulate (0: skip it)",
+    )
+    parser.add_argument("--simulate-repeats", type=int, default=2, help="timed simulate runs")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         n_points.append(len(scan))
         surfaces += np.bincount(scan.surface, minlength=len(surfaces))
 
+    simulate = _time_simulate(args.simulate_driving_s, args.simulate_repeats)
     report: dict[str, Any] = {
         "benchmark": "sim",
         "world": {
@@ -107,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
                 if i > 0
             },
         },
+        "simulate": simulate,
         "target_ms_per_scan": TARGET_MS,
         "meets_target": float(np.median(times_ms)) <= TARGET_MS,
         "machine": {
@@ -119,6 +136,7 @@ def run(args: argparse.Namespace) -> int:
             "numba_threading_layer": threading_layer(),
             "numpy": np.__version__,
             "numba": numba.__version__,
+            "load_average_1min": os.getloadavg()[0],
         },
     }
     g, s, p = (
@@ -134,9 +152,78 @@ def run(args: argparse.Namespace) -> int:
         f"target <= {TARGET_MS} ms per scan on {args.threads} threads: "
         f"{'met' if report['meets_target'] else 'missed'}"
     )
+    if simulate is not None:
+        rate = simulate["samples_per_cpu_s_without_world"]
+        print(
+            f"simulate --preset paper: {simulate['samples']} samples, "
+            f"{rate['median']:.2f} samples per CPU second without world generation "
+            f"({simulate['samples_per_cpu_s']['median']:.2f} with it); target "
+            f">= {TARGET_SAMPLES_PER_S:g}: "
+            f"{'met' if rate['median'] >= TARGET_SAMPLES_PER_S else 'missed'}"
+        )
     write_json_atomic(args.out, report)
     print(f"wrote {args.out}")
     return 0
+
+
+def _time_simulate(driving_s: float, repeats: int) -> dict[str, Any] | None:
+    """``simulate_split`` of the paper preset's train split for ``driving_s`` [s], ``repeats``
+    times in this process: CPU seconds, samples, samples per CPU second with and without the
+    world generations (each world's ``world_and_plan`` timed once beforehand). None if
+    driving_s is 0."""
+    import tempfile
+
+    import numpy as np
+
+    from riskmap.experiments.generate import SimulationConfig, simulate_split, world_seed
+    from riskmap.experiments.sim_runs import world_and_plan
+
+    if driving_s == 0:
+        return None
+    if not driving_s > 0 or repeats < 1:
+        raise ValueError(
+            f"--simulate-driving-s must be >= 0 [s] and --simulate-repeats >= 1, got "
+            f"{driving_s} and {repeats}"
+        )
+    config = SimulationConfig.paper()
+    runs: list[dict[str, float]] = []
+    world_cpu: dict[int, float] = {}
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as out:
+            start = time.process_time()
+            report = simulate_split(out, "paper", "train", seed=0, driving_s=driving_s)
+            cpu = time.process_time() - start
+        for seed in report.worlds:
+            if seed not in world_cpu:
+                t0 = time.process_time()
+                world_and_plan(seed, config.world)
+                world_cpu[seed] = time.process_time() - t0
+        worlds = sum(world_cpu[seed] for seed in report.worlds)
+        runs.append(
+            {
+                "cpu_s": cpu,
+                "world_cpu_s": worlds,
+                "samples": report.samples_written,
+                "samples_per_cpu_s": report.samples_written / cpu,
+                "samples_per_cpu_s_without_world": report.samples_written / (cpu - worlds),
+            }
+        )
+    first_world = world_seed(0, "train", 0)
+    return {
+        "preset": "paper",
+        "split": "train",
+        "driving_s": driving_s,
+        "samples": runs[0]["samples"],
+        "first_world_seed": first_world,
+        "runs": runs,
+        "samples_per_cpu_s": _stats([r["samples_per_cpu_s"] for r in runs]),
+        "samples_per_cpu_s_without_world": _stats(
+            [r["samples_per_cpu_s_without_world"] for r in runs]
+        ),
+        "target_samples_per_s": TARGET_SAMPLES_PER_S,
+        "meets_target": float(np.median([r["samples_per_cpu_s_without_world"] for r in runs]))
+        >= TARGET_SAMPLES_PER_S,
+    }
 
 
 def _stats(values: list[float] | list[int]) -> dict[str, float]:
