@@ -84,13 +84,14 @@ def run(args: argparse.Namespace) -> int:
         poses.append((line[i, 0], line[i, 1], None, float(np.arctan2(d[1], d[0]))))
     for k in range(3):  # warm-up
         lidar.scan(world, poses[k % len(poses)], k)
-    times_ms, n_points = [], []
+    times_ms, cpu_ms, n_points = [], [], []
     surfaces = np.zeros(len(raycast.SURFACE_NAMES), dtype=np.int64)
     for k in range(args.repeats):
         pose = poses[k % len(poses)]
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         scan = lidar.scan(world, pose, k)
         times_ms.append((time.perf_counter() - start) * 1e3)
+        cpu_ms.append((time.process_time() - start_cpu) * 1e3)
         n_points.append(len(scan))
         surfaces += np.bincount(scan.surface, minlength=len(surfaces))
 
@@ -116,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
             "repeats": args.repeats,
             "poses": "5 m apart along trail 0",
             "ms": _stats(times_ms),
+            "cpu_ms": _stats(cpu_ms),
             "points_per_scan": _stats(n_points),
             "surface_share": {
                 name: float(surfaces[i] / max(surfaces.sum(), 1))
@@ -147,6 +149,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'':>22} {'median':>9} {'min':>9} {'max':>9}")
     print(f"{'world generation ms':>22} {g['median']:>9.1f} {g['min']:>9.1f} {g['max']:>9.1f}")
     print(f"{'scan ms':>22} {s['median']:>9.2f} {s['min']:>9.2f} {s['max']:>9.2f}")
+    c = report["scan"]["cpu_ms"]
+    print(f"{'scan CPU ms':>22} {c['median']:>9.2f} {c['min']:>9.2f} {c['max']:>9.2f}")
     print(f"{'points per scan':>22} {p['median']:>9.0f} {p['min']:>9.0f} {p['max']:>9.0f}")
     print(
         f"target <= {TARGET_MS} ms per scan on {args.threads} threads: "
