@@ -17,6 +17,13 @@ Pure kernels over plain arrays; ``riskmap.sim.lidar`` packs a world into them (`
   (``bin_objects``): an object of horizontal radius R at horizontal distance d can only be hit by
   rays whose azimuth is within asin(R / d) of its bearing.
 - The nearest hit wins; the march stops at the nearest object hit or the maximum range.
+- **Sky**: a rising ray stops marching once it is above every tile it could still cross: per
+  scan, ``riskmap.sim.scan_bounds.sector_tops`` bounds the tiles' tops per azimuth sector
+  (about half of the rays point at the sky, and one bound for the whole world kept them
+  marching over its highest hill). Stopping there changes no result: every tile it skips would
+  have been skipped anyway.
+- **Crop** (optional): a ray stops marching a margin past a given box (a map's extent), so the
+  hits inside it are exactly the uncropped ones.
 
 Randomness is counter-based (splitmix64 of a scan key and the ray index): no generator state, the
 same rays give the same draws on any thread count.
@@ -254,7 +261,7 @@ def _cell(
     return NONE, tb, 0.0, tau
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")  # a call per ray passed ~60 words of arguments
 def _march(
     ox: float,
     oy: float,
@@ -263,7 +270,9 @@ def _march(
     dy: float,
     dz: float,
     t_end: float,
-    threshold: float,
+    t_stop: float,
+    key: np.uint64,
+    counter: np.uint64,
     heights: np.ndarray,
     cell_top: np.ndarray,
     tile_top: np.ndarray,
@@ -274,8 +283,16 @@ def _march(
     y0: float,
     res: float,
 ) -> tuple[int, float, float]:
-    """March one unit ray from t = 0 to t_end over the heightfield: (surface code, t, |cos|)."""
-    n = cell_top.shape[0]
+    """March one unit ray from t = 0 to t_end over the heightfield: (surface code, t, |cos|).
+
+    The march gives up (NONE) at the first tile it enters at t >= t_stop [m] (``cast_scan``'s
+    crop; inf: never): every hit before t_stop is the one a full march finds, bit for bit.
+
+    The ray's vegetation threshold E ~ Exp(1) is drawn from (key, counter) at the first
+    vegetated cell it meets (most rays meet none: the draw, a logarithm, is skipped for them).
+    """
+    n = heights.shape[0] - 1
+    threshold = -1.0  # not drawn yet
     nt = tile_top.shape[0]
     size = res * TILE_CELLS
     cx = min(max(math.floor((ox - x0) / size), 0), nt - 1)
@@ -287,7 +304,7 @@ def _march(
     while True:
         t_out = min(tnx, tny, t_end)
         z_in, z_out = oz + dz * t, oz + dz * t_out
-        if dz > 0.0 and z_in > top:
+        if (dz > 0.0 and z_in > top) or t >= t_stop:
             return NONE, t_end, 0.0
         if min(z_in, z_out) <= tile_top[cx, cy]:
             # fine march over the tile's cells
@@ -301,9 +318,12 @@ def _march(
             while True:
                 tb = min(fnx, fny, t_out)
                 if tb > ta and min(oz + dz * ta, oz + dz * tb) <= cell_top[ix, iy]:
+                    rate = veg_rate[ix, iy]
+                    if rate > 0.0 and threshold < 0.0:
+                        threshold = -math.log(_uniform(key, counter))
                     kind, th, cos, tau = _cell(
                         ox, oy, oz, dx, dy, dz, ta, tb, ix, iy, x0, y0, res, heights,
-                        veg_height[ix, iy], veg_rate[ix, iy], tau, threshold,
+                        veg_height[ix, iy], rate, tau, threshold,
                     )  # fmt: skip
                     if kind != NONE:
                         return kind, th, cos
@@ -333,6 +353,16 @@ def _march(
             tny += tdy
             if cy < 0 or cy >= nt:
                 return NONE, t_end, 0.0
+
+
+@numba.njit(cache=True, inline="always")
+def _exit(o: float, d: float, lo: float, hi: float) -> float:
+    """The t at which o + t d leaves [lo, hi] (o inside), inf if never or the bounds are inf."""
+    if d > 0.0:
+        return (hi - o) / d if hi < _INF else _INF
+    if d < 0.0:
+        return (lo - o) / d if lo > -_INF else _INF
+    return _INF
 
 
 @numba.njit(cache=True, inline="always")
@@ -370,16 +400,29 @@ def cast_scan(
     out_range: np.ndarray,
     out_surface: np.ndarray,
     out_cos: np.ndarray,
+    sky: np.ndarray,
+    crop: np.ndarray,
+    crop_margin: float,
 ) -> None:
     """Cast every ray of one scan; fills out_range [R] [m], out_surface int8 [R], out_cos [R].
 
     origin: [3] sensor position [m]. dirs: [R, 3] unit directions, R = n_columns * n_beams, ray
     r = c * n_beams + b (column-major). The range is the exact hit distance plus Gaussian noise of
     ``noise_sigma`` [m]; out_surface is NONE where nothing is hit within ``max_range``.
+    sky: [S] ``sector_tops`` of this origin (a rising ray above its azimuth's sector value
+    stops marching; ``top`` bounds it too). crop: [4] (x_min, x_max, y_min, y_max) [m] holding
+    the origin (or all inf: no crop): a ray stops marching crop_margin [m] after it leaves that
+    box, so every hit inside it is the uncropped one; rays with no hit by then read NONE.
     """
     ox, oy, oz = origin[0], origin[1], origin[2]
     n_columns = col_start.shape[0] - 1
+    n_sectors = sky.shape[0]
+    sector = 2.0 * math.pi / n_sectors
     for c in numba.prange(n_columns):
+        r0 = c * n_beams
+        bearing = math.atan2(dirs[r0, 1], dirs[r0, 0])
+        s = min(max(math.floor((bearing + math.pi) / sector), 0), n_sectors - 1)
+        top_c = min(top, sky[s])
         for b in range(n_beams):
             r = c * n_beams + b
             dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
@@ -390,10 +433,11 @@ def cast_scan(
                 if t < t_obj:
                     t_obj, cos_obj, k_obj = t, cos, k
             counter = np.uint64(3 * r)
-            threshold = -math.log(_uniform(key, counter))
+            t_stop = min(_exit(ox, dx, crop[0], crop[1]), _exit(oy, dy, crop[2], crop[3]))
+            t_stop += crop_margin
             kind, t, cos = _march(
-                ox, oy, oz, dx, dy, dz, t_obj, threshold, heights, cell_top, tile_top, top,
-                veg_height, veg_rate, x0, y0, res,
+                ox, oy, oz, dx, dy, dz, t_obj, t_stop, key, counter, heights, cell_top,
+                tile_top, top_c, veg_height, veg_rate, x0, y0, res,
             )  # fmt: skip
             if kind == NONE and k_obj >= 0:
                 kind, t, cos = kinds[k_obj], t_obj, cos_obj
