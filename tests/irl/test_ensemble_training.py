@@ -85,7 +85,7 @@ def test_the_bootstrap_is_fixed_across_epochs_and_a_resume(tmp_path) -> None:
         return trainer
 
     samples = [{"index": i} for i in range(20)]
-    config = _config(bootstrap=0.4)
+    config = _config(bootstrap=0.4, novelty_scale=0.0)  # featureless samples: nothing to fit
     straight = recorder(Trainer(config, NAMES))
     for _ in range(4):
         drawn.append([])

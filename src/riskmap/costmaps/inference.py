@@ -2,9 +2,9 @@
 
 ``InferenceEnsemble(net)(features [B, C, nx, ny]) -> [B, E, nx, ny]`` equals
 ``net.eval()(features)`` (every member's anchored costmap) to float32 rounding (tested), for the
-resnet kinds in the independent layout, their randomized prior included. It folds the trained
-weights once (again if they change in place) and changes three things, none of them the function
-computed:
+resnet kinds in the independent layout, their randomized and novelty priors included. It folds
+the trained weights once (again if they change in place) and changes three things, none of them
+the function computed:
 
 - channels-last tensors ([B, nx, ny, C] in memory): oneDNN's convolutions run 3-4x faster on
   them than on [B, C, nx, ny] (measured on this project's 2-core Xeon: a 12 -> 128 3 x 3 stem on
@@ -150,4 +150,7 @@ class InferenceEnsemble:
         out = self._trainable.logits(x)
         if self._prior is not None:
             out = out + net.prior_scale * self._prior.logits(x)
-        return torch.sigmoid(out) if net.sigmoid else out
+        out = torch.sigmoid(out) if net.sigmoid else out
+        if net.novelty is not None:
+            out = out + net.novelty.offsets(x, net.novelty_scale)
+        return out

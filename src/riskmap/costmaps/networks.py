@@ -33,6 +33,12 @@ features all 0, the training split's mean); ``none`` keeps raw levels (runs trai
 option). Anchored costs are relative (0 = the anchor), so they can be negative; the planner's
 solution is unchanged by a constant per map.
 
+Novelty prior (``novelty_scale`` > 0, ``riskmap.costmaps.novelty``): member e's costmap gains
+``novelty_scale * s_e * n(x)`` after the activation, n(x) >= 0 the cell's distance outside the
+training split's feature cloud (fitted once from the training cells, ``fit_novelty``; 0 until
+then) and s_e a fixed slope per member (mean 0 over the members): members disagree in
+proportion to how far a cell's features are from anything trained on, whatever its density.
+
 ``forward(features [B, C, nx, ny]) -> [B, E, nx, ny]`` runs all members, anchored;
 ``raw(features)`` the same unanchored; ``member(features, e) -> [B, nx, ny]`` runs one member,
 raw (the training scale), with its own slice of the weights (16x cheaper), which is what training
@@ -43,12 +49,15 @@ per-member optimizer state).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any, Literal
 
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+from riskmap.costmaps.novelty import NoveltyPrior
 
 Kind = Literal["linear", "linear_sigmoid", "resnet", "resnet_sigmoid"]
 KINDS: tuple[str, ...] = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
@@ -65,6 +74,7 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {
     "anchor": "none",
     "bootstrap": 1.0,
     "per_member_optimizer": False,
+    "novelty_scale": 0.0,
 }
 """What a checkpoint written before these fields existed was trained with."""
 
@@ -108,6 +118,16 @@ class CostmapNetConfig:
     per_member_optimizer: bool = True
     """Adam state (moments, step count) per member: a step moves only the members of the batch
     (True); False: one Adam over all weights, so momentum also moves members not drawn."""
+    novelty_scale: float = 4.0
+    """Novelty prior [cost per standardized unit of novelty]: member e's cost gains
+    novelty_scale * s_e * n(x), n(x) the cell's distance outside the training features' cloud
+    (``riskmap.costmaps.novelty``), s_e a fixed zero-mean slope per member. 0 turns it off;
+    >= 0. Default chosen on the tuning test worlds (README)."""
+    novelty_centroids: int = 256
+    """K, the centroids of the training cells' features the novelty score measures from; >= 1."""
+    novelty_quantile: float = 0.75
+    """Each centroid's radius: this quantile of its training cells' distances (cells inside
+    score 0); in (0, 1]."""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -129,6 +149,18 @@ class CostmapNetConfig:
             raise ValueError(f"prior_scale must be a finite number >= 0, got {self.prior_scale}")
         if self.anchor not in ANCHORS:
             raise ValueError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
+        if not (isinstance(self.novelty_scale, int | float) and 0.0 <= self.novelty_scale < 1e6):
+            raise ValueError(
+                f"novelty_scale must be a finite number >= 0, got {self.novelty_scale}"
+            )
+        if isinstance(self.novelty_centroids, bool) or not (
+            isinstance(self.novelty_centroids, int) and self.novelty_centroids >= 1
+        ):
+            raise ValueError(
+                f"novelty_centroids must be an integer >= 1, got {self.novelty_centroids!r}"
+            )
+        if not (isinstance(self.novelty_quantile, int | float) and 0 < self.novelty_quantile <= 1):
+            raise ValueError(f"novelty_quantile must be in (0, 1], got {self.novelty_quantile}")
         if not (isinstance(self.bootstrap, int | float) and 0.0 < self.bootstrap <= 1.0):
             raise ValueError(
                 f"bootstrap (the fraction of samples each member sees) must be in (0, 1], "
@@ -164,6 +196,28 @@ class _Ensemble(nn.Module):
         if prior is not None:
             prior.requires_grad_(False)
             prior.eval()
+        self.novelty: NoveltyPrior | None = None
+        self.novelty_scale = 0.0
+
+    def add_novelty(self, scale: float, centroids: int, quantile: float) -> None:
+        """Attach an (unfitted) novelty prior of ``scale`` [cost per unit of novelty]."""
+        self.novelty = NoveltyPrior(self._in_channels, self.num_members, centroids, quantile)
+        self.novelty_scale = float(scale)
+
+    def fit_novelty(
+        self, cells: Any, feature_names: Sequence[str], std: Sequence[float] | None, seed: int
+    ) -> None:
+        """Fit the novelty score to training cells' standardized features [n, C] (see
+        ``NoveltyPrior.fit``); ValueError if the ensemble has no novelty prior."""
+        if self.novelty is None:
+            raise ValueError("this ensemble has no novelty prior (novelty_scale is 0)")
+        self.novelty.fit(cells, feature_names, std, seed)
+
+    def _with_novelty(self, costs: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        """Member costmaps [B, E, nx, ny] plus the novelty prior's offsets."""
+        if self.novelty is None:
+            return costs
+        return costs + self.novelty.offsets(features, self.novelty_scale).to(costs.dtype)
 
     def train(self, mode: bool = True) -> _Ensemble:
         super().train(mode)
@@ -190,7 +244,7 @@ class _Ensemble(nn.Module):
             with torch.no_grad():
                 prior = self.prior.logits(features)
             out = out + self.prior_scale * prior
-        return torch.sigmoid(out) if self.sigmoid else out
+        return self._with_novelty(torch.sigmoid(out) if self.sigmoid else out, features)
 
     def member(self, features: torch.Tensor, e: int) -> torch.Tensor:
         """features [B, C, nx, ny] -> member e's unanchored costmap [B, nx, ny] (training)."""
@@ -199,7 +253,12 @@ class _Ensemble(nn.Module):
             with torch.no_grad():
                 prior = self.prior.member_logits(features, e)
             out = out + self.prior_scale * prior
-        return torch.sigmoid(out) if self.sigmoid else out
+        out = torch.sigmoid(out) if self.sigmoid else out
+        if self.novelty is None:
+            return out
+        with torch.no_grad():
+            offset = self.novelty_scale * self.novelty.slopes[e] * self.novelty.score(features)
+        return out + offset.to(out.dtype)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """features [B, C, nx, ny] -> every member's anchored costmap [B, E, nx, ny]."""
@@ -410,7 +469,10 @@ def build_costmap_net(
         with torch.random.fork_rng():
             torch.manual_seed(prior_seed + PRIOR_SEED_OFFSET)
             prior = _build(config, in_channels, layout="independent", anchor="none", prior=None)
-    return _build(config, in_channels, config.layout, config.anchor, prior)
+    net = _build(config, in_channels, config.layout, config.anchor, prior)
+    if config.novelty_scale > 0:
+        net.add_novelty(config.novelty_scale, config.novelty_centroids, config.novelty_quantile)
+    return net
 
 
 def _build(

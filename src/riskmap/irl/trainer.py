@@ -37,6 +37,7 @@ import torch
 from riskmap.costmaps.checkpoint import CHECKPOINT_FORMAT
 from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
+from riskmap.costmaps.novelty import fit_once
 from riskmap.data.item import DrivingItem, as_item
 from riskmap.grid import GridSpec
 from riskmap.irl import distributed
@@ -185,6 +186,11 @@ class Trainer:
             )
         self.bootstrap = mask.copy()
 
+    def fit_novelty(self, samples: Samples) -> None:
+        """Fit the ensemble's novelty prior to the training samples, once (before the first
+        epoch; a resumed run keeps the checkpoint's): ``riskmap.costmaps.novelty.fit_once``."""
+        fit_once(self.net, samples, self.feature_names, self.config.seed)
+
     def train_epoch(
         self, samples: Samples, on_step: Callable[[StepMetrics], None] | None = None
     ) -> list[StepMetrics]:
@@ -195,6 +201,7 @@ class Trainer:
         order = rng.permutation(len(samples))
         size = self.config.batch_size
         mask = self.bootstrap_mask(len(samples))
+        self.fit_novelty(samples)
         plan = []  # (sample indices, members) of each step, in the generator's order
         for first in range(0, len(order), size):
             chosen = order[first : first + size]

@@ -1,0 +1,187 @@
+"""The novelty prior: members disagree in proportion to a cell's distance off the training cloud."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from riskmap.costmaps.checkpoint import load_checkpoint, save_checkpoint
+from riskmap.costmaps.cvar import cvar
+from riskmap.costmaps.inference import InferenceEnsemble
+from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
+from riskmap.costmaps.novelty import (
+    NoveltyPrior,
+    kmeans,
+    member_slopes,
+    novelty_basis,
+    training_cells,
+)
+from riskmap.irl.trainer import StepMetrics, TrainConfig, Trainer
+from riskmap.mppi import MPPIConfig
+
+TWO_CLUSTERS = np.array([[-1.0], [-1.0], [1.0], [1.0]])
+"""Training cells of one feature: standardized by their own mean 0 and std 1 they stay at -1
+and +1, two centroids with radius 0."""
+
+
+def test_the_basis_reads_heights_above_the_terrain() -> None:
+    names = ["height_low", "terrain", "slope"]
+    A, b = novelty_basis(names, std=[2.0, 4.0, 1.0])
+    # height_low row: z_h * 2 - z_t * 4 (metres above the terrain, up to a constant); terrain
+    # row dropped; slope passed through.
+    np.testing.assert_array_equal(A, [[2.0, -4.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(b, [0.0, 0.0, 0.0])
+    A, _ = novelty_basis(names, std=None)
+    np.testing.assert_array_equal(A, np.eye(3))
+
+
+def test_a_hillside_scores_like_flat_ground() -> None:
+    """Lifting a cell's heights and terrain by the same metres leaves its score unchanged."""
+    names = ["height_low", "terrain", "slope"]
+    std = [2.0, 4.0, 1.0]
+    rng = np.random.default_rng(0)
+    prior = NoveltyPrior(3, members=2, centroids=4, quantile=0.5)
+    prior.fit(rng.normal(size=(200, 3)), names, std, seed=0)
+    x = torch.tensor(rng.normal(size=(1, 3, 2, 2)) * 3, dtype=torch.float32)
+    lift = torch.tensor([3.0 / 2.0, 3.0 / 4.0, 0.0])[None, :, None, None]  # 3 m up, standardized
+    torch.testing.assert_close(prior.score(x + lift), prior.score(x), rtol=0, atol=1e-5)
+    assert float(prior.score(x).max()) > 0  # the test is not vacuous
+
+
+def test_slopes_are_normal_quantiles_with_mean_0_and_std_1() -> None:
+    s = member_slopes(4, seed=3)
+    # Phi^-1(1/8, 3/8, 5/8, 7/8) = -+1.1503, -+0.3186; population std 0.8440 -> 1.3629, 0.3775
+    np.testing.assert_allclose(np.sort(s), [-1.3629, -0.3775, 0.3775, 1.3629], atol=1e-4)
+    assert abs(s.mean()) < 1e-12 and abs(s.std() - 1) < 1e-12
+    np.testing.assert_array_equal(np.sort(member_slopes(2, seed=0)), [-1.0, 1.0])
+    np.testing.assert_array_equal(member_slopes(1, seed=0), [0.0])
+    np.testing.assert_array_equal(s, member_slopes(4, seed=3))  # seeded
+
+
+def test_kmeans_finds_both_clusters_whatever_the_seed() -> None:
+    for seed in range(5):
+        centroids = kmeans(TWO_CLUSTERS, 2, seed)
+        np.testing.assert_array_equal(np.sort(centroids[:, 0]), [-1.0, 1.0])
+    assert kmeans(TWO_CLUSTERS, 3, 0).shape == (2, 1)  # two distinct cells: two centroids
+
+
+def test_the_score_is_the_distance_outside_the_nearest_centroid() -> None:
+    prior = NoveltyPrior(1, members=2, centroids=2, quantile=1.0)
+    x = torch.tensor([3.0, 0.0, -1.0, 1.0]).reshape(1, 1, 2, 2)
+    torch.testing.assert_close(prior.score(x), torch.zeros(1, 2, 2))  # unfitted: 0
+    prior.fit(TWO_CLUSTERS, ["f"], None, seed=0)
+    # centroids -1 and +1, radius 0: |3 - 1| = 2, |0 - +-1| = 1, 0 on the centroids
+    torch.testing.assert_close(prior.score(x), torch.tensor([[[2.0, 1.0], [0.0, 0.0]]]))
+
+
+def _linear_with_novelty(scale: float) -> torch.nn.Module:
+    config = CostmapNetConfig(
+        kind="linear",
+        members=2,
+        anchor="none",
+        novelty_scale=scale,
+        novelty_centroids=2,
+        novelty_quantile=1.0,
+    )
+    net = build_costmap_net(config, in_channels=1)
+    with torch.no_grad():
+        net.weight.fill_(0.5)
+        net.bias.fill_(0.25)
+    net.fit_novelty(TWO_CLUSTERS, ["f"], None, seed=0)
+    return net
+
+
+def test_members_disagree_off_the_training_cloud_and_agree_on_it() -> None:
+    net = _linear_with_novelty(scale=0.5)
+    x = torch.tensor([3.0, 0.0, -1.0, 1.0]).reshape(1, 1, 2, 2)
+    members = net(x)[0]  # [E=2, 2, 2]
+    trained = 0.5 * x[0, 0] + 0.25
+    s = net.novelty.slopes  # a permutation of -1, +1
+    # member e = 0.5 x + 0.25 + 0.5 s_e n(x), n = 2, 1, 0, 0
+    n = torch.tensor([[2.0, 1.0], [0.0, 0.0]])
+    for e in range(2):
+        torch.testing.assert_close(members[e], trained + 0.5 * s[e] * n)
+        torch.testing.assert_close(net.member(x, e)[0], members[e])
+    torch.testing.assert_close(members.std(0, unbiased=False), 0.5 * n)  # spread = 0.5 n
+    # nu = 0 fuses the trainable nets alone; nu = 0.9 adds the novelty premium (E = 2: the max)
+    torch.testing.assert_close(cvar(members, 0.0), trained)
+    torch.testing.assert_close(cvar(members, 0.9), trained + 0.5 * n)
+
+
+def test_no_novelty_prior_leaves_the_members_alone() -> None:
+    off = build_costmap_net(CostmapNetConfig(kind="linear", members=2, novelty_scale=0.0), 1)
+    assert off.novelty is None
+    with pytest.raises(ValueError, match="no novelty prior"):
+        off.fit_novelty(TWO_CLUSTERS, ["f"], None, seed=0)
+    legacy = CostmapNetConfig.from_dict({"kind": "linear", "members": 2})
+    assert legacy.novelty_scale == 0.0  # checkpoints older than the prior ran without it
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("novelty_scale", -1.0, "novelty_scale must be a finite number >= 0"),
+        ("novelty_centroids", 0, "novelty_centroids must be an integer >= 1"),
+        ("novelty_quantile", 0.0, r"novelty_quantile must be in \(0, 1\]"),
+        ("novelty_quantile", 1.5, r"novelty_quantile must be in \(0, 1\]"),
+    ],
+)
+def test_bad_novelty_options_name_the_field(field: str, value: float, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        CostmapNetConfig(**{field: value})
+
+
+def test_the_fast_forward_includes_the_novelty_prior() -> None:
+    torch.manual_seed(0)
+    config = CostmapNetConfig(kind="resnet_sigmoid", members=3, novelty_centroids=8)
+    net = build_costmap_net(config, in_channels=12)
+    names = [f"f{c}" for c in range(12)]
+    net.fit_novelty(np.random.default_rng(0).normal(size=(300, 12)), names, None, seed=1)
+    x = 2.0 * torch.randn(2, 12, 20, 20)
+    net.eval()
+    fast = InferenceEnsemble(net, tile_cells=8)(x)
+    torch.testing.assert_close(fast, net(x), rtol=0, atol=1e-5)
+    assert float(net.novelty.score(x).max()) > 0
+
+
+def test_training_cells_are_interior_and_seeded() -> None:
+    maps = [np.full((2, 6, 6), 9.0) for _ in range(2)]
+    for m in maps:
+        m[:, 2:4, 2:4] = 1.0  # the interior inside a 2-cell border
+    cells = training_cells(maps, num_maps=2, border=2, seed=0)
+    assert cells.shape == (8, 2) and np.all(cells == 1.0)  # 4 interior cells per map, <= budget
+
+
+def test_the_trainer_fits_once_and_a_resume_keeps_the_fit(tmp_path) -> None:
+    rng = np.random.default_rng(0)
+    samples = [{"features": rng.normal(size=(1, 24, 24)).astype(np.float32)} for _ in range(3)]
+    config = TrainConfig(
+        model=CostmapNetConfig(kind="linear", members=2, novelty_centroids=4, bootstrap=1.0),
+        mppi=MPPIConfig.irl().with_(num_samples=16, iterations=1),
+        batch_size=3,
+    )
+
+    def quiet(trainer: Trainer) -> Trainer:
+        trainer.train_step = lambda batch, members, mppi_seed: StepMetrics(0, 0, 0, len(batch))  # type: ignore[method-assign]
+        return trainer
+
+    first = quiet(Trainer(config, ["f"]))
+    assert not bool(first.net.novelty.fitted)
+    first.train_epoch(samples)  # type: ignore[arg-type]
+    assert bool(first.net.novelty.fitted)
+    expected = NoveltyPrior(1, 2, 4, config.model.novelty_quantile)
+    cells = training_cells((s["features"] for s in samples), 3, border=10, seed=config.seed)
+    expected.fit(cells, ["f"], None, seed=config.seed)
+    torch.testing.assert_close(first.net.novelty.centroids, expected.centroids)
+    save_checkpoint(first.state_dict(), tmp_path / "ckpt.pt")
+
+    resumed = quiet(Trainer(config, ["f"]))
+    resumed.load_state_dict(load_checkpoint(tmp_path / "ckpt.pt"))
+    torch.testing.assert_close(resumed.net.novelty.centroids, first.net.novelty.centroids)
+
+    def no_refit(*args: object) -> None:
+        raise AssertionError("a resumed run must keep the checkpoint's novelty fit")
+
+    resumed.net.fit_novelty = no_refit  # type: ignore[method-assign]
+    resumed.train_epoch(samples)  # type: ignore[arg-type]
