@@ -17,6 +17,7 @@ from riskmap.costmaps.novelty import (
     novelty_basis,
     training_cells,
 )
+from riskmap.data.normalization import NormalizationStats
 from riskmap.irl.trainer import StepMetrics, TrainConfig, Trainer
 from riskmap.mppi import MPPIConfig
 
@@ -25,28 +26,49 @@ TWO_CLUSTERS = np.array([[-1.0], [-1.0], [1.0], [1.0]])
 and +1, two centroids with radius 0."""
 
 
+NAMES = ["height_low", "terrain", "slope", "unknown"]
+STATS = NormalizationStats(tuple(NAMES), mean=(0.0, 0.0, 0.0, 0.7), std=(2.0, 4.0, 1.0, 0.5))
+
+
 def test_the_basis_reads_heights_above_the_terrain() -> None:
-    names = ["height_low", "terrain", "slope"]
-    A, b = novelty_basis(names, std=[2.0, 4.0, 1.0])
+    A, gated, unknown, below = novelty_basis(NAMES, STATS)
     # height_low row: z_h * 2 - z_t * 4 (metres above the terrain, up to a constant); terrain
-    # row dropped; slope passed through.
-    np.testing.assert_array_equal(A, [[2.0, -4.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    np.testing.assert_array_equal(b, [0.0, 0.0, 0.0])
-    A, _ = novelty_basis(names, std=None)
-    np.testing.assert_array_equal(A, np.eye(3))
+    # row dropped; slope and unknown passed through; the height row gated by unknown, whose
+    # standardized value at 1/2 is (0.5 - 0.7) / 0.5 = -0.4.
+    expected = [[2, -4, 0, 0], [0, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+    np.testing.assert_array_equal(A, expected)
+    np.testing.assert_array_equal(gated, [1, 0, 0, 0])
+    assert unknown == 3 and below == pytest.approx(-0.4)
+    A, gated, unknown, _ = novelty_basis(NAMES, None)
+    np.testing.assert_array_equal(A, np.eye(4))
+    assert unknown == -1 and not gated.any()
+
+
+def _cell(height_m: float, terrain_m: float, unknown: bool) -> list[float]:
+    """One cell's standardized features under ``STATS``."""
+    u = (float(unknown) - 0.7) / 0.5
+    return [height_m / 2.0, terrain_m / 4.0, 0.3, u]
 
 
 def test_a_hillside_scores_like_flat_ground() -> None:
-    """Lifting a cell's heights and terrain by the same metres leaves its score unchanged."""
-    names = ["height_low", "terrain", "slope"]
-    std = [2.0, 4.0, 1.0]
+    """Lifting a known cell's heights and terrain by the same metres leaves its score unchanged,
+    and an unknown cell (heights are the fill 0 m) scores the same whatever the terrain."""
     rng = np.random.default_rng(0)
-    prior = NoveltyPrior(3, members=2, centroids=4, quantile=0.5)
-    prior.fit(rng.normal(size=(200, 3)), names, std, seed=0)
-    x = torch.tensor(rng.normal(size=(1, 3, 2, 2)) * 3, dtype=torch.float32)
-    lift = torch.tensor([3.0 / 2.0, 3.0 / 4.0, 0.0])[None, :, None, None]  # 3 m up, standardized
-    torch.testing.assert_close(prior.score(x + lift), prior.score(x), rtol=0, atol=1e-5)
-    assert float(prior.score(x).max()) > 0  # the test is not vacuous
+    train = [_cell(h, h - 0.1 * rng.random(), False) for h in rng.normal(size=150)]
+    train += [_cell(0.0, t, True) for t in rng.normal(size=150)]
+    prior = NoveltyPrior(4, members=2, centroids=6, quantile=0.5)
+    prior.fit(np.array(train), NAMES, STATS, seed=0)
+    cells = [
+        _cell(1.5, 0.5, False),  # 1 m above the terrain
+        _cell(4.5, 3.5, False),  # the same, 3 m up a hill
+        _cell(0.0, 0.0, True),  # unknown, flat
+        _cell(0.0, 6.0, True),  # unknown, 6 m up a hill
+    ]
+    x = torch.tensor(cells, dtype=torch.float32).T.reshape(1, 4, 2, 2)
+    score = prior.score(x)[0].flatten()
+    assert float(score[0]) > 0.5  # 1 m above the terrain: off the cloud (not vacuous)
+    assert float(score[1]) == pytest.approx(float(score[0]), abs=1e-5)
+    assert float(score[3]) == pytest.approx(float(score[2]), abs=1e-5)
 
 
 def test_slopes_are_normal_quantiles_with_mean_0_and_std_1() -> None:

@@ -118,7 +118,7 @@ class CostmapNetConfig:
     per_member_optimizer: bool = True
     """Adam state (moments, step count) per member: a step moves only the members of the batch
     (True); False: one Adam over all weights, so momentum also moves members not drawn."""
-    novelty_scale: float = 4.0
+    novelty_scale: float = 12.0
     """Novelty prior [cost per standardized unit of novelty]: member e's cost gains
     novelty_scale * s_e * n(x), n(x) the cell's distance outside the training features' cloud
     (``riskmap.costmaps.novelty``), s_e a fixed zero-mean slope per member. 0 turns it off;
@@ -204,14 +204,13 @@ class _Ensemble(nn.Module):
         self.novelty = NoveltyPrior(self._in_channels, self.num_members, centroids, quantile)
         self.novelty_scale = float(scale)
 
-    def fit_novelty(
-        self, cells: Any, feature_names: Sequence[str], std: Sequence[float] | None, seed: int
-    ) -> None:
-        """Fit the novelty score to training cells' standardized features [n, C] (see
+    def fit_novelty(self, cells: Any, feature_names: Sequence[str], stats: Any, seed: int) -> None:
+        """Fit the novelty score to training cells' standardized features [n, C], with the
+        training split's ``NormalizationStats`` (None: no relative heights; see
         ``NoveltyPrior.fit``); ValueError if the ensemble has no novelty prior."""
         if self.novelty is None:
             raise ValueError("this ensemble has no novelty prior (novelty_scale is 0)")
-        self.novelty.fit(cells, feature_names, std, seed)
+        self.novelty.fit(cells, feature_names, stats, seed)
 
     def _with_novelty(self, costs: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         """Member costmaps [B, E, nx, ny] plus the novelty prior's offsets."""

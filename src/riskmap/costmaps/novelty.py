@@ -16,7 +16,9 @@ layers made relative to the terrain and the terrain itself dropped (``novelty_ba
 above the vehicle's z move with the hills, so per cell an absolute height 2 standard deviations
 up is a hillside as often as a heap of stones (measured: with absolute heights rubble read *less*
 novel than familiar known cells, 0.02 against 0.07; terrain-relative, 3.7 times more). Each
-derived feature is standardized again by its training mean and std (folded into ``basis``).
+derived feature is standardized again by its training mean and std. An unknown cell's height
+layers are fill values (0 = the vehicle's z), so there the relative heights are set to 0 (else
+they would read minus the terrain's elevation, and unknown hillsides would score novel).
 
 ``NoveltyPrior`` holds the fitted score as buffers (saved in the checkpoint with the network)
 and each member's fixed slope ``s_e`` (zero mean, unit population std over the members, so the
@@ -28,6 +30,7 @@ of the slopes: a novelty premium at nu > 0, a discount at nu < 0.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -36,42 +39,54 @@ import torch
 from scipy import stats as scipy_stats
 from torch import nn
 
-from riskmap.data.normalization import DEFAULT_BORDER_CELLS
+from riskmap.data.normalization import DEFAULT_BORDER_CELLS, NormalizationStats
 
 RELATIVE_HEIGHTS: tuple[str, ...] = ("height_low", "height_mean", "height_high", "height_max")
 """Height layers the score reads relative to ``TERRAIN_LAYER`` [m above the terrain]."""
 TERRAIN_LAYER = "terrain"
 """The layer the heights are made relative to (itself left out of the score)."""
+UNKNOWN_LAYER = "unknown"
+"""The layer (1 = no point in the cell) that gates the relative heights."""
 KMEANS_ITERATIONS = 25
 """Lloyd iterations of the centroid fit."""
+SCORE_CHUNK = 4096
+"""Cells scored per matrix product (a [4096, K] float32 block stays in a core's cache)."""
 FIT_CELLS = 40_000
 """Training cells (at most) the centroids are fitted to, drawn evenly from the training maps."""
 
 
 def novelty_basis(
-    feature_names: Sequence[str], std: Sequence[float] | None
-) -> tuple[np.ndarray, np.ndarray]:
-    """The linear map from standardized features to the score's raw features: (A [C, C], b [C]).
+    feature_names: Sequence[str], stats: NormalizationStats | None
+) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """The score's raw features from standardized ones: (A [C, C], gated [C], unknown, below).
 
-    derived = A z + b. With ``std`` (the training split's per-channel std [feature units]) and
-    the riskmap height layers present, row i of a height layer in ``RELATIVE_HEIGHTS`` reads
-    (z_i std_i - z_t std_t), the height above the terrain up to a constant [m]; the terrain's
-    row is 0 (left out); every other row is the identity. Without ``std``: the identity.
+    raw = A z, then rows with ``gated`` = 1 set to 0 in unknown cells (z[unknown] >= below).
+    With ``stats`` (the training split's) and the riskmap layers present, row i of a height layer
+    in ``RELATIVE_HEIGHTS`` reads z_i std_i - z_t std_t, the height above the terrain up to a
+    constant [m], gated (an unknown cell's heights are fill values, so there it would read the
+    terrain's elevation); the terrain's row is 0 (left out); every other row is the identity.
+    unknown: the index of the ``unknown`` layer (-1: none, then nothing is gated); below: 1/2 in
+    its standardized units. Without ``stats``: the identity, nothing gated.
     """
     names = list(feature_names)
     C = len(names)
-    A = np.eye(C)
-    if std is not None and TERRAIN_LAYER in names:
-        if len(std) != C:
-            raise ValueError(f"std must have one entry per feature ({C}), got {len(std)}")
-        t = names.index(TERRAIN_LAYER)
-        for name in RELATIVE_HEIGHTS:
-            if name in names:
-                i = names.index(name)
-                A[i, i] = std[i]
-                A[i, t] = -std[t]
-        A[t] = 0.0
-    return A, np.zeros(C)
+    A, gated = np.eye(C), np.zeros(C)
+    if stats is None or TERRAIN_LAYER not in names:
+        return A, gated, -1, math.inf
+    if len(stats.std) != C:
+        raise ValueError(f"stats must have one entry per feature ({C}), got {len(stats.std)}")
+    std = stats.std
+    t = names.index(TERRAIN_LAYER)
+    for name in RELATIVE_HEIGHTS:
+        if name in names:
+            i = names.index(name)
+            A[i, i], A[i, t] = std[i], -std[t]
+            gated[i] = 1.0
+    A[t] = 0.0
+    if UNKNOWN_LAYER not in names:
+        return A, np.zeros(C), -1, math.inf
+    u = names.index(UNKNOWN_LAYER)
+    return A, gated, u, (0.5 - stats.mean[u]) / std[u]
 
 
 def kmeans(cells: np.ndarray, k: int, seed: int) -> np.ndarray:
@@ -118,14 +133,22 @@ class NoveltyPrior(nn.Module):
         super().__init__()
         self.quantile = float(quantile)
         self.register_buffer("basis", torch.eye(in_channels))  # [C, C]
-        self.register_buffer("shift", torch.zeros(in_channels))  # [C]
+        self.register_buffer("gated", torch.zeros(in_channels))  # [C]
+        self.register_buffer("unknown_pick", torch.zeros(in_channels))  # [C], one-hot or 0
+        self.register_buffer("unknown_below", torch.tensor(math.inf))
+        self.register_buffer("center", torch.zeros(in_channels))  # [C]
+        self.register_buffer("spread", torch.ones(in_channels))  # [C]
         self.register_buffer("centroids", torch.zeros(centroids, in_channels))  # [K, C]
         self.register_buffer("radius", torch.zeros(centroids))  # [K]
         self.register_buffer("slopes", torch.zeros(members))  # [E]
         self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
 
     basis: torch.Tensor
-    shift: torch.Tensor
+    gated: torch.Tensor
+    unknown_pick: torch.Tensor
+    unknown_below: torch.Tensor
+    center: torch.Tensor
+    spread: torch.Tensor
     centroids: torch.Tensor
     radius: torch.Tensor
     slopes: torch.Tensor
@@ -135,25 +158,31 @@ class NoveltyPrior(nn.Module):
         self,
         cells: np.ndarray,
         feature_names: Sequence[str],
-        std: Sequence[float] | None,
+        stats: NormalizationStats | None,
         seed: int,
     ) -> None:
         """Fit to training cells' standardized features [n, C] (float), seeded.
 
-        The raw score features ``novelty_basis`` gives are standardized by their mean and std
-        over the cells (a constant row keeps std 1) and folded into ``basis``/``shift``; then
-        K-means centroids and, per centroid, the ``quantile`` of its cells' distances.
+        The raw score features (``novelty_basis``) are standardized by their mean and std over
+        the cells (a constant row keeps std 1); then K-means centroids and, per centroid, the
+        ``quantile`` of its cells' distances.
         """
         C = self.basis.shape[0]
         x = np.asarray(cells, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != C or len(x) == 0:
             raise ValueError(f"cells must be [n >= 1, C={C}], got shape {x.shape}")
-        A, b = novelty_basis(feature_names, std)
-        derived = x @ A.T + b  # [n, C]
-        mean, spread = derived.mean(0), derived.std(0)
+        A, gated, unknown, below = novelty_basis(feature_names, stats)
+        pick = np.zeros(C)
+        if unknown >= 0:
+            pick[unknown] = 1.0
+        self.basis.copy_(torch.as_tensor(A, dtype=self.basis.dtype))
+        self.gated.copy_(torch.as_tensor(gated))
+        self.unknown_pick.copy_(torch.as_tensor(pick))
+        self.unknown_below.fill_(below)
+        raw = self._raw(torch.from_numpy(x)).numpy()  # [n, C]
+        mean, spread = raw.mean(0), raw.std(0)
         spread = np.where(spread < 1e-9, 1.0, spread)
-        A, b = A / spread[:, None], (b - mean) / spread
-        derived = (derived - mean) / spread
+        derived = (raw - mean) / spread
         centroids = kmeans(derived, self.centroids.shape[0], seed)
         distance = torch.cdist(torch.from_numpy(derived), torch.from_numpy(centroids))  # [n, K]
         nearest, dmin = distance.argmin(1).numpy(), distance.min(1).values.numpy()
@@ -163,25 +192,41 @@ class NoveltyPrior(nn.Module):
             radius[j] = np.quantile(own, self.quantile) if len(own) else 0.0
         full = np.zeros(tuple(self.centroids.shape))
         full[: len(centroids)] = centroids
-        if len(centroids) < len(full):  # fewer cells than centroids: repeat the first
+        if len(centroids) < len(full):  # fewer distinct cells than centroids: repeat the first
             full[len(centroids) :] = centroids[0]
             radius[len(centroids) :] = radius[0]
         dtype = self.basis.dtype
-        self.basis.copy_(torch.as_tensor(A, dtype=dtype))
-        self.shift.copy_(torch.as_tensor(b, dtype=dtype))
+        self.center.copy_(torch.as_tensor(mean, dtype=dtype))
+        self.spread.copy_(torch.as_tensor(spread, dtype=dtype))
         self.centroids.copy_(torch.as_tensor(full, dtype=dtype))
         self.radius.copy_(torch.as_tensor(radius, dtype=dtype))
         self.slopes.copy_(torch.as_tensor(member_slopes(len(self.slopes), seed), dtype=dtype))
         self.fitted.fill_(True)
 
+    def _raw(self, cells: torch.Tensor) -> torch.Tensor:
+        """Standardized cells [n, C] -> the score's raw features [n, C] (gated, unstandardized)."""
+        basis = self.basis.to(cells.dtype)
+        raw = cells @ basis.T
+        unknown = (cells @ self.unknown_pick.to(cells.dtype)) >= self.unknown_below  # [n]
+        keep = 1.0 - self.gated.to(cells.dtype)[None] * unknown[:, None].to(cells.dtype)
+        return raw * keep
+
     @torch.no_grad()
     def score(self, features: torch.Tensor) -> torch.Tensor:
-        """Standardized features [B, C, nx, ny] -> n(x) [B, nx, ny] [standardized units, >= 0]."""
+        """Standardized features [B, C, nx, ny] -> n(x) [B, nx, ny] [standardized units, >= 0].
+
+        Distances as |x|^2 - 2 x.c + |c|^2 by one matrix product per chunk of ``SCORE_CHUNK``
+        cells (cache-sized; torch.cdist was 10x slower here), in place."""
         B, C, nx, ny = features.shape
         cells = features.permute(0, 2, 3, 1).reshape(B * nx * ny, C)  # [B*nx*ny, C]
-        derived = torch.addmm(self.shift, cells, self.basis.T)
-        excess = torch.cdist(derived, self.centroids) - self.radius  # [B*nx*ny, K]
-        score = excess.min(1).values.clamp_(min=0.0)
+        derived = (self._raw(cells) - self.center) / self.spread
+        c_sq = (self.centroids * self.centroids).sum(1)  # [K]
+        score = derived.new_empty(len(derived))
+        for first in range(0, len(derived), SCORE_CHUNK):
+            x = derived[first : first + SCORE_CHUNK]
+            d2 = torch.addmm(c_sq, x, self.centroids.T, alpha=-2.0)  # [n, K]: |c|^2 - 2 x.c
+            d2.add_((x * x).sum(1, keepdim=True)).clamp_(min=0.0).sqrt_().sub_(self.radius)
+            score[first : first + SCORE_CHUNK] = d2.min(1).values.clamp_(min=0.0)
         return score.reshape(B, nx, ny) * self.fitted.to(score.dtype)
 
     def offsets(self, features: torch.Tensor, scale: float) -> torch.Tensor:
@@ -223,7 +268,7 @@ def fit_once(net: Any, samples: Any, feature_names: Sequence[str], seed: int) ->
     stats = getattr(samples, "stats", None)
     maps = (_features_of(samples[i]) for i in range(len(samples)))
     cells = training_cells(maps, len(samples), DEFAULT_BORDER_CELLS, seed)
-    net.fit_novelty(cells, feature_names, None if stats is None else stats.std, seed)
+    net.fit_novelty(cells, feature_names, stats, seed)
 
 
 def _features_of(sample: Any) -> np.ndarray:
