@@ -63,12 +63,17 @@ def test_a_hillside_scores_like_flat_ground() -> None:
         _cell(4.5, 3.5, False),  # the same, 3 m up a hill
         _cell(0.0, 0.0, True),  # unknown, flat
         _cell(0.0, 6.0, True),  # unknown, 6 m up a hill
+        _cell(20.0, 19.0, False),  # 20 m up: height clipped to 10 m, terrain 19 m not
+        _cell(0.0, 0.0, False),  # known, flat, on the terrain
     ]
-    x = torch.tensor(cells, dtype=torch.float32).T.reshape(1, 4, 2, 2)
-    score = prior.score(x)[0].flatten()
+    x = torch.tensor(cells, dtype=torch.float32).T.reshape(1, 4, 3, 2)
+    score = prior.score(x.clamp(-STATS.clip, STATS.clip))[0].flatten()
     assert float(score[0]) > 0.5  # 1 m above the terrain: off the cloud (not vacuous)
     assert float(score[1]) == pytest.approx(float(score[0]), abs=1e-5)
     assert float(score[3]) == pytest.approx(float(score[2]), abs=1e-5)
+    # at the clip the height above the terrain is unknowable (10 - 19 = -9 m is not it): read as
+    # 0 m, like a cell on the terrain
+    assert float(score[4]) == pytest.approx(float(score[5]), abs=1e-5)
 
 
 def test_slopes_are_normal_quantiles_with_mean_0_and_std_1() -> None:

@@ -18,7 +18,8 @@ up is a hillside as often as a heap of stones (measured: with absolute heights r
 novel than familiar known cells, 0.02 against 0.07; terrain-relative, 3.7 times more). Each
 derived feature is standardized again by its training mean and std. An unknown cell's height
 layers are fill values (0 = the vehicle's z), so there the relative heights are set to 0 (else
-they would read minus the terrain's elevation, and unknown hillsides would score novel).
+they would read minus the terrain's elevation, and unknown hillsides would score novel), and
+so they are where a height or the terrain is clipped (standardized beyond +-clip).
 
 ``NoveltyPrior`` holds the fitted score as buffers (saved in the checkpoint with the network)
 and each member's fixed slope ``s_e`` (zero mean, unit population std over the members, so the
@@ -136,6 +137,8 @@ class NoveltyPrior(nn.Module):
         self.register_buffer("gated", torch.zeros(in_channels))  # [C]
         self.register_buffer("unknown_pick", torch.zeros(in_channels))  # [C], one-hot or 0
         self.register_buffer("unknown_below", torch.tensor(math.inf))
+        self.register_buffer("terrain_pick", torch.zeros(in_channels))  # [C], one-hot or 0
+        self.register_buffer("clip", torch.tensor(math.inf))
         self.register_buffer("center", torch.zeros(in_channels))  # [C]
         self.register_buffer("spread", torch.ones(in_channels))  # [C]
         self.register_buffer("centroids", torch.zeros(centroids, in_channels))  # [K, C]
@@ -147,6 +150,8 @@ class NoveltyPrior(nn.Module):
     gated: torch.Tensor
     unknown_pick: torch.Tensor
     unknown_below: torch.Tensor
+    terrain_pick: torch.Tensor
+    clip: torch.Tensor
     center: torch.Tensor
     spread: torch.Tensor
     centroids: torch.Tensor
@@ -172,9 +177,13 @@ class NoveltyPrior(nn.Module):
         if x.ndim != 2 or x.shape[1] != C or len(x) == 0:
             raise ValueError(f"cells must be [n >= 1, C={C}], got shape {x.shape}")
         A, gated, unknown, below = novelty_basis(feature_names, stats)
-        pick = np.zeros(C)
+        pick, terrain = np.zeros(C), np.zeros(C)
         if unknown >= 0:
             pick[unknown] = 1.0
+            terrain[list(feature_names).index(TERRAIN_LAYER)] = 1.0
+            assert stats is not None  # novelty_basis finds the unknown layer only with stats
+            self.clip.fill_(stats.clip)
+        self.terrain_pick.copy_(torch.as_tensor(terrain))
         self.basis.copy_(torch.as_tensor(A, dtype=self.basis.dtype))
         self.gated.copy_(torch.as_tensor(gated))
         self.unknown_pick.copy_(torch.as_tensor(pick))
@@ -204,12 +213,18 @@ class NoveltyPrior(nn.Module):
         self.fitted.fill_(True)
 
     def _raw(self, cells: torch.Tensor) -> torch.Tensor:
-        """Standardized cells [n, C] -> the score's raw features [n, C] (gated, unstandardized)."""
-        basis = self.basis.to(cells.dtype)
-        raw = cells @ basis.T
-        unknown = (cells @ self.unknown_pick.to(cells.dtype)) >= self.unknown_below  # [n]
-        keep = 1.0 - self.gated.to(cells.dtype)[None] * unknown[:, None].to(cells.dtype)
-        return raw * keep
+        """Standardized cells [n, C] -> the score's raw features [n, C] (gated, unstandardized).
+
+        A gated row (a relative height) is 0 in an unknown cell and where its height or the
+        terrain sits at the standardization's clip (a clipped height minus an unclipped terrain
+        is no height above the terrain: on a hill 5 m above the vehicle it would score novel)."""
+        dtype = cells.dtype
+        raw = cells @ self.basis.to(dtype).T
+        unknown = (cells @ self.unknown_pick.to(dtype)) >= self.unknown_below  # [n]
+        clipped = cells.abs() >= self.clip  # [n, C]
+        at_clip = clipped | ((cells @ self.terrain_pick.to(dtype)).abs() >= self.clip)[:, None]
+        off = (unknown[:, None] | at_clip).to(dtype) * self.gated.to(dtype)[None]  # [n, C]
+        return raw * (1.0 - off)
 
     @torch.no_grad()
     def score(self, features: torch.Tensor) -> torch.Tensor:
