@@ -89,7 +89,9 @@ class CostmapNetConfig:
     ``reference``); no randomized prior (``prior_scale=0``: priors 0.3, 1 and 3 moved none of the
     three uncertainty numbers beyond run-to-run noise and double the forward pass); a per-member
     bootstrap of half the samples and per-member Adam state (free, no measured effect either way,
-    kept for the mechanism the disjoint-data test shows).
+    kept for the mechanism the disjoint-data test shows); the novelty prior at 12 (held out:
+    cvar_reshape 2.07 standard, 2.03 novel, against 1.13 and 1.20 without; spread ratio 1.32
+    against 1.12; nu = 0 MHD unchanged).
     """
 
     kind: Kind = "resnet"

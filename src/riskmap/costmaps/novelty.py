@@ -1,12 +1,12 @@
 """How far a cell's features lie outside the training split's, for a prior that disagrees there.
 
 Why (measured, README "Ensembles and uncertainty"): a trained ensemble's member std follows how
-well a cell was observed, not its terrain. 73% of the cells of a map are unknown (one feature
-vector, the most common one), so the per-map median anchor sets every member's zero at its cost
-there and a cell's spread is how far its features are from "unknown": highest near the scan
-origin (known-cell std 0.23 within 5 m, 0.15 at 30-40 m) and no higher on novel rubble than on
-familiar known cells (0.90 times). Nothing in training makes the members differ where the data
-ends.
+well a cell was observed, not its terrain. 71% of a map's cells are unknown (one feature vector,
+the most common one), so the per-map median anchor sets every member's zero at its cost there;
+a known cell among unknown ones (far from the scan origin) reads them in its 7 x 7 receptive
+field and stays near that anchor. Known-cell std falls from 0.25 within 5 m to 0.17 at 30-40 m,
+and is no higher on novel rubble than on familiar known cells (0.96 times). Nothing in training
+makes the members differ where the data ends.
 
 The novelty score ``n(x)`` of a cell [standardized units, >= 0] is its distance to the nearest of
 K centroids of the training cells' features, minus that centroid's radius (a quantile of its
@@ -15,8 +15,8 @@ features it reads are the standardized ones the network reads, with the four abs
 layers made relative to the terrain and the terrain itself dropped (``novelty_basis``): heights
 above the vehicle's z move with the hills, so per cell an absolute height 2 standard deviations
 up is a hillside as often as a heap of stones (measured: with absolute heights rubble read *less*
-novel than familiar known cells, 0.02 against 0.07; terrain-relative, 3.7 times more). Each
-derived feature is standardized again by its training mean and std. An unknown cell's height
+novel than familiar known cells, 0.024 against 0.071). Each derived feature is standardized
+again by its training mean and std. An unknown cell's height
 layers are fill values (0 = the vehicle's z), so there the relative heights are set to 0 (else
 they would read minus the terrain's elevation, and unknown hillsides would score novel), and
 so they are where a height or the terrain is clipped (standardized beyond +-clip).
