@@ -178,6 +178,8 @@ def test_training_cells_are_interior_and_seeded() -> None:
         m[:, 2:4, 2:4] = 1.0  # the interior inside a 2-cell border
     cells = training_cells(maps, num_maps=2, border=2, seed=0)
     assert cells.shape == (8, 2) and np.all(cells == 1.0)  # 4 interior cells per map, <= budget
+    small = training_cells([np.zeros((2, 3, 3))], num_maps=1, border=2, seed=0)
+    assert small.shape == (9, 2)  # a map no larger than its border: every cell
 
 
 def test_the_trainer_fits_once_and_a_resume_keeps_the_fit(tmp_path) -> None:

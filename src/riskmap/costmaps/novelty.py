@@ -252,20 +252,19 @@ class NoveltyPrior(nn.Module):
 def training_cells(maps: Iterable[np.ndarray], num_maps: int, border: int, seed: int) -> np.ndarray:
     """Up to ``FIT_CELLS`` interior cells of standardized maps [C, nx, ny] -> [n, C] float64:
     ceil(FIT_CELLS / num_maps) cells per map, drawn without replacement (seeded), the
-    ``border``-cell frame of each map left out."""
+    ``border``-cell frame of each map left out (of a map too small for it, none)."""
     per_map = -(-FIT_CELLS // max(num_maps, 1))
     rng = np.random.default_rng(seed)
     chosen = []
     for features in maps:
         f = np.asarray(features, dtype=np.float64)
         C, nx, ny = f.shape
-        inner = f[:, border : nx - border, border : ny - border].reshape(C, -1).T  # [n, C]
-        if len(inner) == 0:
-            continue
+        b = border if nx > 2 * border and ny > 2 * border else 0  # a map smaller than it: all
+        inner = f[:, b : nx - b, b : ny - b].reshape(C, -1).T  # [n, C]
         take = rng.choice(len(inner), min(per_map, len(inner)), replace=False)
         chosen.append(inner[take])
     if not chosen:
-        raise ValueError("no training map has interior cells to fit the novelty score to")
+        raise ValueError("no training maps to fit the novelty score to")
     return np.concatenate(chosen)
 
 
