@@ -1,0 +1,290 @@
+"""How far a cell's features lie outside the training split's, for a prior that disagrees there.
+
+Why (measured, README "Ensembles and uncertainty"): a trained ensemble's member std follows how
+well a cell was observed, not its terrain. 71% of a map's cells are unknown (one feature vector,
+the most common one), so the per-map median anchor sets every member's zero at its cost there;
+a known cell among unknown ones (far from the scan origin) reads them in its 7 x 7 receptive
+field and stays near that anchor. Known-cell std falls from 0.25 within 5 m to 0.17 at 30-40 m,
+and is no higher on novel rubble than on familiar known cells (0.96 times). Nothing in training
+makes the members differ where the data ends.
+
+The novelty score ``n(x)`` of a cell [standardized units, >= 0] is its distance to the nearest of
+K centroids of the training cells' features, minus that centroid's radius (a quantile of its
+training cells' distances), floored at 0: 0 inside the training cloud, growing off it. The
+features it reads are the standardized ones the network reads, with the four absolute height
+layers made relative to the terrain and the terrain itself dropped (``novelty_basis``): heights
+above the vehicle's z move with the hills, so per cell an absolute height 2 standard deviations
+up is a hillside as often as a heap of stones (measured: with absolute heights rubble read *less*
+novel than familiar known cells, 0.024 against 0.071). Each derived feature is standardized
+again by its training mean and std. An unknown cell's height
+layers are fill values (0 = the vehicle's z), so there the relative heights are set to 0 (else
+they would read minus the terrain's elevation, and unknown hillsides would score novel), and
+so they are where a height or the terrain is clipped (standardized beyond +-clip).
+
+``NoveltyPrior`` holds the fitted score as buffers (saved in the checkpoint with the network)
+and each member's fixed slope ``s_e`` (zero mean, unit population std over the members, so the
+mean over members of ``s_e n(x)`` is 0 at every cell and nu = 0 fuses what the trainable nets
+alone give, up to the anchor). The ensemble adds ``novelty_scale * s_e * n(x)`` to member e's
+costmap after the activation; CVaR_nu then adds ``novelty_scale * n(x)`` times the nu-tail mean
+of the slopes: a novelty premium at nu > 0, a discount at nu < 0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from scipy import stats as scipy_stats
+from torch import nn
+
+from riskmap.data.normalization import DEFAULT_BORDER_CELLS, NormalizationStats
+
+RELATIVE_HEIGHTS: tuple[str, ...] = ("height_low", "height_mean", "height_high", "height_max")
+"""Height layers the score reads relative to ``TERRAIN_LAYER`` [m above the terrain]."""
+TERRAIN_LAYER = "terrain"
+"""The layer the heights are made relative to (itself left out of the score)."""
+UNKNOWN_LAYER = "unknown"
+"""The layer (1 = no point in the cell) that gates the relative heights."""
+KMEANS_ITERATIONS = 25
+"""Lloyd iterations of the centroid fit."""
+SCORE_CHUNK = 4096
+"""Cells scored per matrix product (a [4096, K] float32 block stays in a core's cache)."""
+FIT_CELLS = 40_000
+"""Training cells (at most) the centroids are fitted to, drawn evenly from the training maps."""
+
+
+def novelty_basis(
+    feature_names: Sequence[str], stats: NormalizationStats | None
+) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """The score's raw features from standardized ones: (A [C, C], gated [C], unknown, below).
+
+    raw = A z, then rows with ``gated`` = 1 set to 0 in unknown cells (z[unknown] >= below).
+    With ``stats`` (the training split's) and the riskmap layers present, row i of a height layer
+    in ``RELATIVE_HEIGHTS`` reads z_i std_i - z_t std_t, the height above the terrain up to a
+    constant [m], gated (an unknown cell's heights are fill values, so there it would read the
+    terrain's elevation); the terrain's row is 0 (left out); every other row is the identity.
+    unknown: the index of the ``unknown`` layer (-1: none, then nothing is gated); below: 1/2 in
+    its standardized units. Without ``stats``: the identity, nothing gated.
+    """
+    names = list(feature_names)
+    C = len(names)
+    A, gated = np.eye(C), np.zeros(C)
+    if stats is None or TERRAIN_LAYER not in names:
+        return A, gated, -1, math.inf
+    if len(stats.std) != C:
+        raise ValueError(f"stats must have one entry per feature ({C}), got {len(stats.std)}")
+    std = stats.std
+    t = names.index(TERRAIN_LAYER)
+    for name in RELATIVE_HEIGHTS:
+        if name in names:
+            i = names.index(name)
+            A[i, i], A[i, t] = std[i], -std[t]
+            gated[i] = 1.0
+    A[t] = 0.0
+    if UNKNOWN_LAYER not in names:
+        return A, np.zeros(C), -1, math.inf
+    u = names.index(UNKNOWN_LAYER)
+    return A, gated, u, (0.5 - stats.mean[u]) / std[u]
+
+
+def kmeans(cells: np.ndarray, k: int, seed: int) -> np.ndarray:
+    """Centroids [k, D] of cells [n, D] (float64) by Lloyd's algorithm from k distinct cells
+    drawn at random (seeded); an empty cluster keeps its centroid. k is capped at the number of
+    distinct cells. (A farthest-point start, which spends centroids on the cloud's outliers,
+    scored rubble lower: README.)"""
+    if cells.ndim != 2 or len(cells) == 0:
+        raise ValueError(f"cells must be [n >= 1, D], got shape {cells.shape}")
+    x = torch.from_numpy(np.asarray(cells, dtype=np.float64))
+    distinct = np.unique(np.asarray(cells, dtype=np.float64), axis=0)
+    rng = np.random.default_rng(seed)
+    start = distinct[rng.choice(len(distinct), min(int(k), len(distinct)), replace=False)]
+    centroids = torch.from_numpy(start)  # [k, D]
+    for _ in range(KMEANS_ITERATIONS):
+        nearest = torch.cdist(x, centroids).argmin(1)  # [n]
+        for j in range(len(centroids)):
+            own = x[nearest == j]
+            if len(own):
+                centroids[j] = own.mean(0)
+    return centroids.numpy()
+
+
+def member_slopes(members: int, seed: int) -> np.ndarray:
+    """Each member's fixed slope s [E]: the E normal quantiles Phi^-1((e + 1/2) / E), scaled to
+    population std 1 (mean 0 by symmetry), in a seeded order. E = 1: [0] (no disagreement)."""
+    if members < 1:
+        raise ValueError(f"members must be >= 1, got {members}")
+    if members == 1:
+        return np.zeros(1)
+    q = scipy_stats.norm.ppf((np.arange(members) + 0.5) / members)
+    q = q / q.std()
+    return q[np.random.default_rng(seed).permutation(members)]
+
+
+class NoveltyPrior(nn.Module):
+    """The novelty score n(x) and the members' slopes, as buffers (see the module docstring).
+
+    Built empty (``fitted`` False: n = 0 everywhere) with the sizes a checkpoint's buffers have;
+    ``fit`` sets them from training cells, ``load_state_dict`` from a checkpoint.
+    """
+
+    def __init__(self, in_channels: int, members: int, centroids: int, quantile: float) -> None:
+        super().__init__()
+        self.quantile = float(quantile)
+        self.register_buffer("basis", torch.eye(in_channels))  # [C, C]
+        self.register_buffer("gated", torch.zeros(in_channels))  # [C]
+        self.register_buffer("unknown_pick", torch.zeros(in_channels))  # [C], one-hot or 0
+        self.register_buffer("unknown_below", torch.tensor(math.inf))
+        self.register_buffer("terrain_pick", torch.zeros(in_channels))  # [C], one-hot or 0
+        self.register_buffer("clip", torch.tensor(math.inf))
+        self.register_buffer("center", torch.zeros(in_channels))  # [C]
+        self.register_buffer("spread", torch.ones(in_channels))  # [C]
+        self.register_buffer("centroids", torch.zeros(centroids, in_channels))  # [K, C]
+        self.register_buffer("radius", torch.zeros(centroids))  # [K]
+        self.register_buffer("slopes", torch.zeros(members))  # [E]
+        self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
+
+    basis: torch.Tensor
+    gated: torch.Tensor
+    unknown_pick: torch.Tensor
+    unknown_below: torch.Tensor
+    terrain_pick: torch.Tensor
+    clip: torch.Tensor
+    center: torch.Tensor
+    spread: torch.Tensor
+    centroids: torch.Tensor
+    radius: torch.Tensor
+    slopes: torch.Tensor
+    fitted: torch.Tensor
+
+    def fit(
+        self,
+        cells: np.ndarray,
+        feature_names: Sequence[str],
+        stats: NormalizationStats | None,
+        seed: int,
+    ) -> None:
+        """Fit to training cells' standardized features [n, C] (float), seeded.
+
+        The raw score features (``novelty_basis``) are standardized by their mean and std over
+        the cells (a constant row keeps std 1); then K-means centroids and, per centroid, the
+        ``quantile`` of its cells' distances.
+        """
+        C = self.basis.shape[0]
+        x = np.asarray(cells, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != C or len(x) == 0:
+            raise ValueError(f"cells must be [n >= 1, C={C}], got shape {x.shape}")
+        A, gated, unknown, below = novelty_basis(feature_names, stats)
+        pick, terrain = np.zeros(C), np.zeros(C)
+        if unknown >= 0:
+            pick[unknown] = 1.0
+            terrain[list(feature_names).index(TERRAIN_LAYER)] = 1.0
+            assert stats is not None  # novelty_basis finds the unknown layer only with stats
+            self.clip.fill_(stats.clip)
+        self.terrain_pick.copy_(torch.as_tensor(terrain))
+        self.basis.copy_(torch.as_tensor(A, dtype=self.basis.dtype))
+        self.gated.copy_(torch.as_tensor(gated))
+        self.unknown_pick.copy_(torch.as_tensor(pick))
+        self.unknown_below.fill_(below)
+        raw = self._raw(torch.from_numpy(x)).numpy()  # [n, C]
+        mean, spread = raw.mean(0), raw.std(0)
+        spread = np.where(spread < 1e-9, 1.0, spread)
+        derived = (raw - mean) / spread
+        centroids = kmeans(derived, self.centroids.shape[0], seed)
+        distance = torch.cdist(torch.from_numpy(derived), torch.from_numpy(centroids))  # [n, K]
+        nearest, dmin = distance.argmin(1).numpy(), distance.min(1).values.numpy()
+        radius = np.zeros(self.centroids.shape[0])
+        for j in range(len(centroids)):
+            own = dmin[nearest == j]
+            radius[j] = np.quantile(own, self.quantile) if len(own) else 0.0
+        full = np.zeros(tuple(self.centroids.shape))
+        full[: len(centroids)] = centroids
+        if len(centroids) < len(full):  # fewer distinct cells than centroids: repeat the first
+            full[len(centroids) :] = centroids[0]
+            radius[len(centroids) :] = radius[0]
+        dtype = self.basis.dtype
+        self.center.copy_(torch.as_tensor(mean, dtype=dtype))
+        self.spread.copy_(torch.as_tensor(spread, dtype=dtype))
+        self.centroids.copy_(torch.as_tensor(full, dtype=dtype))
+        self.radius.copy_(torch.as_tensor(radius, dtype=dtype))
+        self.slopes.copy_(torch.as_tensor(member_slopes(len(self.slopes), seed), dtype=dtype))
+        self.fitted.fill_(True)
+
+    def _raw(self, cells: torch.Tensor) -> torch.Tensor:
+        """Standardized cells [n, C] -> the score's raw features [n, C] (gated, unstandardized).
+
+        A gated row (a relative height) is 0 in an unknown cell and where its height or the
+        terrain sits at the standardization's clip (a clipped height minus an unclipped terrain
+        is no height above the terrain: on a hill 5 m above the vehicle it would score novel)."""
+        dtype = cells.dtype
+        raw = cells @ self.basis.to(dtype).T
+        unknown = (cells @ self.unknown_pick.to(dtype)) >= self.unknown_below  # [n]
+        clipped = cells.abs() >= self.clip  # [n, C]
+        at_clip = clipped | ((cells @ self.terrain_pick.to(dtype)).abs() >= self.clip)[:, None]
+        off = (unknown[:, None] | at_clip).to(dtype) * self.gated.to(dtype)[None]  # [n, C]
+        return raw * (1.0 - off)
+
+    @torch.no_grad()
+    def score(self, features: torch.Tensor) -> torch.Tensor:
+        """Standardized features [B, C, nx, ny] -> n(x) [B, nx, ny] [standardized units, >= 0].
+
+        Distances as |x|^2 - 2 x.c + |c|^2 by one matrix product per chunk of ``SCORE_CHUNK``
+        cells (cache-sized; torch.cdist was 10x slower here), in place."""
+        B, C, nx, ny = features.shape
+        cells = features.permute(0, 2, 3, 1).reshape(B * nx * ny, C)  # [B*nx*ny, C]
+        derived = (self._raw(cells) - self.center) / self.spread
+        c_sq = (self.centroids * self.centroids).sum(1)  # [K]
+        score = derived.new_empty(len(derived))
+        for first in range(0, len(derived), SCORE_CHUNK):
+            x = derived[first : first + SCORE_CHUNK]
+            d2 = torch.addmm(c_sq, x, self.centroids.T, alpha=-2.0)  # [n, K]: |c|^2 - 2 x.c
+            d2.add_((x * x).sum(1, keepdim=True)).clamp_(min=0.0).sqrt_().sub_(self.radius)
+            score[first : first + SCORE_CHUNK] = d2.min(1).values.clamp_(min=0.0)
+        return score.reshape(B, nx, ny) * self.fitted.to(score.dtype)
+
+    def offsets(self, features: torch.Tensor, scale: float) -> torch.Tensor:
+        """scale * s_e * n(x): features [B, C, nx, ny] -> [B, E, nx, ny] (no gradient)."""
+        return scale * self.slopes[None, :, None, None] * self.score(features)[:, None]
+
+
+def training_cells(maps: Iterable[np.ndarray], num_maps: int, border: int, seed: int) -> np.ndarray:
+    """Up to ``FIT_CELLS`` interior cells of standardized maps [C, nx, ny] -> [n, C] float64:
+    ceil(FIT_CELLS / num_maps) cells per map, drawn without replacement (seeded), the
+    ``border``-cell frame of each map left out (of a map too small for it, none)."""
+    per_map = -(-FIT_CELLS // max(num_maps, 1))
+    rng = np.random.default_rng(seed)
+    chosen = []
+    for features in maps:
+        f = np.asarray(features, dtype=np.float64)
+        C, nx, ny = f.shape
+        b = border if nx > 2 * border and ny > 2 * border else 0  # a map smaller than it: all
+        inner = f[:, b : nx - b, b : ny - b].reshape(C, -1).T  # [n, C]
+        take = rng.choice(len(inner), min(per_map, len(inner)), replace=False)
+        chosen.append(inner[take])
+    if not chosen:
+        raise ValueError("no training maps to fit the novelty score to")
+    return np.concatenate(chosen)
+
+
+def fit_once(net: Any, samples: Any, feature_names: Sequence[str], seed: int) -> None:
+    """Fit ``net``'s novelty prior to training ``samples`` unless it has none or is fitted.
+
+    samples: indexable, each a ``DrivingItem`` or a dict with standardized ``features``
+    [C, nx, ny]; heights are read relative to the terrain where ``samples`` carries its
+    normalization ``stats`` (a ``DrivingDataset`` does). Cells: ``training_cells`` (the
+    normalization's border left out), seeded by ``seed``.
+    """
+    novelty = getattr(net, "novelty", None)
+    if novelty is None or bool(novelty.fitted):
+        return
+    stats = getattr(samples, "stats", None)
+    maps = (_features_of(samples[i]) for i in range(len(samples)))
+    cells = training_cells(maps, len(samples), DEFAULT_BORDER_CELLS, seed)
+    net.fit_novelty(cells, feature_names, stats, seed)
+
+
+def _features_of(sample: Any) -> np.ndarray:
+    """A sample's standardized features [C, nx, ny] (a ``DrivingItem`` or a dict with them)."""
+    return np.asarray(sample["features"] if isinstance(sample, Mapping) else sample.features)
