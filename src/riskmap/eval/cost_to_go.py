@@ -21,13 +21,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse import csgraph
 
 from riskmap.grid import GridSpec
-
-_OFFSETS: tuple[tuple[int, int], ...] = ((1, 0), (0, 1), (1, 1), (1, -1))
-"""The 8-neighbourhood, each undirected edge once."""
+from riskmap.mppi.routes import MIN_EDGE_COST, dijkstra_from, grid_edges, path_to_source
 
 
 def cost_to_go_path(
@@ -52,15 +48,8 @@ def cost_to_go_path(
     if not bool(grid.cell_in_bounds(start)):
         return np.asarray(xy, np.float64)[None]
     per_m = goal_weight + np.asarray(costmap, np.float64) / step_m  # [nx, ny] cost per metre
+    rows, cols, weights = grid_edges(per_m, grid.resolution)
     ids = np.arange(nx * ny).reshape(nx, ny)
-    rows, cols, weights = [], [], []
-    for di, dj in _OFFSETS:
-        a = (slice(0, nx - di), slice(max(0, -dj), ny - max(0, dj)))
-        b = (slice(di, nx), slice(max(0, dj), ny - max(0, -dj)))
-        rows.append(ids[a].ravel())
-        cols.append(ids[b].ravel())
-        length = grid.resolution * math.hypot(di, dj)
-        weights.append((length * 0.5 * (per_m[a] + per_m[b])).ravel())
     sink = nx * ny  # a virtual node: the waypoint, or the world beyond the map's edge
     target = grid.world_to_cell(np.asarray(waypoint, np.float64))
     if bool(grid.cell_in_bounds(target)):
@@ -71,22 +60,14 @@ def cost_to_go_path(
         exits = ids[edge]
         centres = grid.cell_centers()[edge]  # [n_edge, 2]
         exit_cost = goal_weight * np.linalg.norm(centres - np.asarray(waypoint), axis=1)
-    rows.append(exits)
-    cols.append(np.full(len(exits), sink))
-    weights.append(exit_cost + 1e-9)  # csgraph drops explicit zeros
-    graph = sparse.coo_matrix(
-        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
-        shape=(sink + 1, sink + 1),
-    ).tocsr()
-    _, predecessors = csgraph.dijkstra(
-        graph, directed=False, indices=sink, return_predecessors=True
+    edges = (
+        np.concatenate([rows, exits]),
+        np.concatenate([cols, np.full(len(exits), sink)]),
+        np.concatenate([weights, exit_cost + MIN_EDGE_COST]),  # csgraph drops explicit zeros
     )
-    node = int(ids[start[0], start[1]])
-    path = [node]
-    while predecessors[node] != sink and predecessors[node] >= 0:
-        node = int(predecessors[node])
-        path.append(node)
-    cells = np.column_stack(np.unravel_index(np.asarray(path), (nx, ny)))  # [M, 2]
+    _, predecessors = dijkstra_from(sink + 1, edges, sink)
+    path = path_to_source(predecessors, int(ids[start[0], start[1]]), stop=sink)
+    cells = np.column_stack(np.unravel_index(path, (nx, ny)))  # [M, 2]
     return grid.cell_to_world(cells)
 
 

@@ -122,6 +122,20 @@ class MPPIConfig:
     length_weight: float = 0.0
     """[cost/m] price of a metre travelled: step t adds length_weight v_t dt (the expert's
     ``length_cost``). 0: no term (the paper's eq. 4)."""
+    route_guide: bool = False
+    """Start a solve without a warm start from a drive along the cheapest route from x0 to the
+    goal on the costmap (``riskmap.mppi.guide``: Dijkstra, each metre priced as the objective
+    prices it plus ``route_length_cost``; ``route_iterations`` MPPI iterations on the costmap
+    plus ``route_weight`` per metre off the route) instead of holding x0's speed and steer, so
+    the samples explore around the costmap's cheapest way to the goal."""
+    route_length_cost: float = 0.5
+    """[cost/m] price of a metre in the route guide's search, beside the costmap's own (on a
+    flat costmap the route is the straight line). Read only with ``route_guide``."""
+    route_weight: float = 1.0
+    """[cost per step per m] price of distance from the route in the guide's tracking map."""
+    route_iterations: int = 5
+    """MPPI iterations on the tracking map, from the pure-pursuit drive along the route, before
+    the solve's own ``iterations`` (0: the pursuit drive itself)."""
     temperature: float = 20.0
     """Fixed lambda (paper table: 20), used when ``target_ess`` is None."""
     target_ess: float | None = 0.05
@@ -147,12 +161,21 @@ class MPPIConfig:
         _require_positive(self, "dt", "temperature")
         if not (math.isfinite(self.goal_weight) and self.goal_weight >= 0):
             raise ValueError(f"goal_weight must be finite and >= 0, got {self.goal_weight}")
-        for name in ("goal_heading_weight", "length_weight"):
+        if not (
+            isinstance(self.route_iterations, int)
+            and not isinstance(self.route_iterations, bool)
+            and self.route_iterations >= 0
+        ):
+            raise ValueError(
+                f"route_iterations must be an integer >= 0, got {self.route_iterations!r}"
+            )
+        for name in ("goal_heading_weight", "length_weight", "route_length_cost", "route_weight"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if not isinstance(self.cost_per_metre, bool):
-            raise ValueError(f"cost_per_metre must be True or False, got {self.cost_per_metre!r}")
+        for name in ("cost_per_metre", "route_guide"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if self.target_ess is not None and not 0.0 < self.target_ess <= 1.0:
             raise ValueError(
                 f"target_ess must be None or a fraction of K in (0, 1], got {self.target_ess}"

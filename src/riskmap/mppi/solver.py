@@ -5,7 +5,9 @@ Inputs may be NumPy arrays or torch tensors; the solution comes back in the libr
 Both backends run the same algorithm on the same counter-based noise, so given the same seed they
 give the same solution (to floating-point rounding; tested in float64):
 
-1. Nominal controls: a warm start shifted by one step, else hold [clip(v0), clip(delta0)].
+1. Nominal controls: a warm start shifted by one step, else hold [clip(v0), clip(delta0)]; with
+   ``route_guide`` (and no warm start) then ``route_iterations`` iterations of step 2 on a map
+   that tracks the costmap's cheapest route to the goal (``guide.py``).
 2. Each iteration: K noisy control sequences around the nominal (``noise.py``), rolled out through
    the bicycle model (``model.py``), scored by eq. 4 (``cost.py``), weighted by a softmin at a fixed
    or ESS-targeted temperature (``weights.py``); the nominal becomes the weighted mean.
@@ -38,9 +40,10 @@ import torch
 
 from riskmap.device import mppi_backend
 from riskmap.grid import GridSpec, warn_if_float32_far
-from riskmap.mppi import kernel
+from riskmap.mppi import guide, kernel
 from riskmap.mppi.config import STEER_STATE_LIMIT_RAD, MPPIConfig
 from riskmap.mppi.cost import default_out_of_map_cost
+from riskmap.mppi.guide import cheaper_start, route_starts
 from riskmap.mppi.model import CONTROL_DIM, DELTA, STATE_DIM, V, kernel_params, rollout_kernel
 from riskmap.mppi.noise import noise_coefficients
 from riskmap.mppi.random import NORMAL_CONSTANTS, iteration_keys
@@ -163,21 +166,56 @@ class MPPI:
             goal_t = torch.cat([goal_t, torch.zeros_like(goal_t[:, :1])], dim=1)  # [B, 3]
         _check_cost_range(costmap_t, self.config.horizon, self._torch_dtype)
         u_init = self._initial_controls(x0_t, warm_start)
+        guided = self.config.route_guide and warm_start is None
+        iterations = self.config.iterations + (self.config.route_iterations if guided else 0)
         if seed is None:
-            keys = iteration_keys(self.seed, self._solves, self.config.iterations)
+            keys = iteration_keys(self.seed, self._solves, iterations)
             self._solves += 1
         else:
-            keys = iteration_keys(int(seed), 0, self.config.iterations)
-        if self.config.out_of_map_cost is None:
-            out_of_map = default_out_of_map_cost(costmap_t)
-        else:
-            out_of_map = torch.full((x0_t.shape[0],), self.config.out_of_map_cost)
+            keys = iteration_keys(int(seed), 0, iterations)
         run = self._solve_numba if self.backend == "numba" else self._solve_torch
+        out_of_map = self._out_of_map(costmap_t)
+        if guided:  # the guide's iterations draw the keys after the solve's own
+            keys, guide_keys = keys[: self.config.iterations], keys[self.config.iterations :]
+            u_init = self._guided_start(
+                x0_t, goal_t, costmap_t, grid, u_init, guide_keys, out_of_map, first_problem
+            )
         solution = run(
             x0_t, goal_t, costmap_t, grid, u_init, keys, out_of_map.to(x0_t.dtype), first_problem
         )
         _check_finite_solution(solution)
         return _to_numpy(solution) if as_numpy else solution
+
+    def _guided_start(
+        self,
+        x0: torch.Tensor,
+        goal: torch.Tensor,
+        costmap: torch.Tensor,
+        grid: GridSpec,
+        hold: torch.Tensor,
+        keys: np.ndarray,
+        out_of_map: torch.Tensor,
+        first_problem: int,
+    ) -> torch.Tensor:
+        """``route_guide``'s start (``guide.py``): pure pursuit along the cheapest route, then
+        ``route_iterations`` on its tracking map; hold where holding costs less."""
+        pursuit, track_np = route_starts(
+            x0.cpu().numpy(), goal.cpu().numpy(), costmap.double().cpu().numpy(), grid, self.config
+        )
+        guided = torch.from_numpy(pursuit).to(hold) if guide.PURSUIT_START else hold
+        if len(keys):
+            track = torch.from_numpy(track_np).to(costmap)
+            stage = (self._solve_numba if self.backend == "numba" else self._solve_torch)(
+                x0, goal, track, grid, guided, keys, self._out_of_map(track).to(x0), first_problem
+            )
+            guided = torch.as_tensor(stage.controls).to(hold)
+        return cheaper_start([hold, guided], x0, goal, costmap, grid, self.config, out_of_map)
+
+    def _out_of_map(self, costmap: torch.Tensor) -> torch.Tensor:
+        """[B] cost of an off-map step on costmap [B, nx, ny] (``MPPIConfig.out_of_map_cost``)."""
+        if self.config.out_of_map_cost is None:
+            return default_out_of_map_cost(costmap)
+        return torch.full((costmap.shape[0],), self.config.out_of_map_cost)
 
     def _initial_controls(self, x0: torch.Tensor, warm_start: MPPISolution | None) -> torch.Tensor:
         B, T = x0.shape[0], self.config.horizon

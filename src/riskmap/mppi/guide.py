@@ -1,0 +1,207 @@
+"""The route guide: MPPI's first nominal controls from the cheapest route on the costmap.
+
+MPPI samples its K control sequences around a nominal; started from "hold the current speed and
+steer", its samples explore a fan around a near-straight drive, and where the costmap's cheapest
+way to the goal bends around costly ground (the expert's detours) no sample finds it in 10
+iterations (README, Table I). With ``MPPIConfig.route_guide`` a solve without a warm start first
+finds that route and a drive along it, then runs its own iterations from that drive, so its
+samples explore around the cheapest route while the objective (eq. 4) alone decides the plan:
+
+1. **Route** (``cheapest_route``): Dijkstra over the 8-connected grid (``riskmap.mppi.routes``)
+   from the goal's cell (the goal clamped onto the map) to the start's, each metre priced
+   ``route_price``: ``route_length_cost`` plus what the objective pays for the cell per metre
+   (a step of the objective costs C (a + b v) + c v and covers v dt metres; the per-step terms
+   are priced at ``route_speed``, the mean speed that reaches the goal in T steps). The route
+   runs from x0's position through the cell centres to the goal, resampled every
+   ``ROUTE_STEP_M`` and smoothed by a moving average of ``ROUTE_SMOOTHING_M`` (ends pinned).
+2. **Drive** (``route_costmaps``): the costmap plus ``route_weight`` per metre of distance from
+   the route, a tracking map on which the solver runs ``route_iterations`` MPPI iterations (its
+   own model, noise and objective; the slow steer, 0.2 rad/s, rules out a simple pure-pursuit
+   law, which swings past a bend's exit). Their nominal controls start the real solve.
+
+The guide is a function of the costmap, x0 and the goal only (never the truth or the expert),
+so a method is judged by its own costmap; both backends run it alike.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from scipy import ndimage
+
+from riskmap.grid import GridSpec
+from riskmap.mppi.config import MPPIConfig
+from riskmap.mppi.cost import trajectory_cost
+from riskmap.mppi.model import kernel_params, rollout, rollout_kernel
+from riskmap.mppi.routes import grid_cost_to_go, path_to_source
+
+ROUTE_STEP_M = 0.5
+"""Spacing of the resampled route [m]."""
+ROUTE_SMOOTHING_M = 8.0
+"""Moving-average window of the route [m] (a grid route's 45-degree zigzags are not a drive)."""
+PURSUIT_START = True
+LEAD_TIME_S = 1.0
+"""The route starts this long [s] at x0's speed straight ahead of x0 (a vehicle cannot turn on
+the spot: a route that leaves x0 across its heading is one no drive follows)."""
+LEAD_SHARE = 0.3
+"""... but no farther than this share of the straight distance to the goal."""
+LOOKAHEAD_M = 8.0
+"""Shortest pure-pursuit lookahead along the route [m]."""
+LOOKAHEAD_TIME_S = 1.5
+"""Pure-pursuit lookahead per m/s of speed [s]."""
+
+
+def route_speed(distance_m: float, config: MPPIConfig) -> float:
+    """The mean speed [m/s] that covers distance_m [m] in T dt, clipped to [v_min, v_max]: the
+    speed at which ``route_price`` prices the objective's per-step terms."""
+    model = config.model
+    return min(max(distance_m / (config.horizon * config.dt), model.v_min), model.v_max)
+
+
+def route_price(costmap: np.ndarray, config: MPPIConfig, speed: float) -> np.ndarray:
+    """Price of a metre [nx, ny] in each cell of costmap [nx, ny] (>= 0): ``route_length_cost``
+    plus the objective's step cost C (a + b v) + c v over the step's v dt metres at v = speed
+    [m/s] (``MPPIConfig.objective``)."""
+    _, a, b, c, _ = config.objective()
+    per_step = np.maximum(np.asarray(costmap, np.float64), 0.0) * (a + b * speed) + c * speed
+    return config.route_length_cost + per_step / (speed * config.dt)
+
+
+def cheapest_route(
+    per_metre: np.ndarray, grid: GridSpec, start: np.ndarray, goal: np.ndarray
+) -> np.ndarray:
+    """The cheapest route [M, 2] [m], M >= 2, from start [2] to goal [2] [m] over per_metre
+    [nx, ny] (``route_price``) on ``grid``: start, the centres of the cells between, goal, with
+    the goal's cell the in-bounds cell nearest it. start off the grid: [start, goal]."""
+    start = np.asarray(start, np.float64)
+    goal = np.asarray(goal, np.float64)
+    nx, ny = grid.shape
+    ij = grid.world_to_cell(np.stack([start, goal]))  # [2, 2]
+    if not bool(grid.cell_in_bounds(ij[0])):
+        return np.stack([start, goal])
+    goal_ij = np.clip(ij[1], 0, np.array(grid.shape) - 1)
+    source = int(goal_ij[0]) * ny + int(goal_ij[1])
+    _, predecessors = grid_cost_to_go(per_metre, grid.resolution, source)
+    nodes = path_to_source(predecessors, int(ij[0, 0]) * ny + int(ij[0, 1]))
+    cells = np.column_stack(np.unravel_index(nodes, (nx, ny)))  # [M, 2]
+    return np.concatenate([start[None], grid.cell_to_world(cells)[1:-1], goal[None]])
+
+
+def smoothed(route: np.ndarray) -> np.ndarray:
+    """route [M, 2] [m] resampled every ``ROUTE_STEP_M`` and moving-averaged over
+    ``ROUTE_SMOOTHING_M`` (the window shrinks near the ends, which stay put)."""
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route, axis=0), axis=1))])
+    s = np.linspace(0.0, arc[-1], max(math.ceil(arc[-1] / ROUTE_STEP_M) + 1, 2))
+    points = np.column_stack([np.interp(s, arc, route[:, k]) for k in range(2)])  # [N, 2]
+    half = int(ROUTE_SMOOTHING_M / ROUTE_STEP_M) // 2
+    n = len(points)
+    csum = np.concatenate([np.zeros((1, 2)), np.cumsum(points, axis=0)])  # [N + 1, 2]
+    i = np.arange(n)
+    w = np.minimum(np.minimum(i, n - 1 - i), half)  # symmetric window, shrinking at the ends
+    return (csum[i + w + 1] - csum[i - w]) / (2 * w + 1)[:, None]
+
+
+def speed_setpoint(distance_m: float, v0: float, config: MPPIConfig) -> float:
+    """The constant setpoint u [m/s] under which v' = K_v (u - v) from v(0) = v0 [m/s] covers
+    distance_m [m] in tau = T dt: distance = u tau + (v0 - u)(1 - exp(-K_v tau)) / K_v, solved
+    for u, clipped to [v_min, v_max]."""
+    model = config.model
+    tau = config.horizon * config.dt
+    lag = (1.0 - math.exp(-model.k_v * tau)) / model.k_v  # [s]
+    u = (distance_m - v0 * lag) / (tau - lag)
+    return min(max(u, model.v_min), model.v_max)
+
+
+def pursuit_controls(x0: np.ndarray, route: np.ndarray, config: MPPIConfig) -> np.ndarray:
+    """Controls [T, 2] (v_target [m/s], delta_target [rad]) of a pure-pursuit drive from x0 [5]
+    along route [M, 2] [m] (points ``ROUTE_STEP_M`` apart, extended straight past its end) at
+    ``speed_setpoint`` of its length, lookahead max(LOOKAHEAD_M, LOOKAHEAD_TIME_S v)."""
+    model, T = config.model, config.horizon
+    length = float(np.linalg.norm(np.diff(route, axis=0), axis=1).sum())
+    v_cmd = speed_setpoint(length, float(x0[3]), config)
+    end = route[-1] - route[-2] if len(route) > 1 else np.array([1.0, 0.0])
+    heading = end / max(float(np.linalg.norm(end)), 1e-9)
+    reach = max(LOOKAHEAD_M, LOOKAHEAD_TIME_S * model.v_max)  # [m] the longest lookahead
+    steps = np.arange(1, int(reach / ROUTE_STEP_M) + 2)[:, None]  # [n, 1]
+    path = np.concatenate([route, route[-1] + heading * ROUTE_STEP_M * steps])  # [N, 2]
+    params = kernel_params(model, config.dt, np.float64)
+    state = np.array(x0, np.float64)[None]  # [1, 5]
+    control = np.empty((1, 1, 2))
+    out = np.empty((1, 1, 5))
+    controls = np.empty((T, 2))
+    nearest = 0
+    for t in range(T):
+        ahead = round(max(LOOKAHEAD_M, LOOKAHEAD_TIME_S * state[0, 3]) / ROUTE_STEP_M)
+        window = path[nearest : nearest + 4 * ahead]
+        nearest += int(np.argmin(np.linalg.norm(window - state[0, :2], axis=1)))
+        dx, dy = path[min(nearest + ahead, len(path) - 1)] - state[0, :2]
+        alpha = math.atan2(dy, dx) - state[0, 2]
+        steer = math.atan2(2.0 * model.wheelbase * math.sin(alpha), max(math.hypot(dx, dy), 1e-6))
+        controls[t] = (v_cmd, min(max(steer, -model.steer_limit), model.steer_limit))
+        control[0, 0] = controls[t]
+        rollout_kernel(state, control, params, out)
+        state = out[0].copy()
+    return controls
+
+
+def route_starts(
+    x0: np.ndarray, goal: np.ndarray, costmap: np.ndarray, grid: GridSpec, config: MPPIConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """For x0 [B, 5], goal [B, >= 2] (x, y [m], ...), costmap [B, nx, ny] on grid (float64
+    NumPy, world frame): the pure-pursuit controls [B, T, 2] along each problem's cheapest
+    route and its tracking map [B, nx, ny], costmap + route_weight * (distance [m] from each
+    cell's centre to the nearest cell the route passes)."""
+    B = x0.shape[0]
+    maps = np.empty_like(costmap, dtype=np.float64)
+    controls = np.empty((B, config.horizon, 2))
+    for b in range(B):
+        distance = float(np.linalg.norm(goal[b, :2] - x0[b, :2]))
+        per_metre = route_price(costmap[b], config, route_speed(distance, config))
+        lead = min(LEAD_TIME_S * abs(float(x0[b, 3])), LEAD_SHARE * distance)  # [m]
+        ahead = x0[b, :2] + lead * np.array([math.cos(x0[b, 2]), math.sin(x0[b, 2])])
+        route = cheapest_route(per_metre, grid, ahead, goal[b, :2])
+        route = smoothed(np.concatenate([x0[None, b, :2], route]) if lead > 0 else route)
+        controls[b] = pursuit_controls(x0[b], route, config)
+        ij = grid.world_to_cell(route)
+        on = np.zeros(grid.shape, dtype=bool)
+        inside = grid.cell_in_bounds(ij)
+        on[ij[inside, 0], ij[inside, 1]] = True
+        off = ndimage.distance_transform_edt(~on) * grid.resolution if on.any() else 0.0
+        maps[b] = costmap[b] + config.route_weight * off
+    return controls, maps
+
+
+def cheaper_start(
+    candidates: list[torch.Tensor],
+    x0: torch.Tensor,
+    goal: torch.Tensor,
+    costmap: torch.Tensor,
+    grid: GridSpec,
+    config: MPPIConfig,
+    out_of_map: torch.Tensor,
+) -> torch.Tensor:
+    """Per problem, the candidate controls (each [B, T, 2]) whose rollout from x0 [B, 5] costs
+    least under the solve's objective (eq. 4 with ``MPPIConfig.objective``; goal [B, 3],
+    costmap [B, nx, ny], out_of_map [B]), in float64; ties go to the earlier candidate."""
+    kappa, a, b, c, h = config.objective()
+    x = x0.double()
+    costs = []
+    for controls in candidates:
+        states = rollout(x, controls.double(), config.dt, config.model)  # [B, T, 5]
+        cost = trajectory_cost(
+            states[:, None],
+            goal[:, :2].double(),
+            costmap.double(),
+            grid,
+            kappa,
+            out_of_map.double(),
+            (a, b, c),
+            h,
+            goal[:, 2].double(),
+        )  # [B, 1]
+        costs.append(cost[:, 0])
+    pick = torch.stack(costs).argmin(dim=0)  # [B]
+    stacked = torch.stack([u.to(candidates[0]) for u in candidates])  # [n, B, T, 2]
+    return stacked[pick, torch.arange(x0.shape[0])]

@@ -1,0 +1,208 @@
+"""The route guide: prices, the speed setpoint, routes, pure pursuit and the tracking map against
+hand-worked values; the solver starts from it (both backends alike) only with ``route_guide``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from riskmap.grid import GridSpec
+from riskmap.mppi import MPPI, MPPIConfig, NoiseConfig
+from riskmap.mppi.guide import (
+    ROUTE_STEP_M,
+    cheaper_start,
+    cheapest_route,
+    pursuit_controls,
+    route_price,
+    route_starts,
+    smoothed,
+    speed_setpoint,
+)
+from riskmap.mppi.model import kernel_params, rollout_kernel
+
+from .conftest import random_costmap
+
+GRID = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(10, 10))  # centres 0.5 .. 9.5 m
+
+
+@pytest.mark.parametrize(
+    ("config", "expected"),
+    [
+        # per step: 0.5 + C / (v dt) = 0.5 + C / 0.5 m
+        (MPPIConfig(route_length_cost=0.5), [0.5, 4.5]),
+        # per metre: 0.5 + C
+        (MPPIConfig(route_length_cost=0.5, cost_per_metre=True), [0.5, 2.5]),
+        # + length_weight 0.3 per metre
+        (MPPIConfig(route_length_cost=0.5, cost_per_metre=True, length_weight=0.3), [0.8, 2.8]),
+    ],
+)
+def test_route_price_is_the_objective_per_metre(config: MPPIConfig, expected: list[float]) -> None:
+    price = route_price(np.array([[0.0, 2.0]]), config, speed=5.0)  # 0.5 m per 0.1 s step
+    np.testing.assert_allclose(price, [expected], rtol=1e-12)
+
+
+@pytest.mark.parametrize(("distance", "v0"), [(30.0, 4.0), (45.0, 2.0), (20.0, 7.0)])
+def test_the_setpoint_covers_the_distance_in_the_horizon(distance: float, v0: float) -> None:
+    config = MPPIConfig.irl()  # T 75, dt 0.1: 7.5 s
+    u = speed_setpoint(distance, v0, config)
+    controls = np.tile([u, 0.0], (1, config.horizon, 1))  # [1, T, 2] straight ahead
+    out = np.empty((1, config.horizon, 5))
+    x0 = np.array([[0.0, 0.0, 0.0, v0, 0.0]])
+    rollout_kernel(x0, controls, kernel_params(config.model, config.dt, np.float64), out)
+    assert out[0, -1, 0] == pytest.approx(distance, rel=0.01)  # RK2 against the exact lag
+
+
+def test_the_setpoint_stays_within_the_speed_limits() -> None:
+    config = MPPIConfig.irl()
+    assert speed_setpoint(1.0, 2.0, config) == config.model.v_min
+    assert speed_setpoint(500.0, 2.0, config) == config.model.v_max
+
+
+def test_on_a_flat_map_the_route_is_the_straight_row() -> None:
+    route = cheapest_route(np.ones((10, 10)), GRID, np.array([2.3, 2.5]), np.array([8.5, 2.7]))
+    # the exact start and goal, the cell centres between
+    assert route.tolist() == [[2.3, 2.5]] + [[x + 0.5, 2.5] for x in range(3, 8)] + [[8.5, 2.7]]
+
+
+def test_a_wall_is_routed_around_through_its_gap() -> None:
+    prices = np.ones((10, 10))
+    prices[5, :8] = 1000.0  # a wall on the column x in [5, 6) for y < 8; the gap y in [8, 10)
+    route = cheapest_route(prices, GRID, np.array([2.5, 2.5]), np.array([8.5, 2.5]))
+    crossing = route[np.floor(route[:, 0]) == 5.0]
+    assert crossing.tolist() == [[5.5, 8.5]]
+
+
+def test_a_goal_off_the_map_is_reached_through_its_nearest_cell() -> None:
+    route = cheapest_route(np.ones((10, 10)), GRID, np.array([2.5, 2.5]), np.array([14.0, 2.5]))
+    assert route[-1].tolist() == [14.0, 2.5] and route[-2].tolist() == [8.5, 2.5]
+
+
+def test_a_start_off_the_map_is_the_straight_line() -> None:
+    route = cheapest_route(np.ones((10, 10)), GRID, np.array([-3.0, 2.5]), np.array([8.5, 2.5]))
+    assert route.tolist() == [[-3.0, 2.5], [8.5, 2.5]]
+
+
+def test_smoothing_keeps_a_straight_route_and_its_ends() -> None:
+    route = smoothed(np.array([[0.0, 1.0], [4.0, 1.0], [10.0, 1.0]]))
+    assert len(route) == round(10.0 / ROUTE_STEP_M) + 1
+    np.testing.assert_allclose(route[:, 0], np.arange(len(route)) * ROUTE_STEP_M, atol=1e-12)
+    np.testing.assert_allclose(route[:, 1], 1.0, atol=1e-12)
+
+
+def test_smoothing_cuts_a_corner() -> None:
+    corner = smoothed(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]))
+    middle = corner[len(corner) // 2]  # the corner point (10, 0) moves inside the turn
+    assert middle[0] < 10.0 - 1.0 and middle[1] > 1.0
+
+
+def test_pursuit_along_a_straight_route_drives_straight() -> None:
+    config = MPPIConfig.irl()
+    route = smoothed(np.array([[0.0, 0.0], [30.0, 0.0]]))
+    x0 = np.array([0.0, 0.0, 0.0, 4.0, 0.0])
+    controls = pursuit_controls(x0, route, config)
+    np.testing.assert_allclose(controls[:, 1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(controls[:, 0], speed_setpoint(30.0, 4.0, config), rtol=1e-12)
+
+
+def test_pursuit_steers_toward_a_route_to_the_left() -> None:
+    config = MPPIConfig.irl()
+    route = smoothed(np.array([[0.0, 0.0], [0.0, 30.0]]))  # due north; x0 heads east
+    controls = pursuit_controls(np.array([0.0, 0.0, 0.0, 4.0, 0.0]), route, config)
+    assert controls[0, 1] == pytest.approx(config.model.steer_limit)  # full left at first
+
+
+def test_the_tracking_map_prices_distance_from_the_route() -> None:
+    """A straight route along y = 2.5 on a flat map: a cell centred 3 m off it costs 3 w."""
+    config = MPPIConfig.irl().with_(route_weight=2.0)
+    x0 = np.array([[1.5, 2.5, 0.0, 4.0, 0.0]])
+    goal = np.array([[8.5, 2.5]])
+    costmap = np.zeros((1, 10, 10))
+    costmap[0, 0, 9] = 7.0
+    controls, track = route_starts(x0, goal, costmap, GRID, config)
+    assert track[0, 4, 2] == 0.0  # on the route
+    assert track[0, 4, 5] == pytest.approx(2.0 * 3.0)  # y 5.5: 3 m off
+    assert track[0, 0, 9] == pytest.approx(7.0 + 2.0 * math.hypot(1.0, 7.0))  # cost + distance
+    np.testing.assert_allclose(
+        controls[0],
+        pursuit_controls(
+            x0[0], smoothed(cheapest_route(np.ones((10, 10)), GRID, x0[0, :2], goal[0])), config
+        ),
+    )
+
+
+def test_the_cheaper_start_is_picked_per_problem() -> None:
+    """Two problems, two starts: each problem gets the start whose rollout costs less."""
+    config = MPPIConfig.irl().with_(horizon=10)
+    grid = GridSpec(origin=(-20.0, -20.0), resolution=1.0, shape=(40, 40))
+    x0 = torch.tensor([[0.0, 0.0, 0.0, 5.0, 0.0]] * 2, dtype=torch.float64)
+    goal = torch.tensor([[5.0, 0.0, 0.0], [-5.0, 0.0, 0.0]], dtype=torch.float64)
+    fast = torch.tensor([5.0, 0.0], dtype=torch.float64).expand(2, 10, 2)  # about 5 m ahead
+    slow = torch.tensor([2.0, 0.0], dtype=torch.float64).expand(2, 10, 2)  # 3.3 m ahead
+    costmap = torch.zeros(2, 40, 40, dtype=torch.float64)
+    picked = cheaper_start([fast, slow], x0, goal, costmap, grid, config, torch.zeros(2))
+    assert picked[0].equal(fast[0]) and picked[1].equal(slow[1])  # nearer each goal
+
+
+def _no_noise(config: MPPIConfig) -> MPPIConfig:
+    return config.with_(noise=NoiseConfig(sigma=(0.0, 0.0)))
+
+
+@pytest.mark.parametrize("backend", ["numba", "torch"])
+def test_a_guided_solve_starts_from_the_pursuit_drive(grid, backend: str) -> None:
+    """Without noise and tracking iterations every sample is the nominal, so the solution is
+    the start: the pursuit drive where it costs less than holding, the hold elsewhere."""
+    config = _no_noise(MPPIConfig.tiny().with_(dtype="float64", route_guide=True))
+    config = config.with_(route_iterations=0)
+    x0 = np.array([[0.0, 0.0, 0.0, 5.0, 0.0], [-5.0, 3.0, 1.0, 3.0, 0.2]])
+    goal = np.array([[12.0, 5.0], [-12.0, 10.0]])
+    costmap = random_costmap(grid, 2, seed=1) * 5.0
+    solution = MPPI(config, backend=backend).solve(x0, goal, costmap, grid, seed=3)
+    pursuit, _ = route_starts(x0, goal, costmap, grid, config)
+    hold = MPPI(config.with_(route_guide=False), backend=backend).solve(
+        x0, goal, costmap, grid, seed=3
+    )
+    guided = [np.abs(solution.controls[b] - pursuit[b]).max() < 1e-9 for b in range(2)]
+    held = [np.abs(solution.controls[b] - hold.controls[b]).max() < 1e-12 for b in range(2)]
+    assert all(g or h for g, h in zip(guided, held, strict=True))
+    assert guided[0]  # holding drives 5 m/s straight on: it misses (12, 5) by more
+    assert solution.costs[0, 0] < hold.costs[0, 0]
+
+
+def test_a_warm_start_wins_over_the_guide(grid) -> None:
+    config = _no_noise(MPPIConfig.tiny().with_(dtype="float64", route_guide=True))
+    x0 = np.array([[0.0, 0.0, 0.0, 5.0, 0.0]])
+    goal = np.array([[12.0, 5.0]])
+    costmap = random_costmap(grid, 1, seed=2)
+    first = MPPI(config).solve(x0, goal, costmap, grid, seed=3)
+    second = MPPI(config).solve(x0, goal, costmap, grid, warm_start=first, seed=3)
+    np.testing.assert_allclose(second.controls, first.shifted_controls(), atol=1e-12)
+
+
+def test_backends_agree_on_a_guided_solve(grid) -> None:
+    config = MPPIConfig.tiny().with_(dtype="float64", route_guide=True, cost_per_metre=True)
+    x0 = np.array([[0.0, 0.0, 0.0, 5.0, 0.0], [-5.0, 3.0, 1.0, 3.0, 0.2]])
+    goal = np.array([[12.0, 5.0], [-12.0, 10.0]])
+    costmap = random_costmap(grid, 2, seed=4) * 5.0
+    a = MPPI(config, backend="numba").solve(x0, goal, costmap, grid, seed=7)
+    b = MPPI(config, backend="torch").solve(x0, goal, costmap, grid, seed=7)
+    np.testing.assert_allclose(a.costs, b.costs, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(a.controls, b.controls, rtol=0, atol=1e-8)
+    plain = MPPI(config.with_(route_guide=False)).solve(x0, goal, costmap, grid, seed=7)
+    assert np.abs(plain.controls - a.controls).max() > 1e-3  # the guide changed the solve
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("route_guide", 1),
+        ("route_length_cost", -0.1),
+        ("route_weight", math.nan),
+        ("route_iterations", -1),
+    ],
+)
+def test_bad_guide_settings_are_refused(field: str, value: object) -> None:
+    with pytest.raises(ValueError, match=field):
+        MPPIConfig(**{field: value})  # type: ignore[arg-type]
