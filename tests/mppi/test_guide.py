@@ -62,27 +62,32 @@ def test_the_setpoint_stays_within_the_speed_limits() -> None:
 
 
 def test_on_a_flat_map_the_route_is_the_straight_row() -> None:
-    route = cheapest_route(np.ones((10, 10)), GRID, np.array([2.3, 2.5]), np.array([8.5, 2.7]))
-    # the exact start and goal, the cell centres between
+    route, price = cheapest_route(
+        np.ones((10, 10)), GRID, np.array([2.3, 2.5]), np.array([8.5, 2.7])
+    )
+    # the exact start and goal, the cell centres between; 6 cells of 1 m at 1 per metre
     assert route.tolist() == [[2.3, 2.5]] + [[x + 0.5, 2.5] for x in range(3, 8)] + [[8.5, 2.7]]
+    assert price == pytest.approx(6.0)
 
 
 def test_a_wall_is_routed_around_through_its_gap() -> None:
     prices = np.ones((10, 10))
     prices[5, :8] = 1000.0  # a wall on the column x in [5, 6) for y < 8; the gap y in [8, 10)
-    route = cheapest_route(prices, GRID, np.array([2.5, 2.5]), np.array([8.5, 2.5]))
+    route, _ = cheapest_route(prices, GRID, np.array([2.5, 2.5]), np.array([8.5, 2.5]))
     crossing = route[np.floor(route[:, 0]) == 5.0]
     assert crossing.tolist() == [[5.5, 8.5]]
 
 
 def test_a_goal_off_the_map_is_reached_through_its_nearest_cell() -> None:
-    route = cheapest_route(np.ones((10, 10)), GRID, np.array([2.5, 2.5]), np.array([14.0, 2.5]))
+    route, _ = cheapest_route(np.ones((10, 10)), GRID, np.array([2.5, 2.5]), np.array([14.0, 2.5]))
     assert route[-1].tolist() == [14.0, 2.5] and route[-2].tolist() == [8.5, 2.5]
 
 
 def test_a_start_off_the_map_is_the_straight_line() -> None:
-    route = cheapest_route(np.ones((10, 10)), GRID, np.array([-3.0, 2.5]), np.array([8.5, 2.5]))
-    assert route.tolist() == [[-3.0, 2.5], [8.5, 2.5]]
+    route, price = cheapest_route(
+        np.ones((10, 10)), GRID, np.array([-3.0, 2.5]), np.array([8.5, 2.5])
+    )
+    assert route.tolist() == [[-3.0, 2.5], [8.5, 2.5]] and price == math.inf
 
 
 def test_smoothing_keeps_a_straight_route_and_its_ends() -> None:
@@ -115,22 +120,31 @@ def test_pursuit_steers_toward_a_route_to_the_left() -> None:
 
 
 def test_the_tracking_map_prices_distance_from_the_route() -> None:
-    """A straight route along y = 2.5 on a flat map: a cell centred 3 m off it costs 3 w."""
+    """A straight route along y = 2.5 on a flat map: a cell centred 3 m off it costs 3 w; the
+    route is the chord, so it does not bend."""
     config = MPPIConfig.irl().with_(route_weight=2.0)
     x0 = np.array([[1.5, 2.5, 0.0, 4.0, 0.0]])
     goal = np.array([[8.5, 2.5]])
     costmap = np.zeros((1, 10, 10))
     costmap[0, 0, 9] = 7.0
-    controls, track = route_starts(x0, goal, costmap, GRID, config)
+    controls, track, bends = route_starts(x0, goal, costmap, GRID, config)
     assert track[0, 4, 2] == 0.0  # on the route
     assert track[0, 4, 5] == pytest.approx(2.0 * 3.0)  # y 5.5: 3 m off
     assert track[0, 0, 9] == pytest.approx(7.0 + 2.0 * math.hypot(1.0, 7.0))  # cost + distance
-    np.testing.assert_allclose(
-        controls[0],
-        pursuit_controls(
-            x0[0], smoothed(cheapest_route(np.ones((10, 10)), GRID, x0[0, :2], goal[0])), config
-        ),
-    )
+    route, _ = cheapest_route(np.ones((10, 10)), GRID, x0[0, :2], goal[0])
+    np.testing.assert_allclose(controls[0], pursuit_controls(x0[0], smoothed(route), config))
+    assert not bends[0]
+
+
+def test_a_route_around_a_costly_wall_bends() -> None:
+    """A wall of 1000 per step across the chord: the route through the gap costs far less."""
+    config = MPPIConfig.irl()
+    costmap = np.zeros((1, 10, 10))
+    costmap[0, 5, :8] = 1000.0
+    x0 = np.array([[2.5, 2.5, 0.0, 4.0, 0.0], [2.5, 2.5, 0.0, 4.0, 0.0]])
+    goal = np.array([[8.5, 2.5], [4.5, 2.5]])  # behind the wall; before it
+    _, _, bends = route_starts(x0, goal, np.repeat(costmap, 2, axis=0), GRID, config)
+    assert bends.tolist() == [True, False]
 
 
 def test_the_cheaper_start_is_picked_per_problem() -> None:
@@ -153,22 +167,25 @@ def _no_noise(config: MPPIConfig) -> MPPIConfig:
 @pytest.mark.parametrize("backend", ["numba", "torch"])
 def test_a_guided_solve_starts_from_the_pursuit_drive(grid, backend: str) -> None:
     """Without noise and tracking iterations every sample is the nominal, so the solution is
-    the start: the pursuit drive where it costs less than holding, the hold elsewhere."""
+    the start: the pursuit drive where the route bends and it costs less than holding, the hold
+    elsewhere."""
     config = _no_noise(MPPIConfig.tiny().with_(dtype="float64", route_guide=True))
     config = config.with_(route_iterations=0)
     x0 = np.array([[0.0, 0.0, 0.0, 5.0, 0.0], [-5.0, 3.0, 1.0, 3.0, 0.2]])
     goal = np.array([[12.0, 5.0], [-12.0, 10.0]])
-    costmap = random_costmap(grid, 2, seed=1) * 5.0
+    costmap = np.zeros((2, *grid.shape))
+    ij = grid.world_to_cell(np.array([[4.0, 0.0], [8.0, 4.0]]))
+    costmap[:, ij[0, 0] : ij[1, 0], ij[0, 1] : ij[1, 1]] = 50.0  # on problem 0's chord only
     solution = MPPI(config, backend=backend).solve(x0, goal, costmap, grid, seed=3)
-    pursuit, _ = route_starts(x0, goal, costmap, grid, config)
+    pursuit, _, bends = route_starts(x0, goal, costmap, grid, config)
+    assert bends.tolist() == [True, False]
     hold = MPPI(config.with_(route_guide=False), backend=backend).solve(
         x0, goal, costmap, grid, seed=3
     )
     guided = [np.abs(solution.controls[b] - pursuit[b]).max() < 1e-9 for b in range(2)]
     held = [np.abs(solution.controls[b] - hold.controls[b]).max() < 1e-12 for b in range(2)]
-    assert all(g or h for g, h in zip(guided, held, strict=True))
-    assert guided[0]  # holding drives 5 m/s straight on: it misses (12, 5) by more
-    assert solution.costs[0, 0] < hold.costs[0, 0]
+    assert guided[0] and held[1]  # problem 1's route is its chord: it holds
+    assert solution.costs[0, 0] < hold.costs[0, 0]  # holding misses (12, 5) by more
 
 
 def test_a_warm_start_wins_over_the_guide(grid) -> None:

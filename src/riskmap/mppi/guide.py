@@ -14,10 +14,16 @@ samples explore around the cheapest route while the objective (eq. 4) alone deci
    are priced at ``route_speed``, the mean speed that reaches the goal in T steps). The route
    runs from x0's position through the cell centres to the goal, resampled every
    ``ROUTE_STEP_M`` and smoothed by a moving average of ``ROUTE_SMOOTHING_M`` (ends pinned).
-2. **Drive** (``route_costmaps``): the costmap plus ``route_weight`` per metre of distance from
-   the route, a tracking map on which the solver runs ``route_iterations`` MPPI iterations (its
-   own model, noise and objective; the slow steer, 0.2 rad/s, rules out a simple pure-pursuit
-   law, which swings past a bend's exit). Their nominal controls start the real solve.
+2. **Drive** (``pursuit_controls``): pure pursuit along the route on the solver's bicycle
+   (lookahead max(``LOOKAHEAD_M``, ``LOOKAHEAD_TIME_S`` v), the route extended straight past
+   the goal) at one speed setpoint that, lagging at K_v, covers the route's length in T steps.
+   It starts only the problems whose route bends (``BEND_SAVING``); the others start from hold.
+3. **Track** (``route_starts``'s tracking map): the costmap plus ``route_weight`` per metre
+   of distance from the route, on which the solver runs ``route_iterations`` MPPI iterations
+   from that start (its own model, noise and objective: the slow steer, 0.2 rad/s, makes a
+   pure-pursuit drive swing past a bend's exit, which these iterations smooth out).
+4. The cheaper (``cheaper_start``, under the solve's own objective) of their nominal and
+   holding starts the solve's own ``iterations``.
 
 The guide is a function of the costmap, x0 and the goal only (never the truth or the expert),
 so a method is judged by its own costmap; both backends run it alike.
@@ -41,12 +47,12 @@ ROUTE_STEP_M = 0.5
 """Spacing of the resampled route [m]."""
 ROUTE_SMOOTHING_M = 8.0
 """Moving-average window of the route [m] (a grid route's 45-degree zigzags are not a drive)."""
-PURSUIT_START = True
-LEAD_TIME_S = 1.0
-"""The route starts this long [s] at x0's speed straight ahead of x0 (a vehicle cannot turn on
-the spot: a route that leaves x0 across its heading is one no drive follows)."""
-LEAD_SHARE = 0.3
-"""... but no farther than this share of the straight distance to the goal."""
+BEND_SAVING = 0.1
+"""A route bends when it costs less than (1 - this) times the straight segment x0 -> goal (the
+goal clamped onto the map): only then does the pursuit drive start the tracking iterations, the
+others start from hold. On a flat costmap none bends (an 8-connected route is never cheaper than
+the chord), so a costmap that knows no terrain is planned as without the guide's drive; tuned
+on held-out seeds 41 + 43 (0.2: headroom 1.71, 0.1: 1.77)."""
 LOOKAHEAD_M = 8.0
 """Shortest pure-pursuit lookahead along the route [m]."""
 LOOKAHEAD_TIME_S = 1.5
@@ -71,22 +77,25 @@ def route_price(costmap: np.ndarray, config: MPPIConfig, speed: float) -> np.nda
 
 def cheapest_route(
     per_metre: np.ndarray, grid: GridSpec, start: np.ndarray, goal: np.ndarray
-) -> np.ndarray:
+) -> tuple[np.ndarray, float]:
     """The cheapest route [M, 2] [m], M >= 2, from start [2] to goal [2] [m] over per_metre
     [nx, ny] (``route_price``) on ``grid``: start, the centres of the cells between, goal, with
-    the goal's cell the in-bounds cell nearest it. start off the grid: [start, goal]."""
+    the goal's cell the in-bounds cell nearest it, and its price (start's cell to goal's cell).
+    start off the grid: ([start, goal], inf)."""
     start = np.asarray(start, np.float64)
     goal = np.asarray(goal, np.float64)
     nx, ny = grid.shape
     ij = grid.world_to_cell(np.stack([start, goal]))  # [2, 2]
     if not bool(grid.cell_in_bounds(ij[0])):
-        return np.stack([start, goal])
+        return np.stack([start, goal]), math.inf
     goal_ij = np.clip(ij[1], 0, np.array(grid.shape) - 1)
     source = int(goal_ij[0]) * ny + int(goal_ij[1])
-    _, predecessors = grid_cost_to_go(per_metre, grid.resolution, source)
-    nodes = path_to_source(predecessors, int(ij[0, 0]) * ny + int(ij[0, 1]))
+    distance, predecessors = grid_cost_to_go(per_metre, grid.resolution, source)
+    first = int(ij[0, 0]) * ny + int(ij[0, 1])
+    nodes = path_to_source(predecessors, first)
     cells = np.column_stack(np.unravel_index(nodes, (nx, ny)))  # [M, 2]
-    return np.concatenate([start[None], grid.cell_to_world(cells)[1:-1], goal[None]])
+    route = np.concatenate([start[None], grid.cell_to_world(cells)[1:-1], goal[None]])
+    return route, float(distance[first])
 
 
 def smoothed(route: np.ndarray) -> np.ndarray:
@@ -148,29 +157,45 @@ def pursuit_controls(x0: np.ndarray, route: np.ndarray, config: MPPIConfig) -> n
 
 def route_starts(
     x0: np.ndarray, goal: np.ndarray, costmap: np.ndarray, grid: GridSpec, config: MPPIConfig
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For x0 [B, 5], goal [B, >= 2] (x, y [m], ...), costmap [B, nx, ny] on grid (float64
     NumPy, world frame): the pure-pursuit controls [B, T, 2] along each problem's cheapest
     route and its tracking map [B, nx, ny], costmap + route_weight * (distance [m] from each
-    cell's centre to the nearest cell the route passes)."""
+    cell's centre to the nearest cell the route passes), and whether it bends [B] bool
+    (``BEND_SAVING``)."""
     B = x0.shape[0]
+    bends = np.zeros(B, dtype=bool)
+    last = np.array(grid.shape) - 1
     maps = np.empty_like(costmap, dtype=np.float64)
     controls = np.empty((B, config.horizon, 2))
     for b in range(B):
         distance = float(np.linalg.norm(goal[b, :2] - x0[b, :2]))
         per_metre = route_price(costmap[b], config, route_speed(distance, config))
-        lead = min(LEAD_TIME_S * abs(float(x0[b, 3])), LEAD_SHARE * distance)  # [m]
-        ahead = x0[b, :2] + lead * np.array([math.cos(x0[b, 2]), math.sin(x0[b, 2])])
-        route = cheapest_route(per_metre, grid, ahead, goal[b, :2])
-        route = smoothed(np.concatenate([x0[None, b, :2], route]) if lead > 0 else route)
+        route, price = cheapest_route(per_metre, grid, x0[b, :2], goal[b, :2])
+        route = smoothed(route)
         controls[b] = pursuit_controls(x0[b], route, config)
+        end = grid.cell_to_world(np.clip(grid.world_to_cell(goal[b, :2]), 0, last))
+        bends[b] = price < (1.0 - BEND_SAVING) * _segment_price(per_metre, grid, x0[b, :2], end)
         ij = grid.world_to_cell(route)
         on = np.zeros(grid.shape, dtype=bool)
         inside = grid.cell_in_bounds(ij)
         on[ij[inside, 0], ij[inside, 1]] = True
         off = ndimage.distance_transform_edt(~on) * grid.resolution if on.any() else 0.0
         maps[b] = costmap[b] + config.route_weight * off
-    return controls, maps
+    return controls, maps, bends
+
+
+def _segment_price(per_metre: np.ndarray, grid: GridSpec, a: np.ndarray, b: np.ndarray) -> float:
+    """Price of the straight segment a -> b [2] [m] over per_metre [nx, ny]: sampled every
+    quarter cell, nearest cell, off-map samples at the map's highest price."""
+    length = float(np.linalg.norm(b - a))
+    n = max(int(length / (0.25 * grid.resolution)), 1)
+    t = (np.arange(n) + 0.5) / n
+    ij = grid.world_to_cell(a + t[:, None] * (b - a))
+    inside = grid.cell_in_bounds(ij)
+    price = np.full(n, float(per_metre.max()))
+    price[inside] = per_metre[ij[inside, 0], ij[inside, 1]]
+    return float(price.mean()) * length
 
 
 def cheaper_start(

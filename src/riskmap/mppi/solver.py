@@ -40,7 +40,7 @@ import torch
 
 from riskmap.device import mppi_backend
 from riskmap.grid import GridSpec, warn_if_float32_far
-from riskmap.mppi import guide, kernel
+from riskmap.mppi import kernel
 from riskmap.mppi.config import STEER_STATE_LIMIT_RAD, MPPIConfig
 from riskmap.mppi.cost import default_out_of_map_cost
 from riskmap.mppi.guide import cheaper_start, route_starts
@@ -197,12 +197,14 @@ class MPPI:
         out_of_map: torch.Tensor,
         first_problem: int,
     ) -> torch.Tensor:
-        """``route_guide``'s start (``guide.py``): pure pursuit along the cheapest route, then
-        ``route_iterations`` on its tracking map; hold where holding costs less."""
-        pursuit, track_np = route_starts(
+        """``route_guide``'s start (``guide.py``): pure pursuit along the cheapest route where
+        it bends (hold elsewhere), then ``route_iterations`` on its tracking map; hold where
+        holding costs less under the objective."""
+        pursuit, track_np, bends = route_starts(
             x0.cpu().numpy(), goal.cpu().numpy(), costmap.double().cpu().numpy(), grid, self.config
         )
-        guided = torch.from_numpy(pursuit).to(hold) if guide.PURSUIT_START else hold
+        bend = torch.from_numpy(bends).to(hold.device)[:, None, None]
+        guided = torch.where(bend, torch.from_numpy(pursuit).to(hold), hold)
         if len(keys):
             track = torch.from_numpy(track_np).to(costmap)
             stage = (self._solve_numba if self.backend == "numba" else self._solve_torch)(
