@@ -223,3 +223,18 @@ def test_backends_agree_on_a_guided_solve(grid) -> None:
 def test_bad_guide_settings_are_refused(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         MPPIConfig(**{field: value})  # type: ignore[arg-type]
+
+
+def test_a_constant_added_to_the_costmap_changes_no_guided_plan(grid) -> None:
+    """Per step, a constant per map shifts every sample's cost alike; the guide's route price
+    takes the costmap less its minimum, so the guided solve is the same too (anchored levels)."""
+    config = MPPIConfig.tiny().with_(dtype="float64", route_guide=True)
+    x0 = np.array([[0.0, 0.0, 0.0, 5.0, 0.0], [-5.0, 3.0, 1.0, 3.0, 0.2]])
+    goal = np.array([[12.0, 5.0], [-12.0, 10.0]])
+    costmap = random_costmap(grid, 2, seed=5) * 5.0 - 2.0  # negative cells, as anchored maps
+    np.testing.assert_allclose(
+        route_price(costmap[0] + 3.0, config, 4.0), route_price(costmap[0], config, 4.0)
+    )
+    a = MPPI(config).solve(x0, goal, costmap, grid, seed=2)
+    b = MPPI(config).solve(x0, goal, costmap + 3.0, grid, seed=2)
+    np.testing.assert_allclose(a.controls, b.controls, rtol=0, atol=1e-9)

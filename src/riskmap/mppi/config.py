@@ -118,16 +118,20 @@ class MPPIConfig:
     """Pay the costmap per metre travelled: step t costs C[cell(x_t)] v_t dt (v_t [m/s] the
     speed of state t) instead of C[cell(x_t)] per step (the paper's eq. 4, a price per second,
     which rewards crossing costly ground fast). The expert prices its route per metre. Off in
-    the presets: headroom 1.21 / 1.19 on held-out seeds 41 / 43 against 1.21 / 1.21."""
+    the presets: alone it changes no headroom (1.21 / 1.19 on held-out seeds 41 / 43 against
+    1.21 / 1.21), with ``route_guide`` 1.81 against 1.77 (seeds 41 + 43), and per metre a
+    constant added to a costmap is a length price, so the ensembles' anchored levels (median 0,
+    half the cells negative) would change the plans."""
     length_weight: float = 0.0
     """[cost/m] price of a metre travelled: step t adds length_weight v_t dt (the expert's
     ``length_cost``). 0: no term (the paper's eq. 4)."""
     route_guide: bool = False
     """Start a solve without a warm start from a drive along the cheapest route from x0 to the
     goal on the costmap (``riskmap.mppi.guide``: Dijkstra, each metre priced as the objective
-    prices it plus ``route_length_cost``; ``route_iterations`` MPPI iterations on the costmap
-    plus ``route_weight`` per metre off the route) instead of holding x0's speed and steer, so
-    the samples explore around the costmap's cheapest way to the goal."""
+    prices it plus ``route_length_cost``; pure pursuit along it where it bends, then
+    ``route_iterations`` MPPI iterations on the costmap plus ``route_weight`` per metre off the
+    route; hold where cheaper) instead of holding x0's speed and steer, so the samples explore
+    around the costmap's cheapest way to the goal. On in the ``irl`` preset."""
     route_length_cost: float = 0.5
     """[cost/m] price of a metre in the route guide's search, beside the costmap's own (on a
     flat costmap the route is the straight line). Read only with ``route_guide``."""
@@ -194,8 +198,12 @@ class MPPIConfig:
 
     @classmethod
     def irl(cls) -> MPPIConfig:
-        """The inner solve of IRL (paper: K 2048, T 75, 10 iterations, dt 0.1, kappa 20)."""
-        return cls()
+        """The inner solve of IRL and of Table I's evaluation (paper: K 2048, T 75, 10
+        iterations, dt 0.1, kappa 20) with the route guide on (``route_guide``: on held-out
+        seeds 41 + 43 headroom zero / oracle 1.77 against 1.21 without; README, Table I). The
+        objective stays the paper's, cost per step: so a constant added to a costmap changes no
+        plan (the ensembles' anchored levels rely on it; per metre it would be a length price)."""
+        return cls(route_guide=True)
 
     @classmethod
     def mpc(cls) -> MPPIConfig:

@@ -67,11 +67,13 @@ def route_speed(distance_m: float, config: MPPIConfig) -> float:
 
 
 def route_price(costmap: np.ndarray, config: MPPIConfig, speed: float) -> np.ndarray:
-    """Price of a metre [nx, ny] in each cell of costmap [nx, ny] (>= 0): ``route_length_cost``
-    plus the objective's step cost C (a + b v) + c v over the step's v dt metres at v = speed
-    [m/s] (``MPPIConfig.objective``)."""
+    """Price of a metre [nx, ny] in each cell of costmap [nx, ny]: ``route_length_cost`` plus
+    the objective's step cost C (a + b v) + c v over the step's v dt metres at v = speed [m/s]
+    (``MPPIConfig.objective``), with C the costmap less its minimum (>= 0; under the per-step
+    objective a constant added to the costmap changes no plan, and no route either)."""
     _, a, b, c, _ = config.objective()
-    per_step = np.maximum(np.asarray(costmap, np.float64), 0.0) * (a + b * speed) + c * speed
+    cost = np.asarray(costmap, np.float64)
+    per_step = (cost - cost.min()) * (a + b * speed) + c * speed
     return config.route_length_cost + per_step / (speed * config.dt)
 
 
