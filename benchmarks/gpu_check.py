@@ -97,8 +97,12 @@ def main(argv: list[str] | None = None) -> int:
     load_before = os.getloadavg()
     from riskmap.mppi import MPPIConfig
 
+    # the paper's solve (the route guide's Dijkstra would run on the host)
     config = MPPIConfig.irl().with_(
-        num_samples=args.samples, horizon=args.horizon, iterations=args.iterations
+        route_guide=False,
+        num_samples=args.samples,
+        horizon=args.horizon,
+        iterations=args.iterations,
     )
     results: dict[str, Any] = {
         "irl_b1": time_solves(config, device, 1, args.repeats),

@@ -4,7 +4,9 @@ The problem is the paper's inner IRL solve: a 160 x 160 costmap at 0.5 m centred
 (a seeded smooth random field in [0, 1] plus solid blobs of cost 10), the vehicle at the centre at
 5 m/s, goals 30-40 m away in B directions. Timed, each after warm-up solves (which also compile):
 
-- riskmap, numba backend: the irl preset at B = 1 and B = 16, the mpc preset at B = 1 warm-started;
+- riskmap, numba backend: the paper's irl solve (``paper_irl_config``: the irl preset without the
+  route guide) at B = 1 and B = 16, the mpc preset at B = 1 warm-started, and the irl preset as
+  riskmap trains with it (route guide on) at B = 1 (``numba_irl_guided_b1``);
 - riskmap, torch backend (the backend for GPUs, here on the CPU): the irl preset at B = 1 and
   B = 16, timed beside pytorch-mppi (target: TARGET_TORCH_SPEEDUP times faster);
 - pytorch-mppi (PyPI; the `bench` extra), the irl problem at B = 1 with the same model (riskmap's
@@ -90,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
         "numba_irl_b1": _bench_riskmap("irl", "numba", 1, repeats),
         "numba_irl_b16": _bench_riskmap("irl", "numba", 16, max(repeats // 4, 2)),
         "numba_mpc_b1": _bench_riskmap("mpc", "numba", 1, repeats * 5),
+        "numba_irl_guided_b1": _bench_riskmap("irl_guided", "numba", 1, max(repeats // 4, 2)),
         "torch_irl_b1": _bench_riskmap("irl", "torch", 1, max(repeats // 2, 2)),
         "torch_irl_b16": _bench_riskmap("irl", "torch", 16, max(repeats // 8, 2)),
     }
@@ -104,6 +107,14 @@ def run(args: argparse.Namespace) -> int:
     write_json_atomic(args.out, report)
     print(f"wrote {args.out}")
     return 0
+
+
+def paper_irl_config() -> Any:
+    """The paper's inner IRL solve (K 2048, T 75, 10 iterations): riskmap's irl preset without
+    its route guide, so the solve is like for like with pytorch-mppi and earlier figures."""
+    from riskmap.mppi import MPPIConfig
+
+    return MPPIConfig.irl().with_(route_guide=False)
 
 
 def benchmark_problem(B: int) -> dict[str, Any]:
@@ -133,7 +144,8 @@ def benchmark_problem(B: int) -> dict[str, Any]:
 def _bench_riskmap(preset: str, backend: str, B: int, repeats: int) -> dict[str, Any]:
     from riskmap.mppi import MPPI, MPPIConfig
 
-    config = MPPIConfig.irl() if preset == "irl" else MPPIConfig.mpc()
+    configs = {"irl": paper_irl_config(), "irl_guided": MPPIConfig.irl(), "mpc": MPPIConfig.mpc()}
+    config = configs[preset]
     problem = benchmark_problem(B)
     solver = MPPI(config, backend=backend, seed=SEED)  # type: ignore[arg-type]
     state: dict[str, Any] = {"solution": None}
@@ -161,7 +173,7 @@ def _bench_riskmap(preset: str, backend: str, B: int, repeats: int) -> dict[str,
 
 def _growth(repeats: int) -> dict[str, Any]:
     """The irl solve at B = 1 over K and over T (module docstring)."""
-    from riskmap.mppi import MPPI, MPPIConfig
+    from riskmap.mppi import MPPI
 
     problem = benchmark_problem(1)
 
@@ -186,7 +198,7 @@ def _growth(repeats: int) -> dict[str, Any]:
             rows.append(entry)
         return rows
 
-    irl = MPPIConfig.irl()
+    irl = paper_irl_config()
     over_k = sweep([irl.with_(num_samples=k) for k in GROWTH_K])
     over_t = sweep([irl.with_(horizon=t) for t in GROWTH_T])
 
@@ -208,10 +220,9 @@ def _bench_pytorch_mppi(repeats: int) -> dict[str, Any]:
     import torch
     from pytorch_mppi import MPPI as PYTORCH_MPPI
 
-    from riskmap.mppi import MPPIConfig
     from riskmap.mppi.model import step
 
-    config = MPPIConfig.irl()
+    config = paper_irl_config()
     problem = benchmark_problem(1)
     grid = problem["grid"]
     costmap = torch.from_numpy(problem["costmap"][0]).float()
