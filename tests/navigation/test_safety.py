@@ -60,6 +60,48 @@ def test_passed_waypoint_is_beyond_the_line_square_to_the_approach(
     assert got is expected
 
 
+@pytest.mark.parametrize(
+    ("previous", "xy", "expected"),
+    [
+        ((6.0, -0.2), (6.0, 0.3), True),  # crosses 6 m beside the waypoint
+        ((15.0, -0.2), (15.0, 0.3), False),  # crosses 15 m out: a detour
+        ((8.0, -1.0), (12.0, 1.0), True),  # meets the line at x = 10: on the zone's edge
+        ((9.0, -1.0), (13.0, 1.0), False),  # meets it at x = 11
+        ((2.0, 0.5), (2.0, 1.0), False),  # already beyond: no crossing in this step
+        ((2.0, 1.0), (2.0, -1.0), False),  # crossing back toward the approach
+    ],
+)
+def test_passed_waypoint_counts_a_forward_crossing_within_the_zone(
+    previous: tuple[float, float], xy: tuple[float, float], expected: bool
+) -> None:
+    # Approach from (0, -20) to the waypoint (0, 0): the line is y = 0, zone 10 m.
+    got = passed_waypoint(
+        np.zeros(2), np.array([0.0, -20.0]), np.array(xy), 10.0, previous=np.array(previous)
+    )
+    assert got is expected
+
+
+def test_a_detour_crossing_the_line_far_out_is_not_a_missed_waypoint() -> None:
+    hazards = HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), 0.5)
+    driver = SafetyDriver(hazards, np.array([[20.0, 0.0]]), np.zeros(2), SafetyConfig())
+    # Around something: out to (10, 15), across the line x = 20 at y = 15 (15 m from the
+    # waypoint, past the 10 m zone), then back in to 2 m of the waypoint.
+    path = np.vstack(
+        [
+            _line((0.0, 0.0), (10.0, 15.0)),
+            _line((10.0, 15.0), (25.0, 15.0)),
+            _line((25.0, 15.0), (20.0, 2.0)),
+        ]
+    )
+    assert _drive(driver, path, lookahead=0) == []
+    assert driver.done and driver.reached[0][2]  # reached autonomously
+    # The same detour with the crossing 8 m out is a miss.
+    driver = SafetyDriver(hazards, np.array([[20.0, 0.0]]), np.zeros(2), SafetyConfig())
+    path = np.vstack([_line((0.0, 0.0), (10.0, 8.0)), _line((10.0, 8.0), (25.0, 8.0))])
+    fired = _drive(driver, path, lookahead=0)
+    assert [(i.cause, i.waypoint) for i in fired] == [("missed_waypoint", 0)]
+
+
 def _drive(driver: SafetyDriver, path: np.ndarray, lookahead: int = 3) -> list:
     """Observe along path (0.15 s apart), the prediction = the next `lookahead` points."""
     fired = []
@@ -174,3 +216,19 @@ def test_within_reach_keeps_the_path_up_to_the_distance() -> None:
     kept = within_reach(np.zeros(2), path, reach_m=2.5)
     assert kept.tolist() == [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]
     assert within_reach(np.zeros(2), path, reach_m=0.0).tolist() == [[0.0, 0.0]]
+
+
+def test_lethal_on_a_coarse_grid_keeps_a_single_fine_lethal_cell() -> None:
+    kinds = np.zeros(GRID.shape, dtype=np.int8)
+    kinds[200, 200] = 3  # one 0.25 m cell of slope, centre (0.125, 0.125)
+    hazards = HazardMap.from_kinds(GRID, kinds, 0.6)
+    aligned = GridSpec(origin=(-1.0, -1.0), resolution=0.5, shape=(4, 4))
+    expected = np.zeros((4, 4), dtype=bool)
+    expected[2, 2] = True  # the cell [0, 0.5] x [0, 0.5]; its centre (0.25, 0.25) is not on it
+    assert np.array_equal(hazards.lethal_on(aligned), expected)
+    shifted = GridSpec(origin=(-0.9, -0.9), resolution=0.5, shape=(4, 4))
+    expected = np.zeros((4, 4), dtype=bool)
+    expected[2, 2] = True  # [0.1, 0.6]^2 holds the centre 0.125; [-0.4, 0.1]^2 does not
+    assert np.array_equal(hazards.lethal_on(shifted), expected)
+    outside = GridSpec(origin=(49.0, 0.0), resolution=0.5, shape=(4, 1))  # x 49 .. 51
+    assert hazards.lethal_on(outside)[:, 0].tolist() == [False, False, True, True]  # fence

@@ -11,7 +11,10 @@ course's waypoints. Every method runs the same stack; only the costmap differs:
   ``scan_skip``-th counted back from the newest (``RollingMapper``). Only slots some refresh
   uses are ray-cast. Map and costmap take no simulated time (no latency).
 - **Oracle**: the true cost on the map's cells, lethal cells raised to ``oracle_lethal_cost``
-  (walls: at the true cost's 10 the planner trades a lethal cell for one metre of progress).
+  (walls: at the true cost's 10 the planner trades a lethal cell for one metre of progress). A
+  map cell is lethal when any of the world's 0.25 m cells in it is (``HazardMap.lethal_on``): the
+  truth at the 0.5 m cells' centres missed single 0.25 m cells of slope past the limit, which the
+  safety driver counts (the demo's course 23: a slope obstacle under a plan priced at most 3.1).
 - **Costmap** -> **planner's footprint** -> **MPPI**: the planner scores a trajectory by the cost
   under its reference point, but the vehicle is 1.2 m wide, so it plans on the costmap's maximum
   over a disc of ``plan_footprint_m`` (its half width plus the map cell's quantization) around
@@ -309,6 +312,7 @@ class _Loop:
         costmapper = self.costmapper
         if self.needs_truth:  # the oracle: made for this map's true cost
             cost, lethal = self.world.truth(features.grid)
+            lethal = lethal | self.hazards.lethal_on(features.grid)  # every lethal 0.25 m cell
             walls = np.where(lethal, np.float32(c.oracle_lethal_cost), cost)
             truth = torch.from_numpy(np.asarray(walls, dtype=np.float32)[None])  # [1, nx, ny]
             costmapper = costmapper.with_truth(truth)

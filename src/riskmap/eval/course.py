@@ -175,6 +175,24 @@ class HazardMap:
         ix, iy = np.clip(ij[..., 0], 0, nx - 1), np.clip(ij[..., 1], 0, ny - 1)
         return np.where(inside, self.danger[ix, iy], FENCE).astype(np.int8)
 
+    def lethal_on(self, grid: GridSpec) -> np.ndarray:
+        """bool [nx, ny]: the cells of a coarser ``grid`` (e.g. a 0.5 m map) holding a lethal
+        cell of this map's: the kind sampled at four points per cell, its centre +- a quarter
+        cell on each axis (the four fine cells' centres when the grids align); off this grid is
+        the fence. Sampling the truth at the coarse cells' centres misses a lethal fine cell
+        between them (a 0.25 m patch of slope past the limit), which the safety driver counts."""
+        q = grid.resolution / 4.0
+        centres = grid.cell_centers()  # [nx, ny, 2] [m]
+        lethal = np.zeros(grid.shape, dtype=bool)
+        nx, ny = self.grid.shape
+        for dx in (-q, q):
+            for dy in (-q, q):
+                ij = self.grid.world_to_cell(centres + np.array([dx, dy]))
+                inside = self.grid.cell_in_bounds(ij)
+                kind = self.kind[np.clip(ij[..., 0], 0, nx - 1), np.clip(ij[..., 1], 0, ny - 1)]
+                lethal |= ~inside | (kind != NONE)
+        return lethal
+
 
 def hazard_map(world: World, footprint_m: float) -> HazardMap:
     """The world's lethal cells by kind on its own grid (equal to ``world.truth``'s lethal mask

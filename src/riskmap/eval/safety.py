@@ -15,8 +15,10 @@ What it stands for, and so what it may know:
   and brake), or when the footprint already touches one.
 - **Events, counted separately** (``CAUSES``): ``obstacle`` (a visible hazard ahead or under
   the footprint; its kind is kept), ``hidden_rock`` (contact with a hidden rock),
-  ``missed_waypoint`` (the vehicle crosses, within ``pass_zone_m`` of the waypoint, the line
-  through it square to the approach, without having come within ``reach_m``), ``stuck`` (no
+  ``missed_waypoint`` (the vehicle crosses the line through the waypoint square to the
+  approach, forward, at a point within ``pass_zone_m`` of the waypoint, without having come
+  within ``reach_m``: it drove by the flag; a crossing farther out is a detour on the way to the
+  waypoint, which ``stuck`` bounds), ``stuck`` (no
   ``progress_m`` closer to the waypoint for ``stuck_s``, so a circling vehicle cannot run out the
   clock). One trouble spot counts once: an obstacle or hidden rock within ``same_spot_m`` of an
   earlier counted one of the same cause is handled but not counted.
@@ -49,8 +51,13 @@ class SafetyConfig:
     footprint_m: float = 0.6
     """Radius of the vehicle's footprint [m], half an ATV's 1.2 m width: the vehicle touches a
     lethal cell when one lies within this of its reference point."""
-    pass_zone_m: float = 20.0
-    """A waypoint is driven past when the approach line is crossed this close to it [m]."""
+    pass_zone_m: float = 10.0
+    """A waypoint is driven past when the line through it square to the approach is crossed
+    (forward) at most this far from it [m]: a vehicle that goes by the flag within a few
+    vehicle lengths (2.5 x ``reach_m``). A crossing farther out is a detour around something
+    between the vehicle and the waypoint, which it still drives toward (stuck counts one that
+    never gets there): with 20 m, course 1 of the demo counted a miss where the vehicle, after
+    turning back, crossed the line 19.8 m out on its loop back to the waypoint."""
     same_spot_m: float = 5.0
     """An obstacle within this of an earlier counted one is the same trouble spot [m]."""
     skip_m: float = 10.0
@@ -116,16 +123,38 @@ def within_reach(xy: np.ndarray, predicted: np.ndarray, reach_m: float) -> np.nd
 
 
 def passed_waypoint(
-    waypoint: np.ndarray, leg_start: np.ndarray, xy: np.ndarray, pass_zone_m: float
+    waypoint: np.ndarray,
+    leg_start: np.ndarray,
+    xy: np.ndarray,
+    pass_zone_m: float,
+    previous: np.ndarray | None = None,
 ) -> bool:
-    """Whether a vehicle at xy [2] has driven past ``waypoint`` [2]: it lies beyond the line
-    through the waypoint square to the approach leg_start -> waypoint, within pass_zone_m of it."""
-    approach = waypoint - leg_start
+    """Whether a vehicle has driven past ``waypoint`` [2] [m]: the line through the waypoint
+    square to the approach leg_start [2] -> waypoint is crossed forward (from the near side to
+    the far side) within pass_zone_m [m] of the waypoint.
+
+    previous [2] [m]: the vehicle's last observed position; the crossing is the step previous ->
+    xy, and pass_zone_m bounds the distance from the waypoint to where that step meets the line.
+    None: xy alone, beyond the line and within pass_zone_m of the waypoint.
+    """
+    waypoint = np.asarray(waypoint, np.float64)
+    approach = waypoint - np.asarray(leg_start, np.float64)
     norm = float(np.linalg.norm(approach))
     if norm < 1e-9:
         return False
-    along = float(np.dot(xy - waypoint, approach)) / norm  # [m] past the line
-    return along > 0.0 and float(np.linalg.norm(xy - waypoint)) <= pass_zone_m
+    unit = approach / norm
+    xy = np.asarray(xy, np.float64)
+    along = float(np.dot(xy - waypoint, unit))  # [m] past the line
+    if along <= 0.0:
+        return False
+    if previous is None:
+        return float(np.linalg.norm(xy - waypoint)) <= pass_zone_m
+    previous = np.asarray(previous, np.float64)
+    before = float(np.dot(previous - waypoint, unit))
+    if before > 0.0:
+        return False  # already on the far side: no crossing in this step
+    crossing = previous + (xy - previous) * (-before / (along - before))  # on the line
+    return float(np.linalg.norm(crossing - waypoint)) <= pass_zone_m
 
 
 class SafetyDriver:
@@ -154,6 +183,7 @@ class SafetyDriver:
         """(waypoint, time [s], autonomously) per waypoint done."""
         self.interventions: list[Intervention] = []
         self._leg_start = np.zeros(2)
+        self._last_xy = np.zeros(2)
         self._progress_time = 0.0
         self._closest = 0.0
         self._start_leg(np.asarray(start_xy, np.float64), start_time_s)
@@ -183,6 +213,7 @@ class SafetyDriver:
         if self.done:
             return None
         xy = np.asarray(xy, dtype=np.float64)
+        previous, self._last_xy = self._last_xy, xy.copy()
         c = self.config
         goal = self.waypoints[self.target]
         distance = float(np.linalg.norm(xy - goal))
@@ -199,7 +230,7 @@ class SafetyDriver:
         if hit is not None:
             spot = ahead[hit[0]]
             return self._record("obstacle", spot, time_s, xy, HAZARD_NAMES[hit[1]])
-        if passed_waypoint(goal, self._leg_start, xy, c.pass_zone_m):
+        if passed_waypoint(goal, self._leg_start, xy, c.pass_zone_m, previous):
             intervention = self._record("missed_waypoint", goal, time_s, xy)
             self._advance(time_s, autonomously=False)
             return intervention
@@ -224,6 +255,7 @@ class SafetyDriver:
 
     def _start_leg(self, xy: np.ndarray, time_s: float) -> None:
         self._leg_start = xy.copy()
+        self._last_xy = xy.copy()
         self._progress_time = time_s
         self._closest = (
             float(np.linalg.norm(xy - self.waypoints[self.target])) if not self.done else 0.0
