@@ -188,3 +188,42 @@ def test_the_markdown_names_every_row_and_its_paired_differences() -> None:
     assert ("zero", None, "occupancy") not in pairs  # each pair of baselines once
     assert ("occupancy", None, "zero") in pairs and len(pairs) == len(set(pairs)) == 6 + 5 + 4
     assert np.isfinite(nav_table(results)["paired"][0]["interventions"]["lo"])
+
+
+def test_a_paired_difference_uses_only_the_courses_both_drove() -> None:
+    # occupancy on 1, 3, 5, 7 (5, 5, 5, 100); learned on 1, 3, 5 only (3, 3, 3): the pair is
+    # -2 on each of the three shared courses, course 7's 100 never enters.
+    results = [_drive("occupancy", c, n) for c, n in ((1, 5), (3, 5), (5, 5), (7, 100))]
+    results += [_drive("learned", c, 3) for c in (1, 3, 5)]
+    r = nav_table(results)["findings"]["interventions_cvar0_vs_baseline"]["occupancy"]
+    assert (r["mean"], r["lo"], r["hi"], r["n"]) == (-2.0, -2.0, -2.0, 3)
+    assert r["courses"] == [1, 3, 5]
+    assert r["fewer_fraction"] == pytest.approx(6 / 15)  # 9 of 15 left
+
+
+def test_more_interventions_than_the_baseline_is_no_reduction_claim() -> None:
+    results = [_drive("occupancy", c, 2) for c in (1, 3, 5, 7)]
+    results += [_drive("learned", c, 5) for c in (1, 3, 5, 7)]
+    findings = nav_table(results)["findings"]
+    r = findings["interventions_cvar0_vs_baseline"]["occupancy"]
+    assert r["resolved"] and r["lo"] == 3.0 and not r["met"]
+    text = "\n".join(findings_text(findings))
+    assert "more interventions than the baseline" in text and "fewer" not in text
+
+
+def test_distance_per_intervention_rising_and_a_resolved_wrong_trend() -> None:
+    # Per course, interventions 4, 2, 1 at nu -0.9, 0, 0.9 over 800 m: 200, 400, 800 m each;
+    # tall grass rises 100, 150, 200 m: resolved, but the wrong way ("no").
+    results = []
+    for course in (1, 3, 5, 7):
+        for nu, n, grass in ((-0.9, 4, 100.0), (0.0, 2, 150.0), (0.9, 1, 200.0)):
+            results.append(_drive("learned", course, n, nu=nu, grass=grass))
+    findings = nav_table(results)["findings"]
+    per = findings["distance_per_intervention_grows_with_nu"]
+    assert per["met"] and per["mean"] == [200.0, 400.0, 800.0] and per["monotone_courses"] == 4
+    grass = findings["tall_grass_falls_with_nu"]
+    assert not grass["met"] and grass["end_difference"]["lo"] == 100.0
+    assert grass["monotone_courses"] == 0
+    text = "\n".join(findings_text(findings))
+    assert "tall-grass distance falls as nu rises: no (" in text
+    assert "distance per intervention grows with nu: yes (" in text
