@@ -39,7 +39,12 @@ class NavigationConfig:
     map: MapConfig = field(default_factory=MapConfig.paper)
     """The feature map (80 m at 0.5 m/cell)."""
     mppi: MPPIConfig = field(default_factory=MPPIConfig.mpc)
-    """The on-board planner (the mpc preset)."""
+    """The on-board planner (the mpc preset). Its goal weight 10 (the paper's MPC) is kept
+    though IRL trains with 20: measured offline with this planner's dynamics (K 512, T 60, dt
+    0.15 s, 1.5-3.5 m/s, 10 iterations) on the demo's test windows (n 48), the learned costmap
+    (trained at 20) gives MHD 0.944 m at 10 and 0.979 m at 20 (paired -0.035 [-0.098, +0.007]
+    m), the oracle 0.779 and 0.795 (-0.016 [-0.084, +0.042]): no difference resolved, and
+    none in 20's favour (README, Table III)."""
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     """The safety driver."""
     oracle_lethal_cost: float = 1000.0
