@@ -22,6 +22,11 @@ OTHER_COLOUR = "#808080"
 """Display colour of a class id without its own colour (outside the site, future classes)."""
 
 
+STD_COLOUR_PERCENTILE = 99.0
+"""The member-std panel's colour scale ends at this percentile of its cells (a few cells far
+outside the training data, priced by the novelty prior, would otherwise flatten the rest)."""
+
+
 def plot_member_spread(
     members: np.ndarray,
     truth_cost: np.ndarray,
@@ -76,9 +81,14 @@ def plot_member_spread(
     colour_bar(fig, axes[1], shown, COST_UNIT)
     axes[1].set_title("true cost (hidden)", fontsize=10)
     std = members.std(axis=0)
-    shown = axes[2].imshow(std.T, origin="lower", extent=extent, cmap="viridis")
+    top = max(float(np.percentile(std, STD_COLOUR_PERCENTILE)), 1e-12)
+    shown = axes[2].imshow(std.T, origin="lower", extent=extent, cmap="viridis", vmin=0.0, vmax=top)
     colour_bar(fig, axes[2], shown, f"member std of {COST_UNIT}")
-    axes[2].set_title(f"member std (E = {members.shape[0]}, anchored)", fontsize=10)
+    axes[2].set_title(
+        f"member std (E = {members.shape[0]}; colour to "
+        f"p{STD_COLOUR_PERCENTILE:g}, max {float(std.max()):.3g})",
+        fontsize=10,
+    )
     frame = border * resolution_m
     for ax in axes:
         ax.add_patch(
