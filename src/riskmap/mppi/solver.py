@@ -32,6 +32,7 @@ solves on grids at origin (0, 0), where nothing is added or rounded).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -173,7 +174,7 @@ class MPPI:
             self._solves += 1
         else:
             keys = iteration_keys(int(seed), 0, iterations)
-        run = self._solve_numba if self.backend == "numba" else self._solve_torch
+        run = self._run_backend
         out_of_map = self._out_of_map(costmap_t)
         if guided:  # the guide's iterations draw the keys after the solve's own
             keys, guide_keys = keys[: self.config.iterations], keys[self.config.iterations :]
@@ -207,11 +208,16 @@ class MPPI:
         guided = torch.where(bend, torch.from_numpy(pursuit).to(hold), hold)
         if len(keys):
             track = torch.from_numpy(track_np).to(costmap)
-            stage = (self._solve_numba if self.backend == "numba" else self._solve_torch)(
+            stage = self._run_backend(
                 x0, goal, track, grid, guided, keys, self._out_of_map(track).to(x0), first_problem
             )
             guided = torch.as_tensor(stage.controls).to(hold)
         return cheaper_start([hold, guided], x0, goal, costmap, grid, self.config, out_of_map)
+
+    @property
+    def _run_backend(self) -> Callable[..., MPPISolution]:
+        """This solver's iterations on its backend (``_solve_numba`` or ``_solve_torch``)."""
+        return self._solve_numba if self.backend == "numba" else self._solve_torch
 
     def _out_of_map(self, costmap: torch.Tensor) -> torch.Tensor:
         """[B] cost of an off-map step on costmap [B, nx, ny] (``MPPIConfig.out_of_map_cost``)."""
