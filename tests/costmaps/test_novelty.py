@@ -102,7 +102,7 @@ def test_the_score_is_the_distance_outside_the_nearest_centroid() -> None:
     torch.testing.assert_close(prior.score(x), torch.tensor([[[2.0, 1.0], [0.0, 0.0]]]))
 
 
-def _linear_with_novelty(scale: float) -> torch.nn.Module:
+def _linear_with_novelty(scale: float, max_std: float | None = None) -> torch.nn.Module:
     config = CostmapNetConfig(
         kind="linear",
         members=2,
@@ -110,6 +110,7 @@ def _linear_with_novelty(scale: float) -> torch.nn.Module:
         novelty_scale=scale,
         novelty_centroids=2,
         novelty_quantile=1.0,
+        novelty_max_std=max_std,
     )
     net = build_costmap_net(config, in_channels=1)
     with torch.no_grad():
@@ -136,6 +137,32 @@ def test_members_disagree_off_the_training_cloud_and_agree_on_it() -> None:
     torch.testing.assert_close(cvar(members, 0.9), trained + 0.5 * n)
 
 
+def test_the_bound_saturates_the_spread_and_keeps_nu_0() -> None:
+    """With max_std m the spread is m tanh(0.5 n / m): n = 2, 1, 0, 0 at scale 0.5, m = 0.5."""
+    net = _linear_with_novelty(scale=0.5, max_std=0.5)
+    x = torch.tensor([3.0, 0.0, -1.0, 1.0]).reshape(1, 1, 2, 2)
+    members = net(x)[0]  # [E=2, 2, 2]
+    n = torch.tensor([[2.0, 1.0], [0.0, 0.0]])
+    spread = 0.5 * torch.tanh(0.5 * n / 0.5)  # [[0.381, 0.231], [0, 0]], below 0.5 n
+    torch.testing.assert_close(members.std(0, unbiased=False), spread)
+    for e in range(2):
+        torch.testing.assert_close(net.member(x, e)[0], members[e])
+    torch.testing.assert_close(cvar(members, 0.0), 0.5 * x[0, 0] + 0.25)  # nu = 0 unchanged
+    far = torch.full((1, 1, 1, 1), 1e4)  # 1e4 units off the cloud: the spread stays below m
+    with torch.no_grad():
+        assert float(net(far)[0].std(0, unbiased=False).max()) == pytest.approx(0.5)
+        unbounded = _linear_with_novelty(scale=0.5)(far)[0].std(0, unbiased=False).max()
+    assert float(unbounded) == pytest.approx(0.5 * (1e4 - 1))
+
+
+def test_the_default_bound_reaches_the_net_and_old_runs_stay_unbounded() -> None:
+    config = CostmapNetConfig(kind="linear", members=2, novelty_centroids=2)
+    assert config.novelty_max_std == 8.0
+    assert build_costmap_net(config, in_channels=1).novelty.max_std == 8.0
+    legacy = CostmapNetConfig.from_dict({"kind": "linear", "members": 2, "novelty_scale": 12.0})
+    assert legacy.novelty_max_std is None  # runs trained before the bound had none
+
+
 def test_no_novelty_prior_leaves_the_members_alone() -> None:
     off = build_costmap_net(CostmapNetConfig(kind="linear", members=2, novelty_scale=0.0), 1)
     assert off.novelty is None
@@ -152,6 +179,8 @@ def test_no_novelty_prior_leaves_the_members_alone() -> None:
         ("novelty_centroids", 0, "novelty_centroids must be an integer >= 1"),
         ("novelty_quantile", 0.0, r"novelty_quantile must be in \(0, 1\]"),
         ("novelty_quantile", 1.5, r"novelty_quantile must be in \(0, 1\]"),
+        ("novelty_max_std", 0.0, "novelty_max_std must be a finite number > 0 or None"),
+        ("novelty_max_std", float("inf"), "novelty_max_std must be a finite number > 0 or None"),
     ],
 )
 def test_bad_novelty_options_name_the_field(field: str, value: float, message: str) -> None:

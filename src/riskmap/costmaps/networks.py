@@ -57,7 +57,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from riskmap.costmaps.novelty import NoveltyPrior
+from riskmap.costmaps.novelty import NoveltyPrior, check_novelty_options
 
 Kind = Literal["linear", "linear_sigmoid", "resnet", "resnet_sigmoid"]
 KINDS: tuple[str, ...] = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
@@ -75,6 +75,7 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {
     "bootstrap": 1.0,
     "per_member_optimizer": False,
     "novelty_scale": 0.0,
+    "novelty_max_std": None,
 }
 """What a checkpoint written before these fields existed was trained with."""
 
@@ -89,9 +90,9 @@ class CostmapNetConfig:
     ``reference``); no randomized prior (``prior_scale=0``: priors 0.3, 1 and 3 moved none of the
     three uncertainty numbers beyond run-to-run noise and double the forward pass); a per-member
     bootstrap of half the samples and per-member Adam state (free, no measured effect either way,
-    kept for the mechanism the disjoint-data test shows); the novelty prior at 12 (held out:
-    cvar_reshape 2.07 standard, 2.03 novel, against 1.13 and 1.20 without; spread ratio 1.32
-    against 1.12; nu = 0 MHD unchanged).
+    kept for the mechanism the disjoint-data test shows); the novelty prior at 24, bounded at
+    member std 8 (held out: cvar_reshape 2.09 standard, 2.10 novel, against 1.13 and 1.20
+    without; spread ratio 1.51 against 1.12; nu = 0 MHD unchanged).
     """
 
     kind: Kind = "resnet"
@@ -120,7 +121,7 @@ class CostmapNetConfig:
     per_member_optimizer: bool = True
     """Adam state (moments, step count) per member: a step moves only the members of the batch
     (True); False: one Adam over all weights, so momentum also moves members not drawn."""
-    novelty_scale: float = 12.0
+    novelty_scale: float = 24.0
     """Novelty prior [cost per standardized unit of novelty]: member e's cost gains
     novelty_scale * s_e * n(x), n(x) the cell's distance outside the training features' cloud
     (``riskmap.costmaps.novelty``), s_e a fixed zero-mean slope per member. 0 turns it off;
@@ -130,6 +131,10 @@ class CostmapNetConfig:
     novelty_quantile: float = 0.75
     """Each centroid's radius: this quantile of its training cells' distances (cells inside
     score 0); in (0, 1]."""
+    novelty_max_std: float | None = 8.0
+    """Bound on the prior's member std [cost]: scale * n(x) saturates as m tanh(x / m), so cells
+    far off the training cloud are no walls at high nu (``NoveltyPrior.bounded``). None:
+    unbounded (older runs); else finite > 0. Chosen on held-out worlds (README)."""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -151,18 +156,9 @@ class CostmapNetConfig:
             raise ValueError(f"prior_scale must be a finite number >= 0, got {self.prior_scale}")
         if self.anchor not in ANCHORS:
             raise ValueError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
-        if not (isinstance(self.novelty_scale, int | float) and 0.0 <= self.novelty_scale < 1e6):
-            raise ValueError(
-                f"novelty_scale must be a finite number >= 0, got {self.novelty_scale}"
-            )
-        if isinstance(self.novelty_centroids, bool) or not (
-            isinstance(self.novelty_centroids, int) and self.novelty_centroids >= 1
-        ):
-            raise ValueError(
-                f"novelty_centroids must be an integer >= 1, got {self.novelty_centroids!r}"
-            )
-        if not (isinstance(self.novelty_quantile, int | float) and 0 < self.novelty_quantile <= 1):
-            raise ValueError(f"novelty_quantile must be in (0, 1], got {self.novelty_quantile}")
+        check_novelty_options(
+            self.novelty_scale, self.novelty_centroids, self.novelty_quantile, self.novelty_max_std
+        )
         if not (isinstance(self.bootstrap, int | float) and 0.0 < self.bootstrap <= 1.0):
             raise ValueError(
                 f"bootstrap (the fraction of samples each member sees) must be in (0, 1], "
@@ -201,9 +197,13 @@ class _Ensemble(nn.Module):
         self.novelty: NoveltyPrior | None = None
         self.novelty_scale = 0.0
 
-    def add_novelty(self, scale: float, centroids: int, quantile: float) -> None:
+    def add_novelty(
+        self, scale: float, centroids: int, quantile: float, max_std: float | None = None
+    ) -> None:
         """Attach an (unfitted) novelty prior of ``scale`` [cost per unit of novelty]."""
-        self.novelty = NoveltyPrior(self._in_channels, self.num_members, centroids, quantile)
+        self.novelty = NoveltyPrior(
+            self._in_channels, self.num_members, centroids, quantile, max_std
+        )
         self.novelty_scale = float(scale)
 
     def fit_novelty(self, cells: Any, feature_names: Sequence[str], stats: Any, seed: int) -> None:
@@ -258,7 +258,7 @@ class _Ensemble(nn.Module):
         if self.novelty is None:
             return out
         with torch.no_grad():
-            offset = self.novelty_scale * self.novelty.slopes[e] * self.novelty.score(features)
+            offset = self.novelty.member_offset(features, self.novelty_scale, e)
         return out + offset.to(out.dtype)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
@@ -472,7 +472,12 @@ def build_costmap_net(
             prior = _build(config, in_channels, layout="independent", anchor="none", prior=None)
     net = _build(config, in_channels, config.layout, config.anchor, prior)
     if config.novelty_scale > 0:
-        net.add_novelty(config.novelty_scale, config.novelty_centroids, config.novelty_quantile)
+        net.add_novelty(
+            config.novelty_scale,
+            config.novelty_centroids,
+            config.novelty_quantile,
+            config.novelty_max_std,
+        )
     return net
 
 

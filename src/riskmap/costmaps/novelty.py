@@ -24,9 +24,10 @@ so they are where a height or the terrain is clipped (standardized beyond +-clip
 ``NoveltyPrior`` holds the fitted score as buffers (saved in the checkpoint with the network)
 and each member's fixed slope ``s_e`` (zero mean, unit population std over the members, so the
 mean over members of ``s_e n(x)`` is 0 at every cell and nu = 0 fuses what the trainable nets
-alone give, up to the anchor). The ensemble adds ``novelty_scale * s_e * n(x)`` to member e's
-costmap after the activation; CVaR_nu then adds ``novelty_scale * n(x)`` times the nu-tail mean
-of the slopes: a novelty premium at nu > 0, a discount at nu < 0.
+alone give, up to the anchor). The ensemble adds ``s_e * b(novelty_scale * n(x))`` to member
+e's costmap after the activation, b the saturation at ``max_std`` (``bounded``); CVaR_nu then adds
+``b(novelty_scale * n(x))`` times the nu-tail mean of the slopes: a novelty premium at nu > 0, a
+discount at nu < 0.
 """
 
 from __future__ import annotations
@@ -54,6 +55,24 @@ SCORE_CHUNK = 4096
 """Cells scored per matrix product (a [4096, K] float32 block stays in a core's cache)."""
 FIT_CELLS = 40_000
 """Training cells (at most) the centroids are fitted to, drawn evenly from the training maps."""
+
+
+def check_novelty_options(scale: Any, centroids: Any, quantile: Any, max_std: Any) -> None:
+    """ValueError naming the first bad option of the prior (``CostmapNetConfig.novelty_*``):
+    scale finite >= 0, centroids an integer >= 1, quantile in (0, 1], max_std finite > 0 or
+    None."""
+
+    def number(x: Any) -> bool:
+        return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+    if not (number(scale) and 0.0 <= scale < 1e6):
+        raise ValueError(f"novelty_scale must be a finite number >= 0, got {scale!r}")
+    if isinstance(centroids, bool) or not (isinstance(centroids, int) and centroids >= 1):
+        raise ValueError(f"novelty_centroids must be an integer >= 1, got {centroids!r}")
+    if not (number(quantile) and 0 < quantile <= 1):
+        raise ValueError(f"novelty_quantile must be in (0, 1], got {quantile!r}")
+    if max_std is not None and not (number(max_std) and max_std > 0):
+        raise ValueError(f"novelty_max_std must be a finite number > 0 or None, got {max_std!r}")
 
 
 def novelty_basis(
@@ -130,9 +149,18 @@ class NoveltyPrior(nn.Module):
     ``fit`` sets them from training cells, ``load_state_dict`` from a checkpoint.
     """
 
-    def __init__(self, in_channels: int, members: int, centroids: int, quantile: float) -> None:
+    def __init__(
+        self,
+        in_channels: int,
+        members: int,
+        centroids: int,
+        quantile: float,
+        max_std: float | None = None,
+    ) -> None:
         super().__init__()
         self.quantile = float(quantile)
+        self.max_std = max_std
+        """Bound on the members' std of the offsets [cost] (None: unbounded; ``bounded``)."""
         self.register_buffer("basis", torch.eye(in_channels))  # [C, C]
         self.register_buffer("gated", torch.zeros(in_channels))  # [C]
         self.register_buffer("unknown_pick", torch.zeros(in_channels))  # [C], one-hot or 0
@@ -244,9 +272,24 @@ class NoveltyPrior(nn.Module):
             score[first : first + SCORE_CHUNK] = d2.min(1).values.clamp_(min=0.0)
         return score.reshape(B, nx, ny) * self.fitted.to(score.dtype)
 
+    def bounded(self, spread: torch.Tensor) -> torch.Tensor:
+        """The members' std of the offsets, scale * n(x) [cost], saturated at ``max_std``:
+        m tanh(spread / m) (equal to ``spread`` well below m, never above it; unchanged when
+        ``max_std`` is None). The score grows without limit off the training cloud: unbounded,
+        a few far-off cells reached member std 72 on the demo, walls at nu 0.9."""
+        if self.max_std is None:
+            return spread
+        return self.max_std * torch.tanh(spread / self.max_std)
+
     def offsets(self, features: torch.Tensor, scale: float) -> torch.Tensor:
-        """scale * s_e * n(x): features [B, C, nx, ny] -> [B, E, nx, ny] (no gradient)."""
-        return scale * self.slopes[None, :, None, None] * self.score(features)[:, None]
+        """s_e * bounded(scale * n(x)): features [B, C, nx, ny] -> [B, E, nx, ny] (no gradient)."""
+        return (
+            self.slopes[None, :, None, None] * self.bounded(scale * self.score(features))[:, None]
+        )
+
+    def member_offset(self, features: torch.Tensor, scale: float, e: int) -> torch.Tensor:
+        """Member e's slice of ``offsets``: features [B, C, nx, ny] -> [B, nx, ny]."""
+        return self.slopes[e] * self.bounded(scale * self.score(features))
 
 
 def training_cells(maps: Iterable[np.ndarray], num_maps: int, border: int, seed: int) -> np.ndarray:
