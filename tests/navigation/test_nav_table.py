@@ -17,6 +17,11 @@ from riskmap.eval.navigation import (
     render_markdown,
     summarize,
 )
+from riskmap.eval.statistics import sign_flip_p
+
+SIX_COURSES = (1, 3, 5, 7, 9, 11)
+"""The fewest courses on which a shift of one sign can be resolved: the exact sign-flip test's
+smallest p is 2 / 2^n, 0.031 at n = 6 (0.125 at 4)."""
 
 
 def _drive(
@@ -92,16 +97,43 @@ def test_the_paired_ci_of_identical_results_is_zero_and_makes_no_claim() -> None
 
 
 def test_a_shift_on_every_course_is_resolved_and_stated() -> None:
-    # Learned has 2 fewer interventions than the baseline on each of 4 courses (6, 4, 8, 2).
-    base = [6, 4, 8, 2]
-    results = [_drive("occupancy", c, n) for c, n in zip((1, 3, 5, 7), base, strict=True)]
-    results += [_drive("learned", c, n - 2) for c, n in zip((1, 3, 5, 7), base, strict=True)]
+    # Learned has 2 fewer interventions than the baseline on each of 6 courses (6, 4, 8, 2, 6, 4).
+    base, courses = [6, 4, 8, 2, 6, 4], (1, 3, 5, 7, 9, 11)
+    results = [_drive("occupancy", c, n) for c, n in zip(courses, base, strict=True)]
+    results += [_drive("learned", c, n - 2) for c, n in zip(courses, base, strict=True)]
     r = nav_table(results)["findings"]["interventions_cvar0_vs_baseline"]["occupancy"]
     assert r["mean"] == -2.0 and r["lo"] == -2.0 and r["hi"] == -2.0 and r["resolved"]
-    assert r["fewer_fraction"] == pytest.approx(8 / 20)  # 12 of 20 left: 40% fewer
+    assert r["p_sign_flip"] == pytest.approx(2 / 64)  # only all-minus and all-plus reach |2|
+    assert r["fewer_fraction"] == pytest.approx(12 / 30)  # 18 of 30 left: 40% fewer
     assert not r["met"]  # the paper's 57% is not reached
     text = "\n".join(findings_text(nav_table(results)["findings"]))
     assert "40% fewer interventions" in text and "NOT met" in text
+
+
+def test_four_courses_sharing_a_sign_are_not_yet_evidence() -> None:
+    # The same shift on 4 courses: the percentile CI is [-2, -2], but under no effect all four
+    # signs agree with probability 2 / 16, so the exact sign-flip test cannot reject at 5%.
+    base, courses = [6, 4, 8, 2], (1, 3, 5, 7)
+    results = [_drive("occupancy", c, n) for c, n in zip(courses, base, strict=True)]
+    results += [_drive("learned", c, n - 2) for c, n in zip(courses, base, strict=True)]
+    findings = nav_table(results)["findings"]
+    r = findings["interventions_cvar0_vs_baseline"]["occupancy"]
+    assert (r["lo"], r["hi"], r["p_sign_flip"], r["resolved"]) == (-2.0, -2.0, 0.125, False)
+    text = "\n".join(findings_text(findings))
+    assert "not resolved (the sign-flip test's p 0.125 > 0.05 with 4 courses)" in text
+    assert "fewer interventions" not in text
+
+
+def test_the_sign_flip_p_is_exact_for_few_courses_and_sampled_for_many() -> None:
+    # d = 1, 2, 3: |mean| 2 is reached only by +++ and ---; |mean| of +,+,- is 0 etc.
+    assert sign_flip_p([1.0, 2.0, 3.0]) == pytest.approx(2 / 8)
+    # d = 3, -1: patterns (3,-1) (-3,1) reach |1|; (3,1) (-3,-1) reach |2|: all 4 reach 1
+    assert sign_flip_p([3.0, -1.0]) == 1.0
+    assert sign_flip_p([0.0, 0.0, 0.0]) == 1.0
+    many = sign_flip_p(np.ones(30), resamples=2000, seed=1)  # exact p: 2 / 2^30
+    assert many == pytest.approx(1 / 2001)  # no random pattern reaches it but the observed
+    noise = sign_flip_p(np.random.default_rng(0).normal(size=40), resamples=2000, seed=1)
+    assert 0.05 < noise <= 1.0
 
 
 def test_one_course_resolves_nothing() -> None:
@@ -136,12 +168,13 @@ def test_summarize_gives_a_ci_per_column_and_orders_rows() -> None:
 
 def test_trends_over_nu_are_paired_course_by_course() -> None:
     results = []
-    for course, offset in ((1, 0.0), (3, 400.0), (5, 100.0), (7, 250.0)):  # hard and easy courses
+    offsets = ((1, 0.0), (3, 400.0), (5, 100.0), (7, 250.0), (9, 50.0), (11, 150.0))
+    for course, offset in offsets:  # hard and easy courses
         for nu, grass in ((-0.9, 300.0), (0.0, 250.0), (0.9, 200.0)):
             results.append(_drive("learned", course, 2, nu=nu, grass=grass + offset, hidden=60.0))
     findings = nav_table(results)["findings"]
     grass = findings["tall_grass_falls_with_nu"]
-    assert grass["met"] and grass["monotone_courses"] == 4
+    assert grass["met"] and grass["monotone_courses"] == 6
     assert grass["end_difference"]["mean"] == -100.0 and grass["end_difference"]["hi"] == -100.0
     hidden = findings["hidden_risk_falls_with_nu"]
     assert not hidden["met"] and not hidden["end_difference"]["resolved"]  # flat: 0 difference
@@ -174,7 +207,7 @@ def test_drives_of_different_settings_or_courses_are_refused() -> None:
 
 def test_the_markdown_names_every_row_and_its_paired_differences() -> None:
     results = []
-    for c in (1, 3, 5, 7):
+    for c in SIX_COURSES:
         results += [_drive(m, c, 6) for m in ("zero", "occupancy", "occupancy_fixed")]
         results += [_drive("learned", c, 2, nu=nu) for nu in (-0.9, 0.0, 0.9)]
         results.append(_drive("oracle", c, 0))
@@ -182,7 +215,7 @@ def test_the_markdown_names_every_row_and_its_paired_differences() -> None:
     order = ["Zero costmap", "fitted", "0.5 m", "CVaR -0.9", "CVaR 0)", "CVaR 0.9", "Oracle"]
     positions = [text.index(name) for name in order]
     assert positions == sorted(positions)
-    assert "| IRL (CVaR 0) | Baseline (occupancy, fitted) | 4 | -4.00 [-4.00, -4.00]" in text
+    assert "| IRL (CVaR 0) | Baseline (occupancy, fitted) | 6 | -4.00 [-4.00, -4.00]" in text
     assert "67% fewer interventions" in text and "target met" in text
     pairs = [(c["method"], c["nu"], c["baseline"]) for c in nav_table(results)["paired"]]
     assert ("zero", None, "occupancy") not in pairs  # each pair of baselines once
@@ -202,8 +235,8 @@ def test_a_paired_difference_uses_only_the_courses_both_drove() -> None:
 
 
 def test_more_interventions_than_the_baseline_is_no_reduction_claim() -> None:
-    results = [_drive("occupancy", c, 2) for c in (1, 3, 5, 7)]
-    results += [_drive("learned", c, 5) for c in (1, 3, 5, 7)]
+    results = [_drive("occupancy", c, 2) for c in SIX_COURSES]
+    results += [_drive("learned", c, 5) for c in SIX_COURSES]
     findings = nav_table(results)["findings"]
     r = findings["interventions_cvar0_vs_baseline"]["occupancy"]
     assert r["resolved"] and r["lo"] == 3.0 and not r["met"]
@@ -215,12 +248,12 @@ def test_distance_per_intervention_rising_and_a_resolved_wrong_trend() -> None:
     # Per course, interventions 4, 2, 1 at nu -0.9, 0, 0.9 over 800 m: 200, 400, 800 m each;
     # tall grass rises 100, 150, 200 m: resolved, but the wrong way ("no").
     results = []
-    for course in (1, 3, 5, 7):
+    for course in SIX_COURSES:
         for nu, n, grass in ((-0.9, 4, 100.0), (0.0, 2, 150.0), (0.9, 1, 200.0)):
             results.append(_drive("learned", course, n, nu=nu, grass=grass))
     findings = nav_table(results)["findings"]
     per = findings["distance_per_intervention_grows_with_nu"]
-    assert per["met"] and per["mean"] == [200.0, 400.0, 800.0] and per["monotone_courses"] == 4
+    assert per["met"] and per["mean"] == [200.0, 400.0, 800.0] and per["monotone_courses"] == 6
     grass = findings["tall_grass_falls_with_nu"]
     assert not grass["met"] and grass["end_difference"]["lo"] == 100.0
     assert grass["monotone_courses"] == 0

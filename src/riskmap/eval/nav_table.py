@@ -8,7 +8,8 @@
   the zero costmap, both occupancy baselines), per metric of ``PAIRED_METRICS``, the mean
   per-course difference with its paired bootstrap CI, over the courses both drove.
 - ``findings`` (``navigation_findings``): the paper's claims and the issue's targets, each with
-  its numbers: "N% fewer interventions" only where the paired CI excludes 0, else "not resolved";
+  its numbers: "N% fewer interventions" only where the paired CI excludes 0 and the exact
+  sign-flip test rejects no difference at 5% (``PairedDiff.resolved``), else "not resolved";
   the oracle's interventions per course against ``ORACLE_TARGET``; tall-grass and hidden-risk
   distance falling, and distance per intervention rising, from the lowest to the highest nu
   (paired, course by course, and how many courses are monotone over every nu).
@@ -246,7 +247,16 @@ def paired_rows(comparisons: Sequence[dict[str, Any]]) -> list[list[str]]:
 
 
 def _diff_text(d: dict[str, Any], digits: int = 1) -> str:
-    return f"{d['mean']:+.{digits}f} [{d['lo']:+.{digits}f}, {d['hi']:+.{digits}f}], n {d['n']}"
+    p = f", sign-flip p {d['p_sign_flip']:.3g}" if "p_sign_flip" in d else ""
+    return f"{d['mean']:+.{digits}f} [{d['lo']:+.{digits}f}, {d['hi']:+.{digits}f}], n {d['n']}{p}"
+
+
+def _unresolved_why(d: dict[str, Any]) -> str:
+    """Why a paired difference is not resolved: its CI holds 0, or the sign-flip test does not
+    reject 0 (few courses: every course's sign agreeing is not yet evidence)."""
+    if d["n"] >= 2 and (d["lo"] > 0 or d["hi"] < 0):
+        return f"the sign-flip test's p {d['p_sign_flip']:.3g} > 0.05 with {d['n']} courses"
+    return "its 95% CI includes 0"
 
 
 def findings_text(findings: dict[str, Any]) -> list[str]:
@@ -261,7 +271,7 @@ def findings_text(findings: dict[str, Any]) -> list[str]:
             f"interventions per course (paired difference {_diff_text(r, 2)})"
         )
         if not r["resolved"]:
-            lines.append(f"{head}: the difference is not resolved (its 95% CI includes 0)")
+            lines.append(f"{head}: the difference is not resolved ({_unresolved_why(r)})")
             continue
         if r["hi"] < 0 and r["fewer_fraction"] is not None:
             verdict = "met" if r["met"] else "NOT met"

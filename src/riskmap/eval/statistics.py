@@ -5,9 +5,11 @@ costmap against the hidden truth (Spearman correlation, AUROC of lethal cells).
 One resampler serves every interval (``resample_indices``: items drawn with replacement). Table
 III's are over courses, the unit of replication there: ``mean_ci`` (a column's mean) and
 ``paired_bootstrap`` (a - b course by course, and the relative change sum(a) / sum(b) - 1 on the
-same resamples). A percentile interval lies inside the range of the resampled statistic, so the
-interval of a mean count never reaches below 0 (a Student-t interval of 0, 0, 0, 4 does). With
-few courses (4) a percentile interval is narrower than its nominal 95%; read it as such.
+same resamples, plus the exact sign-flip test ``sign_flip_p``: a difference counts as resolved
+only where both the interval and the test exclude 0). A percentile interval lies inside the
+range of the resampled statistic, so the interval of a mean count never reaches below 0 (a
+Student-t interval of 0, 0, 0, 4 does). With few courses (4) a percentile interval is narrower
+than its nominal 95%, hence the test beside it.
 
 Every bootstrap takes an explicit ``seed`` (``numpy.random.default_rng(seed)``), so a table is
 reproducible. Intervals are percentile bootstrap intervals (Efron and Tibshirani 1993, ch. 13):
@@ -35,6 +37,8 @@ BOOTSTRAP_SEED = 0
 """Default seed of the bootstrap generator."""
 COURSE_RESAMPLES = 10_000
 """Resamples of the courses per Table III interval (courses are few, so resampling is cheap)."""
+EXACT_SIGN_FLIPS = 16
+"""Up to this many courses the sign-flip test enumerates all 2^n sign patterns (65 536)."""
 TRUTH_BORDER_CELLS = 10
 """Cells left out on each side of a map by the truth metrics (the normalization's border)."""
 
@@ -244,12 +248,24 @@ class PairedDiff:
     """Lower end of its interval (resamples with sum(b) = 0 are left out), None as above."""
     relative_hi: float | None
     """Upper end."""
+    p_sign_flip: float = 1.0
+    """Two-sided p of the paired sign-flip test that the mean difference is 0
+    (``sign_flip_p``)."""
+    level: float = CONFIDENCE
+    """The interval's confidence level."""
 
     @property
     def resolved(self) -> bool:
-        """Whether the interval of the difference excludes 0 over two courses or more (one
-        course's resamples are all that course: its interval is a point, not evidence)."""
-        return self.n >= 2 and resolved(self.lo, self.hi)
+        """Whether the difference is evidence: its interval excludes 0 and the sign-flip test
+        rejects 0 at 1 - level. With few courses a percentile interval excludes 0 whenever
+        every course's difference shares a sign (4 courses: a 1 in 8 chance under no effect),
+        so the interval alone over-claims; the exact test needs 6 courses at 95% (p >= 2 / 2^n).
+        """
+        return (
+            self.n >= 2
+            and resolved(self.lo, self.hi)
+            and self.p_sign_flip <= 1.0 - self.level + 1e-12
+        )
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self) | {"resolved": self.resolved}
@@ -292,6 +308,8 @@ def paired_bootstrap(
         ok = sb > 0
         relative_lo, relative_hi = _quantiles(sa[ok] / sb[ok] - 1.0, level)
     return PairedDiff(
+        p_sign_flip=sign_flip_p(a_ - b_, samples, seed),
+        level=level,
         mean=float((a_ - b_).mean()),
         lo=lo,
         hi=hi,
@@ -302,6 +320,30 @@ def paired_bootstrap(
         relative_lo=relative_lo,
         relative_hi=relative_hi,
     )
+
+
+def sign_flip_p(
+    differences: np.ndarray | Sequence[float],
+    resamples: int = COURSE_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> float:
+    """Two-sided p of the paired sign-flip (randomization) test of mean 0 over differences [n].
+
+    Under no effect each course's difference is as likely with either sign, so p is the share
+    of sign patterns whose |mean| reaches the observed |mean|: all 2^n patterns for n <=
+    ``EXACT_SIGN_FLIPS`` (exact; its smallest value is 2 / 2^n), else ``resamples`` random ones
+    plus the observed (seeded). 1.0 for an all-zero difference.
+    """
+    d = _finite_1d(differences, "differences")
+    n = len(d)
+    observed = abs(d.mean()) - 1e-12 * (1.0 + np.abs(d).max())  # ties count as reaching it
+    if n <= EXACT_SIGN_FLIPS:
+        bits = (np.arange(2**n)[:, None] >> np.arange(n)[None, :]) & 1  # [2^n, n]
+        means = np.abs(((1 - 2 * bits) * d).mean(axis=1))  # [2^n]
+        return float((means >= observed).mean())
+    signs = np.random.default_rng(seed).choice([-1.0, 1.0], size=(resamples, n))
+    reached = int((np.abs((signs * d).mean(axis=1)) >= observed).sum())
+    return (reached + 1) / (resamples + 1)
 
 
 def resolved(lo: float | None, hi: float | None) -> bool:
