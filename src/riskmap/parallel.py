@@ -154,8 +154,8 @@ class Fanout:
             self._start()
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        self.close(force=exc_type is not None)
 
     @property
     def workers(self) -> int:
@@ -238,14 +238,18 @@ class Fanout:
         while pending:
             yield self.result(pending.popleft())
 
-    def close(self) -> None:
+    def close(self, force: bool = False) -> None:
         """Cancel what is still queued or running (its results are not wanted), and shut down
-        a local runtime this object started."""
+        a local runtime this object started. ``force`` (on the way out of an exception, e.g.
+        Ctrl-C) kills the workers running such tasks; otherwise a running task is interrupted
+        and its worker lives on, with its imports and compiled kernels, for the next command
+        on the same runtime (a pipeline's steps, a benchmark's repeats): a killed worker is
+        replaced by a fresh process that imports riskmap and loads numba's kernels again."""
         if self._ray is None:
             return
         for task in self._outstanding:
             with contextlib.suppress(Exception):  # already finished or gone: nothing to cancel
-                self._ray.cancel(task.ref, force=True)
+                self._ray.cancel(task.ref, force=force)
         refs = [t.ref for t in self._outstanding if t.ref is not None]
         if refs:  # let the cancellations land before a runtime we own goes down
             self._ray.wait(refs, num_returns=len(refs), timeout=CANCEL_WAIT_S)

@@ -16,6 +16,7 @@ from riskmap.parallel import (
     TOKEN_AUTH_LOGGER,
     Fanout,
     FanoutConfig,
+    Task,
     check_reachable,
     check_workers,
     start_local_runtime,
@@ -150,3 +151,36 @@ def test_a_local_start_holds_back_only_the_token_auth_announcement(
     assert [r.getMessage() for r in caplog.records] == ["a real problem"]
     assert fake.init_kwargs["num_cpus"] == 2
     assert logging.getLogger(TOKEN_AUTH_LOGGER).level == logging.NOTSET  # restored
+
+
+class _CancellingRay:
+    """A stand-in for ``ray`` that records how ``close`` cancels and waits."""
+
+    def __init__(self) -> None:
+        self.cancelled: list[tuple[str, bool]] = []
+        self.waited: list[str] = []
+
+    def cancel(self, ref: str, force: bool = False) -> None:
+        self.cancelled.append((ref, force))
+
+    def wait(self, refs: list[str], num_returns: int, timeout: float) -> None:
+        self.waited = list(refs)
+
+
+def _pool_with_outstanding(fake: _CancellingRay) -> Fanout:
+    pool = Fanout(FanoutConfig(workers=2), _ray=fake, _remote=object())
+    pool._outstanding.extend(Task(None, ref=name) for name in ("a", "b"))
+    return pool
+
+
+def test_a_normal_exit_interrupts_queued_tasks_and_keeps_their_workers() -> None:
+    fake = _CancellingRay()
+    _pool_with_outstanding(fake).__exit__(None, None, None)  # leaving ``with`` normally
+    assert fake.cancelled == [("a", False), ("b", False)]  # not force: workers live on
+    assert fake.waited == ["a", "b"]
+
+
+def test_an_exit_on_an_exception_kills_the_workers_of_queued_tasks() -> None:
+    fake = _CancellingRay()
+    _pool_with_outstanding(fake).__exit__(KeyboardInterrupt, KeyboardInterrupt(), None)
+    assert fake.cancelled == [("a", True), ("b", True)]  # Ctrl-C stops at once

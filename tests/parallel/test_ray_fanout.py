@@ -118,3 +118,37 @@ def test_ingest_with_two_workers_writes_the_same_files(
     assert_same_files(tmp_path / "1", tmp_path / "2", "normalization.json")
     names = {p.name.split("-")[0] for p in (tmp_path / "2" / "samples").iterdir()}
     assert names == {"00", "01"}  # both logs' samples, one task each
+
+
+def _pid_then_sleep(folder: str, index: int) -> int:
+    """Write this worker's pid to ``folder/<index>.pid``, then sleep (until cancelled)."""
+    import os
+    import time
+
+    pid = os.getpid()
+    (Path(folder) / f"{index}.pid").write_text(str(pid))
+    time.sleep(60.0)
+    return pid
+
+
+def test_tasks_cancelled_at_a_normal_exit_leave_their_workers_alive(
+    ray_runtime: Any, tmp_path: Path
+) -> None:
+    import os
+    import time
+
+    with Fanout(TWO) as pool:
+        for index in range(2):
+            pool.submit(_pid_then_sleep, str(tmp_path), index)
+        deadline = time.monotonic() + 60.0
+        while len(list(tmp_path.glob("*.pid"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        pids = [int(p.read_text()) for p in sorted(tmp_path.glob("*.pid"))]
+        assert len(pids) == 2  # both running
+    time.sleep(1.0)  # a killed worker would be gone (or a zombie) by now
+    for pid in pids:  # interrupted, not killed: a fresh worker would import riskmap again
+        if not Path("/proc").is_dir():
+            os.kill(pid, 0)  # raises ProcessLookupError for a killed worker
+            continue
+        stat = Path(f"/proc/{pid}/stat")
+        assert stat.is_file() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"

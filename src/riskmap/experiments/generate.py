@@ -31,12 +31,16 @@ from riskmap.data.writer import DatasetWriter
 from riskmap.experiments.sim_runs import (  # noqa: F401 - re-exported: the names simulate had
     PLAN_RESOLUTION_M,
     START_ATTEMPTS,
-    RunOutcome,
+    ExpertOutcome,
     SimulationReport,
     _trail_start_and_goal,
+    chunks,
     expert_run,
+    expert_task,
     run_samples,
-    run_task,
+    sample_id,
+    scan_task,
+    sim_world,
     world_and_plan,
 )
 from riskmap.io import write_text_atomic
@@ -218,40 +222,62 @@ def _simulate_runs(
     progress: Callable[[float], None] | None,
     pool: Fanout,
 ) -> SimulationReport:
-    """The runs of a split in order until its driving time is reached, each a ``run_task`` on
-    ``pool`` (up to ``2 * workers`` submitted ahead; the sequential pool runs a task only when
-    its result is asked for), written here in run order, so every worker count writes the same
-    files; then the normalization and the report."""
-    existing = pool.share(frozenset(writer.existing_ids()))  # sent to the workers once
-    manifest = pool.share(writer.manifest)
+    """The runs of a split in order until its driving time is reached, on ``pool``: each
+    run's expert drive an ``expert_task`` (up to ``2 * workers`` submitted ahead: cheap, and
+    the only work that may go unused), then, for the runs the split needs, its samples not on
+    disk yet as ``scan_task`` chunks (up to ``2 * workers`` in flight). The sequential pool runs
+    a task only when its result is asked for. Everything is written here in run and time
+    order, so every worker count writes the same files; then the normalization and the
+    report."""
+    manifest = pool.share(writer.manifest)  # sent to the workers once
+    existing = frozenset(writer.existing_ids())
     report = SimulationReport()
     split_index = SPLITS.index(split)
-    worlds: dict[int, Task] = {}  # world seed -> its world_and_plan task (the ones in use)
-    pending: deque[tuple[int, Task]] = deque()  # (world seed, run task) in run order
     window = 2 * pool.workers
+    worlds: dict[int, Task] = {}  # world seed -> its sim_world task (the ones in use)
+    experts: deque[tuple[int, Task]] = deque()  # (world seed, expert task) in run order
+    scans: deque[tuple[int, Task | None, float]] = deque()  # (world seed, chunk, 0) or a
+    # run's end marker (world seed, None, its driving time [s]), in run and time order
     next_run = 0
-    while report.driving_s < config.driving_s[split]:
-        while len(pending) < window:
-            w_seed = world_seed(seed, split, next_run // config.runs_per_world)
-            if w_seed not in worlds:
-                worlds[w_seed] = pool.submit(world_and_plan, w_seed, config.world, variant)
-            task = pool.submit(
-                run_task, worlds[w_seed], config, seed, split_index, next_run, existing, manifest
-            )
-            pending.append((w_seed, task))
-            next_run += 1
-        w_seed, task = pending.popleft()
-        if not report.worlds or report.worlds[-1] != w_seed:
-            report.worlds.append(w_seed)
-        outcome: RunOutcome = pool.result(task)
-        for encoded in outcome.files:
-            writer.write_encoded(encoded)
-        _add_counts(report, outcome.report)
-        if outcome.report.runs_accepted and progress is not None:
-            progress(outcome.duration_s)
-        live = {seed_ for seed_, _ in pending}
+    in_flight = 0  # chunks in ``scans``
+    needed = True  # the runs consumed so far have not reached the driving time
+    while needed or scans:
+        while needed and in_flight < window:
+            while len(experts) < window:
+                w_seed = world_seed(seed, split, next_run // config.runs_per_world)
+                if w_seed not in worlds:
+                    worlds[w_seed] = pool.submit(sim_world, w_seed, config.world, variant)
+                task = pool.submit(expert_task, worlds[w_seed], config, seed, split_index, next_run)
+                experts.append((w_seed, task))
+                next_run += 1
+            w_seed, task = experts.popleft()
+            if not report.worlds or report.worlds[-1] != w_seed:
+                report.worlds.append(w_seed)
+            outcome: ExpertOutcome = pool.result(task)
+            _add_counts(report, outcome.report)
+            run = outcome.run_index
+            todo = [t for t in outcome.steps if sample_id(w_seed, run, t) not in existing]
+            report.samples_skipped_existing += len(outcome.steps) - len(todo)
+            for piece in chunks(todo):
+                scan = pool.submit(scan_task, worlds[w_seed], task, config, piece, manifest)
+                scans.append((w_seed, scan, 0.0))
+                in_flight += 1
+            if outcome.report.runs_accepted:
+                scans.append((w_seed, None, outcome.duration_s))
+            needed = report.driving_s < config.driving_s[split]
+        if scans:
+            _, chunk, duration = scans.popleft()
+            if chunk is None:
+                if progress is not None:
+                    progress(duration)
+            else:
+                in_flight -= 1
+                for encoded in pool.result(chunk):
+                    writer.write_encoded(encoded)
+                    report.samples_written += 1
+        live = {w for w, _ in experts} | {w for w, _, _ in scans}
         for old in [k for k in worlds if k not in live]:
-            pool.release(worlds.pop(old))  # one world in memory at a time
+            pool.release(worlds.pop(old))  # only the worlds still in use stay in memory
     writer.finalize()
     path = Path(out) / REPORT_FILE
     text = json.dumps(asdict(report), indent=2) + "\n"

@@ -205,7 +205,15 @@ def navigate_courses(
             raise ValueError(f"--course-seeds must be integers >= 0, got {seed!r}")
         if run is None or run.is_dir():  # a missing run is named by navigate_course
             _check_course_seed(seed, _train_folder(request, run), request.force)
-    requests = [replace(request, course_seed=seed) for seed in course_seeds]
+    return navigate_requests([replace(request, course_seed=seed) for seed in course_seeds], fanout)
+
+
+def navigate_requests(
+    requests: Sequence[NavigateRequest], fanout: FanoutConfig | None = None
+) -> list[NavigationRun]:
+    """``navigate_course`` for each request (already checked: ``navigate_courses``), in that
+    order, all of them spread over ``fanout``'s workers at once (several methods' drives, as
+    the pipeline's stretch of drives); the runs come back without their ``world``."""
     with Fanout(fanout or FanoutConfig()) as pool:
         return list(pool.map(_drive, requests))
 
@@ -348,5 +356,6 @@ __all__ = [
     "NavigationRun",
     "navigate_course",
     "navigate_courses",
+    "navigate_requests",
     "training_world_seeds",
 ]

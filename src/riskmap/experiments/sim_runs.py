@@ -1,11 +1,16 @@
-"""One run of `riskmap simulate` as a pure function, for the fan-out (``riskmap.parallel``).
+"""The runs of `riskmap simulate` as pure tasks, for the fan-out (``riskmap.parallel``).
 
-``world_and_plan(seed, ...)`` makes a world and its planning grid; ``run_task(world, config, seed,
-split_index, run_index, existing, manifest)`` drives the expert from a seeded start to a seeded
-goal (``expert_run``) and, if the run is kept, scans along it and encodes its samples
-(``run_samples``, ``riskmap.data.writer.encode_sample``). Nothing here writes a file: the split's
-one writer (``riskmap.experiments.generate.simulate``) writes what the runs return, in run order,
-so a run in a worker process gives the same bytes as one in the writer's own process.
+``sim_world(seed, ...)`` makes a world, its planning grid and its packed lidar scene once;
+``expert_task(world, config, seed, split_index, run_index)`` drives the expert from a seeded
+start to a seeded goal (``expert_run``) and says whether the run is kept, how long it drove and
+at which steps its samples lie; ``scan_task(world, expert, config, steps, manifest)`` scans along
+a kept run at some of those steps and encodes their samples (``scan_samples``,
+``riskmap.data.writer.encode_sample``). The expert's drive is cheap (a few percent of a run) and
+tells the writer how much driving a run adds before any of it is scanned, so only the runs a
+split needs are scanned, in chunks of ``SCAN_CHUNK_SAMPLES`` samples (a run holds 5-40), which
+keeps every worker busy to the end. Nothing here writes a file: the split's one writer
+(``riskmap.experiments.generate.simulate``) writes what the tasks return, in run and time order,
+so a task in a worker process gives the same bytes as one in the writer's own process.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from riskmap.mapping.features import FEATURE_NAMES, MapConfig, map_grid
 from riskmap.mapping.rolling import RollingMapper
 from riskmap.sim.config import WorldConfig
 from riskmap.sim.expert import ExpertRun, drive
-from riskmap.sim.lidar import Lidar
+from riskmap.sim.lidar import Lidar, Scene
 from riskmap.sim.world import World
 
 if TYPE_CHECKING:
@@ -35,6 +40,9 @@ PLAN_RESOLUTION_M = 1.0
 """Cell of the expert's planning grid over the whole world [m]."""
 START_ATTEMPTS = 50
 """Tries to draw a start and goal on passable ground before a run is given up."""
+SCAN_CHUNK_SAMPLES = 4
+"""Samples per ``scan_task`` (about 0.5 s of one core on the demo world: small enough that
+two workers finish a split together, large enough that Ray's few ms per task do not count)."""
 
 
 @dataclass
@@ -157,18 +165,43 @@ def run_samples(
 ) -> Iterator[tuple[Sample, Truth]]:
     """Scan along the run and yield its samples (with their truth) that are not in
     ``existing`` yet, in time order; counts the skipped ones in ``report``."""
+    times = sample_steps(len(run.states), config)
+    todo = [t for t in times if sample_id(world.seed, run_index, t) not in existing]
+    report.samples_skipped_existing += len(times) - len(todo)
+    yield from scan_samples(world, lidar, run.states, run_index, config, todo)
+
+
+def sample_steps(n_states: int, config: SimulationConfig) -> list[int]:
+    """The steps of a run of ``n_states`` states that get a sample: one per ``sample_every_s``
+    once the mapper's scans are there, while the expert's ``horizon_steps`` still fit."""
+    every = round(config.sample_every_s * config.lidar_hz)
+    first = (_scans_used(config) - 1) * config.scan_skip
+    return list(range(first, n_states - config.horizon_steps + 1, every))
+
+
+def _scans_used(config: SimulationConfig) -> int:
+    """Scans a sample's map is built from: every ``scan_skip``-th of the last ``n_scans``."""
+    return config.n_scans // config.scan_skip + (config.n_scans % config.scan_skip > 0)
+
+
+def scan_samples(
+    world: World,
+    lidar: Lidar,
+    states: np.ndarray,
+    run_index: int,
+    config: SimulationConfig,
+    steps: Collection[int],
+) -> Iterator[tuple[Sample, Truth]]:
+    """The samples (with their truth) of a run at ``steps`` (from ``sample_steps``), in that
+    order. Each is a pure function of (world, states, run index, step): its own mapper and
+    scans keyed by (run index, step), so any split of the steps gives the same samples.
+    states: [S, 5] the expert's run."""
     from riskmap.data.format import Sample, Truth
     from riskmap.data.item import sim_source
     from riskmap.sim.novel import terrain_ids
 
-    states = run.states
-    every = round(config.sample_every_s * config.lidar_hz)
-    used = config.n_scans // config.scan_skip + (config.n_scans % config.scan_skip > 0)
-    first = (used - 1) * config.scan_skip
-    times = list(range(first, len(states) - config.horizon_steps + 1, every))
-    todo = [t for t in times if _sample_id(world.seed, run_index, t) not in existing]
-    report.samples_skipped_existing += len(times) - len(todo)
-    for t in todo:
+    used = _scans_used(config)
+    for t in steps:
         mapper = RollingMapper(config.map, n_scans=used, skip=1)
         crop = map_crop(config.map, states[t])
         for step in range(t - (used - 1) * config.scan_skip, t + 1, config.scan_skip):
@@ -180,7 +213,7 @@ def run_samples(
         inside = np.clip(expert[:, :2], *_inner_bounds(world))
         cost, lethal = world.truth(features.grid)
         sample = Sample(
-            sample_id=_sample_id(world.seed, run_index, t),
+            sample_id=sample_id(world.seed, run_index, t),
             features=features.data,
             feature_names=FEATURE_NAMES,
             grid=features.grid,
@@ -205,50 +238,90 @@ def map_crop(config: MapConfig, state: np.ndarray) -> tuple[float, float, float,
     return (x0 - cell, x1 + cell, y0 - cell, y1 + cell)
 
 
+@dataclass(frozen=True, eq=False)
+class SimWorld:
+    """A split's world as its runs use it (``sim_world``): made once, sent to the workers
+    once (Ray's object store), shared by every task of its runs."""
+
+    world: World
+    """The site."""
+    plan_grid: GridSpec
+    """The expert's planning grid over the whole site (``PLAN_RESOLUTION_M``)."""
+    cost: np.ndarray
+    """float32 [nx, ny] true cost on ``plan_grid``."""
+    lethal: np.ndarray
+    """bool [nx, ny] lethal mask on ``plan_grid``."""
+    scene: Scene
+    """The site packed for the ray caster (``Scene.from_world``; packed here, not per task)."""
+
+
+def sim_world(seed: int, config: WorldConfig, variant: str = "standard") -> SimWorld:
+    """World ``seed`` in ``variant`` with its planning grid, truth and lidar scene."""
+    world, plan_grid, cost, lethal = world_and_plan(seed, config, variant)
+    return SimWorld(world, plan_grid, cost, lethal, Scene.from_world(world))
+
+
 @dataclass(frozen=True)
-class RunOutcome:
-    """What one run of a split gave (``run_task``): its counts and its samples' files."""
+class ExpertOutcome:
+    """One run's expert drive (``expert_task``): kept or why not, and where its samples lie."""
 
     run_index: int
     """The run's index in the split."""
     report: SimulationReport
-    """This run's counts alone (accepted or why not; samples encoded and skipped)."""
-    duration_s: float
-    """Driving time of the run [s] (0 unless accepted)."""
-    files: tuple[EncodedSample, ...]
-    """The samples not on disk yet, encoded, in time order."""
+    """This run's counts alone (accepted or why not, and its driving time)."""
+    states: np.ndarray | None
+    """float64 [S, 5] the expert's states (None unless the run is kept)."""
+    steps: tuple[int, ...]
+    """The steps that get a sample (``sample_steps``; empty unless kept)."""
+
+    @property
+    def duration_s(self) -> float:
+        """Driving time of the run [s] (0 unless kept)."""
+        return self.report.driving_s
 
 
-def run_task(
-    world: tuple[World, GridSpec, np.ndarray, np.ndarray],
-    config: SimulationConfig,
-    seed: int,
-    split_index: int,
-    run_index: int,
-    existing: frozenset[str],
-    manifest: Manifest,
-) -> RunOutcome:
-    """Run ``run_index`` of a split, a pure function of (world, config, seed, split, index):
-    the expert's drive and, if accepted, the encoded samples not in ``existing``. ``world``:
-    ``world_and_plan``'s tuple; ``split_index``: 0 train, 1 test. Runs in a worker or here."""
+def expert_task(
+    world: SimWorld, config: SimulationConfig, seed: int, split_index: int, run_index: int
+) -> ExpertOutcome:
+    """The expert's drive of run ``run_index`` of a split, a pure function of (world, config,
+    seed, split, index); ``split_index``: 0 train, 1 test. Runs in a worker or here."""
     report = SimulationReport()
     rng = np.random.default_rng([seed, split_index, run_index])
-    run = expert_run(*world, config, rng, report)
+    run = expert_run(world.world, world.plan_grid, world.cost, world.lethal, config, rng, report)
     if run is None:
-        return RunOutcome(run_index, report, 0.0, ())
+        return ExpertOutcome(run_index, report, None, ())
     report.runs_accepted = 1
-    duration = (len(run.states) - 1) * config.expert.dt
-    report.driving_s = duration
+    report.driving_s = (len(run.states) - 1) * config.expert.dt
+    steps = tuple(sample_steps(len(run.states), config))
+    return ExpertOutcome(run_index, report, run.states, steps)
+
+
+def scan_task(
+    world: SimWorld,
+    expert: ExpertOutcome,
+    config: SimulationConfig,
+    steps: tuple[int, ...],
+    manifest: Manifest,
+) -> tuple[EncodedSample, ...]:
+    """The encoded samples of a kept run (``expert``) at ``steps`` (some of ``expert.steps``),
+    in that order; the same bytes for any split of a run's steps into tasks."""
+    if expert.states is None:
+        raise ValueError(f"run {expert.run_index} was not kept: it has no samples to scan")
     lidar = Lidar(config.lidar)
-    files = tuple(
-        encode_sample(manifest, sample, truth)
-        for sample, truth in run_samples(world[0], lidar, run, run_index, config, existing, report)
-    )
-    report.samples_written = len(files)
-    return RunOutcome(run_index, report, duration, files)
+    lidar.prime(world.world, world.scene)
+    samples = scan_samples(world.world, lidar, expert.states, expert.run_index, config, steps)
+    return tuple(encode_sample(manifest, sample, truth) for sample, truth in samples)
 
 
-def _sample_id(world_seed_: int, run_index: int, step: int) -> str:
+def chunks(steps: list[int], size: int = SCAN_CHUNK_SAMPLES) -> list[tuple[int, ...]]:
+    """``steps`` in consecutive pieces of ``size`` (the last may be shorter)."""
+    if size < 1:
+        raise ValueError(f"size must be an integer >= 1, got {size}")
+    return [tuple(steps[i : i + size]) for i in range(0, len(steps), size)]
+
+
+def sample_id(world_seed_: int, run_index: int, step: int) -> str:
+    """The id of a sample: its world seed, run index and step."""
     return f"w{world_seed_:07d}-r{run_index:05d}-s{step:05d}"
 
 

@@ -133,6 +133,11 @@ class Lidar:
             self._scene = (world, Scene.from_world(world))
         return self._scene[1]
 
+    def prime(self, world: World, scene: Scene) -> None:
+        """Scan ``world`` with ``scene``, its ``Scene.from_world`` packed once elsewhere (a
+        simulate task gets it beside the world instead of packing it again)."""
+        self._scene = (world, scene)
+
     def sensor_origin(self, world: World, pose: Any) -> tuple[np.ndarray, tuple[float, ...]]:
         """Sensor position [3] [m] and the resolved pose (x, y, z, yaw) for a vehicle pose."""
         p = _check_pose(pose)
