@@ -62,3 +62,9 @@ def test_the_summary_gives_per_unit_cpu_and_the_speedups(tmp_path: Path) -> None
     assert r["speedup_if_cpu_bound"] == pytest.approx(11 / (17 / 2))  # one's wall / (cpu / N)
     assert r["many"]["workers"] == 2 and r["identical_outputs"] is True
     assert r["job"] == {"samples": 100}
+
+
+def test_cpu_between_counts_new_processes_whole_and_names_the_ended_ones() -> None:
+    before = {1: 10.0, 2: 5.0, 3: 7.0}  # 3 is killed before the second reading
+    after = {1: 12.5, 2: 5.0, 4: 1.5}  # 4 started in between
+    assert fanout.cpu_between(before, after) == (pytest.approx(4.0), 1)  # 2.5 + 0 + 1.5

@@ -16,8 +16,9 @@ timed apart (``ray_start_s``, as the pipeline starts one for all its steps). Eve
 runs a short untimed job (numba's kernels load, workers import riskmap). Per path and repeat:
 the wall time and the CPU time of this process and all its descendants (Ray's workers, raylet
 and GCS; read from /proc, else this process alone), their ratio (cores busy), and the
-1-minute load average before the repeat. Summaries give median, min and max. The files of the
-three paths are checked identical. ``speedup``: many against one (the target);
+1-minute load average before the repeat; ``processes_ended`` counts processes of the tree
+that ended during the timed repeats (their CPU is then missing: a lower bound). Summaries
+give median, min and max. The files of the three paths are checked identical. ``speedup``: many against one (the target);
 ``speedup_vs_one_thread``: against one thread; ``speedup_if_cpu_bound``: the speed-up the many
 path's CPU time allows on N idle cores (one's wall over many's CPU / N): the target is out of
 reach where this is below it. On a shared machine wall times move with the load: quote the CPU
@@ -167,14 +168,17 @@ def _time_path(root: Path, stage: Stage, fanout: Any, repeats: int) -> dict[str,
     """A warm-up job, then ``repeats`` timed jobs into ``root/<k>``: their wall and CPU
     seconds and the load before each."""
     stage.work(root / "warm", fanout, True)
-    wall, cpu, load = [], [], []
+    wall, cpu, load, gone = [], [], [], 0
     for k in range(repeats):
         load.append(os.getloadavg()[0])
-        cpu0, wall0 = tree_cpu_s(), time.perf_counter()
+        cpu0, wall0 = tree_cpu(), time.perf_counter()
         stage.work(root / str(k), fanout, False)
         wall.append(time.perf_counter() - wall0)
-        cpu.append(tree_cpu_s() - cpu0)
-    return {"wall": wall, "cpu": cpu, "load": load, "workers": fanout.workers if fanout else 1}
+        spent, ended = cpu_between(cpu0, tree_cpu())
+        cpu.append(spent)
+        gone += ended
+    workers = fanout.workers if fanout else 1
+    return {"wall": wall, "cpu": cpu, "load": load, "gone": gone, "workers": workers}
 
 
 def _summary(
@@ -196,6 +200,7 @@ def _summary(
             "cpu_s_per_unit": _stats([c / n for c in t["cpu"]]),
             "cores_busy": _stats([c / s for c, s in zip(t["cpu"], t["wall"], strict=True)]),
             "load_1min_before": _stats(t["load"]),
+            "processes_ended": t.get("gone", 0),
         }
     result["identical_outputs"] = all(
         stage.same(root / "one" / "0", root / p / "0") for p in PATHS[1:]
@@ -290,9 +295,15 @@ def tree_cpu_s(pid: int | None = None, proc: Path = Path("/proc")) -> float:
     """CPU seconds (user + system, with reaped children's) of process ``pid`` (default: this
     one) and all its descendants, read from ``proc``; this process's ``time.process_time``
     where /proc cannot be read."""
+    return sum(tree_cpu(pid, proc).values())
+
+
+def tree_cpu(pid: int | None = None, proc: Path = Path("/proc")) -> dict[int, float]:
+    """pid -> CPU seconds of process ``pid`` (default: this one) and each of its descendants
+    (``tree_cpu_s``'s terms; {pid: process_time} where /proc cannot be read)."""
     pid = os.getpid() if pid is None else pid
     if not _proc_readable(proc):
-        return time.process_time()
+        return {pid: time.process_time()}
     table = _proc_table(proc)
     tick = os.sysconf("SC_CLK_TCK")
     tree, frontier = {pid}, [pid]
@@ -302,7 +313,16 @@ def tree_cpu_s(pid: int | None = None, proc: Path = Path("/proc")) -> float:
             if ppid == parent and child not in tree:
                 tree.add(child)
                 frontier.append(child)
-    return sum(table[p][1] for p in tree if p in table) / tick
+    return {p: table[p][1] / tick for p in tree if p in table}
+
+
+def cpu_between(before: dict[int, float], after: dict[int, float]) -> tuple[float, int]:
+    """(CPU seconds the tree spent between two ``tree_cpu`` readings, processes gone meanwhile):
+    each process's growth, a new one's whole time; a process that ended in between (a killed
+    worker) takes the time it spent since ``before`` with it, so the sum is then a lower
+    bound and the count says so."""
+    spent = sum(t - before.get(p, 0.0) for p, t in after.items())
+    return spent, sum(1 for p in before if p not in after)
 
 
 def _proc_readable(proc: Path = Path("/proc")) -> bool:
