@@ -17,12 +17,12 @@ runs a short untimed job (numba's kernels load, workers import riskmap). Per pat
 the wall time and the CPU time of this process and all its descendants (Ray's workers, raylet
 and GCS; read from /proc, else this process alone), their ratio (cores busy), and the
 1-minute load average before the repeat; ``processes_ended`` counts processes of the tree
-that ended during the timed repeats (their CPU is then missing: a lower bound). Summaries
-give median, min and max. The files of the three paths are checked identical. ``speedup``: many against one (the target);
-``speedup_vs_one_thread``: against one thread; ``speedup_if_cpu_bound``: the speed-up the many
-path's CPU time allows on N idle cores (one's wall over many's CPU / N): the target is out of
-reach where this is below it. On a shared machine wall times move with the load: quote the CPU
-seconds per unit beside them.
+that ended during the timed repeats (their CPU is then missing: a lower bound). Summaries give
+median, min and max. The files of the three paths are checked identical. ``speedup``: many
+against one (the target); ``speedup_vs_one_thread``: against one thread;
+``speedup_if_cpu_bound``: the speed-up the many path's CPU time allows on N idle cores (one's
+wall over many's CPU / N): the target is out of reach where this is below it. On a shared
+machine wall times move with the load: quote the CPU seconds per unit beside them.
 """
 
 from __future__ import annotations
