@@ -12,11 +12,14 @@ import torch
 from riskmap.grid import GridSpec
 from riskmap.mppi import MPPI, MPPIConfig, NoiseConfig
 from riskmap.mppi.guide import (
+    BEND_SAVING,
     ROUTE_STEP_M,
     cheaper_start,
     cheapest_route,
+    corridor_price,
     pursuit_controls,
     route_price,
+    route_speed,
     route_starts,
     smoothed,
     speed_setpoint,
@@ -145,6 +148,40 @@ def test_a_route_around_a_costly_wall_bends() -> None:
     goal = np.array([[8.5, 2.5], [4.5, 2.5]])  # behind the wall; before it
     _, _, bends = route_starts(x0, goal, np.repeat(costmap, 2, axis=0), GRID, config)
     assert bends.tolist() == [True, False]
+
+
+def test_per_cell_noise_is_no_bend() -> None:
+    """A checkerboard of 0 and 5 per step (per-cell noise at its worst): the free route zigzags
+    along the 0 cells, far cheaper than the straight segment (which crosses a 5 every other
+    metre), but a route inside the corridor around the chord zigzags as well, at the same price:
+    no bend. Against the segment (the rule before) it bent."""
+    config = MPPIConfig.irl()
+    i, j = np.indices((10, 10))
+    costmap = (5.0 * ((i + j) % 2))[None].astype(np.float64)  # [1, 10, 10]
+    x0 = np.array([[1.5, 2.5, 0.0, 4.0, 0.0]])
+    goal = np.array([[8.5, 2.5]])
+    _, _, bends = route_starts(x0, goal, costmap, GRID, config)
+    assert not bends[0]
+    speed = route_speed(7.0, config)
+    per_metre = route_price(costmap[0], config, speed)
+    _, free = cheapest_route(per_metre, GRID, x0[0, :2], goal[0])
+    assert corridor_price(per_metre, GRID, x0[0, :2], goal[0]) == pytest.approx(free)
+    cheap, dear = per_metre[2, 2], per_metre[1, 2]  # a 0 cell, a 5 cell [cost/m]
+    assert cheap == pytest.approx(config.route_length_cost)
+    segment = 3.5 * dear + 3.5 * cheap  # x 1.5 -> 8.5 along y 2.5: 3.5 m in each kind of cell
+    assert free < (1.0 - BEND_SAVING) * segment  # so the segment rule called it a bend
+
+
+def test_the_corridor_price_stays_near_the_chord() -> None:
+    """A wall across the whole corridor, open 4 m off the chord: the corridor route must cross
+    it (7 m at 1 per metre plus the wall's cell at 1000 per metre), the free route goes round."""
+    per_metre = np.ones((10, 10))
+    per_metre[5, :7] = 1000.0  # x 5.5, y 0.5 .. 6.5 blocked; open at y >= 7
+    a, b = np.array([1.5, 2.5]), np.array([8.5, 2.5])
+    assert corridor_price(per_metre, GRID, a, b) == pytest.approx(6.0 + 1000.0)
+    _, free = cheapest_route(per_metre, GRID, a, b)
+    assert free < 20.0
+    assert corridor_price(per_metre, GRID, a, b, limit=50.0) == math.inf
 
 
 def test_the_cheaper_start_is_picked_per_problem() -> None:

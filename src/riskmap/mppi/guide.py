@@ -17,7 +17,9 @@ samples explore around the cheapest route while the objective (eq. 4) alone deci
 2. **Drive** (``pursuit_controls``): pure pursuit along the route on the solver's bicycle
    (lookahead max(``LOOKAHEAD_M``, ``LOOKAHEAD_TIME_S`` v), the route extended straight past
    the goal) at one speed setpoint that, lagging at K_v, covers the route's length in T steps.
-   It starts only the problems whose route bends (``BEND_SAVING``); the others start from hold.
+   It starts only the problems whose route bends (``BEND_SAVING``): it costs less than the
+   cheapest route confined to a corridor around the chord (``BEND_CORRIDOR_M``); the others
+   start from hold.
 3. **Track** (``route_starts``'s tracking map): the costmap plus ``route_weight`` per metre
    of distance from the route, on which the solver runs ``route_iterations`` MPPI iterations
    from that start (its own model, noise and objective: the slow steer, 0.2 rad/s, makes a
@@ -48,11 +50,22 @@ ROUTE_STEP_M = 0.5
 ROUTE_SMOOTHING_M = 8.0
 """Moving-average window of the route [m] (a grid route's 45-degree zigzags are not a drive)."""
 BEND_SAVING = 0.1
-"""A route bends when it costs less than (1 - this) times the straight segment x0 -> goal (the
-goal clamped onto the map): only then does the pursuit drive start the tracking iterations, the
-others start from hold. On a flat costmap none bends (an 8-connected route is never cheaper than
-the chord), so a costmap that knows no terrain is planned as without the guide's drive; tuned
-on held-out seeds 41 + 43 (0.2: headroom 1.71, 0.1: 1.77)."""
+"""A route bends when it costs less than (1 - this) times the cheapest route from x0's cell to
+the goal's (the goal clamped onto the map) that keeps within ``BEND_CORRIDOR_M`` of the chord:
+only then does the pursuit drive start the tracking iterations, the others start from hold. On a
+flat costmap none bends (the corridor holds the free route), so a costmap that knows no terrain
+is planned as without the guide's drive; tuned on held-out seeds 41 + 43 (0.2: headroom 1.71,
+0.1: 1.77)."""
+BEND_CORRIDOR_M = 2.0
+"""Half-width of the corridor around the chord x0 -> goal [m] that the bend test compares the
+free route with. Against the straight segment itself (the rule before), a costmap with per-cell
+noise made nearly every route "bend": Dijkstra weaves through the cells that drew low and the
+segment crosses the others, so the guide committed the solve to noise (per-cell Gaussian noise
+of sd 1 on the true cost: MHD 1.13 m, worse than the all-zero costmap's 1.04; README, Table I).
+Inside a corridor the route weaves as freely, so only a detour out of it (around a patch that
+fills the corridor) is a bend."""
+_BLOCKED = 1e9
+"""Price of a metre outside the corridor [cost/m]: the corridor search never leaves it."""
 LOOKAHEAD_M = 8.0
 """Shortest pure-pursuit lookahead along the route [m]."""
 LOOKAHEAD_TIME_S = 1.5
@@ -177,7 +190,9 @@ def route_starts(
         route = smoothed(route)
         controls[b] = pursuit_controls(x0[b], route, config)
         end = grid.cell_to_world(np.clip(grid.world_to_cell(goal[b, :2]), 0, last))
-        bends[b] = price < (1.0 - BEND_SAVING) * _segment_price(per_metre, grid, x0[b, :2], end)
+        bends[b] = corridor_price(per_metre, grid, x0[b, :2], end, price / (1.0 - BEND_SAVING)) > (
+            price / (1.0 - BEND_SAVING)
+        )
         ij = grid.world_to_cell(route)
         on = np.zeros(grid.shape, dtype=bool)
         inside = grid.cell_in_bounds(ij)
@@ -187,17 +202,26 @@ def route_starts(
     return controls, maps, bends
 
 
-def _segment_price(per_metre: np.ndarray, grid: GridSpec, a: np.ndarray, b: np.ndarray) -> float:
-    """Price of the straight segment a -> b [2] [m] over per_metre [nx, ny]: sampled every
-    quarter cell, nearest cell, off-map samples at the map's highest price."""
-    length = float(np.linalg.norm(b - a))
-    n = max(int(length / (0.25 * grid.resolution)), 1)
-    t = (np.arange(n) + 0.5) / n
-    ij = grid.world_to_cell(a + t[:, None] * (b - a))
-    inside = grid.cell_in_bounds(ij)
-    price = np.full(n, float(per_metre.max()))
-    price[inside] = per_metre[ij[inside, 0], ij[inside, 1]]
-    return float(price.mean()) * length
+def corridor_price(
+    per_metre: np.ndarray, grid: GridSpec, a: np.ndarray, b: np.ndarray, limit: float = math.inf
+) -> float:
+    """Price of the cheapest 8-connected route from a's cell to b's cell [2] [m] over per_metre
+    [nx, ny] through the cells whose centres lie within ``BEND_CORRIDOR_M`` of the segment a -> b
+    (both ends' cells always in), as ``cheapest_route`` prices a route; inf where it exceeds
+    ``limit`` (the search stops there)."""
+    nx, ny = grid.shape
+    centres = grid.cell_to_world(np.indices((nx, ny)).reshape(2, -1).T)  # [nx ny, 2] [m]
+    chord = b - a
+    t = np.clip((centres - a) @ chord / max(float(chord @ chord), 1e-12), 0.0, 1.0)  # [nx ny]
+    off = np.linalg.norm(centres - (a + t[:, None] * chord), axis=1).reshape(nx, ny)  # [m]
+    ends = grid.world_to_cell(np.stack([a, b]))  # [2, 2]
+    inside = off <= BEND_CORRIDOR_M
+    inside[ends[:, 0], ends[:, 1]] = True
+    priced = np.where(inside, per_metre, _BLOCKED)
+    cost_to_go, _ = grid_cost_to_go(
+        priced, grid.resolution, int(ends[1, 0]) * ny + int(ends[1, 1]), limit
+    )
+    return float(cost_to_go[int(ends[0, 0]) * ny + int(ends[0, 1])])
 
 
 def cheaper_start(
