@@ -60,3 +60,33 @@ def test_a_list_is_read_as_an_array_or_refused_clearly() -> None:
         cvar([[1.0, 2.0], [3.0]], 0.0)
     with pytest.raises(ValueError, match="costmaps must be a torch tensor, a NumPy array"):
         cvar("1 2 3", 0.0)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("nu", [0.9, 0.95, 0.5, 0.3, -0.4, -0.9, 1.0, -1.0, 0.0])
+@pytest.mark.parametrize("layout", ["contiguous", "channels_last", "float64"])
+def test_the_partial_selection_gives_the_sorted_tensors_bits(nu, layout) -> None:
+    # Without a gradient cvar's torch path selects only the tail (topk); it must equal the dot
+    # product of the weights with the fully sorted members, bit for bit (ties and zeros
+    # included). With one it sorts, so the gradient goes where it went before.
+    from riskmap.costmaps.cvar import tail_weights
+
+    g = torch.Generator().manual_seed(5)
+    x = torch.rand(1, 16, 20, 30, generator=g) - 0.5
+    x[:, :, :5] = 0.25  # ties across members
+    x[:, :, 5, :] = 0.0
+    if layout == "channels_last":
+        x = x.contiguous(memory_format=torch.channels_last)
+    if layout == "float64":
+        x = x.double()
+    members = x[0]
+    w = torch.as_tensor(tail_weights(16, nu), dtype=x.dtype)
+    expected = torch.tensordot(w, torch.sort(members, dim=0).values, dims=1)
+    got = cvar(members, nu)
+    assert torch.equal(got.view(-1), expected.view(-1))
+    assert torch.equal(torch.signbit(got), torch.signbit(expected))
+    weights = torch.arange(600.0, dtype=x.dtype).reshape(20, 30)
+    tracked = members.clone().requires_grad_(True)
+    (cvar(tracked, nu) * weights).sum().backward()
+    reference = members.clone().requires_grad_(True)
+    (torch.tensordot(w, torch.sort(reference, dim=0).values, dims=1) * weights).sum().backward()
+    assert tracked.grad is not None and torch.equal(tracked.grad, reference.grad)

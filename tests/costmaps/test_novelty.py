@@ -12,6 +12,7 @@ from riskmap.costmaps.inference import InferenceEnsemble
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.costmaps.novelty import (
     NoveltyPrior,
+    distinct_rows,
     kmeans,
     member_slopes,
     novelty_basis,
@@ -214,3 +215,43 @@ def test_the_trainer_fits_once_and_a_resume_keeps_the_fit(tmp_path) -> None:
 
     resumed.net.fit_novelty = no_refit  # type: ignore[method-assign]
     resumed.train_epoch(samples)  # type: ignore[arg-type]
+
+
+def test_distinct_rows_by_hand_and_on_a_collision() -> None:
+    rows = torch.tensor([[1.0, 2.0], [0.0, 0.0], [1.0, 2.0], [-0.0, 0.0], [0.0, 0.0]])
+    distinct, inverse = distinct_rows(rows)
+    assert len(distinct) == 3  # (1, 2), (0, 0) and (-0, 0): bit patterns, not values
+    assert torch.equal(distinct[inverse].view(torch.int32), rows.view(torch.int32))
+    assert inverse[0] == inverse[2] and inverse[1] == inverse[4] and inverse[1] != inverse[3]
+    with pytest.raises(ValueError, match="rows must be a float32 or float64 tensor"):
+        distinct_rows(torch.zeros(3, dtype=torch.int64).reshape(3, 1))
+
+
+def test_a_hash_collision_keeps_every_row(monkeypatch) -> None:
+    # Every key the same (a collision of all rows): the bit check must catch it.
+    real_unique = torch.unique
+
+    def one_key(key: torch.Tensor, return_inverse: bool) -> tuple[torch.Tensor, torch.Tensor]:
+        return real_unique(key[:1]), torch.zeros(len(key), dtype=torch.int64)
+
+    monkeypatch.setattr(torch, "unique", one_key)
+    rows = torch.tensor([[1.0], [2.0], [1.0]])
+    distinct, inverse = distinct_rows(rows)
+    assert torch.equal(distinct, rows) and inverse.tolist() == [0, 1, 2]
+
+
+def test_the_score_of_repeated_cells_is_each_cells_own_bit_for_bit() -> None:
+    # A map of mostly repeated cells (like a drive's unknown ones) scores the same bits as
+    # every cell scored on its own (the chunked distances over all rows, as before).
+    rng = np.random.default_rng(3)
+    names = ["height_low", "terrain", "slope", "unknown"]
+    prior = NoveltyPrior(4, members=3, centroids=16, quantile=0.75)
+    prior.fit(rng.normal(size=(400, 4)), names, STATS, seed=0)
+    features = torch.from_numpy(rng.normal(size=(2, 4, 70, 90)).astype(np.float32))
+    features[:, :, 10:60, 5:80] = features[:, :, :1, :1]  # one repeated row
+    features[:, 3, ::3] = 5.0  # unknown cells: their heights are gated
+    cells = features.permute(0, 2, 3, 1).reshape(-1, 4)
+    derived = (prior._raw(cells) - prior.center) / prior.spread
+    expected = prior._score_rows(derived).reshape(2, 70, 90)
+    assert len(distinct_rows(derived)[0]) < len(derived) // 2
+    assert torch.equal(prior.score(features), expected)

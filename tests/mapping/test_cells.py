@@ -140,3 +140,32 @@ def test_thread_chunks_agree_with_one_thread() -> None:
         numba.set_num_threads(before)
     np.testing.assert_allclose(two.data, one.data, atol=1e-6)
     assert one.n_points == two.n_points
+
+
+def test_the_shape_of_a_subset_of_cells_is_their_shape_in_the_whole_map() -> None:
+    # build_features computes the eigenvalue shape features only on the cells with enough band
+    # points; that is exact only if every step is per cell: the subset's values must be the
+    # whole map's there, bit for bit (cells of 0 to 40 points, some collinear or coincident).
+    rng = np.random.default_rng(11)
+    nx = ny = 40
+    cell = rng.integers(0, nx * ny, 20_000)
+    points = np.column_stack(
+        [
+            (cell // ny + rng.uniform(size=len(cell))) * 0.5,
+            (cell % ny + 0.5) * 0.5,
+            rng.normal(size=len(cell)),
+        ]
+    )
+    points[cell % 7 == 0, 2] = 0.3  # some flat cells
+    params = (0.0, 0.0, 0.5, nx, ny)
+    cell_of, count, z_min, _, _ = cells.column_min_max(points, params, 0.0)
+    z_base = np.where(count > 0, z_min, 0.0)
+    moments, _ = cells.band_moments(points, cell_of, params, 0.0, z_base, np.full(nx * ny, 1.0))
+    valid = moments[:, 0] >= 3
+    assert 0 < valid.sum() < nx * ny
+    whole = cells.shape_features(
+        cells.sym3_eigvalsh_entries(cells.covariance_from_moments(moments)), valid, 0.0
+    )
+    lam = cells.sym3_eigvalsh_entries(cells.covariance_from_moments(moments[valid]))
+    part = cells.shape_features(lam, np.ones(int(valid.sum()), bool), 0.0)
+    assert np.array_equal(part, whole[:, valid])

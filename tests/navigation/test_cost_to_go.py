@@ -61,3 +61,60 @@ def test_the_carrot_is_lookahead_along_the_path_or_the_waypoint() -> None:
     assert carrot(path, np.array([-3.0, 0.0]), waypoint, 2.5).tolist() == [3.0, 0.0]  # arc 3 >= 2.5
     with pytest.raises(ValueError, match="step_m"):
         cost_to_go_path(np.zeros((10, 10)), GRID, np.zeros(2), waypoint, 10.0, 0.0)
+
+
+def _reference_path(costmap, grid, xy, waypoint, goal_weight, step_m):
+    """The path as the COO edge list + ``dijkstra_from`` found it before ``sink_graph``."""
+    from riskmap.mppi.routes import MIN_EDGE_COST, dijkstra_from, grid_edges, path_to_source
+
+    nx, ny = grid.shape
+    per_m = goal_weight + np.asarray(costmap, np.float64) / step_m
+    rows, cols, weights = grid_edges(per_m, grid.resolution)
+    ids = np.arange(nx * ny).reshape(nx, ny)
+    sink = nx * ny
+    target = grid.world_to_cell(np.asarray(waypoint, np.float64))
+    if bool(grid.cell_in_bounds(target)):
+        exits, exit_cost = np.array([ids[target[0], target[1]]]), np.zeros(1)
+    else:
+        edge = np.zeros((nx, ny), dtype=bool)
+        edge[[0, -1], :] = edge[:, [0, -1]] = True
+        exits = ids[edge]
+        exit_cost = goal_weight * np.linalg.norm(grid.cell_centers()[edge] - waypoint, axis=1)
+    edges = (
+        np.concatenate([rows, exits]),
+        np.concatenate([cols, np.full(len(exits), sink)]),
+        np.concatenate([weights, exit_cost + MIN_EDGE_COST]),
+    )
+    _, predecessors = dijkstra_from(sink + 1, edges, sink)
+    start = grid.world_to_cell(np.asarray(xy, np.float64))
+    path = path_to_source(predecessors, int(ids[start[0], start[1]]), stop=sink)
+    cells = np.column_stack(np.unravel_index(path, (nx, ny)))
+    return grid.cell_to_world(cells), edges, len(rows)
+
+
+@pytest.mark.parametrize("shape", [(10, 10), (7, 12), (2, 5)])
+@pytest.mark.parametrize("inside", [True, False])
+def test_the_sink_graph_is_the_coo_matrix_and_the_path_the_same(shape, inside) -> None:
+    # The CSR sink_graph builds must be coo_matrix(...).tocsr() array for array (so Dijkstra,
+    # ties included, finds the same path), on random costs with ties (a quarter of the cells
+    # share one value) and on a flat map (every straight-or-diagonal order ties).
+    from scipy import sparse
+
+    from riskmap.eval.cost_to_go import sink_graph
+
+    grid = GridSpec(origin=(0.0, 0.0), resolution=0.5, shape=shape)
+    rng = np.random.default_rng(shape[0] * 100 + shape[1])
+    nx, ny = shape
+    waypoint = np.array([0.5 * nx - 0.3, 0.5 * ny - 0.2]) if inside else np.array([40.0, -3.0])
+    for costmap in (rng.uniform(0, 5, shape) * (rng.uniform(size=shape) > 0.25), np.zeros(shape)):
+        xy = np.array([0.3, 0.3])
+        expected, edges, n_grid = _reference_path(costmap, grid, xy, waypoint, 10.0, 0.4)
+        got = cost_to_go_path(costmap, grid, xy, waypoint, 10.0, 0.4)
+        assert np.array_equal(got, expected)
+        rows, cols, costs = edges
+        n = nx * ny + 1
+        reference = sparse.coo_matrix((costs, (rows, cols)), shape=(n, n)).tocsr()
+        built = sink_graph(10.0 + costmap / 0.4, grid.resolution, rows[n_grid:], costs[n_grid:])
+        for name in ("indptr", "indices", "data"):
+            a, b = getattr(built, name), getattr(reference, name)
+            assert a.dtype == b.dtype and np.array_equal(a, b), name

@@ -232,3 +232,25 @@ def test_lethal_on_a_coarse_grid_keeps_a_single_fine_lethal_cell() -> None:
     assert np.array_equal(hazards.lethal_on(shifted), expected)
     outside = GridSpec(origin=(49.0, 0.0), resolution=0.5, shape=(4, 1))  # x 49 .. 51
     assert hazards.lethal_on(outside)[:, 0].tolist() == [False, False, True, True]  # fence
+
+
+@pytest.mark.parametrize("origin", [(-20.0, -17.5), (-20.1, -17.37), (30.2, 41.0)])
+def test_lethal_on_per_axis_equals_the_four_point_samples(origin) -> None:
+    # lethal_on samples each coarse cell at its centre +- a quarter cell, per axis; it must be
+    # the [nx, ny, 2] point-by-point lookup cell for cell (random kinds, grids on and off the
+    # fine lattice, one reaching past the fence).
+    rng = np.random.default_rng(7)
+    kinds = (rng.uniform(size=GRID.shape) < 0.05).astype(np.int8) * 3
+    hazards = HazardMap.from_kinds(GRID, kinds, 0.6)
+    grid = GridSpec(origin=origin, resolution=0.5, shape=(60, 70))
+    centres = grid.cell_centers()
+    expected = np.zeros(grid.shape, dtype=bool)
+    nx, ny = GRID.shape
+    for dx in (-0.125, 0.125):
+        for dy in (-0.125, 0.125):
+            ij = GRID.world_to_cell(centres + np.array([dx, dy]))
+            inside = GRID.cell_in_bounds(ij)
+            kind = kinds[np.clip(ij[..., 0], 0, nx - 1), np.clip(ij[..., 1], 0, ny - 1)]
+            expected |= ~inside | (kind != NONE)
+    assert expected.any() and not expected.all()
+    assert np.array_equal(hazards.lethal_on(grid), expected)

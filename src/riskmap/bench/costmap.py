@@ -95,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
             "members": model.members,
             "hidden": model.hidden,
             "prior_scale": model.prior_scale,
+            "novelty_scale": model.novelty_scale,
+            "novelty_fitted": net.novelty is not None and bool(net.novelty.fitted),
         },
         "machine": {
             "platform": platform.platform(),

@@ -5,9 +5,10 @@
 course seed's world, at 1 thread (``--threads``), as ``riskmap navigate`` drives it. Per drive:
 the process CPU time of the loop (setup excluded), the simulated autonomous time and their
 ratio, the real-time factor per process (issue 18's target: >= 15x); the wall time beside it;
-the loop's own stage timers (lidar, mapping, costmap, mppi, vehicle, teleop) read with the
+the loop's own stage timers (lidar, mapping, costmap, goal, mppi, vehicle, teleop) read with the
 process CPU clock, so they add up to the CPU time on a shared machine where wall times do not;
-the drive's outcome (distance, interventions), so a faster loop that drives differently shows.
+the drive's outcome (distance, interventions, waypoints, exposure and ``trajectory_sha256``, a
+digest of every logged state's bits), so a faster loop that drives differently shows.
 Median, min and max over ``--repeats`` drives (the same drive each time: the loop is seeded).
 ``--method learned`` needs ``--run`` (a ``riskmap train`` run folder).
 """
@@ -52,6 +53,23 @@ def _cpu_stage_clock() -> Iterator[None]:
         yield
     finally:
         closed_loop.time = saved
+
+
+def trajectory_digest(result: Any) -> str:
+    """SHA-256 of a drive's logged times, states (float64, every bit), segments and
+    interventions: equal digests, the same drive (a faster loop that drives differently shows)."""
+    import hashlib
+    import json
+    from dataclasses import asdict
+
+    import numpy as np
+
+    digest = hashlib.sha256()
+    for array in (result.times, result.states, result.segments):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    events = [asdict(i) for i in result.interventions]
+    digest.update(json.dumps(events, sort_keys=True, default=str).encode())
+    return digest.hexdigest()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -104,6 +122,14 @@ def run(args: argparse.Namespace) -> int:
                 "autonomous_distance_m": result.autonomous_distance_m,
                 "interventions": len(result.interventions),
                 "completed": result.completed,
+                "waypoints_reached": result.waypoints_reached,
+                "exposure": {
+                    "tall_grass_distance_m": result.tall_grass_distance_m,
+                    "hidden_risk_distance_m": result.hidden_risk_distance_m,
+                    "true_cost_integral": result.true_cost_integral,
+                    "min_lethal_distance_m": result.min_lethal_distance_m,
+                },
+                "trajectory_sha256": trajectory_digest(result),
             }
         )
     factors = [d["real_time_factor_cpu"] for d in drives]

@@ -54,10 +54,32 @@ def cvar(
     _check_finite(costmaps)
     weights = tail_weights(int(costmaps.shape[0]), nu)
     if isinstance(costmaps, torch.Tensor):
-        ordered = torch.sort(costmaps, dim=0).values
+        ordered = _tail_sorted(costmaps, weights)
         w = torch.as_tensor(weights, dtype=ordered.dtype, device=ordered.device)
         return torch.tensordot(w, ordered, dims=1)
     return np.tensordot(weights, np.sort(np.asarray(costmaps), axis=0), axes=1)
+
+
+def _tail_sorted(costmaps: torch.Tensor, weights: np.ndarray) -> torch.Tensor:
+    """costmaps [E, ...] sorted ascending over the first axis at the ranks where weights [E]
+    (``tail_weights``: non-zero on one end) is non-zero, and 0 at the others.
+
+    Without a gradient the tail comes from one partial selection (``torch.topk`` of its k
+    atoms), not a sort of all E: the zero-weight ranks add exact zeros to the same product
+    either way, so CVaR is the sorted tensor's bit for bit (tested), in a third of the time at
+    E = 16, nu = 0.9 (k = 2). With a gradient it is the full sort: among tied members topk
+    and sort may pick different ones, and so pass the gradient to different members."""
+    E = int(costmaps.shape[0])
+    nonzero = np.flatnonzero(weights)
+    k = len(nonzero)
+    if k == E or (costmaps.requires_grad and torch.is_grad_enabled()):
+        return torch.sort(costmaps, dim=0).values
+    ordered = torch.zeros_like(costmaps)  # the layout torch.sort gives its values
+    if nonzero[0] > 0:  # the upper tail: ranks E - k ... E - 1
+        ordered[E - k :] = torch.topk(costmaps, k, dim=0, largest=True).values.flip(0)
+    else:
+        ordered[:k] = torch.topk(costmaps, k, dim=0, largest=False).values
+    return ordered
 
 
 def _check_finite(costmaps: torch.Tensor | np.ndarray) -> None:

@@ -17,8 +17,9 @@ the function computed:
 - maps larger than ``tile_cells`` a side run tile by tile, each tile with a halo of the
   network's receptive radius (3 cells) so its centre is the same function of the same cells,
   and only the centre kept: a tile's [E*H, nx, ny] activations (3.3 MB at 80 x 80) stay in a
-  core's cache, a whole 160 x 160 map's (13 MB) do not. The median anchor is taken over the
-  whole map after the tiles are put together.
+  core's cache, a whole 160 x 160 map's (13 MB) do not. The novelty prior (per cell, no
+  receptive field) is added once over the whole map, not per tile with its halo, and the
+  median anchor is taken over the whole map after the tiles are put together.
 
 The other layouts and the linear kinds (already cheap) run the network itself.
 """
@@ -130,7 +131,7 @@ class InferenceEnsemble:
         B, _, nx, ny = x.shape
         tile, halo = self.tile_cells, int(net.receptive_radius)
         if nx <= tile and ny <= tile:
-            return net.anchored(self._raw(x))
+            return net.anchored(self._with_novelty(self._raw(x), x))
         raw = torch.empty(
             (B, net.num_members, nx, ny), dtype=x.dtype, memory_format=torch.channels_last
         )
@@ -141,16 +142,23 @@ class InferenceEnsemble:
                 part = x[:, :, a0 : min(i1 + halo, nx), b0 : min(j1 + halo, ny)]
                 done = self._raw(part.contiguous(memory_format=torch.channels_last))
                 raw[:, :, i0:i1, j0:j1] = done[:, :, i0 - a0 : i1 - a0, j0 - b0 : j1 - b0]
-        return net.anchored(raw)
+        return net.anchored(self._with_novelty(raw, x))
 
     def _raw(self, x: torch.Tensor) -> torch.Tensor:
-        """Channels-last features [B, C, nx, ny] -> unanchored member costmaps [B, E, nx, ny]."""
+        """Channels-last features [B, C, nx, ny] -> unanchored member costmaps [B, E, nx, ny]
+        before the novelty prior (``_with_novelty``, once per map, not per tile)."""
         assert self._trainable is not None
         net = self.net
         out = self._trainable.logits(x)
         if self._prior is not None:
             out = out + net.prior_scale * self._prior.logits(x)
-        out = torch.sigmoid(out) if net.sigmoid else out
-        if net.novelty is not None:
-            out = out + net.novelty.offsets(x, net.novelty_scale)
-        return out
+        return torch.sigmoid(out) if net.sigmoid else out
+
+    def _with_novelty(self, raw: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """raw [B, E, nx, ny] plus the novelty prior's offsets of features x [B, C, nx, ny], in
+        place (raw itself without a prior). A cell's offset reads only that cell, so one pass
+        over the whole map gives every tile's offsets."""
+        net = self.net
+        if net.novelty is None:
+            return raw
+        return raw.add_(net.novelty.offsets(x, net.novelty_scale))

@@ -47,7 +47,10 @@ course's waypoints. Every method runs the same stack; only the costmap differs:
 - **Metrics**: interventions by cause (and where), autonomous distance and time, mean speed, the
   risk exposure along the autonomous path (``riskmap.eval.exposure``: true cost per km, tall
   grass, hidden-risk cells, closest approach to lethal), waypoints reached, the trajectory every
-  0.1 s, and the wall time per stage with the real-time factor (simulated s per wall s).
+  0.1 s, and the wall time per stage with the real-time factor (simulated s per wall s). The
+  stages: lidar, mapping, costmap (with the oracle's truth and the planner's footprint), goal
+  (the waypoint's gate and the cost-to-go path of the carrot), mppi (the solve), vehicle (the
+  steps and their exposure), teleop.
 """
 
 from __future__ import annotations
@@ -183,7 +186,8 @@ class _Loop:
         self.min_travel_m = m.model.v_min * m.horizon * m.dt if config.pass_through_goal else 0.0
         self.exposure = Exposure()
         self.slots: deque[tuple[int, np.ndarray | None]] = deque(maxlen=config.n_scans)
-        self.stage = {k: 0.0 for k in ("lidar", "mapping", "costmap", "mppi", "vehicle", "teleop")}
+        stages = ("lidar", "mapping", "costmap", "goal", "mppi", "vehicle", "teleop")
+        self.stage = {k: 0.0 for k in stages}
         v0 = config.mppi.model.v_min
         self.state = np.array([*course.start, course.start_yaw, v0, 0.0], dtype=np.float64)
         self.driver = SafetyDriver(hazards, course.waypoints, course.start, config.safety)
@@ -316,7 +320,7 @@ class _Loop:
             walls = np.where(lethal, np.float32(c.oracle_lethal_cost), cost)
             truth = torch.from_numpy(np.asarray(walls, dtype=np.float32)[None])  # [1, nx, ny]
             costmapper = costmapper.with_truth(truth)
-        with torch.no_grad():
+        with torch.inference_mode():
             raw = torch.from_numpy(np.ascontiguousarray(features.data[None], dtype=np.float32))
             costmap = costmapper.costmap(raw, self.nu)
         costmap_np = np.asarray(costmap.detach().cpu().numpy(), dtype=np.float32)
@@ -334,6 +338,8 @@ class _Loop:
         costmap = self._gated_costmap()
         goal = self._carrot(waypoint, costmap)
         goal = planner_goal(goal, self.state[:2], self.min_travel_m)
+        t1 = time.perf_counter()
+        self.stage["goal"] += t1 - t0
         self.solution = self.mppi.solve(
             self.state[None],
             goal[None],
@@ -343,7 +349,7 @@ class _Loop:
         )
         self.control = np.asarray(self.solution.controls[0, 0], dtype=np.float64)
         predicted = np.asarray(self.solution.trajectory[0, :, :2], np.float64)
-        self.stage["mppi"] += time.perf_counter() - t0
+        self.stage["mppi"] += time.perf_counter() - t1
         return predicted
 
     def _carrot(self, waypoint: np.ndarray, costmap: np.ndarray) -> np.ndarray:

@@ -19,11 +19,14 @@ runs from the vehicle's cell to the waypoint (or to the edge cell it leaves the 
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
 
 from riskmap.grid import GridSpec
-from riskmap.mppi.routes import MIN_EDGE_COST, dijkstra_from, grid_edges, path_to_source
+from riskmap.mppi.routes import MIN_EDGE_COST, grid_edges, path_to_source
 
 
 def cost_to_go_path(
@@ -48,7 +51,6 @@ def cost_to_go_path(
     if not bool(grid.cell_in_bounds(start)):
         return np.asarray(xy, np.float64)[None]
     per_m = goal_weight + np.asarray(costmap, np.float64) / step_m  # [nx, ny] cost per metre
-    rows, cols, weights = grid_edges(per_m, grid.resolution)
     ids = np.arange(nx * ny).reshape(nx, ny)
     sink = nx * ny  # a virtual node: the waypoint, or the world beyond the map's edge
     target = grid.world_to_cell(np.asarray(waypoint, np.float64))
@@ -60,15 +62,53 @@ def cost_to_go_path(
         exits = ids[edge]
         centres = grid.cell_centers()[edge]  # [n_edge, 2]
         exit_cost = goal_weight * np.linalg.norm(centres - np.asarray(waypoint), axis=1)
-    edges = (
-        np.concatenate([rows, exits]),
-        np.concatenate([cols, np.full(len(exits), sink)]),
-        np.concatenate([weights, exit_cost + MIN_EDGE_COST]),  # csgraph drops explicit zeros
+    graph = sink_graph(per_m, grid.resolution, exits, exit_cost + MIN_EDGE_COST)
+    _, predecessors = csgraph.dijkstra(
+        graph, directed=False, indices=sink, return_predecessors=True
     )
-    _, predecessors = dijkstra_from(sink + 1, edges, sink)
     path = path_to_source(predecessors, int(ids[start[0], start[1]]), stop=sink)
     cells = np.column_stack(np.unravel_index(path, (nx, ny)))  # [M, 2]
     return grid.cell_to_world(cells)
+
+
+def sink_graph(
+    per_metre: np.ndarray, resolution: float, exits: np.ndarray, exit_cost: np.ndarray
+) -> sparse.csr_matrix:
+    """The graph ``cost_to_go_path`` searches, as a CSR matrix [nx ny + 1, nx ny + 1]: the
+    8-connected grid over per_metre [nx, ny] (``grid_edges``) plus an edge from each cell in
+    exits (int [n], ascending, distinct) to the sink node nx ny at exit_cost [n] (> 0).
+
+    The same matrix, bit for bit, as ``scipy.sparse.coo_matrix`` of those edges turned
+    ``tocsr()`` (tested): canonical, each row's columns ascending. The grid's part of it
+    (columns, row pointers and where each edge's cost goes) depends only on the shape and is
+    built once (``_grid_csr``); an exit's edge ends its row (the sink is the last column).
+    """
+    nx, ny = per_metre.shape
+    sink = nx * ny
+    indptr, indices, order = _grid_csr(nx, ny)
+    data = grid_edges(per_metre, resolution)[2][order]  # [E] in CSR order
+    exits = np.asarray(exits, dtype=np.int64)
+    at = indptr[exits + 1]  # each exit goes after the last entry of its row
+    shift = np.searchsorted(exits, np.arange(sink + 1), side="left")  # exits in earlier rows
+    full_indptr = np.concatenate([indptr + shift, [len(indices) + len(exits)]])
+    return sparse.csr_matrix(
+        (
+            np.insert(data, at, np.asarray(exit_cost, dtype=np.float64)),
+            np.insert(indices, at, sink).astype(indices.dtype),
+            full_indptr.astype(indptr.dtype),
+        ),
+        shape=(sink + 1, sink + 1),
+    )
+
+
+@lru_cache(maxsize=4)
+def _grid_csr(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(indptr [nx ny + 1], indices [E], order [E]) of the canonical CSR of ``grid_edges`` on an
+    [nx, ny] grid: the matrix's data is ``grid_edges(...)[2][order]``."""
+    rows, cols, _ = grid_edges(np.zeros((nx, ny)), 1.0)
+    ranks = np.arange(1, len(rows) + 1, dtype=np.float64)  # edge id + 1 (no explicit zero)
+    graph = sparse.coo_matrix((ranks, (rows, cols)), shape=(nx * ny, nx * ny)).tocsr()
+    return graph.indptr, graph.indices, graph.data.astype(np.int64) - 1
 
 
 def carrot(

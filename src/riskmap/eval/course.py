@@ -182,14 +182,21 @@ class HazardMap:
         the fence. Sampling the truth at the coarse cells' centres misses a lethal fine cell
         between them (a 0.25 m patch of slope past the limit), which the safety driver counts."""
         q = grid.resolution / 4.0
-        centres = grid.cell_centers()  # [nx, ny, 2] [m]
         lethal = np.zeros(grid.shape, dtype=bool)
         nx, ny = self.grid.shape
+        # Every conversion is per axis, so the [nx, ny] sample points are the outer product of
+        # their x and y columns: the same floats as GridSpec's on [nx, ny, 2] arrays.
+        ox, oy = (np.asarray(grid.origin[k], np.float64) for k in (0, 1))
+        fx, fy = (np.asarray(self.grid.origin[k], np.float64) for k in (0, 1))
+        x = ox + (np.arange(grid.shape[0], dtype=np.float64) + 0.5) * grid.resolution  # [nx]
+        y = oy + (np.arange(grid.shape[1], dtype=np.float64) + 0.5) * grid.resolution  # [ny]
+        fine = self.grid.resolution
         for dx in (-q, q):
+            ix = np.floor((x + dx - fx) / fine).astype(np.int64)  # [nx] fine cells
             for dy in (-q, q):
-                ij = self.grid.world_to_cell(centres + np.array([dx, dy]))
-                inside = self.grid.cell_in_bounds(ij)
-                kind = self.kind[np.clip(ij[..., 0], 0, nx - 1), np.clip(ij[..., 1], 0, ny - 1)]
+                iy = np.floor((y + dy - fy) / fine).astype(np.int64)  # [ny]
+                inside = ((ix >= 0) & (ix < nx))[:, None] & ((iy >= 0) & (iy < ny))[None, :]
+                kind = self.kind[np.ix_(np.clip(ix, 0, nx - 1), np.clip(iy, 0, ny - 1))]
                 lethal |= ~inside | (kind != NONE)
         return lethal
 

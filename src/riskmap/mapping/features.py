@@ -271,8 +271,13 @@ def build_features(
     height_max = np.where(known, z_max, fill)
     diff = np.where(known, height_high - terr_flat, fill)
 
-    lam = cells.sym3_eigvalsh_entries(cells.covariance_from_moments(moments))  # [3, M]
-    shape = cells.shape_features(lam, n_band >= config.min_shape_points, config.shape_fill)
+    # The shape features of the cells that can have them (min_shape_points band points; most
+    # of a map's cells hold fewer or none): every step is per cell, so the values are the
+    # whole map's there, and the other cells get shape_fill either way.
+    valid = n_band >= config.min_shape_points  # [M]
+    shape = np.full((4, nx * ny), config.shape_fill, dtype=np.float64)
+    lam = cells.sym3_eigvalsh_entries(cells.covariance_from_moments(moments[valid]))  # [3, V]
+    shape[:, valid] = cells.shape_features(lam, np.ones(lam.shape[1], bool), config.shape_fill)
 
     flat_layers = np.stack([height_low, height_mean, height_high, height_max])  # [4, M]
     data = np.empty((len(FEATURE_NAMES), nx, ny), dtype=np.float32)
