@@ -50,8 +50,9 @@ UNKNOWN_LAYER = "unknown"
 """The layer (1 = no point in the cell) that gates the relative heights."""
 KMEANS_ITERATIONS = 25
 """Lloyd iterations of the centroid fit."""
-SCORE_CHUNK = 4096
-"""Cells scored per matrix product (a [4096, K] float32 block stays in a core's cache)."""
+SCORE_CHUNK = 1024
+"""Cells scored per matrix product: a [1024, K] float32 block (1 MB at K 256) stays in a core's
+2 MB L2 through the five passes over it (4096 did not: about 2x slower, the same bits)."""
 FIT_CELLS = 40_000
 """Training cells (at most) the centroids are fitted to, drawn evenly from the training maps."""
 

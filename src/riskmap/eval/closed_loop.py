@@ -15,6 +15,7 @@ course's waypoints. Every method runs the same stack; only the costmap differs:
   map cell is lethal when any of the world's 0.25 m cells in it is (``HazardMap.lethal_on``): the
   truth at the 0.5 m cells' centres missed single 0.25 m cells of slope past the limit, which the
   safety driver counts (the demo's course 23: a slope obstacle under a plan priced at most 3.1).
+  Computed once on the maps' world-wide lattice and sliced per map (``OracleWalls``).
 - **Costmap** -> **planner's footprint** -> **MPPI**: the planner scores a trajectory by the cost
   under its reference point, but the vehicle is 1.2 m wide, so it plans on the costmap's maximum
   over a disc of ``plan_footprint_m`` (its half width plus the map cell's quantization) around
@@ -79,6 +80,7 @@ from riskmap.eval.nav_config import (
     Progress,
 )
 from riskmap.eval.nav_results import NavigationResult
+from riskmap.eval.oracle_walls import OracleWalls
 from riskmap.eval.safety import Intervention, SafetyDriver
 from riskmap.grid import GridSpec
 from riskmap.mapping.rolling import RollingMapper
@@ -181,6 +183,8 @@ class _Loop:
         self.mppi = MPPI.on_device(config.mppi, device, seed=self.seed)
         self.params = kernel_params(config.mppi.model, config.sim_dt, np.float64)
         self.needs_truth = costmapper.needs_truth
+        reach = 0.5 * max(config.map.size_m) + config.map.resolution  # [m] past the world
+        self.walls = OracleWalls(world, hazards, config.oracle_lethal_cost, reach)
         self.exposure_map = exposure
         m = config.mppi
         self.min_travel_m = m.model.v_min * m.horizon * m.dt if config.pass_through_goal else 0.0
@@ -314,11 +318,8 @@ class _Loop:
         t1 = time.perf_counter()
         self.stage["mapping"] += t1 - t0
         costmapper = self.costmapper
-        if self.needs_truth:  # the oracle: made for this map's true cost
-            cost, lethal = self.world.truth(features.grid)
-            lethal = lethal | self.hazards.lethal_on(features.grid)  # every lethal 0.25 m cell
-            walls = np.where(lethal, np.float32(c.oracle_lethal_cost), cost)
-            truth = torch.from_numpy(np.asarray(walls, dtype=np.float32)[None])  # [1, nx, ny]
+        if self.needs_truth:  # the oracle: made for this map's true cost, lethal cells walls
+            truth = torch.from_numpy(self.walls.on(features.grid)[None])  # [1, nx, ny]
             costmapper = costmapper.with_truth(truth)
         with torch.inference_mode():
             raw = torch.from_numpy(np.ascontiguousarray(features.data[None], dtype=np.float32))
