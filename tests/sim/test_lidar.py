@@ -1,5 +1,7 @@
 """The simulated lidar: exact returns, vegetation volumes, overhang, determinism, bad input."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -226,3 +228,36 @@ def test_sensor_sits_mount_height_above_the_vehicle(tiny_world: World) -> None:
     scan = lidar.scan(tiny_world, (1.0, 2.0, 10.0, 0.5))
     assert scan.origin[2] == pytest.approx(12.0)
     assert world_grid(tiny_world.config) == tiny_world.grid
+
+
+def test_the_vlp32c_table_sees_the_far_ground_in_more_rings() -> None:
+    """On flat ground from 2 m up, beam b meets the ground 2 / tan(-elevation_b) m out. Between
+    20 and 45 m the uniform 1.29-degree spacing puts 3 rings (20.2, 26.3, 37.4 m), the real
+    VLP-32C table 7 (21.4, 24.5, 28.6, 31.2, 34.3, 38.2, 42.9 m)."""
+    world = flat_world()
+    for config, rings in ((LidarConfig(range_noise_m=0.0), 3), (LidarConfig.vlp32c(), 7)):
+        lidar = Lidar(replace(config, range_noise_m=0.0))
+        scan = lidar.scan(world, (0.0, 0.0, 0.0, 0.0), 0)
+        ground = scan.surface == raycast.TERRAIN
+        r = np.hypot(scan.points[:, 0], scan.points[:, 1])
+        seen = set(np.unique(scan.ring[ground & (r > 20.0) & (r < 45.0)]).tolist())
+        below = -lidar.elevation
+        out = np.where(below > 0, 2.0 / np.tan(np.maximum(below, 1e-9)), np.inf)
+        assert seen == set(np.flatnonzero((out > 20.0) & (out < 45.0)).tolist())
+        assert len(seen) == rings
+    np.testing.assert_allclose(
+        np.degrees(Lidar(LidarConfig.vlp32c()).elevation)[[0, 20, -1]], [-25.0, 0.0, 15.0]
+    )
+
+
+@pytest.mark.parametrize(
+    "table",
+    [
+        (-25.0, 15.0),  # 2 values for 32 beams
+        tuple(np.linspace(-25.0, 15.0, 32)[::-1]),  # falling
+        tuple(np.linspace(-20.0, 15.0, 32)),  # does not start at elevation_deg[0]
+    ],
+)
+def test_a_bad_beam_table_names_the_field(table: tuple) -> None:
+    with pytest.raises(ValueError, match="beam_elevations_deg must be None or 32"):
+        LidarConfig(beam_elevations_deg=table)

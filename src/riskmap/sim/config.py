@@ -7,6 +7,7 @@ generator (``riskmap.sim.world``), the ground truth (``riskmap.sim.truth``) and 
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, fields
 from typing import Any
@@ -272,6 +273,16 @@ WORLD_PRESETS: tuple[str, ...] = ("default", "tiny")
 """Names accepted by ``WorldConfig.from_preset``."""
 
 
+VLP32C_ELEVATIONS_DEG: tuple[float, ...] = (
+    -25.0, -15.639, -11.31, -8.843, -7.254, -6.148, -5.333, -4.667,
+    -4.0, -3.667, -3.333, -3.0, -2.667, -2.333, -2.0, -1.667,
+    -1.333, -1.0, -0.667, -0.333, 0.0, 0.333, 0.667, 1.0,
+    1.333, 1.667, 2.333, 3.333, 4.667, 7.0, 10.333, 15.0,
+)  # fmt: skip
+"""The Velodyne VLP-32C's 32 beam elevations [deg], lowest first (the datasheet's laser table):
+0.33 deg apart from -4 to +1.7 deg, where a sensor 2 m up sees the ground 28-340 m out."""
+
+
 @dataclass(frozen=True)
 class LidarConfig:
     """A spinning multi-beam lidar (defaults: a Velodyne VLP-32C "UltraPuck", the paper's)."""
@@ -279,8 +290,8 @@ class LidarConfig:
     n_beams: int = 32
     """Beams (rings) per column; >= 1."""
     elevation_deg: tuple[float, float] = (-25.0, 15.0)
-    """Lowest and highest beam elevation [deg]; beams are spaced uniformly between them (the real
-    UltraPuck packs them closer near the horizon)."""
+    """Lowest and highest beam elevation [deg]; beams are spaced uniformly between them unless
+    ``beam_elevations_deg`` gives a table (the real UltraPuck packs them near the horizon)."""
     azimuth_steps: int = 1800
     """Columns per revolution (0.2 deg at 1800); >= 1."""
     rate_hz: float = 10.0
@@ -293,6 +304,10 @@ class LidarConfig:
     """Sensor height above the vehicle's z [m]; the sensor is kept level (no roll or pitch)."""
     range_noise_m: float = 0.03
     """Standard deviation of the Gaussian range noise [m] (along the beam); >= 0."""
+    beam_elevations_deg: tuple[float, ...] | None = None
+    """Each beam's elevation [deg], lowest first: None spaces ``n_beams`` uniformly over
+    ``elevation_deg``; a table (``vlp32c()``: the real sensor's) has n_beams strictly rising
+    values from elevation_deg[0] to elevation_deg[1]."""
 
     def __post_init__(self) -> None:
         for name in ("n_beams", "azimuth_steps"):
@@ -326,6 +341,20 @@ class LidarConfig:
             ">= 0 m",
         )
 
+        table = self.beam_elevations_deg
+        if table is not None:
+            t = tuple(table)
+            _check(
+                len(t) == self.n_beams
+                and _finite(*t)
+                and all(a < b for a, b in itertools.pairwise(t))
+                and (t[0], t[-1]) == tuple(self.elevation_deg),
+                "beam_elevations_deg",
+                table,
+                f"None or {self.n_beams} (n_beams) strictly rising elevations [deg] from "
+                f"{self.elevation_deg[0]} to {self.elevation_deg[1]} (elevation_deg)",
+            )
+
     @property
     def n_rays(self) -> int:
         """Rays per scan: n_beams x azimuth_steps."""
@@ -335,6 +364,12 @@ class LidarConfig:
     def ultrapuck(cls) -> LidarConfig:
         """The paper's sensor: 32 beams, -25 to +15 deg, 1800 columns, 10 Hz, 100 m, 2 m up."""
         return cls()
+
+    @classmethod
+    def vlp32c(cls) -> LidarConfig:
+        """The paper's sensor with its real beam table (``VLP32C_ELEVATIONS_DEG``): the same 32
+        beams, packed near the horizon instead of 1.29 deg apart (``ultrapuck``)."""
+        return cls(beam_elevations_deg=VLP32C_ELEVATIONS_DEG)
 
     @classmethod
     def tiny(cls) -> LidarConfig:

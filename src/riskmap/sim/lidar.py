@@ -121,7 +121,9 @@ class Lidar:
             raise ValueError(f"config must be a LidarConfig, got {type(config)}")
         self.config = config
         lo, hi = (math.radians(v) for v in config.elevation_deg)
-        self.elevation = np.linspace(lo, hi, config.n_beams)  # [B] rad
+        table = config.beam_elevations_deg
+        uniform = np.linspace(lo, hi, config.n_beams)
+        self.elevation = uniform if table is None else np.radians(np.array(table, float))  # [B]
         """float64 [B] beam elevations [rad], lowest first."""
         self.azimuth = 2.0 * np.pi * np.arange(config.azimuth_steps) / config.azimuth_steps
         """float64 [C] column azimuths relative to the vehicle's yaw [rad]."""
