@@ -11,6 +11,7 @@ import torch
 
 from riskmap.grid import GridSpec
 from riskmap.mppi import MPPI, MPPIConfig, NoiseConfig
+from riskmap.mppi.cost import default_out_of_map_cost, trajectory_cost
 from riskmap.mppi.guide import (
     ROUTE_STEP_M,
     cheaper_start,
@@ -21,7 +22,8 @@ from riskmap.mppi.guide import (
     smoothed,
     speed_setpoint,
 )
-from riskmap.mppi.model import kernel_params, rollout_kernel
+from riskmap.mppi.model import kernel_params, rollout, rollout_kernel
+from riskmap.mppi.routes import grid_cost_to_go, path_to_source
 
 from .conftest import random_costmap
 
@@ -160,6 +162,60 @@ def test_the_cheaper_start_is_picked_per_problem() -> None:
     assert picked[0].equal(fast[0]) and picked[1].equal(slow[1])  # nearer each goal
 
 
+def _reference_cheaper_start(
+    candidates: list[torch.Tensor],
+    x0: torch.Tensor,
+    goal: torch.Tensor,
+    costmap: torch.Tensor,
+    grid: GridSpec,
+    config: MPPIConfig,
+    out_of_map: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The earlier ``cheaper_start``: each candidate rolled out by the torch ``rollout`` in
+    float64; (picked controls [B, T, 2], costs [n, B])."""
+    kappa, a, b, c, h = config.objective()
+    costs = []
+    for controls in candidates:
+        states = rollout(x0.double(), controls.double(), config.dt, config.model)
+        cost = trajectory_cost(
+            states[:, None], goal[:, :2], costmap, grid, kappa, out_of_map, (a, b, c), h, goal[:, 2]
+        )
+        costs.append(cost[:, 0])
+    stacked = torch.stack(costs)  # [n, B]
+    pick = stacked.argmin(dim=0)
+    return torch.stack(candidates)[pick, torch.arange(x0.shape[0])], stacked
+
+
+def test_the_cheaper_start_is_the_torch_rollouts_pick(grid) -> None:
+    """Eight problems, three random candidates each, on a random costmap: the kernel-rollout
+    pick is the torch-rollout pick, and the costs differ by float rounding only."""
+    config = MPPIConfig.irl().with_(horizon=30, length_weight=0.2)
+    gen = torch.Generator().manual_seed(4)
+    B = 8
+    x0 = torch.zeros(B, 5, dtype=torch.float64)
+    x0[:, 2] = torch.rand(B, generator=gen, dtype=torch.float64) * 6.0
+    x0[:, 3] = 2.0 + 3.0 * torch.rand(B, generator=gen, dtype=torch.float64)
+    goal = torch.cat([10.0 * torch.randn(B, 2, generator=gen), torch.zeros(B, 1)], 1).double()
+    costmap = torch.from_numpy(random_costmap(grid, B, seed=5))
+    candidates = [
+        torch.stack(
+            [
+                1.0 + 6.0 * torch.rand(B, 30, generator=gen, dtype=torch.float64),
+                0.6 * torch.randn(B, 30, generator=gen, dtype=torch.float64),
+            ],
+            dim=-1,
+        )
+        for _ in range(3)
+    ]
+    out_of_map = default_out_of_map_cost(costmap)
+    picked = cheaper_start(candidates, x0, goal, costmap, grid, config, out_of_map)
+    expected, costs = _reference_cheaper_start(
+        candidates, x0, goal, costmap, grid, config, out_of_map
+    )
+    assert torch.equal(picked, expected)
+    assert len(set(costs.argmin(dim=0).tolist())) > 1  # the pick is not always one candidate
+
+
 def _no_noise(config: MPPIConfig) -> MPPIConfig:
     return config.with_(noise=NoiseConfig(sigma=(0.0, 0.0)))
 
@@ -238,3 +294,32 @@ def test_a_constant_added_to_the_costmap_changes_no_guided_plan(grid) -> None:
     a = MPPI(config).solve(x0, goal, costmap, grid, seed=2)
     b = MPPI(config).solve(x0, goal, costmap + 3.0, grid, seed=2)
     np.testing.assert_allclose(a.controls, b.controls, rtol=0, atol=1e-9)
+
+
+def _scipy_route(
+    per_metre: np.ndarray, resolution: float, source: int, target: int
+) -> tuple[float, np.ndarray]:
+    """The earlier route search: scipy's whole cost-to-go field, then the path."""
+    distance, predecessors = grid_cost_to_go(per_metre, resolution, source)
+    return float(distance[target]), path_to_source(predecessors, target)
+
+
+@pytest.mark.parametrize("flat", [False, True])
+def test_a_guided_solve_is_the_reference_implementations(grid, monkeypatch, flat: bool) -> None:
+    """The guided irl solve (K 256) with the compiled route search and kernel rollouts gives
+    bitwise the plan of the earlier scipy search and torch rollouts, on a random and on a flat
+    costmap (exact ties in the route search)."""
+    config = MPPIConfig.irl().with_(num_samples=256)
+    x0 = np.array([[0.0, 0.0, 0.3, 4.0, 0.0], [-5.0, 3.0, 2.0, 3.0, 0.1]])
+    goal = np.array([[15.0, 9.0], [-16.0, -12.0]])
+    costmap = np.zeros((2, *grid.shape)) if flat else random_costmap(grid, 2, seed=8)
+    fast = MPPI(config).solve(x0, goal, costmap, grid, seed=2)
+    monkeypatch.setattr("riskmap.mppi.guide.grid_route", _scipy_route)
+
+    def reference(*args: object) -> torch.Tensor:
+        return _reference_cheaper_start(*args)[0]  # type: ignore[arg-type]
+
+    monkeypatch.setattr("riskmap.mppi.solver.cheaper_start", reference)
+    slow = MPPI(config).solve(x0, goal, costmap, grid, seed=2)
+    np.testing.assert_array_equal(fast.controls, slow.controls)
+    np.testing.assert_array_equal(fast.costs, slow.costs)

@@ -6,8 +6,15 @@ import math
 
 import numpy as np
 import pytest
+from scipy.ndimage import gaussian_filter
 
-from riskmap.mppi.routes import dijkstra_from, grid_cost_to_go, grid_edges, path_to_source
+from riskmap.mppi.routes import (
+    dijkstra_from,
+    grid_cost_to_go,
+    grid_edges,
+    grid_route,
+    path_to_source,
+)
 
 PRICES = np.array([[1.0, 3.0], [5.0, 7.0]])
 """A 2 x 2 price field [cost/m]; nodes 0 = (0, 0), 1 = (0, 1), 2 = (1, 0), 3 = (1, 1)."""
@@ -49,3 +56,43 @@ def test_a_path_stops_before_the_stop_node() -> None:
     predecessors = np.array([-9999, 0, 1, 2])
     assert path_to_source(predecessors, 3).tolist() == [3, 2, 1, 0]
     assert path_to_source(predecessors, 3, stop=1).tolist() == [3, 2]
+
+
+def test_the_compiled_route_on_the_hand_worked_grid() -> None:
+    price, nodes = grid_route(PRICES, 2.0, source=0, target=3)
+    assert price == pytest.approx(8.0 * math.sqrt(2.0), rel=1e-12) and nodes.tolist() == [3, 0]
+    price, nodes = grid_route(PRICES, 2.0, source=0, target=0)
+    assert price == 0.0 and nodes.tolist() == [0]
+
+
+def _price_fields(kind: str, rng: np.random.Generator) -> np.ndarray:
+    """A [40, 30] price field [cost/m]: smooth, noisy, flat (exact ties everywhere) or a
+    smooth field capped on a plateau."""
+    smooth = gaussian_filter(rng.normal(size=(40, 30)), 4.0)
+    smooth = 10.0 * (smooth - smooth.min())
+    fields = {
+        "smooth": 1.0 + smooth,
+        "uniform": rng.uniform(0.0, 5.0, size=(40, 30)),
+        "flat": np.full((40, 30), 2.5),
+        "plateau": 1.0 + np.minimum(smooth, 3.0),
+    }
+    return fields[kind]
+
+
+@pytest.mark.parametrize("kind", ["smooth", "uniform", "flat", "plateau"])
+def test_the_compiled_route_is_scipys(kind: str) -> None:
+    """``grid_route`` (stops at its target) against scipy's full search (``grid_cost_to_go``):
+    the same price bitwise and the same nodes, on 12 seeded source/target pairs per field."""
+    rng = np.random.default_rng(7)
+    for _ in range(12):
+        prices = _price_fields(kind, rng)
+        source, target = (int(n) for n in rng.integers(0, prices.size, size=2))
+        distance, predecessors = grid_cost_to_go(prices, 0.5, source)
+        price, nodes = grid_route(prices, 0.5, source, target)
+        assert price == distance[target]
+        assert nodes.tolist() == path_to_source(predecessors, target).tolist()
+
+
+def test_the_compiled_route_refuses_a_node_off_the_grid() -> None:
+    with pytest.raises(ValueError, match="node ids in"):
+        grid_route(PRICES, 2.0, source=0, target=4)

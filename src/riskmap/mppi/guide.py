@@ -40,8 +40,8 @@ from scipy import ndimage
 from riskmap.grid import GridSpec
 from riskmap.mppi.config import MPPIConfig
 from riskmap.mppi.cost import trajectory_cost
-from riskmap.mppi.model import kernel_params, rollout, rollout_kernel
-from riskmap.mppi.routes import grid_cost_to_go, path_to_source
+from riskmap.mppi.model import kernel_params, rollout_kernel
+from riskmap.mppi.routes import grid_route
 
 ROUTE_STEP_M = 0.5
 """Spacing of the resampled route [m]."""
@@ -92,12 +92,11 @@ def cheapest_route(
         return np.stack([start, goal]), math.inf
     goal_ij = np.clip(ij[1], 0, np.array(grid.shape) - 1)
     source = int(goal_ij[0]) * ny + int(goal_ij[1])
-    distance, predecessors = grid_cost_to_go(per_metre, grid.resolution, source)
     first = int(ij[0, 0]) * ny + int(ij[0, 1])
-    nodes = path_to_source(predecessors, first)
+    price, nodes = grid_route(per_metre, grid.resolution, source, first)
     cells = np.column_stack(np.unravel_index(nodes, (nx, ny)))  # [M, 2]
     route = np.concatenate([start[None], grid.cell_to_world(cells)[1:-1], goal[None]])
-    return route, float(distance[first])
+    return route, price
 
 
 def smoothed(route: np.ndarray) -> np.ndarray:
@@ -211,24 +210,27 @@ def cheaper_start(
 ) -> torch.Tensor:
     """Per problem, the candidate controls (each [B, T, 2]) whose rollout from x0 [B, 5] costs
     least under the solve's objective (eq. 4 with ``MPPIConfig.objective``; goal [B, 3],
-    costmap [B, nx, ny], out_of_map [B]), in float64; ties go to the earlier candidate."""
+    costmap [B, nx, ny], out_of_map [B]), in float64; ties go to the earlier candidate. The
+    rollouts run on the CPU kernel (``rollout_kernel``, float64: the torch ``rollout`` to float
+    rounding, without its 2 T small tensor steps per candidate)."""
     kappa, a, b, c, h = config.objective()
-    x = x0.double()
-    costs = []
-    for controls in candidates:
-        states = rollout(x, controls.double(), config.dt, config.model)  # [B, T, 5]
-        cost = trajectory_cost(
-            states[:, None],
-            goal[:, :2].double(),
-            costmap.double(),
-            grid,
-            kappa,
-            out_of_map.double(),
-            (a, b, c),
-            h,
-            goal[:, 2].double(),
-        )  # [B, 1]
-        costs.append(cost[:, 0])
-    pick = torch.stack(costs).argmin(dim=0)  # [B]
+    B, n = x0.shape[0], len(candidates)
     stacked = torch.stack([u.to(candidates[0]) for u in candidates])  # [n, B, T, 2]
-    return stacked[pick, torch.arange(x0.shape[0])]
+    controls = stacked.transpose(0, 1).double().cpu().numpy()  # [B, n, T, 2]
+    x = np.repeat(x0.double().cpu().numpy(), n, axis=0)  # [B n, 5]
+    states = np.empty((B * n, controls.shape[2], 5))  # [B n, T, 5]
+    params = kernel_params(config.model, config.dt, np.float64)
+    rollout_kernel(x, np.ascontiguousarray(controls.reshape(B * n, -1, 2)), params, states)
+    cost = trajectory_cost(
+        torch.from_numpy(states.reshape(B, n, -1, 5)).to(x0.device),
+        goal[:, :2].double(),
+        costmap.double(),
+        grid,
+        kappa,
+        out_of_map.double(),
+        (a, b, c),
+        h,
+        goal[:, 2].double(),
+    )  # [B, n]
+    pick = cost.argmin(dim=1)  # [B] the first of equal costs
+    return stacked[pick, torch.arange(B)]
