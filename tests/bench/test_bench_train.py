@@ -23,8 +23,18 @@ def test_bench_train_writes_every_entry_and_target(tmp_path: Path) -> None:
     assert ratio["got"] == vi / ours and ratio["met"] == (vi / ours >= 10)
     profile = report["profile"]
     stages = profile["stages_ms_per_sample"]
-    assert set(stages) == {"mppi", "visitation", "forward", "backward", "optimizer", "other"}
+    assert set(stages) == {
+        "mppi",
+        "visitation",
+        "novelty",
+        "forward",
+        "backward",
+        "optimizer",
+        "other",
+    }
     assert all(stages[k]["cpu"] > 0 for k in ("mppi", "visitation", "forward", "backward"))
+    assert profile["route_guide"] and results["train_step_resnet"]["route_guide"]
+    assert profile["novelty_cold_ms_per_sample"]["cpu"] > 0
     assert profile["kind"] == "resnet_sigmoid" and profile["batch"] == 12
     rows = report["growth"]["over_samples"]
     assert [r["samples"] for r in rows] == [12, 24, 48]

@@ -11,6 +11,7 @@ from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.inference import InferenceEnsemble
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.costmaps.novelty import (
+    NoveltyCache,
     NoveltyPrior,
     kmeans,
     member_slopes,
@@ -214,3 +215,33 @@ def test_the_trainer_fits_once_and_a_resume_keeps_the_fit(tmp_path) -> None:
 
     resumed.net.fit_novelty = no_refit  # type: ignore[method-assign]
     resumed.train_epoch(samples)  # type: ignore[arg-type]
+
+
+def test_the_cache_scores_each_map_once_and_afresh_after_a_refit() -> None:
+    net = _linear_with_novelty(scale=0.5)
+    cache = NoveltyCache()
+    x = torch.tensor([3.0, 0.0, -1.0, 1.0]).reshape(1, 1, 2, 2)
+    y = torch.tensor([0.0, 2.0, -4.0, 1.0]).reshape(1, 1, 2, 2)
+    first = cache.scores(net, torch.cat([x, y]))  # [2, 2, 2]
+    assert first is not None and len(cache) == 2
+    torch.testing.assert_close(first[0], torch.tensor([[2.0, 1.0], [0.0, 0.0]]), rtol=0, atol=0)
+    torch.testing.assert_close(first[1], net.novelty.score(y)[0], rtol=0, atol=0)
+    again = cache.scores(net, torch.cat([y, x.clone()]))  # the same maps, hits
+    assert again is not None and len(cache) == 2 and torch.equal(again, first.flip(0))
+    net.novelty.radius.fill_(0.5)  # a changed prior (a refit, a loaded checkpoint) misses
+    after = cache.scores(net, x)
+    assert after is not None and len(cache) == 1
+    torch.testing.assert_close(after[0], torch.tensor([[1.5, 0.5], [0.0, 0.0]]))
+
+
+def test_a_full_cache_scores_without_storing() -> None:
+    net = _linear_with_novelty(scale=0.5)
+    cache = NoveltyCache(max_maps=1)
+    x = torch.tensor([3.0, 0.0, -1.0, 1.0]).reshape(1, 1, 2, 2)
+    scores = cache.scores(net, torch.cat([x, x + 1.0]))
+    assert scores is not None and len(cache) == 1
+    torch.testing.assert_close(scores[1], net.novelty.score(x + 1.0)[0], rtol=0, atol=0)
+    off = build_costmap_net(CostmapNetConfig(kind="linear", members=2, novelty_scale=0.0), 1)
+    assert cache.scores(off, x) is None
+    with pytest.raises(ValueError, match="max_maps"):
+        NoveltyCache(max_maps=-1)

@@ -113,3 +113,20 @@ def test_value_iteration_baseline_trains_the_same_networks() -> None:
 def test_unknown_algo_is_refused() -> None:
     with pytest.raises(ValueError, match="algo must be 'mppi' or 'vi'"):
         TrainConfig(algo="a-star")
+
+
+def test_cached_novelty_scores_train_the_same_networks() -> None:
+    """Two epochs with the novelty cache (the second epoch's scores all hits) and without it
+    (``max_maps=0``: every map scored afresh) give bitwise the same networks."""
+    from riskmap.costmaps.novelty import NoveltyCache
+
+    data = _dataset()
+    cached, fresh = Trainer(_config(), NAMES), Trainer(_config(), NAMES)
+    fresh.novelty_cache = NoveltyCache(max_maps=0)
+    assert cached.net.novelty is not None  # the default model has the novelty prior
+    for _ in range(2):
+        cached.train_epoch(data)
+        fresh.train_epoch(data)
+    assert len(cached.novelty_cache) == len(data) and len(fresh.novelty_cache) == 0
+    for name, value in cached.net.state_dict().items():
+        assert torch.equal(value, fresh.net.state_dict()[name]), name

@@ -16,7 +16,8 @@ step, 2 threads:
 - ``profile``: the issue-18 model (resnet_sigmoid, E 16, batch 12) step by stage, ms per sample
   of wall and process CPU time: the MPPI solve, the two state visitations, the members' forward,
   the backward, the optimizer step and the rest (the real ``Trainer.train_step``, its callees
-  timed in place);
+  timed in place), with the novelty prior fitted to the samples as training fits it and the
+  irl preset's route guide on (``route_guide``);
 - ``growth``: one ``Trainer.train_epoch`` over N = 12, 24, 48 samples (``GROWTH_SAMPLES``),
   ms per epoch and per sample (linear: the per-sample time stays flat); ``--skip-growth`` skips
   it.
@@ -50,8 +51,10 @@ TARGET_PROFILE_MS_PER_SAMPLE = 12.0
 """Issue 18's target [ms per sample] for resnet_sigmoid, E 16 (the ``profile`` entry)."""
 GROWTH_SAMPLES = (12, 24, 48)
 """Training-set sizes of the growth sweep (one epoch each)."""
-STAGES = ("mppi", "visitation", "forward", "backward", "optimizer")
-"""The stages of a training step the profile times (the rest is ``other``)."""
+STAGES = ("mppi", "visitation", "novelty", "forward", "backward", "optimizer")
+"""The stages of a training step the profile times (the rest is ``other``); ``novelty`` is the
+novelty cache's lookup (``NoveltyCache``: warm after the warm-up step, as in every epoch after
+the first; ``novelty_cold_ms_per_sample`` is a map's first scoring)."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -175,6 +178,7 @@ def _bench_train_step(
 
     config = TrainConfig(model=CostmapNetConfig(kind=kind), algo=algo)  # type: ignore[arg-type]
     trainer = Trainer(config, [str(i) for i in range(12)])
+    trainer.fit_novelty(samples)
     members = np.arange(len(samples)) % trainer.config.model.members
     counter = {"step": 0}
 
@@ -185,7 +189,13 @@ def _bench_train_step(
     wall, cpu = _time_wall_and_cpu(step, repeats, warmup=1)
     entry = _summary(wall, len(samples), cpu)
     entry.update(
-        {"kind": kind, "algo": algo, "batch": len(samples), "members": config.model.members}
+        {
+            "kind": kind,
+            "algo": algo,
+            "batch": len(samples),
+            "members": config.model.members,
+            "route_guide": config.mppi.route_guide,
+        }
     )
     return entry
 
@@ -198,7 +208,9 @@ def _profile(kind: Kind, samples: list[DrivingItem], repeats: int) -> dict[str, 
     from riskmap.irl.trainer import TrainConfig, Trainer
 
     trainer = Trainer(TrainConfig(model=CostmapNetConfig(kind=kind)), [str(i) for i in range(12)])
+    trainer.fit_novelty(samples)
     members = np.arange(len(samples)) % trainer.config.model.members
+    cold = _novelty_cold_ms(trainer, samples[0])
     spent: dict[str, list[float]] = {name: [0.0, 0.0] for name in STAGES}
     step_seed = iter(range(1, 10_000))
     with _timed_stages(trainer, spent):
@@ -222,9 +234,24 @@ def _profile(kind: Kind, samples: list[DrivingItem], repeats: int) -> dict[str, 
             "members": trainer.config.model.members,
             "cpu_median_ms_per_problem": entry["cpu_median_ms"] / len(samples),
             "stages_ms_per_sample": stages,
+            "route_guide": trainer.solver.config.route_guide,
+            "novelty_cold_ms_per_sample": cold,
         }
     )
     return entry
+
+
+def _novelty_cold_ms(trainer: Any, sample: DrivingItem) -> dict[str, float]:
+    """Median wall and CPU ms of scoring one map's novelty (a first epoch's cost per sample,
+    which the cache saves in every later epoch); 0 without a novelty prior."""
+    import torch
+
+    novelty = trainer.net.novelty
+    if novelty is None:
+        return {"wall": 0.0, "cpu": 0.0}
+    features = torch.as_tensor(sample.features)[None]
+    wall, cpu = _time_wall_and_cpu(lambda: novelty.score(features), 5, warmup=1)
+    return {"wall": sorted(wall)[2], "cpu": sorted(cpu)[2]}
 
 
 @contextmanager
@@ -251,18 +278,21 @@ def _timed_stages(trainer: Any, spent: dict[str, list[float]]) -> Iterator[None]
         trainer.solver.solve,
         trainer.net.member,
         trainer.optimizer.step,
+        trainer.novelty_cache.scores,
     )
     trainer_module.state_visitation = timed("visitation", saved[0])
     torch.Tensor.backward = timed("backward", saved[1])  # type: ignore[method-assign]
     trainer.solver.solve = timed("mppi", saved[2])
     trainer.net.member = timed("forward", saved[3])
     trainer.optimizer.step = timed("optimizer", saved[4])
+    trainer.novelty_cache.scores = timed("novelty", saved[5])
     try:
         yield
     finally:
         trainer_module.state_visitation = saved[0]
         torch.Tensor.backward = saved[1]  # type: ignore[method-assign]
         del trainer.solver.solve, trainer.net.member, trainer.optimizer.step
+        del trainer.novelty_cache.scores
 
 
 def _growth(repeats: int) -> dict[str, Any]:

@@ -247,8 +247,11 @@ class _Ensemble(nn.Module):
             out = out + self.prior_scale * prior
         return self._with_novelty(torch.sigmoid(out) if self.sigmoid else out, features)
 
-    def member(self, features: torch.Tensor, e: int) -> torch.Tensor:
-        """features [B, C, nx, ny] -> member e's unanchored costmap [B, nx, ny] (training)."""
+    def member(
+        self, features: torch.Tensor, e: int, novelty: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """features [B, C, nx, ny] -> member e's unanchored costmap [B, nx, ny] (training);
+        novelty: their novelty scores [B, nx, ny] if known (``NoveltyCache``), else scored."""
         out = self.member_logits(features, e)
         if self.prior is not None:
             with torch.no_grad():
@@ -258,7 +261,8 @@ class _Ensemble(nn.Module):
         if self.novelty is None:
             return out
         with torch.no_grad():
-            offset = self.novelty_scale * self.novelty.slopes[e] * self.novelty.score(features)
+            score = self.novelty.score(features) if novelty is None else novelty
+            offset = self.novelty_scale * self.novelty.slopes[e] * score
         return out + offset.to(out.dtype)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:

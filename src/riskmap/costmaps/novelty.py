@@ -31,6 +31,7 @@ of the slopes: a novelty premium at nu > 0, a discount at nu < 0.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
@@ -288,3 +289,56 @@ def fit_once(net: Any, samples: Any, feature_names: Sequence[str], seed: int) ->
 def _features_of(sample: Any) -> np.ndarray:
     """A sample's standardized features [C, nx, ny] (a ``DrivingItem`` or a dict with them)."""
     return np.asarray(sample["features"] if isinstance(sample, Mapping) else sample.features)
+
+
+NOVELTY_CACHE_MAPS = 2048
+"""Most maps a ``NoveltyCache`` holds (100 kB each at 160 x 160 in float32); beyond, it scores."""
+
+
+class NoveltyCache:
+    """Novelty scores n(x) of maps seen before: a training map's score is the same in every
+    epoch (the prior is fitted once, before the first), and scoring it is most of a member's
+    forward (a [nx ny, K] distance block per map). Keyed by a digest of the map's features and
+    of the prior's buffers, so a changed map, a refit or a loaded checkpoint scores afresh; a
+    hit returns the tensor the same ``NoveltyPrior.score`` call gave (bitwise)."""
+
+    def __init__(self, max_maps: int = NOVELTY_CACHE_MAPS) -> None:
+        if isinstance(max_maps, bool) or not (isinstance(max_maps, int) and max_maps >= 0):
+            raise ValueError(f"max_maps must be an integer >= 0, got {max_maps!r}")
+        self.max_maps = max_maps
+        self._scores: dict[bytes, torch.Tensor] = {}
+        self._prior = b""
+
+    def __len__(self) -> int:
+        return len(self._scores)
+
+    def scores(self, net: Any, features: torch.Tensor) -> torch.Tensor | None:
+        """n(x) [B, nx, ny] of features [B, C, nx, ny] under ``net``'s novelty prior, each map
+        scored alone (``score(features[b : b + 1])``, as ``member`` does); None without one."""
+        novelty = getattr(net, "novelty", None)
+        if novelty is None:
+            return None
+        prior = _digest(*novelty.buffers())
+        if prior != self._prior:
+            self._scores.clear()
+            self._prior = prior
+        out = []
+        for b in range(features.shape[0]):
+            one = features[b : b + 1]
+            key = _digest(one)
+            score = self._scores.get(key)
+            if score is None:
+                score = novelty.score(one)  # [1, nx, ny]
+                if len(self._scores) < self.max_maps:
+                    self._scores[key] = score
+            out.append(score)
+        return torch.cat(out)
+
+
+def _digest(*tensors: torch.Tensor) -> bytes:
+    """A 16-byte BLAKE2b digest of tensors' dtypes, shapes and values."""
+    h = hashlib.blake2b(digest_size=16)
+    for t in tensors:
+        h.update(f"{t.dtype}{tuple(t.shape)}".encode())
+        h.update(t.detach().cpu().contiguous().numpy().tobytes())
+    return h.digest()

@@ -37,7 +37,7 @@ import torch
 from riskmap.costmaps.checkpoint import CHECKPOINT_FORMAT
 from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
-from riskmap.costmaps.novelty import fit_once
+from riskmap.costmaps.novelty import NoveltyCache, fit_once
 from riskmap.data.item import DrivingItem, as_item
 from riskmap.grid import GridSpec
 from riskmap.irl import distributed
@@ -148,6 +148,8 @@ class Trainer:
         self.solver = MPPI.on_device(config.mppi, self.device, seed=config.seed)
         self.parallel = parallel
         self.loader_workers = 0
+        self.novelty_cache = NoveltyCache()
+        """The training maps' novelty scores, computed once each (``NoveltyCache``)."""
         """DataLoader worker processes that load the training samples (0: this process)."""
         self._ddp = None if parallel is None else distributed.wrap(self.net, self.device)
         self._replay = parallel is not None and distributed.needs_replay(self.net)
@@ -250,8 +252,12 @@ class Trainer:
         items = [as_item(s) for s in batch]
         features = torch.stack([torch.as_tensor(s.features) for s in items])  # [B, C, nx, ny]
         features = features.to(self.device)
+        scores = self.novelty_cache.scores(self.net, features)  # [B, nx, ny] or None
         costmaps = torch.cat(
-            [self.net.member(features[b : b + 1], int(e)) for b, e in enumerate(members)]
+            [
+                self.net.member(features[b : b + 1], int(e), None if scores is None else scores[b])
+                for b, e in enumerate(members)
+            ]
         )  # [B, nx, ny]
         d_expert, d_learner, ess = self._visitations(items, costmaps, mppi_seed, 0)
         gradient = maxent_costmap_gradient(d_expert, d_learner) / len(batch)
