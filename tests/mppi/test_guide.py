@@ -323,3 +323,46 @@ def test_a_guided_solve_is_the_reference_implementations(grid, monkeypatch, flat
     slow = MPPI(config).solve(x0, goal, costmap, grid, seed=2)
     np.testing.assert_array_equal(fast.controls, slow.controls)
     np.testing.assert_array_equal(fast.costs, slow.costs)
+
+
+def _reference_pursuit(x0: np.ndarray, route: np.ndarray, config: MPPIConfig) -> np.ndarray:
+    """The earlier Python loop of ``pursuit_controls`` (one ``rollout_kernel`` call a step)."""
+    from riskmap.mppi.guide import LOOKAHEAD_M, LOOKAHEAD_TIME_S
+
+    model, T = config.model, config.horizon
+    length = float(np.linalg.norm(np.diff(route, axis=0), axis=1).sum())
+    v_cmd = speed_setpoint(length, float(x0[3]), config)
+    end = route[-1] - route[-2]
+    heading = end / max(float(np.linalg.norm(end)), 1e-9)
+    reach = max(LOOKAHEAD_M, LOOKAHEAD_TIME_S * model.v_max)
+    steps = np.arange(1, int(reach / ROUTE_STEP_M) + 2)[:, None]
+    path = np.concatenate([route, route[-1] + heading * ROUTE_STEP_M * steps])
+    params = kernel_params(model, config.dt, np.float64)
+    state, control, out = np.array(x0, np.float64)[None], np.empty((1, 1, 2)), np.empty((1, 1, 5))
+    controls, nearest = np.empty((T, 2)), 0
+    for t in range(T):
+        ahead = round(max(LOOKAHEAD_M, LOOKAHEAD_TIME_S * state[0, 3]) / ROUTE_STEP_M)
+        window = path[nearest : nearest + 4 * ahead]
+        nearest += int(np.argmin(np.linalg.norm(window - state[0, :2], axis=1)))
+        dx, dy = path[min(nearest + ahead, len(path) - 1)] - state[0, :2]
+        alpha = math.atan2(dy, dx) - state[0, 2]
+        steer = math.atan2(2.0 * model.wheelbase * math.sin(alpha), max(math.hypot(dx, dy), 1e-6))
+        controls[t] = (v_cmd, min(max(steer, -model.steer_limit), model.steer_limit))
+        control[0, 0] = controls[t]
+        rollout_kernel(state, control, params, out)
+        state = out[0].copy()
+    return controls
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_the_compiled_pursuit_is_the_python_loop(seed: int) -> None:
+    """Along a random smoothed zigzag from a random state: the compiled loop's controls are the
+    earlier Python loop's to float rounding."""
+    config = MPPIConfig.irl()
+    rng = np.random.default_rng(seed)
+    corners = np.cumsum(rng.uniform([2.0, -6.0], [9.0, 6.0], size=(6, 2)), axis=0)
+    route = smoothed(np.concatenate([[[0.0, 0.0]], corners]))
+    x0 = np.array([0.0, 0.0, rng.uniform(-1.0, 1.0), rng.uniform(1.0, 7.0), rng.uniform(-0.3, 0.3)])
+    expected = _reference_pursuit(x0, route, config)
+    np.testing.assert_allclose(pursuit_controls(x0, route, config), expected, rtol=0, atol=1e-12)
+    assert np.abs(expected[:, 1]).max() > 0.05  # it steers

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import torch
 from scipy import ndimage
@@ -40,7 +41,7 @@ from scipy import ndimage
 from riskmap.grid import GridSpec
 from riskmap.mppi.config import MPPIConfig
 from riskmap.mppi.cost import trajectory_cost
-from riskmap.mppi.model import kernel_params, rollout_kernel
+from riskmap.mppi.model import P_DMAX, P_VMAX, P_VMIN, kernel_params, rk2_step, rollout_kernel
 from riskmap.mppi.routes import grid_route
 
 ROUTE_STEP_M = 0.5
@@ -137,23 +138,44 @@ def pursuit_controls(x0: np.ndarray, route: np.ndarray, config: MPPIConfig) -> n
     steps = np.arange(1, int(reach / ROUTE_STEP_M) + 2)[:, None]  # [n, 1]
     path = np.concatenate([route, route[-1] + heading * ROUTE_STEP_M * steps])  # [N, 2]
     params = kernel_params(model, config.dt, np.float64)
-    state = np.array(x0, np.float64)[None]  # [1, 5]
-    control = np.empty((1, 1, 2))
-    out = np.empty((1, 1, 5))
+    lookahead = np.array([LOOKAHEAD_M, LOOKAHEAD_TIME_S, ROUTE_STEP_M, model.wheelbase])
     controls = np.empty((T, 2))
-    nearest = 0
-    for t in range(T):
-        ahead = round(max(LOOKAHEAD_M, LOOKAHEAD_TIME_S * state[0, 3]) / ROUTE_STEP_M)
-        window = path[nearest : nearest + 4 * ahead]
-        nearest += int(np.argmin(np.linalg.norm(window - state[0, :2], axis=1)))
-        dx, dy = path[min(nearest + ahead, len(path) - 1)] - state[0, :2]
-        alpha = math.atan2(dy, dx) - state[0, 2]
-        steer = math.atan2(2.0 * model.wheelbase * math.sin(alpha), max(math.hypot(dx, dy), 1e-6))
-        controls[t] = (v_cmd, min(max(steer, -model.steer_limit), model.steer_limit))
-        control[0, 0] = controls[t]
-        rollout_kernel(state, control, params, out)
-        state = out[0].copy()
+    _pursue(
+        np.ascontiguousarray(path), np.array(x0, np.float64), v_cmd, lookahead, params, controls
+    )
     return controls
+
+
+@numba.njit(cache=True)
+def _pursue(path, x0, v_cmd, lookahead, params, controls):  # pragma: no cover - compiled
+    """``pursuit_controls``' loop into controls [T, 2]: at each step the nearest point of
+    path [N, 2] [m] within 4 lookaheads past the last, the pure-pursuit steer toward the point
+    a lookahead (lookahead [4]: shortest [m], per m/s [s], point spacing [m], wheelbase [m])
+    ahead of it, clipped; then one ``rk2_step`` of the bicycle (params: ``kernel_params``)."""
+    x, y, yaw, v, d = x0[0], x0[1], x0[2], x0[3], x0[4]
+    shortest, per_speed, spacing, wheelbase = lookahead[0], lookahead[1], lookahead[2], lookahead[3]
+    limit = params[P_DMAX]
+    nearest = 0
+    for t in range(controls.shape[0]):
+        ahead = int(np.rint(max(shortest, per_speed * v) / spacing))  # half to even, as round()
+        stop = min(nearest + 4 * ahead, path.shape[0])
+        best, best_norm = nearest, np.inf
+        for i in range(nearest, stop):  # the first nearest, as np.argmin
+            ex, ey = path[i, 0] - x, path[i, 1] - y
+            norm = np.sqrt(ex * ex + ey * ey)
+            if norm < best_norm:
+                best, best_norm = i, norm
+        nearest = best
+        target = min(nearest + ahead, path.shape[0] - 1)
+        dx, dy = path[target, 0] - x, path[target, 1] - y
+        alpha = math.atan2(dy, dx) - yaw
+        steer = math.atan2(2.0 * wheelbase * math.sin(alpha), max(math.hypot(dx, dy), 1e-6))
+        steer = min(max(steer, -limit), limit)
+        controls[t, 0], controls[t, 1] = v_cmd, steer
+        vt = min(max(v_cmd, params[P_VMIN]), params[P_VMAX])  # as rollout_kernel clips
+        x, y, yaw, _, _, v, d = rk2_step(
+            x, y, yaw, np.cos(yaw), np.sin(yaw), v, d, vt, steer, params
+        )
 
 
 def route_starts(
