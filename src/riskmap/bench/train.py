@@ -178,7 +178,6 @@ def _bench_train_step(
 
     config = TrainConfig(model=CostmapNetConfig(kind=kind), algo=algo)  # type: ignore[arg-type]
     trainer = Trainer(config, [str(i) for i in range(12)])
-    trainer.fit_novelty(samples)
     members = np.arange(len(samples)) % trainer.config.model.members
     counter = {"step": 0}
 
