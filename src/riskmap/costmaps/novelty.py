@@ -341,5 +341,5 @@ def _digest(*tensors: torch.Tensor) -> bytes:
     h = hashlib.sha1(usedforsecurity=False)
     for t in tensors:
         h.update(f"{t.dtype}{tuple(t.shape)}".encode())
-        h.update(memoryview(t.detach().cpu().contiguous().numpy()).cast("B"))
+        h.update(t.detach().cpu().contiguous().numpy().data.cast("B"))
     return h.digest()
