@@ -245,3 +245,31 @@ def test_a_full_cache_scores_without_storing() -> None:
     assert cache.scores(off, x) is None
     with pytest.raises(ValueError, match="max_maps"):
         NoveltyCache(max_maps=-1)
+
+
+def _reference_kmeans(cells: np.ndarray, k: int, seed: int) -> np.ndarray:
+    """The earlier Lloyd loop: each centroid the mean of the rows x[nearest == j]."""
+    from riskmap.costmaps.novelty import KMEANS_ITERATIONS
+
+    x = torch.from_numpy(cells)
+    distinct = np.unique(cells, axis=0)
+    rng = np.random.default_rng(seed)
+    centroids = torch.from_numpy(
+        distinct[rng.choice(len(distinct), min(k, len(distinct)), replace=False)]
+    )
+    for _ in range(KMEANS_ITERATIONS):
+        nearest = torch.cdist(x, centroids).argmin(1)
+        for j in range(len(centroids)):
+            own = x[nearest == j]
+            if len(own):
+                centroids[j] = own.mean(0)
+    return centroids.numpy()
+
+
+@pytest.mark.parametrize("k", [3, 40])
+def test_kmeans_is_the_masked_loop_bitwise(k: int) -> None:
+    """Grouping the cells by one stable sort gives the masked loop's centroids bit for bit (40
+    centroids on 4 clusters of 300 cells)."""
+    rng = np.random.default_rng(5)
+    cells = np.concatenate([rng.normal(size=(300, 4)) + 4.0 * i for i in range(4)])
+    np.testing.assert_array_equal(kmeans(cells, k, seed=2), _reference_kmeans(cells, k, seed=2))

@@ -105,10 +105,13 @@ def kmeans(cells: np.ndarray, k: int, seed: int) -> np.ndarray:
     centroids = torch.from_numpy(start)  # [k, D]
     for _ in range(KMEANS_ITERATIONS):
         nearest = torch.cdist(x, centroids).argmin(1)  # [n]
-        for j in range(len(centroids)):
-            own = x[nearest == j]
-            if len(own):
-                centroids[j] = own.mean(0)
+        order = torch.argsort(nearest, stable=True)  # each cluster's cells in their own order
+        ends = torch.bincount(nearest, minlength=len(centroids)).cumsum(0).tolist()  # [k]
+        first = 0
+        for j, end in enumerate(ends):
+            if end > first:  # the rows x[nearest == j], in that order: the same mean, bitwise
+                centroids[j] = x[order[first:end]].mean(0)
+            first = end
     return centroids.numpy()
 
 
