@@ -19,7 +19,7 @@ class TinyWorld:
     test: Path
     """Test split beside it."""
     run: Path
-    """A linear ensemble (E = 2) trained one epoch on ``train``."""
+    """A linear ensemble (E = 2) trained one epoch on ``train`` (MPPI K 256, 3 iterations)."""
 
 
 @pytest.fixture(scope="session")
@@ -29,5 +29,6 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> TinyWorld:
     assert main(["simulate", "--preset", "tiny", "--out", str(train)]) == 0
     assert main(["simulate", "--preset", "tiny", "--split", "test", "--out", str(test)]) == 0
     train_args = ["--model", "linear", "--ensemble", "2", "--epochs", "1", "--batch-size", "12"]
+    train_args += ["--mppi.num_samples", "256", "--mppi.iterations", "3"]  # a cheap inner solve
     assert main(["train", "--data", str(train), *train_args, "--out", str(run)]) == 0
     return TinyWorld(train=train, test=test, run=run)

@@ -26,6 +26,8 @@ from .test_eval_commands import FAST, _error, run
 
 SMALL = MPPIConfig.irl().with_(num_samples=256, iterations=3)
 """A cheap solve for tests; the horizon comes from the dataset."""
+TRAIN_FAST = ["--mppi.num_samples", "256", "--mppi.iterations", "3"]
+"""``riskmap train``'s inner solve as cheap (what a test of the run's plumbing needs)."""
 
 
 def test_the_zero_costmap_is_all_zeros_and_its_mhd_is_an_mppi_solve_on_zeros(
@@ -184,6 +186,7 @@ def test_simulate_train_with_a_validation_split_and_evaluate_saving_costmaps(
     simulate = ["simulate", "--preset", "tiny", "--split", "test", "--seed", "1"]
     assert main([*simulate, "--driving-s", "6", "--out", str(val)]) == 0
     train = ["train", "--data", str(tiny.train), "--model", "linear", "--ensemble", "2"]
+    train += TRAIN_FAST
     assert main([*train, "--epochs", "1", "--val-data", str(val), "--out", str(run_dir)]) == 0
     (entry,) = [json.loads(line) for line in (run_dir / "log.jsonl").read_text().splitlines()]
     assert entry["validation_on"].startswith(f"{val} (") and "held out" in entry["validation_on"]
