@@ -11,6 +11,7 @@ from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.inference import InferenceEnsemble
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.costmaps.novelty import (
+    NoveltyCache,
     NoveltyPrior,
     distinct_rows,
     kmeans,
@@ -284,3 +285,61 @@ def test_the_score_of_repeated_cells_is_each_cells_own_bit_for_bit() -> None:
     expected = prior._score_rows(derived).reshape(2, 70, 90)
     assert len(distinct_rows(derived)[0]) < len(derived) // 2
     assert torch.equal(prior.score(features), expected)
+
+
+def test_the_cache_scores_each_map_once_and_afresh_after_a_refit() -> None:
+    net = _linear_with_novelty(scale=0.5)
+    cache = NoveltyCache()
+    x = torch.tensor([3.0, 0.0, -1.0, 1.0]).reshape(1, 1, 2, 2)
+    y = torch.tensor([0.0, 2.0, -4.0, 1.0]).reshape(1, 1, 2, 2)
+    first = cache.scores(net, torch.cat([x, y]))  # [2, 2, 2]
+    assert first is not None and len(cache) == 2
+    torch.testing.assert_close(first[0], torch.tensor([[2.0, 1.0], [0.0, 0.0]]), rtol=0, atol=0)
+    torch.testing.assert_close(first[1], net.novelty.score(y)[0], rtol=0, atol=0)
+    again = cache.scores(net, torch.cat([y, x.clone()]))  # the same maps, hits
+    assert again is not None and len(cache) == 2 and torch.equal(again, first.flip(0))
+    net.novelty.radius.fill_(0.5)  # a changed prior (a refit, a loaded checkpoint) misses
+    after = cache.scores(net, x)
+    assert after is not None and len(cache) == 1
+    torch.testing.assert_close(after[0], torch.tensor([[1.5, 0.5], [0.0, 0.0]]))
+
+
+def test_a_full_cache_scores_without_storing() -> None:
+    net = _linear_with_novelty(scale=0.5)
+    cache = NoveltyCache(max_maps=1)
+    x = torch.tensor([3.0, 0.0, -1.0, 1.0]).reshape(1, 1, 2, 2)
+    scores = cache.scores(net, torch.cat([x, x + 1.0]))
+    assert scores is not None and len(cache) == 1
+    torch.testing.assert_close(scores[1], net.novelty.score(x + 1.0)[0], rtol=0, atol=0)
+    off = build_costmap_net(CostmapNetConfig(kind="linear", members=2, novelty_scale=0.0), 1)
+    assert cache.scores(off, x) is None
+    with pytest.raises(ValueError, match="max_maps"):
+        NoveltyCache(max_maps=-1)
+
+
+def _reference_kmeans(cells: np.ndarray, k: int, seed: int) -> np.ndarray:
+    """The earlier Lloyd loop: each centroid the mean of the rows x[nearest == j]."""
+    from riskmap.costmaps.novelty import KMEANS_ITERATIONS
+
+    x = torch.from_numpy(cells)
+    distinct = np.unique(cells, axis=0)
+    rng = np.random.default_rng(seed)
+    centroids = torch.from_numpy(
+        distinct[rng.choice(len(distinct), min(k, len(distinct)), replace=False)]
+    )
+    for _ in range(KMEANS_ITERATIONS):
+        nearest = torch.cdist(x, centroids).argmin(1)
+        for j in range(len(centroids)):
+            own = x[nearest == j]
+            if len(own):
+                centroids[j] = own.mean(0)
+    return centroids.numpy()
+
+
+@pytest.mark.parametrize("k", [3, 40])
+def test_kmeans_is_the_masked_loop_bitwise(k: int) -> None:
+    """Grouping the cells by one stable sort gives the masked loop's centroids bit for bit (40
+    centroids on 4 clusters of 300 cells)."""
+    rng = np.random.default_rng(5)
+    cells = np.concatenate([rng.normal(size=(300, 4)) + 4.0 * i for i in range(4)])
+    np.testing.assert_array_equal(kmeans(cells, k, seed=2), _reference_kmeans(cells, k, seed=2))

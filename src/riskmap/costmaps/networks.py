@@ -33,18 +33,15 @@ features all 0, the training split's mean); ``none`` keeps raw levels (runs trai
 option). Anchored costs are relative (0 = the anchor), so they can be negative; the planner's
 solution is unchanged by a constant per map.
 
-Novelty prior (``novelty_scale`` > 0, ``riskmap.costmaps.novelty``): member e's costmap gains
-``novelty_scale * s_e * n(x)`` after the activation, n(x) >= 0 the cell's distance outside the
-training split's feature cloud (fitted once from the training cells, ``fit_novelty``; 0 until
-then) and s_e a fixed slope per member (mean 0 over the members): members disagree in
-proportion to how far a cell's features are from anything trained on, whatever its density.
+Novelty prior (``novelty_scale`` > 0, ``riskmap.costmaps.novelty``, fitted by ``fit_novelty``):
+member e's costmap gains s_e times the bounded ``novelty_scale * n(x)`` after the activation, n(x)
+the cell's distance outside the training features' cloud, s_e a fixed zero-mean slope.
 
 ``forward(features [B, C, nx, ny]) -> [B, E, nx, ny]`` runs all members, anchored;
 ``raw(features)`` the same unanchored; ``member(features, e) -> [B, nx, ny]`` runs one member,
 raw (the training scale), with its own slice of the weights (16x cheaper), which is what training
 uses (Algorithm 2 draws one member per sample). ``raw(features)[:, e]`` equals ``member``.
-``member_blocks()`` says which rows of each trainable parameter belong to which member (for
-per-member optimizer state).
+``member_blocks()``: each trainable parameter's rows per member (per-member optimizer state).
 """
 
 from __future__ import annotations
@@ -247,19 +244,22 @@ class _Ensemble(nn.Module):
             out = out + self.prior_scale * prior
         return self._with_novelty(torch.sigmoid(out) if self.sigmoid else out, features)
 
-    def member(self, features: torch.Tensor, e: int) -> torch.Tensor:
-        """features [B, C, nx, ny] -> member e's unanchored costmap [B, nx, ny] (training)."""
+    def member(
+        self, features: torch.Tensor, e: int, novelty: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """features [B, C, nx, ny] -> member e's raw costmap [B, nx, ny] (training); novelty:
+        their scores n(x) [B, nx, ny] if known (``NoveltyCache``)."""
         out = self.member_logits(features, e)
         if self.prior is not None:
             with torch.no_grad():
                 prior = self.prior.member_logits(features, e)
             out = out + self.prior_scale * prior
         out = torch.sigmoid(out) if self.sigmoid else out
-        if self.novelty is None:
-            return out
-        with torch.no_grad():
-            offset = self.novelty.member_offset(features, self.novelty_scale, e)
-        return out + offset.to(out.dtype)
+        if self.novelty is not None:
+            with torch.no_grad():
+                offset = self.novelty.member_offset(features, self.novelty_scale, e, novelty)
+            out = out + offset.to(out.dtype)
+        return out
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """features [B, C, nx, ny] -> every member's anchored costmap [B, E, nx, ny]."""

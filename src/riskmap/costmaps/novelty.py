@@ -32,6 +32,7 @@ discount at nu < 0.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
@@ -124,10 +125,13 @@ def kmeans(cells: np.ndarray, k: int, seed: int) -> np.ndarray:
     centroids = torch.from_numpy(start)  # [k, D]
     for _ in range(KMEANS_ITERATIONS):
         nearest = torch.cdist(x, centroids).argmin(1)  # [n]
-        for j in range(len(centroids)):
-            own = x[nearest == j]
-            if len(own):
-                centroids[j] = own.mean(0)
+        order = torch.argsort(nearest, stable=True)  # each cluster's cells in their own order
+        ends = torch.bincount(nearest, minlength=len(centroids)).cumsum(0).tolist()  # [k]
+        first = 0
+        for j, end in enumerate(ends):
+            if end > first:  # the rows x[nearest == j], in that order: the same mean, bitwise
+                centroids[j] = x[order[first:end]].mean(0)
+            first = end
     return centroids.numpy()
 
 
@@ -297,9 +301,13 @@ class NoveltyPrior(nn.Module):
             self.slopes[None, :, None, None] * self.bounded(scale * self.score(features))[:, None]
         )
 
-    def member_offset(self, features: torch.Tensor, scale: float, e: int) -> torch.Tensor:
-        """Member e's slice of ``offsets``: features [B, C, nx, ny] -> [B, nx, ny]."""
-        return self.slopes[e] * self.bounded(scale * self.score(features))
+    def member_offset(
+        self, features: torch.Tensor, scale: float, e: int, score: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Member e's slice of ``offsets``: features [B, C, nx, ny] -> [B, nx, ny]; ``score``:
+        n(x) [B, nx, ny] computed before (a ``NoveltyCache``'s), else scored here."""
+        n = self.score(features) if score is None else score
+        return self.slopes[e] * self.bounded(scale * n)
 
 
 def training_cells(maps: Iterable[np.ndarray], num_maps: int, border: int, seed: int) -> np.ndarray:
@@ -375,3 +383,57 @@ def distinct_rows(rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     if not torch.equal(bits[pick][inverse], bits):  # a collision: keep every row
         return everything
     return rows[pick], inverse
+
+
+NOVELTY_CACHE_MAPS = 2048
+"""Most maps a ``NoveltyCache`` holds (100 kB each at 160 x 160 in float32); beyond, it scores."""
+
+
+class NoveltyCache:
+    """Novelty scores n(x) of maps seen before: a training map's score is the same in every
+    epoch (the prior is fitted once, before the first), and scoring it is most of a member's
+    forward (a [nx ny, K] distance block per map). Keyed by a digest (``_digest``) of the map's
+    features and of the prior's buffers, so a changed map, a refit or a loaded checkpoint
+    scores afresh; a hit returns the tensor the same ``NoveltyPrior.score`` call gave (bitwise)."""
+
+    def __init__(self, max_maps: int = NOVELTY_CACHE_MAPS) -> None:
+        if isinstance(max_maps, bool) or not (isinstance(max_maps, int) and max_maps >= 0):
+            raise ValueError(f"max_maps must be an integer >= 0, got {max_maps!r}")
+        self.max_maps = max_maps
+        self._scores: dict[bytes, torch.Tensor] = {}
+        self._prior = b""
+
+    def __len__(self) -> int:
+        return len(self._scores)
+
+    def scores(self, net: Any, features: torch.Tensor) -> torch.Tensor | None:
+        """n(x) [B, nx, ny] of features [B, C, nx, ny] under ``net``'s novelty prior, each map
+        scored alone (``score(features[b : b + 1])``, as ``member`` does); None without one."""
+        novelty = getattr(net, "novelty", None)
+        if novelty is None:
+            return None
+        prior = _digest(*novelty.buffers())
+        if prior != self._prior:
+            self._scores.clear()
+            self._prior = prior
+        out = []
+        for b in range(features.shape[0]):
+            one = features[b : b + 1]
+            key = _digest(one)
+            score = self._scores.get(key)
+            if score is None:
+                score = novelty.score(one)  # [1, nx, ny]
+                if len(self._scores) < self.max_maps:
+                    self._scores[key] = score
+            out.append(score)
+        return torch.cat(out)
+
+
+def _digest(*tensors: torch.Tensor) -> bytes:
+    """A SHA-1 digest (a key, not a signature: the CPU's SHA instructions make it 2x BLAKE2b's
+    speed, 0.7 ms for a 12 x 160 x 160 map) of tensors' dtypes, shapes and values."""
+    h = hashlib.sha1(usedforsecurity=False)
+    for t in tensors:
+        h.update(f"{t.dtype}{tuple(t.shape)}".encode())
+        h.update(t.detach().cpu().contiguous().numpy().data.cast("B"))
+    return h.digest()

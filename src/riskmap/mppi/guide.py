@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import torch
 from scipy import ndimage
@@ -42,8 +43,8 @@ from scipy import ndimage
 from riskmap.grid import GridSpec
 from riskmap.mppi.config import MPPIConfig
 from riskmap.mppi.cost import trajectory_cost
-from riskmap.mppi.model import kernel_params, rollout, rollout_kernel
-from riskmap.mppi.routes import grid_cost_to_go, path_to_source
+from riskmap.mppi.model import P_DMAX, P_VMAX, P_VMIN, kernel_params, rk2_step, rollout_kernel
+from riskmap.mppi.routes import grid_route
 
 ROUTE_STEP_M = 0.5
 """Spacing of the resampled route [m]."""
@@ -105,12 +106,11 @@ def cheapest_route(
         return np.stack([start, goal]), math.inf
     goal_ij = np.clip(ij[1], 0, np.array(grid.shape) - 1)
     source = int(goal_ij[0]) * ny + int(goal_ij[1])
-    distance, predecessors = grid_cost_to_go(per_metre, grid.resolution, source)
     first = int(ij[0, 0]) * ny + int(ij[0, 1])
-    nodes = path_to_source(predecessors, first)
+    price, nodes = grid_route(per_metre, grid.resolution, source, first)
     cells = np.column_stack(np.unravel_index(nodes, (nx, ny)))  # [M, 2]
     route = np.concatenate([start[None], grid.cell_to_world(cells)[1:-1], goal[None]])
-    return route, float(distance[first])
+    return route, price
 
 
 def smoothed(route: np.ndarray) -> np.ndarray:
@@ -151,23 +151,44 @@ def pursuit_controls(x0: np.ndarray, route: np.ndarray, config: MPPIConfig) -> n
     steps = np.arange(1, int(reach / ROUTE_STEP_M) + 2)[:, None]  # [n, 1]
     path = np.concatenate([route, route[-1] + heading * ROUTE_STEP_M * steps])  # [N, 2]
     params = kernel_params(model, config.dt, np.float64)
-    state = np.array(x0, np.float64)[None]  # [1, 5]
-    control = np.empty((1, 1, 2))
-    out = np.empty((1, 1, 5))
+    lookahead = np.array([LOOKAHEAD_M, LOOKAHEAD_TIME_S, ROUTE_STEP_M, model.wheelbase])
     controls = np.empty((T, 2))
-    nearest = 0
-    for t in range(T):
-        ahead = round(max(LOOKAHEAD_M, LOOKAHEAD_TIME_S * state[0, 3]) / ROUTE_STEP_M)
-        window = path[nearest : nearest + 4 * ahead]
-        nearest += int(np.argmin(np.linalg.norm(window - state[0, :2], axis=1)))
-        dx, dy = path[min(nearest + ahead, len(path) - 1)] - state[0, :2]
-        alpha = math.atan2(dy, dx) - state[0, 2]
-        steer = math.atan2(2.0 * model.wheelbase * math.sin(alpha), max(math.hypot(dx, dy), 1e-6))
-        controls[t] = (v_cmd, min(max(steer, -model.steer_limit), model.steer_limit))
-        control[0, 0] = controls[t]
-        rollout_kernel(state, control, params, out)
-        state = out[0].copy()
+    _pursue(
+        np.ascontiguousarray(path), np.array(x0, np.float64), v_cmd, lookahead, params, controls
+    )
     return controls
+
+
+@numba.njit(cache=True)
+def _pursue(path, x0, v_cmd, lookahead, params, controls):  # pragma: no cover - compiled
+    """``pursuit_controls``' loop into controls [T, 2]: at each step the nearest point of
+    path [N, 2] [m] within 4 lookaheads past the last, the pure-pursuit steer toward the point
+    a lookahead (lookahead [4]: shortest [m], per m/s [s], point spacing [m], wheelbase [m])
+    ahead of it, clipped; then one ``rk2_step`` of the bicycle (params: ``kernel_params``)."""
+    x, y, yaw, v, d = x0[0], x0[1], x0[2], x0[3], x0[4]
+    shortest, per_speed, spacing, wheelbase = lookahead[0], lookahead[1], lookahead[2], lookahead[3]
+    limit = params[P_DMAX]
+    nearest = 0
+    for t in range(controls.shape[0]):
+        ahead = int(np.rint(max(shortest, per_speed * v) / spacing))  # half to even, as round()
+        stop = min(nearest + 4 * ahead, path.shape[0])
+        best, best_norm = nearest, np.inf
+        for i in range(nearest, stop):  # the first nearest, as np.argmin
+            ex, ey = path[i, 0] - x, path[i, 1] - y
+            norm = np.sqrt(ex * ex + ey * ey)
+            if norm < best_norm:
+                best, best_norm = i, norm
+        nearest = best
+        target = min(nearest + ahead, path.shape[0] - 1)
+        dx, dy = path[target, 0] - x, path[target, 1] - y
+        alpha = math.atan2(dy, dx) - yaw
+        steer = math.atan2(2.0 * wheelbase * math.sin(alpha), max(math.hypot(dx, dy), 1e-6))
+        steer = min(max(steer, -limit), limit)
+        controls[t, 0], controls[t, 1] = v_cmd, steer
+        vt = min(max(v_cmd, params[P_VMIN]), params[P_VMAX])  # as rollout_kernel clips
+        x, y, yaw, _, _, v, d = rk2_step(
+            x, y, yaw, np.cos(yaw), np.sin(yaw), v, d, vt, steer, params
+        )
 
 
 def route_starts(
@@ -207,8 +228,8 @@ def corridor_price(
 ) -> float:
     """Price of the cheapest 8-connected route from a's cell to b's cell [2] [m] over per_metre
     [nx, ny] through the cells whose centres lie within ``BEND_CORRIDOR_M`` of the segment a -> b
-    (both ends' cells always in), as ``cheapest_route`` prices a route; inf where it exceeds
-    ``limit`` (the search stops there)."""
+    (both ends' cells always in), as ``cheapest_route`` prices a route (``grid_route``, which
+    stops at a's cell); inf where it exceeds ``limit``."""
     nx, ny = grid.shape
     centres = grid.cell_to_world(np.indices((nx, ny)).reshape(2, -1).T)  # [nx ny, 2] [m]
     chord = b - a
@@ -218,10 +239,9 @@ def corridor_price(
     inside = off <= BEND_CORRIDOR_M
     inside[ends[:, 0], ends[:, 1]] = True
     priced = np.where(inside, per_metre, _BLOCKED)
-    cost_to_go, _ = grid_cost_to_go(
-        priced, grid.resolution, int(ends[1, 0]) * ny + int(ends[1, 1]), limit
-    )
-    return float(cost_to_go[int(ends[0, 0]) * ny + int(ends[0, 1])])
+    source, target = int(ends[1, 0]) * ny + int(ends[1, 1]), int(ends[0, 0]) * ny + int(ends[0, 1])
+    price, _ = grid_route(priced, grid.resolution, source, target)
+    return price if price <= limit else math.inf
 
 
 def cheaper_start(
@@ -235,24 +255,27 @@ def cheaper_start(
 ) -> torch.Tensor:
     """Per problem, the candidate controls (each [B, T, 2]) whose rollout from x0 [B, 5] costs
     least under the solve's objective (eq. 4 with ``MPPIConfig.objective``; goal [B, 3],
-    costmap [B, nx, ny], out_of_map [B]), in float64; ties go to the earlier candidate."""
+    costmap [B, nx, ny], out_of_map [B]), in float64; ties go to the earlier candidate. The
+    rollouts run on the CPU kernel (``rollout_kernel``, float64: the torch ``rollout`` to float
+    rounding, without its 2 T small tensor steps per candidate)."""
     kappa, a, b, c, h = config.objective()
-    x = x0.double()
-    costs = []
-    for controls in candidates:
-        states = rollout(x, controls.double(), config.dt, config.model)  # [B, T, 5]
-        cost = trajectory_cost(
-            states[:, None],
-            goal[:, :2].double(),
-            costmap.double(),
-            grid,
-            kappa,
-            out_of_map.double(),
-            (a, b, c),
-            h,
-            goal[:, 2].double(),
-        )  # [B, 1]
-        costs.append(cost[:, 0])
-    pick = torch.stack(costs).argmin(dim=0)  # [B]
+    B, n = x0.shape[0], len(candidates)
     stacked = torch.stack([u.to(candidates[0]) for u in candidates])  # [n, B, T, 2]
-    return stacked[pick, torch.arange(x0.shape[0])]
+    controls = stacked.transpose(0, 1).double().cpu().numpy()  # [B, n, T, 2]
+    x = np.repeat(x0.double().cpu().numpy(), n, axis=0)  # [B n, 5]
+    states = np.empty((B * n, controls.shape[2], 5))  # [B n, T, 5]
+    params = kernel_params(config.model, config.dt, np.float64)
+    rollout_kernel(x, np.ascontiguousarray(controls.reshape(B * n, -1, 2)), params, states)
+    cost = trajectory_cost(
+        torch.from_numpy(states.reshape(B, n, -1, 5)).to(x0.device),
+        goal[:, :2].double(),
+        costmap.double(),
+        grid,
+        kappa,
+        out_of_map.double(),
+        (a, b, c),
+        h,
+        goal[:, 2].double(),
+    )  # [B, n]
+    pick = cost.argmin(dim=1)  # [B] the first of equal costs
+    return stacked[pick, torch.arange(B)]
