@@ -26,9 +26,10 @@ from riskmap.mppi.guide import (
     speed_setpoint,
 )
 from riskmap.mppi.model import kernel_params, rollout, rollout_kernel
-from riskmap.mppi.routes import grid_cost_to_go, path_to_source
+from riskmap.mppi.routes import path_to_source
 
 from .conftest import random_costmap
+from .scipy_routes import grid_cost_to_go
 
 GRID = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(10, 10))  # centres 0.5 .. 9.5 m
 

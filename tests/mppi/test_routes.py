@@ -8,13 +8,9 @@ import numpy as np
 import pytest
 from scipy.ndimage import gaussian_filter
 
-from riskmap.mppi.routes import (
-    dijkstra_from,
-    grid_cost_to_go,
-    grid_edges,
-    grid_route,
-    path_to_source,
-)
+from riskmap.mppi.routes import grid_edges, grid_route, path_to_source
+
+from .scipy_routes import dijkstra_from, grid_cost_to_go
 
 PRICES = np.array([[1.0, 3.0], [5.0, 7.0]])
 """A 2 x 2 price field [cost/m]; nodes 0 = (0, 0), 1 = (0, 1), 2 = (1, 0), 3 = (1, 1)."""

@@ -65,7 +65,8 @@ def test_the_carrot_is_lookahead_along_the_path_or_the_waypoint() -> None:
 
 def _reference_path(costmap, grid, xy, waypoint, goal_weight, step_m):
     """The path as the COO edge list + ``dijkstra_from`` found it before ``sink_graph``."""
-    from riskmap.mppi.routes import MIN_EDGE_COST, dijkstra_from, grid_edges, path_to_source
+    from riskmap.mppi.routes import MIN_EDGE_COST, grid_edges, path_to_source
+    from tests.mppi.scipy_routes import dijkstra_from
 
     nx, ny = grid.shape
     per_m = goal_weight + np.asarray(costmap, np.float64) / step_m

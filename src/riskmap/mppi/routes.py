@@ -1,5 +1,6 @@
-"""Cheapest routes over a costmap: the 8-connected grid graph and Dijkstra (scipy ``csgraph``;
-``grid_route``: a compiled search that stops at its target).
+"""Cheapest routes over a costmap: the 8-connected grid graph (``grid_edges``, searched by scipy's
+``csgraph`` in ``riskmap.eval.cost_to_go``) and ``grid_route``, a compiled Dijkstra that stops at
+its target.
 
 One owner for the route search every planner-side user shares: the MPPI route guide
 (``riskmap.mppi.guide``) and the closed loop's carrot goal (``riskmap.eval.cost_to_go``). A
@@ -11,12 +12,9 @@ l (p + q) / 2 (the trapezoid rule along the edge). Cells are nodes ix * ny + iy.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 
 import numba
 import numpy as np
-from scipy import sparse
-from scipy.sparse import csgraph
 
 GRID_OFFSETS: tuple[tuple[int, int], ...] = ((1, 0), (0, 1), (1, 1), (1, -1))
 """The 8-neighbourhood, each undirected edge once (the graph is searched undirected)."""
@@ -45,58 +43,13 @@ def grid_edges(
     return np.concatenate(rows), np.concatenate(cols), cost
 
 
-def dijkstra_from(
-    num_nodes: int,
-    edges: tuple[np.ndarray, np.ndarray, np.ndarray],
-    source: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Cost-to-go [num_nodes] from every node to ``source`` and each node's predecessor
-    [num_nodes] on its cheapest path there (-9999: none), over undirected ``edges``."""
-    rows, cols, costs = edges
-    graph = sparse.coo_matrix((costs, (rows, cols)), shape=(num_nodes, num_nodes)).tocsr()
-    distance, predecessors = csgraph.dijkstra(
-        graph, directed=False, indices=int(source), return_predecessors=True
-    )
-    return distance, predecessors
-
-
 def path_to_source(predecessors: np.ndarray, node: int, stop: int | None = None) -> np.ndarray:
-    """Node ids [M] from ``node`` along ``predecessors`` (of ``dijkstra_from``) until the source
+    """Node ids [M] from ``node`` along ``predecessors`` (of a Dijkstra search) until the source
     or, when given, until the node whose predecessor is ``stop`` (that node included)."""
     path = [int(node)]
     while predecessors[path[-1]] >= 0 and predecessors[path[-1]] != stop:
         path.append(int(predecessors[path[-1]]))
     return np.asarray(path)
-
-
-@lru_cache(maxsize=8)
-def _grid_structure(nx: int, ny: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(order [2E], indices [2E], indptr [nx ny + 1]) of the CSR graph holding each edge of
-    ``grid_edges`` on an [nx, ny] grid in both directions: the same for every price field, so
-    only the costs change between solves (costs_both[order] is the CSR data, costs_both the
-    edge costs twice over)."""
-    rows, cols, _ = grid_edges(np.zeros((nx, ny)), 1.0)
-    ranks = np.arange(1, 2 * len(rows) + 1, dtype=np.float64)  # edge id + 1 (no explicit zero)
-    both = (np.concatenate([rows, cols]), np.concatenate([cols, rows]))
-    graph = sparse.coo_matrix((ranks, both), shape=(nx * ny, nx * ny)).tocsr()
-    return graph.data.astype(np.int64) - 1, graph.indices, graph.indptr
-
-
-def grid_cost_to_go(
-    per_metre: np.ndarray, resolution: float, source: int, limit: float = np.inf
-) -> tuple[np.ndarray, np.ndarray]:
-    """``dijkstra_from`` on the grid graph of per_metre [nx, ny] alone (``grid_edges``), its
-    structure built once per grid shape: cost-to-go [nx ny] to ``source`` (exact up to
-    ``limit``, inf beyond it, where the search stops) and predecessors [nx ny]."""
-    nx, ny = per_metre.shape
-    order, indices, indptr = _grid_structure(nx, ny)
-    costs = grid_edges(per_metre, resolution)[2]
-    data = np.concatenate([costs, costs])[order]
-    graph = sparse.csr_matrix((data, indices, indptr), shape=(nx * ny, nx * ny))
-    distance, predecessors = csgraph.dijkstra(
-        graph, directed=True, indices=int(source), return_predecessors=True, limit=limit
-    )
-    return distance, predecessors
 
 
 NO_ROUTE = -1
@@ -107,7 +60,7 @@ def grid_route(
     per_metre: np.ndarray, resolution: float, source: int, target: int
 ) -> tuple[float, np.ndarray]:
     """The cheapest route over the grid graph of per_metre [nx, ny] (``grid_edges``: the same
-    edges and costs, summed in the same order, so the price is ``grid_cost_to_go``'s bitwise):
+    edges and costs, summed in the same order, so the price is scipy's over them bitwise; tested):
     its price (target's cost-to-go to ``source``) and its nodes [M] from ``target`` to
     ``source``. A binary-heap Dijkstra over the implicit 8-neighbourhood that stops once
     ``target`` is settled (the nodes on its route are settled before it, their predecessors
