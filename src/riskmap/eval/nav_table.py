@@ -44,7 +44,7 @@ from riskmap.eval.nav_summary import (
     summarize,
 )
 from riskmap.eval.safety import CAUSES
-from riskmap.eval.statistics import mean_ci, paired_bootstrap
+from riskmap.eval.statistics import mean_ci, paired_bootstrap, resolved
 
 ORACLE_TARGET = 0.5
 """Most interventions per course the oracle (true cost) may need: else the stack, not the
@@ -254,7 +254,7 @@ def _diff_text(d: dict[str, Any], digits: int = 1) -> str:
 def _unresolved_why(d: dict[str, Any]) -> str:
     """Why a paired difference is not resolved: its CI holds 0, or the sign-flip test does not
     reject 0 (few courses: every course's sign agreeing is not yet evidence)."""
-    if d["n"] >= 2 and (d["lo"] > 0 or d["hi"] < 0):
+    if d["n"] >= 2 and resolved(d["lo"], d["hi"]):
         return f"the sign-flip test's p {d['p_sign_flip']:.3g} > 0.05 with {d['n']} courses"
     return "its 95% CI includes 0"
 

@@ -120,10 +120,12 @@ class Lidar:
         if not isinstance(config, LidarConfig):
             raise ValueError(f"config must be a LidarConfig, got {type(config)}")
         self.config = config
-        lo, hi = (math.radians(v) for v in config.elevation_deg)
         table = config.beam_elevations_deg
-        uniform = np.linspace(lo, hi, config.n_beams)
-        self.elevation = uniform if table is None else np.radians(np.array(table, float))  # [B]
+        if table is None:
+            lo, hi = (math.radians(v) for v in config.elevation_deg)
+            self.elevation = np.linspace(lo, hi, config.n_beams)  # [B] rad
+        else:
+            self.elevation = np.radians(np.array(table, dtype=np.float64))
         """float64 [B] beam elevations [rad], lowest first."""
         self.azimuth = 2.0 * np.pi * np.arange(config.azimuth_steps) / config.azimuth_steps
         """float64 [C] column azimuths relative to the vehicle's yaw [rad]."""
