@@ -113,6 +113,7 @@ def _linear_with_novelty(scale: float, max_std: float | None = None) -> torch.nn
         novelty_centroids=2,
         novelty_quantile=1.0,
         novelty_max_std=max_std,
+        novelty_window=1,  # per cell: the hand-computed values below (windows: test_novelty_window)
     )
     net = build_costmap_net(config, in_channels=1)
     with torch.no_grad():

@@ -17,8 +17,8 @@ the function computed:
 - maps larger than ``tile_cells`` a side run tile by tile, each tile with a halo of the
   network's receptive radius (3 cells) so its centre is the same function of the same cells,
   and only the centre kept: a tile's [E*H, nx, ny] activations (3.3 MB at 80 x 80) stay in a
-  core's cache, a whole 160 x 160 map's (13 MB) do not. The novelty prior (per cell, no
-  receptive field) is added once over the whole map, not per tile with its halo, and the
+  core's cache, a whole 160 x 160 map's (13 MB) do not. The novelty prior (its own
+  window of cells, not the network's) is added once over the whole map, not per tile, and the
   median anchor is taken over the whole map after the tiles are put together.
 
 The other layouts and the linear kinds (already cheap) run the network itself.
@@ -156,8 +156,8 @@ class InferenceEnsemble:
 
     def _with_novelty(self, raw: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """raw [B, E, nx, ny] plus the novelty prior's offsets of features x [B, C, nx, ny], in
-        place (raw itself without a prior). A cell's offset reads only that cell, so one pass
-        over the whole map gives every tile's offsets."""
+        place (raw itself without a prior). One pass over the whole map gives every tile's
+        offsets (a cell's offset reads the prior's window, which a tile's halo need not hold)."""
         net = self.net
         if net.novelty is None:
             return raw

@@ -54,7 +54,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from riskmap.costmaps.novelty import NoveltyPrior, check_novelty_options
+from riskmap.costmaps.novelty import NOVELTY_OPTIONS, NoveltyPrior, check_novelty_options
 
 Kind = Literal["linear", "linear_sigmoid", "resnet", "resnet_sigmoid"]
 KINDS: tuple[str, ...] = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
@@ -73,6 +73,7 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {
     "per_member_optimizer": False,
     "novelty_scale": 0.0,
     "novelty_max_std": None,
+    "novelty_window": 1,
 }
 """What a checkpoint written before these fields existed was trained with."""
 
@@ -132,6 +133,9 @@ class CostmapNetConfig:
     """Bound on the prior's member std [cost]: scale * n(x) saturates as m tanh(x / m), so cells
     far off the training cloud are no walls at high nu (``NoveltyPrior.bounded``). None:
     unbounded (older runs); else finite > 0. Chosen on held-out worlds (README)."""
+    novelty_window: int = 3
+    """w [cells], odd >= 1: a cell's novelty is the mean score of the known cells of its w x w
+    window (``novelty.smooth_over_known``); 1 = per cell (older runs). Chosen on tuning worlds."""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -153,9 +157,7 @@ class CostmapNetConfig:
             raise ValueError(f"prior_scale must be a finite number >= 0, got {self.prior_scale}")
         if self.anchor not in ANCHORS:
             raise ValueError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
-        check_novelty_options(
-            self.novelty_scale, self.novelty_centroids, self.novelty_quantile, self.novelty_max_std
-        )
+        check_novelty_options(*(getattr(self, f"novelty_{k}") for k in NOVELTY_OPTIONS))
         if not (isinstance(self.bootstrap, int | float) and 0.0 < self.bootstrap <= 1.0):
             raise ValueError(
                 f"bootstrap (the fraction of samples each member sees) must be in (0, 1], "
@@ -194,14 +196,11 @@ class _Ensemble(nn.Module):
         self.novelty: NoveltyPrior | None = None
         self.novelty_scale = 0.0
 
-    def add_novelty(
-        self, scale: float, centroids: int, quantile: float, max_std: float | None = None
-    ) -> None:
-        """Attach an (unfitted) novelty prior of ``scale`` [cost per unit of novelty]."""
-        self.novelty = NoveltyPrior(
-            self._in_channels, self.num_members, centroids, quantile, max_std
-        )
-        self.novelty_scale = float(scale)
+    def add_novelty(self, config: CostmapNetConfig) -> None:
+        """Attach an (unfitted) novelty prior with the config's ``novelty_*`` options."""
+        _, *sizes = (getattr(config, f"novelty_{k}") for k in NOVELTY_OPTIONS)
+        self.novelty = NoveltyPrior(self._in_channels, self.num_members, *sizes)
+        self.novelty_scale = float(config.novelty_scale)
 
     def fit_novelty(self, cells: Any, feature_names: Sequence[str], stats: Any, seed: int) -> None:
         """Fit the novelty score to training cells' standardized features [n, C], with the
@@ -472,12 +471,7 @@ def build_costmap_net(
             prior = _build(config, in_channels, layout="independent", anchor="none", prior=None)
     net = _build(config, in_channels, config.layout, config.anchor, prior)
     if config.novelty_scale > 0:
-        net.add_novelty(
-            config.novelty_scale,
-            config.novelty_centroids,
-            config.novelty_quantile,
-            config.novelty_max_std,
-        )
+        net.add_novelty(config)
     return net
 
 
@@ -488,13 +482,5 @@ def _build(
     if config.kind.startswith("linear"):
         return LinearEnsemble(in_channels, config.members, config.sigmoid, anchor, prior, scale)
     cls = ResNetEnsemble if layout == "independent" else SharedResNetEnsemble
-    return cls(
-        in_channels,
-        config.members,
-        config.hidden,
-        config.dropout,
-        config.sigmoid,
-        anchor,
-        prior,
-        scale,
-    )
+    c = config
+    return cls(in_channels, c.members, c.hidden, c.dropout, c.sigmoid, anchor, prior, scale)

@@ -28,6 +28,15 @@ alone give, up to the anchor). The ensemble adds ``s_e * b(novelty_scale * n(x))
 e's costmap after the activation, b the saturation at ``max_std`` (``bounded``); CVaR_nu then adds
 ``b(novelty_scale * n(x))`` times the nu-tail mean of the slopes: a novelty premium at nu > 0, a
 discount at nu < 0.
+
+With ``window`` w > 1 (``CostmapNetConfig.novelty_window``, default 3) the score a cell gets is
+the mean of the per-cell scores over the *known* cells of its w x w neighbourhood
+(``smooth_over_known``): per cell the score is speckle (a quarter of familiar known cells and a
+third of rubble cells score > 0; per-class means within 10%), so a lone novel cell near the
+scan origin no longer stands alone, a heap's occluded (unknown) cells take their visible
+neighbours' score, and a cell with no known neighbour scores 0 (measured, README: held out the
+spread ratio rises 1.41-1.51 -> 1.75-1.77, familiar unknown cells stay 3 to 4 times below
+rubble's).
 """
 
 from __future__ import annotations
@@ -59,10 +68,17 @@ FIT_CELLS = 40_000
 """Training cells (at most) the centroids are fitted to, drawn evenly from the training maps."""
 
 
-def check_novelty_options(scale: Any, centroids: Any, quantile: Any, max_std: Any) -> None:
+NOVELTY_OPTIONS: tuple[str, ...] = ("scale", "centroids", "quantile", "max_std", "window")
+"""The prior's options in ``check_novelty_options``' order (``CostmapNetConfig.novelty_<name>``;
+after the scale, ``NoveltyPrior``'s own arguments)."""
+
+
+def check_novelty_options(
+    scale: Any, centroids: Any, quantile: Any, max_std: Any, window: Any = 1
+) -> None:
     """ValueError naming the first bad option of the prior (``CostmapNetConfig.novelty_*``):
     scale finite >= 0, centroids an integer >= 1, quantile in (0, 1], max_std finite > 0 or
-    None."""
+    None, window an odd integer >= 1 [cells]."""
 
     def number(x: Any) -> bool:
         return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
@@ -75,6 +91,8 @@ def check_novelty_options(scale: Any, centroids: Any, quantile: Any, max_std: An
         raise ValueError(f"novelty_quantile must be in (0, 1], got {quantile!r}")
     if max_std is not None and not (number(max_std) and max_std > 0):
         raise ValueError(f"novelty_max_std must be a finite number > 0 or None, got {max_std!r}")
+    if isinstance(window, bool) or not (isinstance(window, int) and window >= 1 and window % 2):
+        raise ValueError(f"novelty_window must be an odd integer >= 1 [cells], got {window!r}")
 
 
 def novelty_basis(
@@ -161,11 +179,15 @@ class NoveltyPrior(nn.Module):
         centroids: int,
         quantile: float,
         max_std: float | None = None,
+        window: int = 1,
     ) -> None:
         super().__init__()
+        check_novelty_options(0.0, centroids, quantile, max_std, window)
         self.quantile = float(quantile)
         self.max_std = max_std
         """Bound on the members' std of the offsets [cost] (None: unbounded; ``bounded``)."""
+        self.window = int(window)
+        """w [cells]: the score is the mean over a w x w window's known cells (1: per cell)."""
         self.register_buffer("basis", torch.eye(in_channels))  # [C, C]
         self.register_buffer("gated", torch.zeros(in_channels))  # [C]
         self.register_buffer("unknown_pick", torch.zeros(in_channels))  # [C], one-hot or 0
@@ -261,7 +283,9 @@ class NoveltyPrior(nn.Module):
 
     @torch.no_grad()
     def score(self, features: torch.Tensor) -> torch.Tensor:
-        """Standardized features [B, C, nx, ny] -> n(x) [B, nx, ny] [standardized units, >= 0].
+        """Standardized features [B, C, nx, ny] -> n(x) [B, nx, ny] [standardized units, >= 0],
+        each cell's own score, or with ``window`` > 1 their mean over the window's known cells
+        (``smooth_over_known``; every cell is known where the features have no unknown layer).
 
         Cells whose derived features are bit-for-bit the same share one score, computed once
         (``distinct_rows``: a drive's map is mostly unknown cells, and a fifth to a third of
@@ -272,8 +296,12 @@ class NoveltyPrior(nn.Module):
         cells = features.permute(0, 2, 3, 1).reshape(B * nx * ny, C)  # [B*nx*ny, C]
         derived = (self._raw(cells) - self.center) / self.spread
         rows, inverse = distinct_rows(derived)  # [U, C], [B*nx*ny]
-        score = self._score_rows(rows)[inverse]
-        return score.reshape(B, nx, ny) * self.fitted.to(score.dtype)
+        score = self._score_rows(rows)[inverse].reshape(B, nx, ny) * self.fitted.to(cells.dtype)
+        if self.window == 1:
+            return score
+        pick = self.unknown_pick.to(features.dtype)[None, :, None, None]  # [1, C, 1, 1]
+        known = (features * pick).sum(1) < self.unknown_below  # [B, nx, ny]
+        return smooth_over_known(score, known, self.window)
 
     def _score_rows(self, derived: torch.Tensor) -> torch.Tensor:
         """Derived features [n, C] -> each row's score [n] (``score``'s distances)."""
@@ -308,6 +336,29 @@ class NoveltyPrior(nn.Module):
         n(x) [B, nx, ny] computed before (a ``NoveltyCache``'s), else scored here."""
         n = self.score(features) if score is None else score
         return self.slopes[e] * self.bounded(scale * n)
+
+
+def smooth_over_known(score: torch.Tensor, known: torch.Tensor, window: int) -> torch.Tensor:
+    """Mean of per-cell scores over the known cells of each cell's window.
+
+    score: [B, nx, ny] (float); known: bool [B, nx, ny]; window: w [cells], odd >= 1. Returns
+    [B, nx, ny]: at cell c, sum(score * known) / sum(known) over the w x w cells centred on c
+    (cells beyond the map's edge count as neither), 0 where none of them is known. An unknown
+    cell's own score is never read (its features are fill values), and it takes its known
+    neighbours' mean: the cells a heap of stones hides behind its visible tops.
+    """
+    check_novelty_options(0.0, 1, 1.0, None, window)
+    if score.ndim != 3 or known.shape != score.shape:
+        raise ValueError(
+            f"score and known must both be [B, nx, ny], got {list(score.shape)} and "
+            f"{list(known.shape)}"
+        )
+    weight = known.to(score.dtype)[:, None]  # [B, 1, nx, ny]
+    pad = window // 2
+    kernel = score.new_ones((1, 1, window, window))
+    total = torch.nn.functional.conv2d(score[:, None] * weight, kernel, padding=pad)[:, 0]
+    count = torch.nn.functional.conv2d(weight, kernel, padding=pad)[:, 0]  # [B, nx, ny]
+    return torch.where(count > 0.5, total / count.clamp(min=1.0), torch.zeros_like(total))
 
 
 def training_cells(maps: Iterable[np.ndarray], num_maps: int, border: int, seed: int) -> np.ndarray:
@@ -412,7 +463,7 @@ class NoveltyCache:
         novelty = getattr(net, "novelty", None)
         if novelty is None:
             return None
-        prior = _digest(*novelty.buffers())
+        prior = _digest(*novelty.buffers(), torch.tensor(novelty.window))
         if prior != self._prior:
             self._scores.clear()
             self._prior = prior
