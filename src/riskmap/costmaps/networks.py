@@ -90,7 +90,9 @@ class CostmapNetConfig:
     bootstrap of half the samples and per-member Adam state (free, no measured effect either way,
     kept for the mechanism the disjoint-data test shows); the novelty prior at 24, bounded at
     member std 8 (held out: cvar_reshape 2.09 standard, 2.10 novel, against 1.13 and 1.20
-    without; spread ratio 1.51 against 1.12; nu = 0 MHD unchanged).
+    without; spread ratio 1.51 against 1.12; nu = 0 MHD unchanged), its score the mean over a
+    3 x 3 window's known cells (spread ratio 2.11 tuning, 1.75-1.77 held out, against 1.75 and
+    1.41-1.51 per cell; nu = 0 MHD unchanged).
     """
 
     kind: Kind = "resnet"
