@@ -14,7 +14,7 @@ from riskmap.cli import main
 from riskmap.cli.train import parse_train
 from riskmap.device import mppi_backend, resolve_device
 from riskmap.irl import TrainConfig, train_run
-from riskmap.irl.distributed import check_world_size, set_threads, share
+from riskmap.irl.distributed import check_world_size, environment_threads, set_threads, share
 from riskmap.irl.trainer import Trainer
 from tests.data._synthetic import write_split
 
@@ -180,6 +180,7 @@ def test_threads_and_loader_workers_are_checked(data: Path, tmp_path: Path) -> N
 def test_threads_follow_the_cores_shared_by_the_local_processes(monkeypatch) -> None:
     saved = torch.get_num_threads()
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(8)), raising=False)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     try:
         assert set_threads(None, processes=2) == 4
         assert torch.get_num_threads() == 4
@@ -187,6 +188,36 @@ def test_threads_follow_the_cores_shared_by_the_local_processes(monkeypatch) -> 
         assert set_threads(3, processes=2) == 3
     finally:
         torch.set_num_threads(saved)
+
+
+def test_omp_num_threads_sets_the_default_and_threads_overrides_it(monkeypatch) -> None:
+    saved = torch.get_num_threads()
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(8)), raising=False)
+    try:
+        monkeypatch.setenv("OMP_NUM_THREADS", "1")
+        assert set_threads(None, processes=2) == 1  # not 8 // 2
+        assert torch.get_num_threads() == 1
+        assert set_threads(3) == 3
+        monkeypatch.setenv("OMP_NUM_THREADS", " 2,1 ")  # OpenMP's per-level list: the first
+        assert environment_threads() == 2
+        monkeypatch.setenv("OMP_NUM_THREADS", "")
+        assert environment_threads() is None
+        assert set_threads(None, processes=2) == 4
+    finally:
+        torch.set_num_threads(saved)
+
+
+@pytest.mark.parametrize("value", ["0", "two", "-1", "1.5"])
+def test_a_bad_omp_num_threads_is_refused_before_the_run_folder(
+    data: Path, tmp_path: Path, monkeypatch, value: str
+) -> None:
+    monkeypatch.setenv("OMP_NUM_THREADS", value)
+    with pytest.raises(ValueError, match=f"OMP_NUM_THREADS={value!r}: must be an integer >= 1"):
+        environment_threads()
+    config, out, _ = parse_train(_argv(data, tmp_path / "run", "linear", 1))
+    with pytest.raises(ValueError, match="OMP_NUM_THREADS"):
+        train_run(config.train, config.data, out)
+    assert not out.exists()
 
 
 def test_the_device_reaches_the_networks_and_the_solver() -> None:

@@ -228,24 +228,49 @@ def rank_device(device: torch.device, parallel: DataParallel | None) -> torch.de
     return mine
 
 
+THREADS_VARIABLE = "OMP_NUM_THREADS"
+"""The standard OpenMP variable a run's default thread count follows where it is set (as torch,
+MKL and torchrun read it)."""
+
+
 def set_threads(threads: int | None, processes: int = 1) -> int:
-    """Set torch's and numba's thread counts: ``threads``, or the machine's cores (its CPU
-    affinity) divided among ``processes`` processes, at least 1. Returns the count."""
+    """Set torch's and numba's thread counts: ``threads``; else ``OMP_NUM_THREADS`` where it is
+    set (``environment_threads``); else the machine's cores (its CPU affinity) divided among
+    ``processes`` processes, at least 1. Returns the count."""
     import numba
 
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         cores = os.cpu_count() or 1
-    count = threads if threads is not None else max(1, cores // max(processes, 1))
+    count = threads if threads is not None else environment_threads()
+    if count is None:
+        count = max(1, cores // max(processes, 1))
     torch.set_num_threads(count)
     numba.set_num_threads(min(count, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
     return count
 
 
+def environment_threads() -> int | None:
+    """The thread count ``OMP_NUM_THREADS`` asks for (its first entry: OpenMP allows a list per
+    nesting level), None where it is unset or empty; ValueError naming it unless an integer >= 1.
+    """
+    value = os.environ.get(THREADS_VARIABLE, "").strip()
+    if not value:
+        return None
+    first = value.split(",")[0].strip()
+    if not first.isdigit() or int(first) < 1:
+        raise ValueError(
+            f"{THREADS_VARIABLE}={value!r}: must be an integer >= 1 (or unset; --threads "
+            "overrides it)"
+        )
+    return int(first)
+
+
 __all__ = [
     "DataParallel",
     "check_world_size",
+    "environment_threads",
     "needs_replay",
     "rank_device",
     "set_threads",

@@ -72,8 +72,9 @@ class TrainRunConfig:
     kernel), cuda or cuda:N (the MPPI torch backend on that GPU; under torchrun ``cuda`` gives
     each process the GPU of its LOCAL_RANK). Not a training setting: a run resumes on any."""
     threads: int | None = None
-    """torch and numba threads per process; None: the machine's cores divided among the
-    processes torchrun starts on it (LOCAL_WORLD_SIZE), at least 1."""
+    """torch and numba threads per process; None: ``OMP_NUM_THREADS`` where it is set, else the
+    machine's cores divided among the processes torchrun starts on it (LOCAL_WORLD_SIZE), at
+    least 1."""
     loader_workers: int = 0
     """DataLoader worker processes loading the training samples while a step trains (0: load
     in the training process)."""
