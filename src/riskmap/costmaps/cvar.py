@@ -85,7 +85,10 @@ def _tail_sorted(costmaps: torch.Tensor, weights: np.ndarray) -> torch.Tensor:
 def _check_finite(costmaps: torch.Tensor | np.ndarray) -> None:
     """ValueError unless every member's cost is finite (a zero tail weight times inf is NaN)."""
     if isinstance(costmaps, torch.Tensor):
-        bad = int((~torch.isfinite(costmaps.detach())).sum())
+        finite = torch.isfinite(costmaps.detach())
+        if bool(finite.all()):  # the common case: one reduction, no count
+            return
+        bad = int((~finite).sum())
     else:
         bad = int((~np.isfinite(costmaps)).sum())
     if bad:
