@@ -12,6 +12,7 @@ CLI (``riskmap.cli.navigate``, which also draws the route) and the pipeline both
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import re
@@ -102,20 +103,15 @@ def navigate_course(
     ValueError names the ``riskmap navigate`` flag to change."""
     from dataclasses import asdict
 
-    import numpy as np
-
     import riskmap.costmaps.registry as registry
     from riskmap.costmaps.cvar import check_nu
     from riskmap.device import resolve_device
-    from riskmap.eval.course import RouteMap, hazard_map, make_course
     from riskmap.eval.navigation import (
         NavigationConfig,
         navigate,
         result_filename,
         write_result,
     )
-    from riskmap.sim.config import WorldConfig
-    from riskmap.sim.world import World
 
     device = resolve_device(request.device)
     method = request.method or ("learned" if request.run is not None else None)
@@ -149,10 +145,9 @@ def navigate_course(
         "pass --out ANOTHER_FOLDER to keep both, or remove the file to replace it",
     )
 
-    world = World.generate(request.course_seed, WorldConfig.from_preset(config.course.world_preset))
-    routes = RouteMap.of(world)
-    hazards = hazard_map(world, config.safety.footprint_m)
-    course = make_course(world, config.course, np.random.default_rng(request.course_seed), routes)
+    world, routes, hazards, course, site = course_scene(
+        request.course_seed, config.course, config.safety.footprint_m
+    )
     uses_nu = registry.get(method).uses_nu
     label = f"navigate {method}" + (f" nu={request.nu:g}" if uses_nu else "")
     if progress is not None:
@@ -177,11 +172,38 @@ def navigate_course(
     summary = {"method": method, "nu": float(request.nu), "course_seed": request.course_seed}
     summary |= {k: v for k, v in result.metrics().items() if k != "stage_wall_s"}
     summary["written"] = str(path)
-    from riskmap.eval.scene import site_of, write_course_artifacts
+    from riskmap.eval.scene import write_course_artifacts
 
-    site = site_of(world)  # the course's site and where the routes part, for the report
     summary["artifacts"] = str(write_course_artifacts(out, world, site))
     return NavigationRun(path, result, world, site, summary)
+
+
+SCENE_CACHE_COURSES = 2
+"""Courses whose scene ``course_scene`` keeps per process: a worker driving every method over
+one course (the pipeline submits a course's drives together) builds its world once, not once
+per drive (about 6 s of CPU per demo course: world 2-3 s, course 2-3 s, hazards and site 1 s)."""
+
+
+@functools.lru_cache(maxsize=SCENE_CACHE_COURSES)
+def course_scene(course_seed: int, course: Any, footprint_m: float) -> tuple[Any, ...]:
+    """(world, routes, hazards, course, site) of course ``course_seed`` under the
+    ``CourseConfig`` ``course`` with the safety driver's footprint [m]: what every method's
+    drive of that course shares, built once per process (``SCENE_CACHE_COURSES``). Each is a
+    function of these arguments alone (the course's rng is seeded by ``course_seed``) and no
+    drive changes them, so a cached scene drives as a fresh one (tested)."""
+    import numpy as np
+
+    from riskmap.eval.course import RouteMap, hazard_map, make_course
+    from riskmap.eval.scene import site_of
+    from riskmap.sim.config import WorldConfig
+    from riskmap.sim.world import World
+
+    world = World.generate(course_seed, WorldConfig.from_preset(course.world_preset))
+    routes = RouteMap.of(world)
+    hazards = hazard_map(world, footprint_m)
+    made = make_course(world, course, np.random.default_rng(course_seed), routes)
+    site = site_of(world)  # the course's site and where the routes part, for the report
+    return world, routes, hazards, made, site
 
 
 def navigate_courses(
