@@ -260,3 +260,27 @@ def test_distance_per_intervention_rising_and_a_resolved_wrong_trend() -> None:
     text = "\n".join(findings_text(findings))
     assert "tall-grass distance falls as nu rises: no (" in text
     assert "distance per intervention grows with nu: yes (" in text
+
+
+def test_tall_grass_per_km_separates_route_choice_from_route_length() -> None:
+    """The demo's pattern: at higher nu the drives are longer (800, 1000, 1250 m), so the
+    tall-grass distance rises (200, 220, 250 m: the wrong way) while the share per km driven
+    falls (250, 220, 200 m/km) on every course: resolved, with its numbers."""
+    results = []
+    for course in SIX_COURSES:
+        for nu, grass, distance in (
+            (-0.9, 200.0, 800.0),
+            (0.0, 220.0, 1000.0),
+            (0.9, 250.0, 1250.0),
+        ):
+            results.append(_drive("learned", course, 1, nu=nu, grass=grass, distance=distance))
+    findings = nav_table(results)["findings"]
+    assert not findings["tall_grass_falls_with_nu"]["met"]
+    share = findings["tall_grass_per_km_falls_with_nu"]
+    assert share["mean"] == pytest.approx([250.0, 220.0, 200.0])
+    assert share["met"] and share["monotone_courses"] == 6
+    assert share["end_difference"]["mean"] == pytest.approx(-50.0)
+    hidden = findings["hidden_risk_per_km_falls_with_nu"]  # 50 m each: 62.5, 50, 40 m/km
+    assert hidden["mean"] == pytest.approx([62.5, 50.0, 40.0])
+    text = "\n".join(findings_text(findings))
+    assert "tall grass per km driven falls as nu rises: yes (250 m/km (nu -0.9)" in text

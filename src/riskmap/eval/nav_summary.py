@@ -107,11 +107,24 @@ def check_comparable(results: Sequence[dict[str, Any]]) -> None:
             )
 
 
+PER_KM: dict[str, str] = {
+    "tall_grass_per_km": "tall_grass_distance_m",
+    "hidden_risk_per_km": "hidden_risk_distance_m",
+}
+"""Derived metrics [m/km]: distance over a terrain per km driven autonomously. A longer drive
+(a detour, a loop before a take-over) adds distance over every terrain, so the distance alone
+mixes where a route goes with how long it is; the share per km is where it goes."""
+
+
 def metric(result: dict[str, Any], name: str) -> float:
-    """A drive's metric (interventions by cause as ``by_cause:<cause>``); NaN if absent."""
+    """A drive's metric (interventions by cause as ``by_cause:<cause>``, a ``PER_KM`` share
+    [m/km]); NaN if absent."""
     metrics = result["metrics"]
     if name.startswith("by_cause:"):
         return float(metrics["interventions_by_cause"].get(name.split(":", 1)[1], 0))
+    if name in PER_KM:  # a distance per autonomous km [m/km]: the route's share, not its length
+        km = float(metrics["autonomous_distance_m"]) / 1000.0
+        return float(metrics[PER_KM[name]]) / km if km > 0 else _NO_VALUE
     value = metrics.get(name)
     if name == "distance_per_intervention_m" and value is None:
         value = metrics["autonomous_distance_m"] / max(int(metrics["interventions"]), 1)

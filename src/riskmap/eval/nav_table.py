@@ -11,8 +11,10 @@
   its numbers: "N% fewer interventions" only where the paired CI excludes 0 and the exact
   sign-flip test rejects no difference at 5% (``PairedDiff.resolved``), else "not resolved";
   the oracle's interventions per course against ``ORACLE_TARGET``; tall-grass and hidden-risk
-  distance falling, and distance per intervention rising, from the lowest to the highest nu
-  (paired, course by course, and how many courses are monotone over every nu).
+  distance falling, the same per km driven (``nav_summary.PER_KM``: a longer drive adds
+  distance over every terrain, so the distance alone mixes route length with route choice),
+  and distance per intervention rising, from the lowest to the highest nu (paired, course by
+  course, and how many courses are monotone over every nu).
 
 Drives are compared only when they are comparable (``check_comparable``): one drive per (method,
 nu, course), every drive of a world on the same waypoints, and every drive with the same course,
@@ -144,6 +146,10 @@ def navigation_findings(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         trends = {
             "tall_grass_falls_with_nu": _trend(results, learned, "tall_grass_distance_m", False),
             "hidden_risk_falls_with_nu": _trend(results, learned, "hidden_risk_distance_m", False),
+            "tall_grass_per_km_falls_with_nu": _trend(results, learned, "tall_grass_per_km", False),
+            "hidden_risk_per_km_falls_with_nu": _trend(
+                results, learned, "hidden_risk_per_km", False
+            ),
             "distance_per_intervention_grows_with_nu": _trend(
                 results, learned, "distance_per_intervention_m", True
             ),
@@ -291,16 +297,18 @@ def findings_text(findings: dict[str, Any]) -> list[str]:
             f"courses ({causes}); target <= {oracle['target']}: "
             f"{'met' if oracle['met'] else 'NOT met'}"
         )
-    for key, what in (
-        ("tall_grass_falls_with_nu", "tall-grass distance falls as nu rises"),
-        ("hidden_risk_falls_with_nu", "hidden-risk distance falls as nu rises"),
-        ("distance_per_intervention_grows_with_nu", "distance per intervention grows with nu"),
+    for key, what, unit in (
+        ("tall_grass_falls_with_nu", "tall-grass distance falls as nu rises", "m"),
+        ("hidden_risk_falls_with_nu", "hidden-risk distance falls as nu rises", "m"),
+        ("tall_grass_per_km_falls_with_nu", "tall grass per km driven falls as nu rises", "m/km"),
+        ("hidden_risk_per_km_falls_with_nu", "hidden risk per km driven falls as nu rises", "m/km"),
+        ("distance_per_intervention_grows_with_nu", "distance per intervention grows with nu", "m"),
     ):
         trend = findings.get(key)
         if trend is None:
             continue
         values = ", ".join(
-            f"{v:.0f} m (nu {nu:g})" for v, nu in zip(trend["mean"], trend["nu"], strict=True)
+            f"{v:.0f} {unit} (nu {nu:g})" for v, nu in zip(trend["mean"], trend["nu"], strict=True)
         )
         end = trend["end_difference"]
         verdict = "yes" if trend["met"] else ("not resolved" if not end["resolved"] else "no")
