@@ -77,7 +77,8 @@ GROUP_CHANNELS = 16
 float32. oneDNN's direct grouped kernel fills a vector with one group's output channels, so
 members of H = 8 run at half width; two members per group (their weights block-diagonal, the
 off-diagonal blocks exact zeros) fill it: the 16-member, 8-channel 3 x 3 block on a 60 x 60
-tile took 2.9 -> 1.5 ms CPU (one thread, this project's Xeon), with equal outputs."""
+tile took 2.9 -> 1.5 ms CPU (one thread, this project's Xeon). Equal outputs: the network's
+to float32 rounding (tested), the same bits on 24 real drive maps (measured)."""
 
 
 def members_per_group(members: int, hidden: int) -> int:
@@ -120,8 +121,9 @@ TILE_CELLS = 54
 """Default tile side [cells] (see the module docstring): a 160 x 160 drive map in 3 x 3 tiles
 of 54 + 6 halo cells. Measured on the project's 2-core Xeon (2 MB L2 per core), one thread,
 the E 16, H 8 resnet on 6 real drive maps, CPU ms per map (median of 18): 80 (2 x 2 tiles,
-the earlier default) 49-60, 64 40, 54 37-41, 46 42, 40 40, 36 51, one 160 x 160 pass 58; the
-costmaps are the same bits at every side (tested)."""
+the earlier default) 49-60, 64 40, 54 37-41, 46 42, 40 40, 36 51, one 160 x 160 pass 58. The
+costmaps equal the network's at every side (tested), the same bits at 54 and 80 on 24 real
+drive maps (measured)."""
 
 
 def median_anchored(members: torch.Tensor) -> torch.Tensor:
