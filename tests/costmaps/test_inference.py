@@ -8,9 +8,7 @@ from riskmap.costmaps.cvar import cvar
 from riskmap.costmaps.inference import (
     TILE_CELLS,
     InferenceEnsemble,
-    block_diagonal,
     median_anchored,
-    members_per_group,
 )
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.data.normalization import NormalizationStats
@@ -147,35 +145,3 @@ def test_default_tiles_give_the_network_on_a_map_larger_than_a_tile() -> None:
     features = torch.randn(1, 5, TILE_CELLS + 7, TILE_CELLS + 2)
     with torch.no_grad():
         torch.testing.assert_close(InferenceEnsemble(net)(features), net(features), **TOL)
-
-
-@pytest.mark.parametrize(
-    ("members", "hidden", "per"),
-    [(16, 8, 2), (16, 4, 4), (16, 16, 1), (3, 8, 1), (6, 5, 3), (4, 32, 1)],
-)
-def test_members_per_group_fill_one_vector(members: int, hidden: int, per: int) -> None:
-    """As many members as divide E and fit their channels in 16: 16 x 8 -> 2, 6 x 5 -> 3."""
-    assert members_per_group(members, hidden) == per
-
-
-def test_block_diagonal_weight_by_hand() -> None:
-    """E 2 groups of H 1 channel, k 1, two per group: [[a], [b]] -> [[a, 0], [0, b]]."""
-    weight = torch.tensor([2.0, 3.0]).reshape(2, 1, 1, 1)
-    expected = torch.tensor([[2.0, 0.0], [0.0, 3.0]]).reshape(2, 2, 1, 1)
-    assert torch.equal(block_diagonal(weight, 2), expected)
-
-
-@pytest.mark.parametrize("hidden", [8, 4, 3])
-def test_block_groups_give_the_member_groups_convolution(hidden: int) -> None:
-    """The block-diagonal convolution in E / per groups is the E-group one (zeros add
-    nothing): the members' block convolution of a real E 16 layout, to float32 rounding."""
-    members = 16
-    per = members_per_group(members, hidden)
-    gen = torch.Generator().manual_seed(5)
-    weight = torch.randn(members * hidden, hidden, 3, 3, generator=gen)
-    x = torch.randn(1, members * hidden, 11, 9, generator=gen)
-    grouped = torch.nn.functional.conv2d(x, weight, padding=1, groups=members)
-    blocks = torch.nn.functional.conv2d(
-        x, block_diagonal(weight, per), padding=1, groups=members // per
-    )
-    torch.testing.assert_close(blocks, grouped, **TOL)

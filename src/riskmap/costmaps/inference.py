@@ -11,9 +11,6 @@ the function computed:
   160 x 160 cells 19.7 -> 5.4 ms, the 16-group 3 x 3 block 25.2 -> 7.8 ms, one thread);
 - each BatchNorm (eval mode: a per-channel affine map) folded into the convolution before it,
   w' = w gamma / sqrt(var + eps), b' = (b - mean) gamma / sqrt(var + eps) + beta;
-- the members' grouped 3 x 3 block convolutions in groups of two members (H = 8) or more,
-  their weights block-diagonal (``block_diagonal``, ``GROUP_CHANNELS``): a group of 16
-  channels fills an AVX-512 vector, one of 8 half of it (2x on the block);
 - the grouped 1 x 1 head as one matrix product with a block-diagonal weight [E*H, E] (torch's
   grouped 1 x 1 path is a slow per-group loop; the zero blocks add exact zeros), and the
   activations in place;
@@ -49,10 +46,6 @@ class _FoldedResNet:
         self.stem_b = _bias(net.stem)
         self.w1, self.b1 = _fold(net.conv1, net.norm1)
         self.w2, self.b2 = _fold(net.conv2, net.norm2)
-        per = members_per_group(members, hidden)
-        self.block_groups = members // per
-        self.w1 = block_diagonal(self.w1, per).contiguous(memory_format=cl)
-        self.w2 = block_diagonal(self.w2, per).contiguous(memory_format=cl)
         head = net.head.weight.detach()  # [E, H, 1, 1], member e reads channels e*H ... e*H+H-1
         dense = head.new_zeros((members * hidden, members))  # [E*H, E], block-diagonal
         for e in range(members):
@@ -63,42 +56,13 @@ class _FoldedResNet:
     def logits(self, features: torch.Tensor) -> torch.Tensor:
         """Channels-last features [B, C, nx, ny] -> pre-activation costs [B, E, nx, ny]."""
         h = F.conv2d(features, self.stem_w, self.stem_b, padding=1).tanh_()  # [B, E*H, nx, ny]
-        r = F.conv2d(h, self.w1, self.b1, padding=1, groups=self.block_groups).tanh_()
-        r = F.conv2d(r, self.w2, self.b2, padding=1, groups=self.block_groups)
+        r = F.conv2d(h, self.w1, self.b1, padding=1, groups=self.groups).tanh_()
+        r = F.conv2d(r, self.w2, self.b2, padding=1, groups=self.groups)
         h = r.add_(h).tanh_()
         B, channels, nx, ny = h.shape
         cells = h.permute(0, 2, 3, 1).reshape(B * nx * ny, channels)  # a view: channels-last
         out = torch.addmm(self.head_b, cells, self.head_w)  # [B*nx*ny, E]
         return out.reshape(B, nx, ny, self.groups).permute(0, 3, 1, 2)  # [B, E, nx, ny]
-
-
-GROUP_CHANNELS = 16
-"""Channels a grouped block convolution's group may hold [channels]: one AVX-512 vector of
-float32. oneDNN's direct grouped kernel fills a vector with one group's output channels, so
-members of H = 8 run at half width; two members per group (their weights block-diagonal, the
-off-diagonal blocks exact zeros) fill it: the 16-member, 8-channel 3 x 3 block on a 60 x 60
-tile took 2.9 -> 1.5 ms CPU (one thread, this project's Xeon). Equal outputs: the network's
-to float32 rounding (tested), the same bits on 24 real drive maps (measured)."""
-
-
-def members_per_group(members: int, hidden: int) -> int:
-    """The most members (a divisor of ``members``) whose ``hidden`` channels each fit in one
-    group of ``GROUP_CHANNELS`` channels together; 1 when one member's alone exceed it."""
-    fits = [p for p in range(1, members + 1) if members % p == 0 and p * hidden <= GROUP_CHANNELS]
-    return max(fits, default=1)
-
-
-def block_diagonal(weight: torch.Tensor, per: int) -> torch.Tensor:
-    """A grouped convolution's weight [E*H, H, k, k] (E groups of H channels) as the weight of
-    the same convolution in E / per groups of per * H channels, [E*H, per*H, k, k]: member e's
-    block on the diagonal of its group, zeros elsewhere (they add exact zeros)."""
-    channels, hidden = weight.shape[0], weight.shape[1]
-    out = weight.new_zeros((channels, per * hidden, *weight.shape[2:]))
-    for e in range(channels // hidden):
-        k = e % per  # its place inside the group
-        rows = slice(e * hidden, (e + 1) * hidden)
-        out[rows, k * hidden : (k + 1) * hidden] = weight[rows]
-    return out
 
 
 def _bias(conv: nn.Conv2d) -> torch.Tensor:
