@@ -5,11 +5,7 @@ import torch
 
 from riskmap.costmaps.costmapper import LearnedCostmapper
 from riskmap.costmaps.cvar import cvar
-from riskmap.costmaps.inference import (
-    TILE_CELLS,
-    InferenceEnsemble,
-    median_anchored,
-)
+from riskmap.costmaps.inference import InferenceEnsemble
 from riskmap.costmaps.networks import CostmapNetConfig, build_costmap_net
 from riskmap.data.normalization import NormalizationStats
 
@@ -109,39 +105,3 @@ def test_tile_side_must_be_a_positive_integer(tile: object) -> None:
     net = _trained_like(CostmapNetConfig(members=2, hidden=2))
     with pytest.raises(ValueError, match="tile_cells must be an integer >= 1"):
         InferenceEnsemble(net, tile_cells=tile)  # type: ignore[arg-type]
-
-
-@pytest.mark.parametrize("shape", [(2, 3, 7, 6), (1, 2, 5, 5), (1, 4, 1, 1)])
-def test_median_anchor_is_the_networks_bit_for_bit(shape: tuple[int, int, int, int]) -> None:
-    """The selection picks the element torch's median picks (the lower middle of an even
-    count: of 42 cells the 21st smallest), channels-last or not: equal bits, not just close."""
-    net = _trained_like(CostmapNetConfig(kind="resnet_sigmoid", members=shape[1], hidden=2))
-    members = torch.randn(*shape, generator=torch.Generator().manual_seed(4))
-    for layout in (torch.contiguous_format, torch.channels_last):
-        m = members.contiguous(memory_format=layout)
-        assert torch.equal(median_anchored(m), net.anchored(m))
-
-
-def test_median_anchor_by_hand() -> None:
-    """Cells 4, 1, 3, 2 (even count): torch's median is the lower middle, 2."""
-    members = torch.tensor([4.0, 1.0, 3.0, 2.0]).reshape(1, 1, 2, 2)
-    expected = torch.tensor([2.0, -1.0, 1.0, 0.0]).reshape(1, 1, 2, 2)
-    assert torch.equal(median_anchored(members), expected)
-
-
-def test_median_anchor_with_a_nan_is_torchs() -> None:
-    """A member holding a NaN: torch's median (NaN, propagated), which a selection is not."""
-    net = _trained_like(CostmapNetConfig(kind="resnet_sigmoid", members=2, hidden=2))
-    members = torch.randn(1, 2, 4, 4)
-    members[0, 1, 2, 2] = float("nan")
-    torch.testing.assert_close(median_anchored(members), net.anchored(members), equal_nan=True)
-    assert torch.isnan(median_anchored(members)[0, 1]).all()
-
-
-def test_default_tiles_give_the_network_on_a_map_larger_than_a_tile() -> None:
-    """A map over ``TILE_CELLS`` a side goes tile by tile at the default side (remainders
-    included) and still gives the network's costmaps."""
-    net = _trained_like(CostmapNetConfig(kind="resnet_sigmoid", members=2, hidden=2))
-    features = torch.randn(1, 5, TILE_CELLS + 7, TILE_CELLS + 2)
-    with torch.no_grad():
-        torch.testing.assert_close(InferenceEnsemble(net)(features), net(features), **TOL)

@@ -16,18 +16,16 @@ the function computed:
   activations in place;
 - maps larger than ``tile_cells`` a side run tile by tile, each tile with a halo of the
   network's receptive radius (3 cells) so its centre is the same function of the same cells,
-  and only the centre kept: a tile's [E*H, nx, ny] activations (1.8 MB at 54 + 6 cells a
-  side) stay in a core's 2 MB L2, a whole 160 x 160 map's (13 MB) do not. The novelty prior
-  (per cell, no receptive field) is added once over the whole map, not per tile with its halo,
-  and the median anchor is taken over the whole map after the tiles are put together, by a
-  selection (``median_anchored``: the same element torch's median picks, 5x faster).
+  and only the centre kept: a tile's [E*H, nx, ny] activations (3.3 MB at 80 x 80) stay in a
+  core's cache, a whole 160 x 160 map's (13 MB) do not. The novelty prior (per cell, no
+  receptive field) is added once over the whole map, not per tile with its halo, and the
+  median anchor is taken over the whole map after the tiles are put together.
 
 The other layouts and the linear kinds (already cheap) run the network itself.
 """
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -81,29 +79,8 @@ def _fold(conv: nn.Conv2d, norm: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Te
     return weight.contiguous(memory_format=torch.channels_last), bias
 
 
-TILE_CELLS = 54
-"""Default tile side [cells] (see the module docstring): a 160 x 160 drive map in 3 x 3 tiles
-of 54 + 6 halo cells. Measured on the project's 2-core Xeon (2 MB L2 per core), one thread,
-the E 16, H 8 resnet on 6 real drive maps, CPU ms per map (median of 18): 80 (2 x 2 tiles,
-the earlier default) 49-60, 64 40, 54 37-41, 46 42, 40 40, 36 51, one 160 x 160 pass 58. The
-costmaps equal the network's at every side (tested), the same bits at 54 and 80 on 24 real
-drive maps (measured)."""
-
-
-def median_anchored(members: torch.Tensor) -> torch.Tensor:
-    """members [B, E, nx, ny] minus each map's and member's median over its cells: the same
-    values as ``CostmapEnsemble.anchored`` with ``anchor`` median (torch's median of an even
-    count is the lower middle element, index (n - 1) // 2 of the sorted cells), here by one
-    selection (``numpy.partition``) on a contiguous copy instead of torch's strided median.
-    Members holding a NaN go to torch's median (it propagates NaN; the selection would not)."""
-    if bool(torch.isnan(members).any()):
-        return members - members.flatten(2).median(dim=2).values[:, :, None, None]
-    B, E, nx, ny = members.shape
-    middle = (nx * ny - 1) // 2
-    cells = members.detach().cpu().contiguous().reshape(B, E, nx * ny).numpy()  # a copy
-    median = np.partition(cells, middle, axis=2)[:, :, middle]  # [B, E]
-    anchor = torch.from_numpy(median).to(device=members.device, dtype=members.dtype)
-    return members - anchor[:, :, None, None]
+TILE_CELLS = 80
+"""Default tile side [cells] (see the module docstring)."""
 
 
 class InferenceEnsemble:
@@ -154,7 +131,7 @@ class InferenceEnsemble:
         B, _, nx, ny = x.shape
         tile, halo = self.tile_cells, int(net.receptive_radius)
         if nx <= tile and ny <= tile:
-            return self._anchored(self._with_novelty(self._raw(x), x))
+            return net.anchored(self._with_novelty(self._raw(x), x))
         raw = torch.empty(
             (B, net.num_members, nx, ny), dtype=x.dtype, memory_format=torch.channels_last
         )
@@ -165,13 +142,7 @@ class InferenceEnsemble:
                 part = x[:, :, a0 : min(i1 + halo, nx), b0 : min(j1 + halo, ny)]
                 done = self._raw(part.contiguous(memory_format=torch.channels_last))
                 raw[:, :, i0:i1, j0:j1] = done[:, :, i0 - a0 : i1 - a0, j0 - b0 : j1 - b0]
-        return self._anchored(self._with_novelty(raw, x))
-
-    def _anchored(self, members: torch.Tensor) -> torch.Tensor:
-        """``net.anchored`` (the median by ``median_anchored``): [B, E, nx, ny] -> same."""
-        if self.net.anchor == "median" and members.device.type == "cpu":
-            return median_anchored(members)
-        return self.net.anchored(members)
+        return net.anchored(self._with_novelty(raw, x))
 
     def _raw(self, x: torch.Tensor) -> torch.Tensor:
         """Channels-last features [B, C, nx, ny] -> unanchored member costmaps [B, E, nx, ny]
