@@ -28,7 +28,7 @@ from riskmap.grid import GridSpec
 from riskmap.mapping.features import FEATURE_NAMES, MapConfig, map_grid
 from riskmap.mapping.rolling import RollingMapper
 from riskmap.sim.config import WorldConfig
-from riskmap.sim.expert import ExpertRun, drive
+from riskmap.sim.expert import ExpertRun, Observer, drive
 from riskmap.sim.lidar import Lidar, Scene
 from riskmap.sim.world import World
 
@@ -82,8 +82,10 @@ def expert_run(
     config: SimulationConfig,
     rng: np.random.Generator,
     report: SimulationReport,
+    observe: Observer | None = None,
 ) -> ExpertRun | None:
-    """One expert drive from a random start to a random goal, or None (counted in report)."""
+    """One expert drive from a random start to a random goal, or None (counted in report);
+    ``observe``: a sighted expert's eyes (``sight``), required with ``config.expert.sighted``."""
     if rng.uniform() < config.trail_run_share:
         points = _trail_start_and_goal(world, plan_grid, lethal, config, rng)
     else:
@@ -93,7 +95,9 @@ def expert_run(
         return None
     start_xy, goal = points
     start = np.array([*start_xy, 0.0, config.expert.model.v_min, 0.0])
-    run = drive(plan_grid, cost, lethal, start, goal, config.expert, rng, face_route=True)
+    run = drive(
+        plan_grid, cost, lethal, start, goal, config.expert, rng, face_route=True, observe=observe
+    )
     if run is None:
         report.runs_unreachable += 1
         return None
@@ -287,13 +291,64 @@ def expert_task(
     seed, split, index); ``split_index``: 0 train, 1 test. Runs in a worker or here."""
     report = SimulationReport()
     rng = np.random.default_rng([seed, split_index, run_index])
-    run = expert_run(world.world, world.plan_grid, world.cost, world.lethal, config, rng, report)
+    observe = sight(world, config, run_index) if config.expert.sighted else None
+    run = expert_run(
+        world.world, world.plan_grid, world.cost, world.lethal, config, rng, report, observe
+    )
     if run is None:
         return ExpertOutcome(run_index, report, None, ())
     report.runs_accepted = 1
     report.driving_s = (len(run.states) - 1) * config.expert.dt
     steps = tuple(sample_steps(len(run.states), config))
     return ExpertOutcome(run_index, report, run.states, steps)
+
+
+def sight(world: SimWorld, config: SimulationConfig, run_index: int) -> Observer:
+    """A sighted expert's eyes on run ``run_index`` (``riskmap.sim.expert.drive``'s observe):
+    at the run's first step and every ``config.expert.replan_steps`` from the first sample step
+    (so on every sample's step), the planning-grid cells that hold a point of the scans a
+    sample's map at that step is built from (``seen_cells``: the same scans, keyed alike)."""
+    lidar = Lidar(config.lidar)
+    lidar.prime(world.world, world.scene)
+    first = (_scans_used(config) - 1) * config.scan_skip
+    every = config.expert.replan_steps
+
+    def observe(states: list[np.ndarray]) -> np.ndarray | None:
+        t = len(states) - 1
+        if t != 0 and (t < first or (t - first) % every):
+            return None
+        return seen_cells(world, lidar, states, run_index, config)
+
+    return observe
+
+
+def seen_cells(
+    world: SimWorld,
+    lidar: Lidar,
+    states: list[np.ndarray] | np.ndarray,
+    run_index: int,
+    config: SimulationConfig,
+) -> np.ndarray:
+    """bool [nx, ny] on ``world.plan_grid``: the cells holding a point of the map a sample at
+    the last of ``states`` (each [5]) would be built from: the scans at its steps (every
+    ``scan_skip``-th of the last ``n_scans``; those before the run's start are missing),
+    cropped to that map, each point inside the map's grid."""
+    t = len(states) - 1
+    used = _scans_used(config)
+    crop = map_crop(config.map, states[t])
+    now = states[t]
+    grid = map_grid(config.map, (float(now[0]), float(now[1]), 0.0, float(now[2])))
+    known = np.zeros(world.plan_grid.shape, dtype=bool)
+    for step in range(max(t - (used - 1) * config.scan_skip, t % config.scan_skip), t + 1, config.scan_skip):
+        pose = (states[step][0], states[step][1], None, states[step][2])
+        scan = lidar.scan(world.world, pose, index=run_index * 100_000 + step, crop=crop)
+        xy = scan.points[:, :2]
+        xy = xy[np.all(np.isfinite(xy), axis=1)]
+        xy = xy[grid.cell_in_bounds(grid.world_to_cell(xy))]
+        ij = world.plan_grid.world_to_cell(xy)
+        ij = ij[world.plan_grid.cell_in_bounds(ij)]
+        known[ij[:, 0], ij[:, 1]] = True
+    return known
 
 
 def scan_task(

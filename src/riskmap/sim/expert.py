@@ -27,6 +27,7 @@ reproducing its optimiser. It works like a careful human with a map:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,6 +93,16 @@ class ExpertConfig:
     """Distance at which the goal counts as reached [m]."""
     max_time_s: float = 120.0
     """Longest run [s]."""
+    sighted: bool = False
+    """Price the terrain as a driver who sees only what is in view (``drive``'s ``observe``):
+    the true cost on the cells the vehicle's registered scans hold, ``unknown_cost`` elsewhere,
+    replanned every ``replan_s``; off, the expert routes on the true cost everywhere."""
+    unknown_cost: float = 1.9
+    """With ``sighted``: the true cost the expert expects of ground it has not seen (the mean
+    true cost of passable ground over the heldout worlds, 1.86-1.88 on two of them)."""
+    replan_s: float = 1.0
+    """With ``sighted``: the time between two routes planned on what is in view [s] (one map
+    buffer; a whole number of dt)."""
 
     def __post_init__(self) -> None:
         positive = (
@@ -108,6 +119,7 @@ class ExpertConfig:
             "max_time_s",
             "taste_length_m",
             "length_cost",
+            "replan_s",
         )
         for name in positive:
             value = getattr(self, name)
@@ -120,6 +132,15 @@ class ExpertConfig:
             )
         if not 0.0 <= self.speed_jitter < 1.0:
             raise ValueError(f"speed_jitter must be in [0, 1), got {self.speed_jitter}")
+        if not (math.isfinite(self.unknown_cost) and self.unknown_cost >= 0):
+            raise ValueError(f"unknown_cost must be a finite number >= 0, got {self.unknown_cost}")
+        if abs(self.replan_s / self.dt - round(self.replan_s / self.dt)) > 1e-9:
+            raise ValueError(f"replan_s must be a whole number of dt ({self.dt} s), got {self.replan_s}")
+
+    @property
+    def replan_steps(self) -> int:
+        """``replan_s`` in control steps."""
+        return max(round(self.replan_s / self.dt), 1)
 
 
 @dataclass(frozen=True)
@@ -144,10 +165,13 @@ def plan_route(
     goal: np.ndarray,
     config: ExpertConfig,
     rng: np.random.Generator,
+    taste: np.ndarray | None = None,
 ) -> np.ndarray | None:
     """Smoothed route [M, 2] [m] from start [2] to goal [2], or None if the goal is unreachable.
 
     cost: float [nx, ny] true cost (finite, >= 0); lethal: bool [nx, ny]; both on ``grid``.
+    taste: float [nx, ny] the run's multiplicative route-cost noise (``taste_field``), or None
+    to draw it from rng.
     """
     grid.check_array(cost, "cost")
     grid.check_array(lethal, "lethal")
@@ -158,7 +182,8 @@ def plan_route(
     blocked[tuple(ij[0])] = False  # the vehicle is where it is
     if blocked[tuple(ij[1])]:
         return None
-    taste = np.exp(config.taste_sigma * _smooth_noise(grid, config.taste_length_m, rng))
+    if taste is None:
+        taste = taste_field(grid, config, rng)
     node_cost = config.length_cost + route_cost(np.maximum(cost, 0.0), config) * taste  # per m
     graph = _grid_graph(node_cost, blocked, grid.resolution)
     flat = ij[:, 0] * grid.shape[1] + ij[:, 1]
@@ -170,6 +195,24 @@ def plan_route(
     route = grid.cell_to_world(cells)
     route[0], route[-1] = start, goal
     return _smoothed(route, blocked, grid, config.smoothing_m)
+
+
+def taste_field(grid: GridSpec, config: ExpertConfig, rng: np.random.Generator) -> np.ndarray:
+    """A run's taste: exp(taste_sigma * a unit smooth Gaussian field) [nx, ny] on ``grid``."""
+    return np.exp(config.taste_sigma * _smooth_noise(grid, config.taste_length_m, rng))
+
+
+def sighted_cost(cost: np.ndarray, known: np.ndarray, unknown_cost: float) -> np.ndarray:
+    """The cost a sighted expert routes on: cost [nx, ny] where known [nx, ny] (bool: the cells
+    its scans hold), ``unknown_cost`` elsewhere."""
+    if known.shape != cost.shape:
+        raise ValueError(f"known must have the cost's shape {cost.shape}, got {known.shape}")
+    return np.where(known, cost, unknown_cost)
+
+
+Observer = Callable[[list[np.ndarray]], "np.ndarray | None"]
+"""A sighted expert's eyes: given its states so far (each [5], the last the current one), the
+bool [nx, ny] cells of the planning grid in view now, or None where it does not replan."""
 
 
 def terrain_speed(cost: np.ndarray, config: ExpertConfig) -> np.ndarray:
@@ -226,29 +269,76 @@ def drive(
     config: ExpertConfig,
     rng: np.random.Generator,
     face_route: bool = False,
+    observe: Observer | None = None,
 ) -> ExpertRun | None:
     """Plan and drive from start state [5] to goal [2]; None if no route exists.
 
     face_route: start heading along the route (toward its point ``FACE_ROUTE_M`` ahead) instead
     of start[2], as a driver who has just set off does; no run then begins with a U-turn.
+    observe: with ``config.sighted`` (required then), called before every step; where it
+    returns the cells in view, the expert replans from where it is on ``sighted_cost`` (the
+    first route, on the true cost, only says the goal is reachable and where to face). Its
+    speed reads the true cost of the ground it is on (a driver feels the ground it drives).
     """
+    if config.sighted and observe is None:
+        raise ValueError("a sighted expert (ExpertConfig.sighted) needs observe, got None")
     start = np.array(start, dtype=np.float64)
-    route = plan_route(grid, cost, lethal, start[:2], np.asarray(goal, float), config, rng)
+    goal = np.asarray(goal, float)
+    route = plan_route(grid, cost, lethal, start[:2], goal, config, rng)
     if route is None:
         return None
     if face_route:
         ahead = route[min(FACE_ROUTE_M, len(route) - 1)] - route[0]
         start[2] = math.atan2(ahead[1], ahead[0])
-    route_ij = np.clip(grid.world_to_cell(route), 0, np.array(grid.shape) - 1)
-    speeds = speed_profile(
-        route,
-        cost[route_ij[:, 0], route_ij[:, 1]],
-        config,
-        1.0 - rng.uniform(0, config.speed_jitter),
-    )
-    states, entered_lethal = _track(grid, lethal, route, speeds, start, config, rng)
+    jitter = 1.0 - rng.uniform(0, config.speed_jitter)
+    speeds = _route_speeds(grid, cost, route, config, jitter)
+    replan = None
+    if config.sighted and observe is not None:
+        replan = _replanner(grid, cost, lethal, goal, config, rng, jitter, observe)
+    states, entered_lethal, route = _track(grid, lethal, route, speeds, start, config, rng, replan)
     reached = bool(np.linalg.norm(states[-1, :2] - route[-1]) <= config.goal_tolerance_m)
     return ExpertRun(states=states, route=route, reached=reached, entered_lethal=entered_lethal)
+
+
+Replan = Callable[[list[np.ndarray]], "tuple[np.ndarray, np.ndarray] | None"]
+"""Given the states so far, a new (route [M, 2], speeds [M]) or None (keep the current one)."""
+
+
+def _route_speeds(
+    grid: GridSpec, cost: np.ndarray, route: np.ndarray, config: ExpertConfig, jitter: float
+) -> np.ndarray:
+    """``speed_profile`` of route [M, 2] on the true cost of its cells [M] [m/s]."""
+    route_ij = np.clip(grid.world_to_cell(route), 0, np.array(grid.shape) - 1)
+    return speed_profile(route, cost[route_ij[:, 0], route_ij[:, 1]], config, jitter)
+
+
+def _replanner(
+    grid: GridSpec,
+    cost: np.ndarray,
+    lethal: np.ndarray,
+    goal: np.ndarray,
+    config: ExpertConfig,
+    rng: np.random.Generator,
+    jitter: float,
+    observe: Observer,
+) -> Replan:
+    """The sighted expert's replanning: where ``observe`` gives the cells in view, the route
+    from the current xy to the goal on ``sighted_cost`` (the run's one taste field; lethal
+    cells stay impassable everywhere), or None where none exists."""
+    taste = taste_field(grid, config, rng)
+
+    def replan(states: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+        known = observe(states)
+        if known is None:
+            return None
+        seen = sighted_cost(cost, known, config.unknown_cost)
+        here = states[-1][:2]
+        route = plan_route(grid, seen, lethal, here, goal, config, rng, taste=taste)
+        if route is None:
+            return None
+        return route, _route_speeds(grid, cost, route, config, jitter)
+
+    return replan
 
 
 def _track(
@@ -259,8 +349,10 @@ def _track(
     start: np.ndarray,
     config: ExpertConfig,
     rng: np.random.Generator,
-) -> tuple[np.ndarray, bool]:
-    """Pure pursuit along route at speeds; returns (states [N, 5], entered_lethal)."""
+    replan: Replan | None = None,
+) -> tuple[np.ndarray, bool, np.ndarray]:
+    """Pure pursuit along route at speeds, switching to replan's routes where it gives one;
+    returns (states [N, 5], entered_lethal, the last route [M, 2])."""
     model, dt = config.model, config.dt
     params = kernel_params(model, dt, np.float64)
     state = start.copy()
@@ -269,6 +361,10 @@ def _track(
     out = np.empty((1, 1, 5))
     nearest = 0
     for _ in range(int(config.max_time_s / dt)):
+        if replan is not None:
+            new = replan(states)
+            if new is not None:
+                (route, speeds), nearest = new, 0
         window = route[nearest : nearest + 50]
         nearest += int(np.argmin(np.linalg.norm(window - state[:2], axis=1)))
         if np.linalg.norm(state[:2] - route[-1]) <= config.goal_tolerance_m:
@@ -285,8 +381,8 @@ def _track(
         states.append(state.copy())
         ij = grid.world_to_cell(state[:2])
         if not grid.cell_in_bounds(ij) or lethal[ij[0], ij[1]]:
-            return np.array(states), True
-    return np.array(states), False
+            return np.array(states), True, route
+    return np.array(states), False, route
 
 
 def _lookahead_point(route: np.ndarray, start: int, xy: np.ndarray, lookahead: float) -> np.ndarray:
