@@ -339,7 +339,9 @@ def seen_cells(
     now = states[t]
     grid = map_grid(config.map, (float(now[0]), float(now[1]), 0.0, float(now[2])))
     known = np.zeros(world.plan_grid.shape, dtype=bool)
-    for step in range(max(t - (used - 1) * config.scan_skip, t % config.scan_skip), t + 1, config.scan_skip):
+    for step in range(
+        max(t - (used - 1) * config.scan_skip, t % config.scan_skip), t + 1, config.scan_skip
+    ):
         pose = (states[step][0], states[step][1], None, states[step][2])
         scan = lidar.scan(world.world, pose, index=run_index * 100_000 + step, crop=crop)
         xy = scan.points[:, :2]

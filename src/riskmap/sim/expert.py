@@ -135,7 +135,9 @@ class ExpertConfig:
         if not (math.isfinite(self.unknown_cost) and self.unknown_cost >= 0):
             raise ValueError(f"unknown_cost must be a finite number >= 0, got {self.unknown_cost}")
         if abs(self.replan_s / self.dt - round(self.replan_s / self.dt)) > 1e-9:
-            raise ValueError(f"replan_s must be a whole number of dt ({self.dt} s), got {self.replan_s}")
+            raise ValueError(
+                f"replan_s must be a whole number of dt ({self.dt} s), got {self.replan_s}"
+            )
 
     @property
     def replan_steps(self) -> int:
