@@ -10,9 +10,11 @@ from riskmap.cli import main
 from riskmap.costmaps.costmapper import OracleCostmapper, ZeroCostmapper
 from riskmap.data.dataset import DrivingDataset
 from riskmap.eval import informativeness as inf
+from riskmap.eval.observable import ObservableOracleCostmapper
 from riskmap.eval.offline import evaluate
 from riskmap.eval.statistics import bootstrap_ci
 from riskmap.grid import GridSpec
+from riskmap.sim.expert import ExpertConfig
 
 GRID = GridSpec(origin=(0.0, 0.0), resolution=0.5, shape=(80, 80))  # 40 m x 40 m
 CENTRES = GRID.cell_centers()
@@ -146,6 +148,14 @@ def test_stats_reports_informativeness_on_a_tiny_split(tiny, tmp_path: Path, cap
     decided = round(windows["decision"]["share"] * windows["decision"]["n"])
     by_decision = measures["headroom_decision_windows"]
     assert (by_decision is None) if decided == 0 else (by_decision["n"] == decided)
+    # the observable oracle's headroom over the same windows, and the path's unknown share
+    seen = evaluate(ObservableOracleCostmapper(), data).mean
+    observable = measures["observable_headroom"]
+    assert observable["oracle_mhd_m"]["mean"] == pytest.approx(seen)
+    assert observable["ratio"] == pytest.approx(head["zero_mhd_m"]["mean"] / seen)
+    assert observable["unknown_cost"] == ExpertConfig().unknown_cost
+    assert 0.0 <= windows["unknown_on_path"]["mean"] <= 1.0
+    assert "observable" in printed and "unknown on path" in printed
 
 
 def test_stats_without_headroom_skips_the_solves(tiny, tmp_path: Path) -> None:

@@ -111,20 +111,31 @@ def holds_decision(
     return abs(c_path - c_chord) >= margin
 
 
-def window_measures(samples: Any) -> dict[str, np.ndarray]:
-    """Per-window chord/path ratio [N], decision flags [N] (NaN where a sample lacks truth) and
-    ``source`` [N] (str: the run each window comes from; "" where a sample names none).
+def window_measures(samples: Any, unknown_index: int | None = None) -> dict[str, np.ndarray]:
+    """Per-window chord/path ratio [N], decision flags [N] (NaN where a sample lacks truth),
+    ``source`` [N] (str: the run each window comes from; "" where a sample names none) and
+    ``unknown_on_path`` [N] (``path_unknown_share``; NaN without ``unknown_index``).
 
-    samples: an iterable of ``DrivingDataset`` items (``expert`` [T, 5], ``grid`` and, for the
-    decision, ``truth_cost`` [nx, ny]).
+    samples: an iterable of ``DrivingDataset`` items (``expert`` [T, 5], ``grid``, for the
+    decision ``truth_cost`` [nx, ny], and raw ``features`` [C, nx, ny] whose channel
+    ``unknown_index`` is the unknown layer).
     """
+    from riskmap.eval.observable import path_unknown_share
+
     ratios: list[float] = []
     decisions: list[float] = []
     sources: list[str] = []
+    unknown: list[float] = []
     for sample in samples:
         sources.append(str(sample.get("source", "")))
         expert = np.asarray(sample["expert"])
         ratios.append(chord_path_ratio(expert))
+        features = sample.get("features")
+        if features is None or unknown_index is None:
+            unknown.append(float("nan"))
+        else:
+            layer = np.asarray(features[unknown_index])  # [nx, ny] raw: 1 = no point
+            unknown.append(path_unknown_share(expert, layer, sample["grid"]))
         truth = sample.get("truth_cost")
         if truth is None:
             decisions.append(float("nan"))
@@ -134,17 +145,21 @@ def window_measures(samples: Any) -> dict[str, np.ndarray]:
         "chord_path_ratio": np.array(ratios),
         "decision": np.array(decisions),
         "source": np.array(sources, dtype=str),
+        "unknown_on_path": np.array(unknown, dtype=np.float64),
     }
 
 
-def summarize_windows(ratios: np.ndarray, decisions: np.ndarray) -> dict[str, Any]:
+def summarize_windows(
+    ratios: np.ndarray, decisions: np.ndarray, unknown_on_path: np.ndarray | None = None
+) -> dict[str, Any]:
     """JSON-friendly summary of ``window_measures``: quantiles and mean (with 95% CI) of the
-    chord/path ratio, the decision share (with 95% CI) over windows with truth, and n."""
+    chord/path ratio, the decision share (with 95% CI) over windows with truth, n, and (given
+    ``unknown_on_path``) its mean with a 95% CI over the windows that have it."""
     ratios = np.asarray(ratios, dtype=np.float64)
     known = np.asarray(decisions, dtype=np.float64)
     known = known[np.isfinite(known)]
     quantiles = np.quantile(ratios, CHORD_QUANTILES) if len(ratios) else [np.nan] * 5
-    return {
+    out: dict[str, Any] = {
         "n": len(ratios),
         "chord_path_ratio": {
             "quantiles": {
@@ -161,6 +176,15 @@ def summarize_windows(ratios: np.ndarray, decisions: np.ndarray) -> dict[str, An
             "cost_margin": DECISION_COST_MARGIN,
         },
     }
+    if unknown_on_path is not None:
+        share = np.asarray(unknown_on_path, dtype=np.float64)
+        share = share[np.isfinite(share)]
+        out["unknown_on_path"] = {
+            "mean": float(share.mean()) if len(share) else float("nan"),
+            "ci95": list(bootstrap_ci(share)),
+            "n": len(share),
+        }
+    return out
 
 
 def headroom(mhd_zero: np.ndarray, mhd_oracle: np.ndarray, sources: Any = None) -> dict[str, Any]:
@@ -235,6 +259,7 @@ def informativeness(root: str | Path, with_headroom: bool = True, seed: int = 0)
     from riskmap.costmaps.costmapper import OracleCostmapper, ZeroCostmapper
     from riskmap.data.dataset import DrivingDataset
     from riskmap.data.format import truth_path
+    from riskmap.eval.observable import UNKNOWN_COST, ObservableOracleCostmapper
     from riskmap.eval.offline import evaluate
 
     probe = DrivingDataset(root, normalize=False)
@@ -242,9 +267,13 @@ def informativeness(root: str | Path, with_headroom: bool = True, seed: int = 0)
         truth_path(probe.root, i).is_file() for i in probe.sample_ids
     )
     dataset = DrivingDataset(root, normalize=False, with_truth=has_truth)
-    measures = window_measures(dataset[i] for i in range(len(dataset)))
+    names = tuple(dataset.manifest.feature_names)
+    unknown_index = names.index("unknown") if "unknown" in names else None
+    measures = window_measures((dataset[i] for i in range(len(dataset))), unknown_index)
     out: dict[str, Any] = {
-        "windows": summarize_windows(measures["chord_path_ratio"], measures["decision"]),
+        "windows": summarize_windows(
+            measures["chord_path_ratio"], measures["decision"], measures["unknown_on_path"]
+        ),
         "headroom": None,
     }
     if with_headroom and has_truth:
@@ -255,6 +284,11 @@ def informativeness(root: str | Path, with_headroom: bool = True, seed: int = 0)
         mhd_oracle = np.array([r["mhd_m"] for r in oracle.per_sample])
         out["headroom"] = headroom(mhd_zero, mhd_oracle, sources)
         out["headroom"]["ms_per_sample"] = zero.settings["ms_per_sample"]
+        if unknown_index is not None:
+            seen = evaluate(ObservableOracleCostmapper(), dataset, seed=seed)
+            mhd_seen = np.array([r["mhd_m"] for r in seen.per_sample])
+            out["observable_headroom"] = headroom(mhd_zero, mhd_seen, sources)
+            out["observable_headroom"]["unknown_cost"] = UNKNOWN_COST
         decided = measures["decision"] == 1.0
         out["headroom_decision_windows"] = (
             headroom(mhd_zero[decided], mhd_oracle[decided], sources[decided])
@@ -296,6 +330,13 @@ def format_informativeness(measures: dict[str, Any]) -> str:
         f"{hi:.1%}] (leave a {d['corridor_m']:g} m corridor around the chord, mean true cost "
         f"differs by >= {d['cost_margin']:g})",
     ]
+    u = w.get("unknown_on_path")
+    if u is not None and u["n"]:
+        lines.append(
+            f"unknown on path {u['mean']:.1%} of the windows' length on the map [95% CI "
+            f"{u['ci95'][0]:.1%}, {u['ci95'][1]:.1%}] over cells the map holds no point of "
+            f"({u['n']} windows)"
+        )
     h = measures.get("headroom")
     if h is None:
         lines.append("headroom        not measured (no truth, or --no-headroom)")
@@ -309,18 +350,30 @@ def format_informativeness(measures: dict[str, Any]) -> str:
         )
         if "sources" in h:
             lines.append(_by_source_line("by run", h))
+        ho = measures.get("observable_headroom")
+        if ho is not None:
+            o = ho["oracle_mhd_m"]
+            lines.append(
+                f"  observable:     oracle on the cells the map holds, {ho['unknown_cost']:g} on "
+                f"unknown ones: MHD {o['mean']:.3f} m [{o['ci95'][0]:.3f}, {o['ci95'][1]:.3f}]; "
+                f"zero / it {ho['ratio']:.2f} [{ho['ratio_ci95'][0]:.2f}, "
+                f"{ho['ratio_ci95'][1]:.2f}]"
+            )
+            if "sources" in ho:
+                lines.append(_by_source_line("  by run", ho, "observable"))
         hd = measures.get("headroom_decision_windows")
         if hd is not None and "sources" in hd:
             lines.append(_by_source_line("decisions only", hd))
     return "\n".join(lines)
 
 
-def _by_source_line(label: str, h: dict[str, Any]) -> str:
-    """One line of ``format_informativeness``: a headroom's intervals resampled over runs."""
+def _by_source_line(label: str, h: dict[str, Any], ceiling: str = "oracle") -> str:
+    """One line of ``format_informativeness``: a headroom's intervals resampled over runs
+    (``ceiling`` names the costmap the zero costmap is held against)."""
     r, d = h["ratio_ci95_by_source"], h["difference_m"]
     lo, hi = d["ci95_by_source"]
     return (
-        f"  {label + ':':<15} {h['n']} windows of {h['sources']} runs: zero / oracle "
-        f"{h['ratio']:.2f} [{r[0]:.2f}, {r[1]:.2f}], zero - oracle {d['mean']:+.3f} m "
+        f"  {label + ':':<15} {h['n']} windows of {h['sources']} runs: zero / {ceiling} "
+        f"{h['ratio']:.2f} [{r[0]:.2f}, {r[1]:.2f}], zero - {ceiling} {d['mean']:+.3f} m "
         f"[{lo:+.3f}, {hi:+.3f}] (95% CIs resampling runs)"
     )
