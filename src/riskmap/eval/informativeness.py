@@ -350,6 +350,9 @@ def format_informativeness(measures: dict[str, Any]) -> str:
         )
         if "sources" in h:
             lines.append(_by_source_line("by run", h))
+        hd = measures.get("headroom_decision_windows")
+        if hd is not None and "sources" in hd:
+            lines.append(_by_source_line("decisions only", hd))
         ho = measures.get("observable_headroom")
         if ho is not None:
             o = ho["oracle_mhd_m"]
@@ -361,9 +364,6 @@ def format_informativeness(measures: dict[str, Any]) -> str:
             )
             if "sources" in ho:
                 lines.append(_by_source_line("  by run", ho, "observable"))
-        hd = measures.get("headroom_decision_windows")
-        if hd is not None and "sources" in hd:
-            lines.append(_by_source_line("decisions only", hd))
     return "\n".join(lines)
 
 
