@@ -145,15 +145,17 @@ class OracleCostmapper(Costmapper):
 
     def costmap(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
         if self.truth is None:
+            kind = type(self).__name__
             raise ValueError(
-                "this OracleCostmapper needs the true cost of its maps: construct it with "
-                "OracleCostmapper(truth [B, nx, ny]) or call .with_truth(truth)"
+                f"this {kind} needs the true cost of its maps: construct it with "
+                f"{kind}(truth=[B, nx, ny]) or call .with_truth(truth)"
             )
         batch, _, nx, ny = features.shape  # [B, C, nx, ny]
         if tuple(self.truth.shape) != (batch, nx, ny):
             raise ValueError(
-                f"the oracle holds the truth of maps {tuple(self.truth.shape)}; features "
-                f"{tuple(features.shape)} need ({batch}, {nx}, {ny})"
+                f"the {self.name.replace('_', ' ')} holds the truth of maps "
+                f"{tuple(self.truth.shape)}; features {tuple(features.shape)} need "
+                f"({batch}, {nx}, {ny})"
             )
         return self.truth
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from riskmap.costmaps.costmapper import Costmapper
+from riskmap.costmaps.costmapper import OracleCostmapper
 from riskmap.grid import GridSpec
 from riskmap.mapping.features import FEATURE_INDEX
 from riskmap.sim.expert import ExpertConfig
@@ -47,7 +47,7 @@ def path_unknown_share(path: np.ndarray, unknown: np.ndarray, grid: GridSpec) ->
     return float((np.asarray(unknown)[ij[:, 0], ij[:, 1]] > 0.5).mean())
 
 
-class ObservableOracleCostmapper(Costmapper):
+class ObservableOracleCostmapper(OracleCostmapper):
     """The true cost where the map holds points, ``unknown_cost`` on its unknown cells.
 
     truth: the true cost [B, nx, ny] of the maps it will be asked for; None makes a template
@@ -55,30 +55,20 @@ class ObservableOracleCostmapper(Costmapper):
     """
 
     name = "observable_oracle"
-    method = "oracle"
-    needs_truth = True
 
-    def __init__(self, unknown_cost: float = UNKNOWN_COST, truth: torch.Tensor | None = None):
+    def __init__(
+        self, unknown_cost: float = UNKNOWN_COST, truth: torch.Tensor | None = None
+    ) -> None:
         if not (np.isfinite(unknown_cost) and unknown_cost >= 0):
             raise ValueError(f"unknown_cost must be a finite number >= 0, got {unknown_cost}")
+        super().__init__(truth)
         self.unknown_cost = float(unknown_cost)
-        self.truth = None if truth is None else torch.as_tensor(truth, dtype=torch.float32)
 
     def with_truth(self, truth: torch.Tensor) -> ObservableOracleCostmapper:
         return ObservableOracleCostmapper(self.unknown_cost, truth)
 
     def costmap(self, features: torch.Tensor, nu: float = 0.0) -> torch.Tensor:
-        if self.truth is None:
-            raise ValueError(
-                "this ObservableOracleCostmapper needs the true cost of its maps: call "
-                ".with_truth(truth [B, nx, ny])"
-            )
-        batch, _, nx, ny = features.shape  # [B, C, nx, ny]
-        if tuple(self.truth.shape) != (batch, nx, ny):
-            raise ValueError(
-                f"the observable oracle holds the truth of maps {tuple(self.truth.shape)}; "
-                f"features {tuple(features.shape)} need ({batch}, {nx}, {ny})"
-            )
+        truth = super().costmap(features, nu)  # [B, nx, ny], shapes checked
         unknown = features[:, FEATURE_INDEX["unknown"]] > 0.5  # [B, nx, ny]
-        fill = torch.full_like(self.truth, self.unknown_cost)
-        return torch.where(unknown.to(self.truth.device), fill, self.truth)
+        fill = torch.full_like(truth, self.unknown_cost)
+        return torch.where(unknown.to(truth.device), fill, truth)
