@@ -31,6 +31,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from riskmap.costmaps.networks import CostmapEnsemble, ResNetEnsemble
+from riskmap.costmaps.unknown_prior import unknown_offset
 
 
 class _FoldedResNet:
@@ -157,8 +158,10 @@ class InferenceEnsemble:
     def _with_novelty(self, raw: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """raw [B, E, nx, ny] plus the novelty prior's offsets of features x [B, C, nx, ny], in
         place (raw itself without a prior). One pass over the whole map gives every tile's
-        offsets (a cell's offset reads the prior's window, which a tile's halo need not hold)."""
+        offsets (a cell's offset reads the prior's window, which a tile's halo need not hold);
+        plus ``unknown_cost`` in unknown cells."""
         net = self.net
+        raw = raw.add_(unknown_offset(x, net.unknown_cost)[:, None].to(raw.dtype))
         if net.novelty is None:
             return raw
         return raw.add_(net.novelty.offsets(x, net.novelty_scale))

@@ -55,6 +55,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from riskmap.costmaps.novelty import NOVELTY_OPTIONS, NoveltyPrior, check_novelty_options
+from riskmap.costmaps.unknown_prior import check_unknown_cost, unknown_offset
 
 Kind = Literal["linear", "linear_sigmoid", "resnet", "resnet_sigmoid"]
 KINDS: tuple[str, ...] = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
@@ -74,6 +75,7 @@ LEGACY_MODEL_FIELDS: dict[str, Any] = {
     "novelty_scale": 0.0,
     "novelty_max_std": None,
     "novelty_window": 1,
+    "unknown_cost": 0.0,
 }
 """What a checkpoint written before these fields existed was trained with."""
 
@@ -138,6 +140,9 @@ class CostmapNetConfig:
     novelty_window: int = 3
     """w [cells], odd >= 1: a cell's novelty is the mean score of the known cells of its w x w
     window (``novelty.smooth_over_known``); 1 = per cell (older runs). Chosen on tuning worlds."""
+    unknown_cost: float = 0.0
+    """Fixed cost [cost units] added to every member's map in unknown cells, untrained, in
+    training and inference (``riskmap.costmaps.unknown_prior``); finite >= 0, 0 = off."""
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -160,6 +165,7 @@ class CostmapNetConfig:
         if self.anchor not in ANCHORS:
             raise ValueError(f"anchor must be one of {', '.join(ANCHORS)}, got {self.anchor!r}")
         check_novelty_options(*(getattr(self, f"novelty_{k}") for k in NOVELTY_OPTIONS))
+        check_unknown_cost(self.unknown_cost)
         if not (isinstance(self.bootstrap, int | float) and 0.0 < self.bootstrap <= 1.0):
             raise ValueError(
                 f"bootstrap (the fraction of samples each member sees) must be in (0, 1], "
@@ -196,7 +202,7 @@ class _Ensemble(nn.Module):
             prior.requires_grad_(False)
             prior.eval()
         self.novelty: NoveltyPrior | None = None
-        self.novelty_scale = 0.0
+        self.novelty_scale, self.unknown_cost = 0.0, 0.0
 
     def add_novelty(self, config: CostmapNetConfig) -> None:
         """Attach an (unfitted) novelty prior with the config's ``novelty_*`` options."""
@@ -213,7 +219,8 @@ class _Ensemble(nn.Module):
         self.novelty.fit(cells, feature_names, stats, seed)
 
     def _with_novelty(self, costs: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
-        """Member costmaps [B, E, nx, ny] plus the novelty prior's offsets."""
+        """Member costmaps [B, E, nx, ny] plus the novelty prior's and unknown cells' offsets."""
+        costs = costs + unknown_offset(features, self.unknown_cost)[:, None].to(costs.dtype)
         if self.novelty is None:
             return costs
         return costs + self.novelty.offsets(features, self.novelty_scale).to(costs.dtype)
@@ -256,6 +263,7 @@ class _Ensemble(nn.Module):
                 prior = self.prior.member_logits(features, e)
             out = out + self.prior_scale * prior
         out = torch.sigmoid(out) if self.sigmoid else out
+        out = out + unknown_offset(features, self.unknown_cost).to(out.dtype)  # [B, nx, ny]
         if self.novelty is not None:
             with torch.no_grad():
                 offset = self.novelty.member_offset(features, self.novelty_scale, e, novelty)
@@ -474,6 +482,7 @@ def build_costmap_net(
     net = _build(config, in_channels, config.layout, config.anchor, prior)
     if config.novelty_scale > 0:
         net.add_novelty(config)
+    net.unknown_cost = check_unknown_cost(config.unknown_cost, in_channels)
     return net
 
 
