@@ -51,6 +51,8 @@ import torch
 from scipy import stats as scipy_stats
 from torch import nn
 
+from riskmap.costmaps.distinct import distinct_columns
+from riskmap.costmaps.distinct import distinct_rows as distinct_rows  # re-exported (was here)
 from riskmap.data.normalization import DEFAULT_BORDER_CELLS, NormalizationStats
 
 RELATIVE_HEIGHTS: tuple[str, ...] = ("height_low", "height_mean", "height_high", "height_max")
@@ -287,21 +289,31 @@ class NoveltyPrior(nn.Module):
         each cell's own score, or with ``window`` > 1 their mean over the window's known cells
         (``smooth_over_known``; every cell is known where the features have no unknown layer).
 
-        Cells whose derived features are bit-for-bit the same share one score, computed once
-        (``distinct_rows``: a drive's map is mostly unknown cells, and a fifth to a third of
-        its cells' rows are distinct; each row's score is the same either way). Distances as
-        |x|^2 - 2 x.c + |c|^2 by one matrix product per chunk of ``SCORE_CHUNK`` rows
-        (cache-sized; torch.cdist was 10x slower here), in place."""
+        Only the cells whose score is read are scored: with ``window`` > 1 the known ones (an
+        unknown cell's own score is multiplied by 0 there; it is set to 0 without scoring).
+        Cells whose features are bit-for-bit the same share one score, computed once
+        (``distinct_columns``, on the features, before the derived ones: a drive's map is mostly
+        unknown cells, and a third to a half of its cells are distinct); each cell's score is
+        the bits it gets alone (tested against the earlier path, which derived every cell).
+        Distances as |x|^2 - 2 x.c + |c|^2 by one matrix product per chunk of ``SCORE_CHUNK``
+        rows (cache-sized; torch.cdist was 10x slower here), in place."""
         B, C, nx, ny = features.shape
-        cells = features.permute(0, 2, 3, 1).reshape(B * nx * ny, C)  # [B*nx*ny, C]
-        derived = (self._raw(cells) - self.center) / self.spread
-        rows, inverse = distinct_rows(derived)  # [U, C], [B*nx*ny]
-        score = self._score_rows(rows)[inverse].reshape(B, nx, ny) * self.fitted.to(cells.dtype)
+        flat = features.permute(1, 0, 2, 3).reshape(C, B * nx * ny)  # [C, n]; B = 1: a view
+        fitted = self.fitted.to(features.dtype)
         if self.window == 1:
-            return score
+            cells, inverse = distinct_columns(flat)  # [U, C], [n]
+            return (self._score_rows(self._derived(cells))[inverse] * fitted).reshape(B, nx, ny)
         pick = self.unknown_pick.to(features.dtype)[None, :, None, None]  # [1, C, 1, 1]
         known = (features * pick).sum(1) < self.unknown_below  # [B, nx, ny]
-        return smooth_over_known(score, known, self.window)
+        where = known.reshape(-1).nonzero()[:, 0]  # [N] the known cells
+        cells, inverse = distinct_columns(flat[:, where])  # [U, C], [N]
+        score = features.new_zeros(B * nx * ny)
+        score[where] = self._score_rows(self._derived(cells))[inverse] * fitted
+        return smooth_over_known(score.reshape(B, nx, ny), known, self.window)
+
+    def _derived(self, cells: torch.Tensor) -> torch.Tensor:
+        """Standardized cells [n, C] -> the score's derived features [n, C]."""
+        return (self._raw(cells) - self.center) / self.spread
 
     def _score_rows(self, derived: torch.Tensor) -> torch.Tensor:
         """Derived features [n, C] -> each row's score [n] (``score``'s distances)."""
@@ -311,8 +323,8 @@ class NoveltyPrior(nn.Module):
             x = derived[first : first + SCORE_CHUNK]
             d2 = torch.addmm(c_sq, x, self.centroids.T, alpha=-2.0)  # [n, K]: |c|^2 - 2 x.c
             d2.add_((x * x).sum(1, keepdim=True)).clamp_(min=0.0).sqrt_().sub_(self.radius)
-            score[first : first + SCORE_CHUNK] = d2.min(1).values.clamp_(min=0.0)
-        return score
+            score[first : first + SCORE_CHUNK] = d2.amin(1)  # no indices (min's were 1/4)
+        return score.clamp_(min=0.0)
 
     def bounded(self, spread: torch.Tensor) -> torch.Tensor:
         """The members' std of the offsets, scale * n(x) [cost], saturated at ``max_std``:
@@ -400,40 +412,6 @@ def fit_once(net: Any, samples: Any, feature_names: Sequence[str], seed: int) ->
 def _features_of(sample: Any) -> np.ndarray:
     """A sample's standardized features [C, nx, ny] (a ``DrivingItem`` or a dict with them)."""
     return np.asarray(sample["features"] if isinstance(sample, Mapping) else sample.features)
-
-
-ROW_HASH_SEED = 0
-"""Seed of ``distinct_rows``' hash multipliers (any value: the hash is verified)."""
-
-
-def distinct_rows(rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The bit-distinct rows of a float32 or float64 tensor [n, C] and where each row went:
-    (distinct [U, C], inverse int64 [n]) with ``distinct[inverse]`` equal to rows bit for bit.
-
-    Rows are grouped by a 64-bit hash of their bits (one sort of n integers, not of n rows);
-    the grouping is then checked bit for bit, and on a hash collision every row is kept
-    (distinct = rows, inverse = arange(n)), so the result is exact either way. -0.0 and 0.0
-    are different rows here.
-    """
-    if rows.ndim != 2 or rows.dtype not in (torch.float32, torch.float64):
-        raise ValueError(
-            f"rows must be a float32 or float64 tensor [n, C], got {rows.dtype} {list(rows.shape)}"
-        )
-    n, C = rows.shape
-    everything = (rows, torch.arange(n, device=rows.device))
-    if n == 0:
-        return everything
-    as_int = torch.int32 if rows.dtype == torch.float32 else torch.int64
-    bits = rows.contiguous().view(as_int)  # [n, C], the rows' bit patterns
-    odd = np.random.default_rng(ROW_HASH_SEED).integers(1, 2**62, C) | 1  # [C]
-    multipliers = torch.as_tensor(odd, dtype=torch.int64, device=rows.device)
-    key = (bits.to(torch.int64) * multipliers).sum(1)  # [n], wraps around modulo 2^64
-    _, inverse = torch.unique(key, return_inverse=True)  # [n] in [0, U)
-    pick = torch.empty(int(inverse.max()) + 1, dtype=torch.int64, device=rows.device)
-    pick.scatter_(0, inverse, torch.arange(n, device=rows.device))  # a row of each key
-    if not torch.equal(bits[pick][inverse], bits):  # a collision: keep every row
-        return everything
-    return rows[pick], inverse
 
 
 NOVELTY_CACHE_MAPS = 2048
