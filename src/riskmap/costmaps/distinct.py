@@ -17,13 +17,16 @@ ROW_HASH_SEED = 0
 
 def distinct_columns(cells: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """The bit-distinct columns of a float32 or float64 tensor [C, n] (n cells of C features,
-    channel-first, any strides) and where each went: (distinct [U, C], inverse int64 [n]) with
+    channel-first, any strides) and where each went: (distinct [U, C] row-major, inverse int64
+    [n]) with
     ``distinct[inverse]`` equal to ``cells.T`` bit for bit.
 
     Columns are grouped by a 64-bit hash of their bits (one sort of n integers), the grouping
     then checked bit for bit; on a hash collision every cell is kept (distinct = cells.T,
     inverse = arange(n)), so the result is exact either way. -0.0 and 0.0 differ here. The
-    distinct cells come in the order of their hashes (the same as ``distinct_rows``').
+    distinct cells come in the order of their hashes (the same as ``distinct_rows``'), row-major:
+    a column-major [U, C] view gives other bits downstream (the matrix product and the row sums
+    read it in another order; measured).
     """
     if cells.ndim != 2 or cells.dtype not in (torch.float32, torch.float64):
         raise ValueError(
@@ -31,7 +34,7 @@ def distinct_columns(cells: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
             f"{list(cells.shape)}"
         )
     C, n = cells.shape
-    everything = (cells.T, torch.arange(n, device=cells.device))
+    everything = (cells.T.contiguous(), torch.arange(n, device=cells.device))
     if n == 0:
         return everything
     bits = cells.view(torch.int32 if cells.dtype == torch.float32 else torch.int64)  # [C, n]
@@ -42,7 +45,7 @@ def distinct_columns(cells: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     pick.scatter_(0, inverse, torch.arange(n, device=cells.device))  # a cell of each key
     if not torch.equal(bits.index_select(1, pick[inverse]), bits):  # a collision: keep every cell
         return everything
-    return cells.index_select(1, pick).T, inverse  # [U, C]
+    return cells.index_select(1, pick).T.contiguous(), inverse  # [U, C], row-major
 
 
 @functools.cache
