@@ -128,3 +128,16 @@ def test_distinct_columns_by_hand_and_on_a_collision(monkeypatch) -> None:
     monkeypatch.setattr(torch, "unique", one_key)  # every key the same: the check catches it
     distinct, inverse = distinct_columns(cells.double())
     assert torch.equal(distinct, cells.double().T) and inverse.tolist() == [0, 1, 2, 3, 4]
+
+
+def test_a_rows_score_does_not_depend_on_its_chunk() -> None:
+    # Every row scored alone (a one-row chunk) gets the bits it gets among all the rows.
+    rng = np.random.default_rng(5)
+    prior = NoveltyPrior(len(NAMES), members=4, centroids=64, quantile=0.75)
+    training = _drive_like_maps(7).permute(0, 2, 3, 1).reshape(-1, len(NAMES))
+    prior.fit(training[rng.choice(len(training), 3000, replace=False)].numpy(), NAMES, STATS, 0)
+    rows = prior._derived(_drive_like_maps(8)[0, :, :20].reshape(len(NAMES), -1).T.contiguous())
+    together = prior._score_rows(rows)  # [1600] in two chunks
+    alone = torch.cat([prior._score_rows(rows[i : i + 1]) for i in range(len(rows))])
+    assert torch.equal(alone.view(torch.int32), together.view(torch.int32))
+    assert (together > 0).any()

@@ -316,14 +316,18 @@ class NoveltyPrior(nn.Module):
         return (self._raw(cells) - self.center) / self.spread
 
     def _score_rows(self, derived: torch.Tensor) -> torch.Tensor:
-        """Derived features [n, C] -> each row's score [n] (``score``'s distances)."""
+        """Derived features [n, C] -> each row's score [n] (``score``'s distances), a row's bits
+        whatever its place: a one-row chunk is scored as two copies of it (a one-row product
+        takes a vector kernel with other bits; measured: 463 of 2686 rows differed)."""
         c_sq = (self.centroids * self.centroids).sum(1)  # [K]
         score = derived.new_empty(len(derived))
         for first in range(0, len(derived), SCORE_CHUNK):
             x = derived[first : first + SCORE_CHUNK]
-            d2 = torch.addmm(c_sq, x, self.centroids.T, alpha=-2.0)  # [n, K]: |c|^2 - 2 x.c
+            m = len(x)
+            x = x.repeat(2, 1) if m == 1 else x  # [max(m, 2), C]
+            d2 = torch.addmm(c_sq, x, self.centroids.T, alpha=-2.0)  # [m, K]: |c|^2 - 2 x.c
             d2.add_((x * x).sum(1, keepdim=True)).clamp_(min=0.0).sqrt_().sub_(self.radius)
-            score[first : first + SCORE_CHUNK] = d2.amin(1)  # no indices (min's were 1/4)
+            score[first : first + m] = d2.amin(1)[:m]  # no indices (min's were 1/4 of it)
         return score.clamp_(min=0.0)
 
     def bounded(self, spread: torch.Tensor) -> torch.Tensor:
