@@ -220,6 +220,18 @@ def test_a_bad_omp_num_threads_is_refused_before_the_run_folder(
     assert not out.exists()
 
 
+def test_torch_keeps_its_count_when_numba_has_fewer_threads(monkeypatch) -> None:
+    import numba
+
+    saved = torch.get_num_threads()
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 1)  # numba's pool: 1 thread
+    try:
+        assert set_threads(3) == 3
+        assert torch.get_num_threads() == 3 and numba.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(saved)
+
+
 def test_the_device_reaches_the_networks_and_the_solver() -> None:
     cpu = Trainer(TrainConfig(), ["x"] * 3)
     assert cpu.solver.backend == "numba" and cpu.device == torch.device("cpu")

@@ -246,8 +246,10 @@ def set_threads(threads: int | None, processes: int = 1) -> int:
     count = threads if threads is not None else environment_threads()
     if count is None:
         count = max(1, cores // max(processes, 1))
-    torch.set_num_threads(count)
+    # numba first: both may drive one OpenMP runtime (torch's libgomp), where numba's call can
+    # reset torch's count (measured: 4 -> 1 after numba.set_num_threads(1)); torch's call last
     numba.set_num_threads(min(count, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+    torch.set_num_threads(count)
     return count
 
 
