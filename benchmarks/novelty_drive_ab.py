@@ -1,5 +1,11 @@
 """Drive A/B: the costmap stage's CPU time with the 552d7ee novelty prior against this one, same
-process alternating (the drives engineer's harness), novelty window forced to sys.argv[2]."""
+process alternating (the drives engineer's harness), the novelty window forced to WINDOW.
+
+    python benchmarks/novelty_drive_ab.py SECONDS WINDOW OUT.json RUN OLD_NOVELTY.py
+
+SECONDS: simulated driving per drive [s] (course 1 of the demo preset, nu 0.9); RUN: a trained
+run folder; OLD_NOVELTY.py: ``git show 552d7ee:src/riskmap/costmaps/novelty.py``.
+"""
 
 import importlib.util
 import json
@@ -21,12 +27,12 @@ from riskmap.eval.nav_config import NavigationConfig
 from riskmap.mapping.features import FEATURE_NAMES
 from riskmap.sim import World, WorldConfig
 
-spec = importlib.util.spec_from_file_location(
-    "novelty_old", "/work/wt/scratch/novspeed/novelty_old.py"
-)
+if len(sys.argv) != 6:
+    sys.exit(__doc__)
+spec = importlib.util.spec_from_file_location("novelty_old", sys.argv[5])
 old = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(old)
-RUN = "/work/wt/scratch/demo5/runs/demo/runs/resnet_sigmoid"
+RUN = sys.argv[4]
 config = replace(NavigationConfig.from_preset("demo"), threads=1, max_time_s=float(sys.argv[1]))
 context = registry.MethodContext(
     feature_names=tuple(FEATURE_NAMES), features_from="nav", run=Path(RUN)
