@@ -31,7 +31,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from riskmap.costmaps.networks import CostmapEnsemble, ResNetEnsemble
-from riskmap.costmaps.unknown_prior import unknown_offset
+from riskmap.costmaps.unknown_prior import with_unknown_cost
 
 
 class _FoldedResNet:
@@ -161,7 +161,7 @@ class InferenceEnsemble:
         offsets (a cell's offset reads the prior's window, which a tile's halo need not hold);
         plus ``unknown_cost`` in unknown cells."""
         net = self.net
-        raw = raw.add_(unknown_offset(x, net.unknown_cost)[:, None].to(raw.dtype))
+        raw = with_unknown_cost(raw, x, net.unknown_cost, in_place=True)
         if net.novelty is None:
             return raw
         return raw.add_(net.novelty.offsets(x, net.novelty_scale))

@@ -55,7 +55,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from riskmap.costmaps.novelty import NOVELTY_OPTIONS, NoveltyPrior, check_novelty_options
-from riskmap.costmaps.unknown_prior import check_unknown_cost, unknown_offset
+from riskmap.costmaps.unknown_prior import check_unknown_cost, with_unknown_cost
 
 Kind = Literal["linear", "linear_sigmoid", "resnet", "resnet_sigmoid"]
 KINDS: tuple[str, ...] = ("linear", "linear_sigmoid", "resnet", "resnet_sigmoid")
@@ -220,7 +220,7 @@ class _Ensemble(nn.Module):
 
     def _with_novelty(self, costs: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         """Member costmaps [B, E, nx, ny] plus the novelty prior's and unknown cells' offsets."""
-        costs = costs + unknown_offset(features, self.unknown_cost)[:, None].to(costs.dtype)
+        costs = with_unknown_cost(costs, features, self.unknown_cost)
         if self.novelty is None:
             return costs
         return costs + self.novelty.offsets(features, self.novelty_scale).to(costs.dtype)
@@ -263,7 +263,7 @@ class _Ensemble(nn.Module):
                 prior = self.prior.member_logits(features, e)
             out = out + self.prior_scale * prior
         out = torch.sigmoid(out) if self.sigmoid else out
-        out = out + unknown_offset(features, self.unknown_cost).to(out.dtype)  # [B, nx, ny]
+        out = with_unknown_cost(out, features, self.unknown_cost)  # [B, nx, ny]
         if self.novelty is not None:
             with torch.no_grad():
                 offset = self.novelty.member_offset(features, self.novelty_scale, e, novelty)

@@ -46,3 +46,16 @@ def unknown_offset(features: torch.Tensor, unknown_cost: float) -> torch.Tensor:
     if unknown_cost == 0.0:
         return features.new_zeros((1, 1, 1))
     return unknown_cost * (features[:, UNKNOWN_CHANNEL] > 0).to(features.dtype)  # [B, nx, ny]
+
+
+def with_unknown_cost(
+    costs: torch.Tensor, features: torch.Tensor, unknown_cost: float, in_place: bool = False
+) -> torch.Tensor:
+    """costs [B, nx, ny] or [B, E, nx, ny] plus ``unknown_offset`` (every member alike), of
+    features [B, C, nx, ny]; costs itself, untouched, when unknown_cost is 0 (off: no pass over
+    the map). in_place adds into costs."""
+    if unknown_cost == 0.0:
+        return costs
+    offset = unknown_offset(features, unknown_cost).to(costs.dtype)  # [B, nx, ny]
+    offset = offset[:, None] if costs.ndim == 4 else offset
+    return costs.add_(offset) if in_place else costs + offset
