@@ -9,6 +9,7 @@ from riskmap.eval.uncertainty import (
     cvar_reshape,
     interior_mask,
     member_summary,
+    spread_by_class,
     spread_error_spearman,
     spread_novel_over_familiar,
 )
@@ -34,6 +35,24 @@ def test_spread_novel_over_familiar_by_hand() -> None:
     # border 1: only (1, 2) of the novel cells is interior; the other three cells are 2
     assert spread_novel_over_familiar(std, terrain, NOVEL, border=1) == pytest.approx(2.0)
     assert spread_novel_over_familiar(std, np.zeros_like(terrain), NOVEL, border=0) is None
+
+
+def test_spread_by_class_by_hand() -> None:
+    std = np.full((4, 4), 1.0)
+    terrain = np.zeros((4, 4), dtype=np.uint8)
+    terrain[1, 1] = terrain[1, 2] = NOVEL
+    std[1, 1], std[1, 2] = 3.0, 5.0
+    std[2, 2] = 2.0  # a class-0 interior cell: class 0 interior mean (1 + 2) / 2
+    std[0, 0] = 100.0  # border: never read at border 1
+    assert spread_by_class(std, terrain, border=1) == {0: (1.5, 2), NOVEL: (4.0, 2)}
+    # border 0: class 0 is 14 cells: 100, 2 and twelve at 1
+    expected = ((12 * 1.0 + 100 + 2) / 14, 14)
+    assert spread_by_class(std, terrain, border=0)[0] == pytest.approx(expected)
+    # samples pooled: [N, nx, ny]; class 0 interior 1, 2, 2, 4; rubble 3, 5, 6, 10
+    both = spread_by_class(np.stack([std, 2 * std]), np.stack([terrain, terrain]), border=1)
+    assert both == {0: (9.0 / 4, 4), NOVEL: (24.0 / 4, 4)}
+    with pytest.raises(ValueError, match="std and terrain"):
+        spread_by_class(std, terrain[:3])
 
 
 def test_spread_error_spearman_by_hand() -> None:

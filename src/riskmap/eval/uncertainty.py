@@ -63,6 +63,27 @@ def spread_novel_over_familiar(
     return float(std[novel].mean()) / below if below > 0 else None
 
 
+def spread_by_class(
+    std: np.ndarray, terrain: np.ndarray, border: int = INTERIOR_BORDER_CELLS
+) -> dict[int, tuple[float, int]]:
+    """std, terrain: [N, nx, ny] or [nx, ny] (member std; uint8 class ids) -> class id ->
+    (mean member std over its interior cells, cell count), classes in id order; a class with
+    no interior cell is left out. What the report's member-spread figure draws beside the map:
+    does the spread follow the terrain classes?"""
+    std, terrain = np.asarray(std, dtype=np.float64), np.asarray(terrain)
+    if std.shape != terrain.shape or std.ndim not in (2, 3):
+        raise ValueError(
+            f"std and terrain must both be [N, nx, ny] or [nx, ny], got {list(std.shape)} and "
+            f"{list(terrain.shape)}"
+        )
+    inside = np.broadcast_to(interior_mask(std.shape[-2:], border), std.shape)
+    out: dict[int, tuple[float, int]] = {}
+    for c in np.unique(terrain[inside]):
+        cells = inside & (terrain == c)
+        out[int(c)] = (float(std[cells].mean()), int(cells.sum()))
+    return out
+
+
 def spread_error_spearman(
     std: np.ndarray, mean: np.ndarray, truth: np.ndarray, border: int = INTERIOR_BORDER_CELLS
 ) -> float | None:

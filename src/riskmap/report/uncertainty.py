@@ -1,9 +1,11 @@
 """Figure of where an ensemble disagrees: member std beside terrain class and true cost.
 
-``plot_member_spread(members, truth_cost, terrain, out)`` draws one scene in three panels (terrain
+``plot_member_spread(members, truth_cost, terrain, out)`` draws one scene in four panels (terrain
 class with the novel class named, the hidden true cost, the members' std on the scale the planner
-fuses them) with the interior frame the uncertainty metrics use outlined. Matplotlib's Agg
-backend, imported here only.
+fuses them, and the mean member std of each class over the interior cells,
+``riskmap.eval.uncertainty.spread_by_class``, so a reader sees whether the spread follows the
+classes) with the interior frame the uncertainty metrics use outlined. Matplotlib's Agg backend,
+imported here only.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from riskmap.eval.uncertainty import spread_by_class
 from riskmap.report.figure import COST_UNIT, agg_pyplot, colour_bar, metre_axes, save_figure
 from riskmap.report.world import CLASS_COLOURS
 
@@ -49,7 +52,7 @@ def plot_member_spread(
     members = np.asarray(members, dtype=np.float64)
     nx, ny = truth_cost.shape
     extent = (0.0, nx * resolution_m, 0.0, ny * resolution_m)
-    fig, axes = plt.subplots(1, 3, figsize=(13.0, 4.3))
+    fig, axes = plt.subplots(1, 4, figsize=(17.5, 4.3))
     names = terrain_names or {}
     if terrain is not None:
         ids = sorted(int(c) for c in np.unique(terrain))
@@ -89,8 +92,9 @@ def plot_member_spread(
         f"p{STD_COLOUR_PERCENTILE:g}, max {float(std.max()):.3g})",
         fontsize=10,
     )
+    _class_bars(axes[3], std, terrain, border, names, novel_class)
     frame = border * resolution_m
-    for ax in axes:
+    for ax in axes[:3]:
         ax.add_patch(
             Rectangle(
                 (frame, frame),
@@ -106,6 +110,34 @@ def plot_member_spread(
     if title:
         fig.suptitle(title, fontsize=10)
     return save_figure(fig, out)
+
+
+def _class_bars(
+    ax: Any,
+    std: np.ndarray,
+    terrain: np.ndarray | None,
+    border: int,
+    names: dict[int, str],
+    novel_class: int,
+) -> None:
+    """Bars: mean member std [cost] of each terrain class over the interior cells, in the map
+    panel's class colours, each labelled with its cell count."""
+    ax.set_title("mean member std by class (interior)", fontsize=10)
+    if terrain is None:
+        ax.text(0.5, 0.5, "no terrain in this split's truth", ha="center", va="center")
+        return
+    by_class = spread_by_class(std, np.asarray(terrain), border)
+    ids = list(by_class)
+    means = [by_class[c][0] for c in ids]
+    ax.bar(range(len(ids)), means, color=[_class_colour(c, novel_class) for c in ids])
+    for i, c in enumerate(ids):
+        ax.text(i, means[i], f"{by_class[c][1]}", ha="center", va="bottom", fontsize=6)
+    labels = [
+        names.get(c, f"class {c}").replace("_", " ") + (" (novel)" if c == novel_class else "")
+        for c in ids
+    ]
+    ax.set_xticks(range(len(ids)), labels, rotation=35, ha="right", fontsize=7)
+    ax.set_ylabel(f"member std of {COST_UNIT}", fontsize=8)
 
 
 def _class_colour(class_id: int, novel_class: int) -> Any:
