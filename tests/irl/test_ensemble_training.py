@@ -127,6 +127,9 @@ def test_a_resume_with_other_ensemble_options_names_the_field(tmp_path) -> None:
     other = Trainer(_config(prior_scale=1.0, novelty_window=5), NAMES)
     with pytest.raises(ValueError, match=r"model\.novelty_window: saved 3, now 5"):
         other.load_state_dict(load_checkpoint(tmp_path / "ckpt.pt"), source="ckpt")
+    other = Trainer(_config(prior_scale=1.0, novelty_centroids=256), NAMES)  # the old default
+    with pytest.raises(ValueError, match=r"model\.novelty_centroids: saved 1024, now 256"):
+        other.load_state_dict(load_checkpoint(tmp_path / "ckpt.pt"), source="ckpt")
 
 
 def _novel_world() -> list[dict]:

@@ -94,7 +94,7 @@ class CostmapNetConfig:
     member std 8 (held out: cvar_reshape 2.09 standard, 2.10 novel, against 1.13 and 1.20
     without; spread ratio 1.51 against 1.12; nu = 0 MHD unchanged), its score the mean over a
     3 x 3 window's known cells (spread ratio 2.11 tuning, 1.75-1.77 held out, against 1.75 and
-    1.41-1.51 per cell; nu = 0 MHD unchanged).
+    1.41-1.51 per cell; nu = 0 MHD unchanged), 1024 centroids (spread ratio 2.27-2.42 tuning).
     """
 
     kind: Kind = "resnet"
@@ -128,8 +128,9 @@ class CostmapNetConfig:
     novelty_scale * s_e * n(x), n(x) the cell's distance outside the training features' cloud
     (``riskmap.costmaps.novelty``), s_e a fixed zero-mean slope per member. 0 turns it off;
     >= 0. Default chosen on the tuning test worlds (README)."""
-    novelty_centroids: int = 256
-    """K, the centroids of the training cells' features the novelty score measures from; >= 1."""
+    novelty_centroids: int = 1024
+    """K, the centroids of the training cells' features the novelty score measures from; >= 1.
+    1024 (was 256): a finer cloud leaves rubble in the gaps 256 wide clusters covered (README)."""
     novelty_quantile: float = 0.75
     """Each centroid's radius: this quantile of its training cells' distances (cells inside
     score 0); in (0, 1]."""
