@@ -41,3 +41,22 @@ def test_the_default_is_1024_centroids() -> None:
     # measured (README "Ensembles and uncertainty"): 1024 against 256 on the tuning worlds
     assert CostmapNetConfig().novelty_centroids == 1024
     assert CostmapNetConfig.from_dict({"novelty_centroids": 256}).novelty_centroids == 256
+
+
+def test_chunks_stay_cache_sized_and_give_the_same_scores() -> None:
+    from riskmap.costmaps.novelty import SCORE_CHUNK, score_chunk_rows
+
+    # 262 144 floats (1 MB of float32) per [rows, K] block, at most SCORE_CHUNK rows, at least 2
+    assert score_chunk_rows(256) == SCORE_CHUNK == 1024
+    assert score_chunk_rows(1024) == 256
+    assert score_chunk_rows(4096) == 64
+    assert score_chunk_rows(10**6) == 2
+    # K 1024 (chunks of 256 rows): every row's score is its own distance minus radius, floored
+    rng = np.random.default_rng(0)
+    prior = NoveltyPrior(3, 2, centroids=1024, quantile=0.75)
+    prior.fit(rng.normal(size=(3000, 3)), ["a", "b", "c"], None, seed=0)
+    cells = torch.from_numpy(rng.normal(size=(700, 3)).astype(np.float32) * 2.0)
+    derived = prior._derived(cells)
+    expected = torch.cdist(derived.double(), prior.centroids.double()) - prior.radius.double()
+    expected = expected.min(1).values.clamp(min=0.0)
+    assert torch.allclose(prior._score_rows(derived).double(), expected, atol=1e-4)

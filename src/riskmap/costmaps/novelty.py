@@ -64,8 +64,19 @@ UNKNOWN_LAYER = "unknown"
 KMEANS_ITERATIONS = 25
 """Lloyd iterations of the centroid fit."""
 SCORE_CHUNK = 1024
-"""Cells scored per matrix product: a [1024, K] float32 block (1 MB at K 256) stays in a core's
-2 MB L2 through the five passes over it (4096 did not: about 2x slower, the same bits)."""
+"""Most cells scored per matrix product: a [1024, K] float32 block (1 MB at K 256) stays in a
+core's 2 MB L2 through the five passes over it (4096 did not: about 2x slower, the same bits)."""
+SCORE_BLOCK_FLOATS = 262_144
+"""A chunk's [rows, K] block holds at most this many floats (1 MB of float32): at K 1024, the
+default, 256 rows (9.3 ms a map against 12.6-13.8 with 1024 rows, the same bits; 1 thread)."""
+
+
+def score_chunk_rows(centroids: int) -> int:
+    """Rows per chunk of ``NoveltyPrior.score``: ``SCORE_CHUNK``, fewer where K centroids would
+    make the block exceed ``SCORE_BLOCK_FLOATS`` (at least 2: see ``_score_rows``)."""
+    return max(2, min(SCORE_CHUNK, SCORE_BLOCK_FLOATS // max(int(centroids), 1)))
+
+
 FIT_CELLS = 40_000
 """Training cells (at most) the centroids are fitted to, drawn evenly from the training maps."""
 
@@ -295,7 +306,7 @@ class NoveltyPrior(nn.Module):
         (``distinct_columns``, on the features, before the derived ones: a drive's map is mostly
         unknown cells, and a third to a half of its cells are distinct); each cell's score is
         the bits it gets alone (tested against the earlier path, which derived every cell).
-        Distances as |x|^2 - 2 x.c + |c|^2 by one matrix product per chunk of ``SCORE_CHUNK``
+        Distances as |x|^2 - 2 x.c + |c|^2 by one matrix product per chunk of ``score_chunk_rows``
         rows (cache-sized; torch.cdist was 10x slower here), in place."""
         B, C, nx, ny = features.shape
         flat = features.permute(1, 0, 2, 3).reshape(C, B * nx * ny)  # [C, n]; B = 1: a view
@@ -321,8 +332,9 @@ class NoveltyPrior(nn.Module):
         takes a vector kernel with other bits; measured: 463 of 2686 rows differed)."""
         c_sq = (self.centroids * self.centroids).sum(1)  # [K]
         score = derived.new_empty(len(derived))
-        for first in range(0, len(derived), SCORE_CHUNK):
-            x = derived[first : first + SCORE_CHUNK]
+        rows = score_chunk_rows(len(self.centroids))
+        for first in range(0, len(derived), rows):
+            x = derived[first : first + rows]
             m = len(x)
             x = x.repeat(2, 1) if m == 1 else x  # [max(m, 2), C]
             d2 = torch.addmm(c_sq, x, self.centroids.T, alpha=-2.0)  # [m, K]: |c|^2 - 2 x.c
