@@ -130,3 +130,22 @@ def test_cached_novelty_scores_train_the_same_networks() -> None:
     assert len(cached.novelty_cache) == len(data) and len(fresh.novelty_cache) == 0
     for name, value in cached.net.state_dict().items():
         assert torch.equal(value, fresh.net.state_dict()[name]), name
+
+
+@pytest.mark.parametrize("level", [-3.0, 2.0])
+def test_per_metre_training_ignores_a_members_level(level: float) -> None:
+    """Per metre a constant added to a map is a price of length (a negative one rewards driving
+    long) that no MaxEnt gradient trains; the trainer solves floored maps, so shifting the members'
+    biases by ``level`` changes neither the step's mismatch nor the terrain weights' update (the
+    constant "one" channel is a level too: its gradient is rounding, which Adam scales up)."""
+    data = _dataset()[:2]
+    config = _config(mppi=_config().mppi.with_(cost_per_metre=True))
+    runs = []
+    for shift in (0.0, level):
+        trainer = Trainer(config, NAMES)
+        with torch.no_grad():
+            trainer.net.bias += shift
+        metrics = trainer.train_step(data, np.array([0, 0]), mppi_seed=3)
+        runs.append((metrics.mismatch, trainer.net.weight.detach()[:, :2].clone()))
+    assert runs[0][0] == pytest.approx(runs[1][0], abs=1e-4)
+    torch.testing.assert_close(runs[0][1], runs[1][1], atol=1e-4, rtol=0.0)

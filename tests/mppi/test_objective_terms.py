@@ -9,7 +9,7 @@ import torch
 
 from riskmap.grid import GridSpec
 from riskmap.mppi import MPPI, MPPIConfig
-from riskmap.mppi.cost import trajectory_cost
+from riskmap.mppi.cost import floored, trajectory_cost
 
 from .conftest import random_costmap
 
@@ -130,3 +130,10 @@ def test_the_heading_term_needs_a_goal_heading(grid) -> None:
 def test_bad_terms_are_refused(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         MPPIConfig(**{field: value})  # type: ignore[arg-type]
+
+
+def test_floored_subtracts_each_problems_minimum() -> None:
+    """Problem 0 [[1, 2], [3, -1]] -> [[2, 3], [4, 0]]; problem 1 (all 5) -> all 0."""
+    maps = torch.tensor([[[1.0, 2.0], [3.0, -1.0]], [[5.0, 5.0], [5.0, 5.0]]])
+    expected = torch.tensor([[[2.0, 3.0], [4.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]]])
+    torch.testing.assert_close(floored(maps), expected)

@@ -44,10 +44,11 @@ from riskmap.irl import distributed
 from riskmap.irl.distributed import DataParallel
 from riskmap.irl.loading import load_batches
 from riskmap.irl.optim import MemberAdam
-from riskmap.irl.value_iteration import expected_visitation, soft_value_iteration
+from riskmap.irl.value_iteration import grid_visitation
 from riskmap.irl.visitation import maxent_costmap_gradient, state_visitation
 from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
+from riskmap.mppi.cost import floored
 
 BOOTSTRAP_SEED_TAG = 5_801
 """The bootstrap mask is drawn from ``np.random.default_rng([seed, BOOTSTRAP_SEED_TAG])``."""
@@ -73,7 +74,8 @@ class TrainConfig:
     model: CostmapNetConfig = field(default_factory=CostmapNetConfig)
     """The ensemble."""
     mppi: MPPIConfig = field(default_factory=MPPIConfig.irl)
-    """The inner solve (the paper's irl preset)."""
+    """The inner solve (the paper's irl preset). ``cost_per_metre`` trains on the expert's own
+    pricing (README, issue 12's learner); its maps are solved floored (``mppi.cost.floored``)."""
     epochs: int = 50
     """Passes over the training set (the authors: 50)."""
     batch_size: int = 12
@@ -148,9 +150,11 @@ class Trainer:
         self.solver = MPPI.on_device(config.mppi, self.device, seed=config.seed)
         self.parallel = parallel
         self.loader_workers = 0
+        """DataLoader worker processes that load the training samples (0: this process)."""
         self.novelty_cache = NoveltyCache()
         """The training maps' novelty scores, computed once each (``NoveltyCache``)."""
-        """DataLoader worker processes that load the training samples (0: this process)."""
+        self._solve_maps = floored if config.mppi.cost_per_metre else _unchanged
+        """Maps [B, nx, ny] -> as the inner solve gets them (per metre floored: ``floored``)."""
         self._ddp = None if parallel is None else distributed.wrap(self.net, self.device)
         self._replay = parallel is not None and distributed.needs_replay(self.net)
         self.epoch = 0
@@ -275,15 +279,14 @@ class Trainer:
         problems, solved as problems first .. first + B of the step's batched solve."""
         grid, x0, goal, expert = local_problems(items)
         if self.config.algo == "mppi":
-            solution = self.solver.solve(
-                x0, goal, costmaps.detach(), grid, seed=mppi_seed, first_problem=first
-            )
+            maps = self._solve_maps(costmaps.detach())  # [B, nx, ny]
+            solution = self.solver.solve(x0, goal, maps, grid, seed=mppi_seed, first_problem=first)
             d_learner = state_visitation(
                 solution.samples, grid, solution.weights, self.solver.config.cost_per_metre
             )
             ess = float(solution.ess.mean())
         else:
-            d_learner = _value_iteration_visitation(
+            d_learner = grid_visitation(
                 costmaps.detach().cpu(), grid, x0, goal, self.config.vi_iterations
             )
             ess = math.nan
@@ -371,7 +374,8 @@ class Trainer:
         chosen = [as_item(samples[i]) for i in range(count)]
         features = torch.stack([torch.as_tensor(s.features) for s in chosen])
         grid, x0, goal, expert = local_problems(chosen)
-        solution = self.solver.solve(x0, goal, self.costmaps(features), grid, seed=seed)
+        costmaps = self._solve_maps(self.costmaps(features))
+        solution = self.solver.solve(x0, goal, costmaps, grid, seed=seed)
         best = solution.best_trajectory.cpu()
         return [float(modified_hausdorff(best[b], expert[b])) for b in range(len(chosen))]
 
@@ -444,28 +448,14 @@ def _gradient_norm(parameters: Any) -> float:
     return float(torch.linalg.vector_norm(torch.stack(norms))) if norms else 0.0
 
 
+def _unchanged(costmaps: torch.Tensor) -> torch.Tensor:
+    return costmaps
+
+
 def _draw_owner(owners: np.ndarray, rng: np.random.Generator) -> int:
     """One member among a sample's owners (bool [E]), uniformly."""
     candidates = np.flatnonzero(owners)
     return int(candidates[rng.integers(0, len(candidates))])
-
-
-def _value_iteration_visitation(
-    costmaps: torch.Tensor, grid: GridSpec, x0: torch.Tensor, goal: torch.Tensor, iterations: int
-) -> torch.Tensor:
-    """The baseline's learner visitation [B, nx, ny]: MaxEnt policy to the goal cell, from x0."""
-    cells = grid.world_to_cell(torch.cat([x0[:, :2], goal[:, :2]]))
-    nx, ny = grid.shape
-    cells[..., 0].clamp_(0, nx - 1)
-    cells[..., 1].clamp_(0, ny - 1)
-    B = x0.shape[0]
-    visits = []
-    for b in range(B):
-        start = (int(cells[b, 0]), int(cells[b, 1]))
-        target = (int(cells[B + b, 0]), int(cells[B + b, 1]))
-        log_policy = soft_value_iteration(costmaps[b].double(), target, iterations)
-        visits.append(expected_visitation(log_policy, start, target, steps=iterations))
-    return torch.stack(visits)
 
 
 def local_problems(

@@ -16,6 +16,8 @@ import math
 
 import torch
 
+from riskmap.grid import GridSpec
+
 MOVES: tuple[tuple[int, int], ...] = (
     (-1, -1),
     (-1, 0),
@@ -83,3 +85,23 @@ def expected_visitation(
         moved[goal] = 0.0  # absorbed
         occupancy = moved
     return total / total.sum()
+
+
+def grid_visitation(
+    costmaps: torch.Tensor, grid: GridSpec, x0: torch.Tensor, goal: torch.Tensor, iterations: int
+) -> torch.Tensor:
+    """The baseline's learner visitation [B, nx, ny] on costmaps [B, nx, ny]: the MaxEnt policy
+    from x0 [B, >=2]'s cell to goal [B, >=2]'s (both clamped onto the map), ``iterations``
+    sweeps and steps."""
+    cells = grid.world_to_cell(torch.cat([x0[:, :2], goal[:, :2]]))
+    nx, ny = grid.shape
+    cells[..., 0].clamp_(0, nx - 1)
+    cells[..., 1].clamp_(0, ny - 1)
+    B = x0.shape[0]
+    visits = []
+    for b in range(B):
+        start = (int(cells[b, 0]), int(cells[b, 1]))
+        target = (int(cells[B + b, 0]), int(cells[B + b, 1]))
+        log_policy = soft_value_iteration(costmaps[b].double(), target, iterations)
+        visits.append(expected_visitation(log_policy, start, target, steps=iterations))
+    return torch.stack(visits)

@@ -19,6 +19,17 @@ PAPER_OBJECTIVE_STEP_TERMS = (1.0, 0.0, 0.0)
 """(a, b, c) of the paper's eq. 4: the cell cost once per step, no length price."""
 
 
+def floored(costmap: torch.Tensor) -> torch.Tensor:
+    """Each problem's costmap [B, nx, ny] minus its minimum, so its cheapest cell costs 0.
+
+    Per step (the paper's eq. 4) a constant added to a map changes no plan; per metre
+    (``MPPIConfig.cost_per_metre``) it is a price of length, and a negative cell rewards driving
+    long. A learner's level gets no MaxEnt gradient (both visitations sum to 1), so the IRL
+    trainer floors the maps of its per-metre solves here: the level is then set, not random.
+    """
+    return costmap - costmap.flatten(1).amin(dim=1)[:, None, None]
+
+
 def default_out_of_map_cost(costmap: torch.Tensor) -> torch.Tensor:
     """Per-problem costmap maximum [B] of costmap [B, nx, ny]: leaving the map never pays."""
     return costmap.flatten(1).amax(dim=1)
