@@ -137,3 +137,21 @@ def test_floored_subtracts_each_problems_minimum() -> None:
     maps = torch.tensor([[[1.0, 2.0], [3.0, -1.0]], [[5.0, 5.0], [5.0, 5.0]]])
     expected = torch.tensor([[[2.0, 3.0], [4.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]]])
     torch.testing.assert_close(floored(maps), expected)
+
+
+@pytest.mark.parametrize("level", [-3.0, 2.0])
+def test_a_per_metre_solve_ignores_the_maps_level(level: float) -> None:
+    """Per metre a constant added to a map would be a price of length (a negative one rewards
+    driving long); the solver floors each map, so C + level plans as C does (float64, costs in
+    eighths and whole levels: the floored maps are equal bit for bit)."""
+    grid = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(32, 32))
+    costmap = np.round(random_costmap(grid, 1, seed=4) * 8.0) / 8.0  # [1, 32, 32]
+    x0 = np.array([[4.0, 16.0, 0.0, 3.0, 0.0]])
+    goal = np.array([[26.0, 12.0]])
+    config = MPPIConfig.tiny().with_(cost_per_metre=True, dtype="float64")
+    plans = [
+        MPPI(config, seed=0).solve(x0, goal, costmap + shift, grid, seed=1)
+        for shift in (0.0, level)
+    ]
+    np.testing.assert_array_equal(plans[0].best_trajectory, plans[1].best_trajectory)
+    np.testing.assert_array_equal(plans[0].costs, plans[1].costs)

@@ -48,7 +48,6 @@ from riskmap.irl.value_iteration import grid_visitation
 from riskmap.irl.visitation import maxent_costmap_gradient, state_visitation
 from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
-from riskmap.mppi.cost import floored
 
 BOOTSTRAP_SEED_TAG = 5_801
 """The bootstrap mask is drawn from ``np.random.default_rng([seed, BOOTSTRAP_SEED_TAG])``."""
@@ -75,7 +74,7 @@ class TrainConfig:
     """The ensemble."""
     mppi: MPPIConfig = field(default_factory=MPPIConfig.irl)
     """The inner solve (the paper's irl preset). ``cost_per_metre`` trains on the expert's own
-    pricing (README, issue 12's learner); its maps are solved floored (``mppi.cost.floored``)."""
+    pricing (README, issue 12's learner); the solver floors its maps (``mppi.cost.floored``)."""
     epochs: int = 50
     """Passes over the training set (the authors: 50)."""
     batch_size: int = 12
@@ -153,8 +152,6 @@ class Trainer:
         """DataLoader worker processes that load the training samples (0: this process)."""
         self.novelty_cache = NoveltyCache()
         """The training maps' novelty scores, computed once each (``NoveltyCache``)."""
-        self._solve_maps = floored if config.mppi.cost_per_metre else _unchanged
-        """Maps [B, nx, ny] -> as the inner solve gets them (per metre floored: ``floored``)."""
         self._ddp = None if parallel is None else distributed.wrap(self.net, self.device)
         self._replay = parallel is not None and distributed.needs_replay(self.net)
         self.epoch = 0
@@ -279,8 +276,9 @@ class Trainer:
         problems, solved as problems first .. first + B of the step's batched solve."""
         grid, x0, goal, expert = local_problems(items)
         if self.config.algo == "mppi":
-            maps = self._solve_maps(costmaps.detach())  # [B, nx, ny]
-            solution = self.solver.solve(x0, goal, maps, grid, seed=mppi_seed, first_problem=first)
+            solution = self.solver.solve(
+                x0, goal, costmaps.detach(), grid, seed=mppi_seed, first_problem=first
+            )
             d_learner = state_visitation(
                 solution.samples, grid, solution.weights, self.solver.config.cost_per_metre
             )
@@ -374,8 +372,7 @@ class Trainer:
         chosen = [as_item(samples[i]) for i in range(count)]
         features = torch.stack([torch.as_tensor(s.features) for s in chosen])
         grid, x0, goal, expert = local_problems(chosen)
-        costmaps = self._solve_maps(self.costmaps(features))
-        solution = self.solver.solve(x0, goal, costmaps, grid, seed=seed)
+        solution = self.solver.solve(x0, goal, self.costmaps(features), grid, seed=seed)
         best = solution.best_trajectory.cpu()
         return [float(modified_hausdorff(best[b], expert[b])) for b in range(len(chosen))]
 
@@ -446,10 +443,6 @@ def _gradient_norm(parameters: Any) -> float:
     """L2 norm over all parameters' gradients (0 where none has one)."""
     norms = [p.grad.detach().norm() for p in parameters if p.grad is not None]
     return float(torch.linalg.vector_norm(torch.stack(norms))) if norms else 0.0
-
-
-def _unchanged(costmaps: torch.Tensor) -> torch.Tensor:
-    return costmaps
 
 
 def _draw_owner(owners: np.ndarray, rng: np.random.Generator) -> int:

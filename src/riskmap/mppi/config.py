@@ -121,7 +121,8 @@ class MPPIConfig:
     the presets: alone it changes no headroom (1.21 / 1.19 on held-out seeds 41 / 43 against
     1.21 / 1.21), with ``route_guide`` 1.81 against 1.77 (seeds 41 + 43), and per metre a
     constant added to a costmap is a length price, so the ensembles' anchored levels (median 0,
-    half the cells negative) would change the plans."""
+    half the cells negative) would change the plans; so a per-metre solve floors each map
+    (``cost.floored``: its minimum subtracted), and ``length_weight`` alone prices length."""
     length_weight: float = 0.0
     """[cost/m] price of a metre travelled: step t adds length_weight v_t dt (the expert's
     ``length_cost``). 0: no term (the paper's eq. 4)."""

@@ -24,8 +24,9 @@ def floored(costmap: torch.Tensor) -> torch.Tensor:
 
     Per step (the paper's eq. 4) a constant added to a map changes no plan; per metre
     (``MPPIConfig.cost_per_metre``) it is a price of length, and a negative cell rewards driving
-    long. A learner's level gets no MaxEnt gradient (both visitations sum to 1), so the IRL
-    trainer floors the maps of its per-metre solves here: the level is then set, not random.
+    long. A learner's level gets no MaxEnt gradient (both visitations sum to 1) and ensembles
+    are anchored at their median (half the cells negative), so ``MPPI.solve`` floors every map
+    of a per-metre objective: the level is then set, and ``length_weight`` prices length.
     """
     return costmap - costmap.flatten(1).amin(dim=1)[:, None, None]
 

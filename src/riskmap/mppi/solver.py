@@ -43,7 +43,7 @@ from riskmap.device import mppi_backend
 from riskmap.grid import GridSpec, warn_if_float32_far
 from riskmap.mppi import kernel
 from riskmap.mppi.config import STEER_STATE_LIMIT_RAD, MPPIConfig
-from riskmap.mppi.cost import default_out_of_map_cost
+from riskmap.mppi.cost import default_out_of_map_cost, floored
 from riskmap.mppi.guide import cheaper_start, route_starts
 from riskmap.mppi.model import CONTROL_DIM, DELTA, STATE_DIM, V, kernel_params, rollout_kernel
 from riskmap.mppi.noise import noise_coefficients
@@ -166,6 +166,8 @@ class MPPI:
                 )
             goal_t = torch.cat([goal_t, torch.zeros_like(goal_t[:, :1])], dim=1)  # [B, 3]
         _check_cost_range(costmap_t, self.config.horizon, self._torch_dtype)
+        if self.config.cost_per_metre:  # a map's level would be a price of length: set it to 0
+            costmap_t = floored(costmap_t)
         u_init = self._initial_controls(x0_t, warm_start)
         guided = self.config.route_guide and warm_start is None
         iterations = self.config.iterations + (self.config.route_iterations if guided else 0)
