@@ -87,16 +87,17 @@ def test_backends_agree_with_every_term(grid) -> None:
     b = MPPI(TERMS, backend="torch").solve(x0, goal, costmap, grid, seed=7)
     np.testing.assert_allclose(a.costs, b.costs, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(a.controls, b.controls, rtol=0, atol=1e-8)
-    # The kernel's costs are the torch formula's on its own samples.
+    # The kernel's costs are the torch formula's on its own samples (per metre on the floored map).
     states = torch.from_numpy(np.ascontiguousarray(a.samples))
     kappa, ca, cb, cc, h = TERMS.objective()
+    solved = floored(torch.from_numpy(costmap))  # [2, nx, ny]
     expected = trajectory_cost(
         states,
         torch.from_numpy(goal[:, :2]),
-        torch.from_numpy(costmap),
+        solved,
         grid,
         kappa,
-        torch.from_numpy(costmap.reshape(2, -1).max(axis=1)),
+        solved.flatten(1).amax(dim=1),
         (ca, cb, cc),
         h,
         torch.from_numpy(goal[:, 2]),
