@@ -9,7 +9,7 @@ import torch
 
 from riskmap.grid import GridSpec
 from riskmap.mppi import MPPI, MPPIConfig
-from riskmap.mppi.cost import trajectory_cost
+from riskmap.mppi.cost import floored, trajectory_cost
 
 from .conftest import random_costmap
 
@@ -87,16 +87,17 @@ def test_backends_agree_with_every_term(grid) -> None:
     b = MPPI(TERMS, backend="torch").solve(x0, goal, costmap, grid, seed=7)
     np.testing.assert_allclose(a.costs, b.costs, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(a.controls, b.controls, rtol=0, atol=1e-8)
-    # The kernel's costs are the torch formula's on its own samples.
+    # The kernel's costs are the torch formula's on its own samples (per metre on the floored map).
     states = torch.from_numpy(np.ascontiguousarray(a.samples))
     kappa, ca, cb, cc, h = TERMS.objective()
+    solved = floored(torch.from_numpy(costmap))  # [2, nx, ny]
     expected = trajectory_cost(
         states,
         torch.from_numpy(goal[:, :2]),
-        torch.from_numpy(costmap),
+        solved,
         grid,
         kappa,
-        torch.from_numpy(costmap.reshape(2, -1).max(axis=1)),
+        solved.flatten(1).amax(dim=1),
         (ca, cb, cc),
         h,
         torch.from_numpy(goal[:, 2]),
@@ -130,3 +131,28 @@ def test_the_heading_term_needs_a_goal_heading(grid) -> None:
 def test_bad_terms_are_refused(field: str, value: object) -> None:
     with pytest.raises(ValueError, match=field):
         MPPIConfig(**{field: value})  # type: ignore[arg-type]
+
+
+def test_floored_subtracts_each_problems_minimum() -> None:
+    """Problem 0 [[1, 2], [3, -1]] -> [[2, 3], [4, 0]]; problem 1 (all 5) -> all 0."""
+    maps = torch.tensor([[[1.0, 2.0], [3.0, -1.0]], [[5.0, 5.0], [5.0, 5.0]]])
+    expected = torch.tensor([[[2.0, 3.0], [4.0, 0.0]], [[0.0, 0.0], [0.0, 0.0]]])
+    torch.testing.assert_close(floored(maps), expected)
+
+
+@pytest.mark.parametrize("level", [-3.0, 2.0])
+def test_a_per_metre_solve_ignores_the_maps_level(level: float) -> None:
+    """Per metre a constant added to a map would be a price of length (a negative one rewards
+    driving long); the solver floors each map, so C + level plans as C does (float64, costs in
+    eighths and whole levels: the floored maps are equal bit for bit)."""
+    grid = GridSpec(origin=(0.0, 0.0), resolution=1.0, shape=(32, 32))
+    costmap = np.round(random_costmap(grid, 1, seed=4) * 8.0) / 8.0  # [1, 32, 32]
+    x0 = np.array([[4.0, 16.0, 0.0, 3.0, 0.0]])
+    goal = np.array([[26.0, 12.0]])
+    config = MPPIConfig.tiny().with_(cost_per_metre=True, dtype="float64")
+    plans = [
+        MPPI(config, seed=0).solve(x0, goal, costmap + shift, grid, seed=1)
+        for shift in (0.0, level)
+    ]
+    np.testing.assert_array_equal(plans[0].best_trajectory, plans[1].best_trajectory)
+    np.testing.assert_array_equal(plans[0].costs, plans[1].costs)

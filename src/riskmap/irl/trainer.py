@@ -44,7 +44,7 @@ from riskmap.irl import distributed
 from riskmap.irl.distributed import DataParallel
 from riskmap.irl.loading import load_batches
 from riskmap.irl.optim import MemberAdam
-from riskmap.irl.value_iteration import expected_visitation, soft_value_iteration
+from riskmap.irl.value_iteration import grid_visitation
 from riskmap.irl.visitation import maxent_costmap_gradient, state_visitation
 from riskmap.metrics import modified_hausdorff
 from riskmap.mppi import MPPI, MPPIConfig
@@ -73,7 +73,8 @@ class TrainConfig:
     model: CostmapNetConfig = field(default_factory=CostmapNetConfig)
     """The ensemble."""
     mppi: MPPIConfig = field(default_factory=MPPIConfig.irl)
-    """The inner solve (the paper's irl preset)."""
+    """The inner solve (the paper's irl preset). ``cost_per_metre`` trains on the expert's own
+    pricing (README, issue 12's learner); the solver floors its maps (``mppi.cost.floored``)."""
     epochs: int = 50
     """Passes over the training set (the authors: 50)."""
     batch_size: int = 12
@@ -148,9 +149,9 @@ class Trainer:
         self.solver = MPPI.on_device(config.mppi, self.device, seed=config.seed)
         self.parallel = parallel
         self.loader_workers = 0
+        """DataLoader worker processes that load the training samples (0: this process)."""
         self.novelty_cache = NoveltyCache()
         """The training maps' novelty scores, computed once each (``NoveltyCache``)."""
-        """DataLoader worker processes that load the training samples (0: this process)."""
         self._ddp = None if parallel is None else distributed.wrap(self.net, self.device)
         self._replay = parallel is not None and distributed.needs_replay(self.net)
         self.epoch = 0
@@ -283,7 +284,7 @@ class Trainer:
             )
             ess = float(solution.ess.mean())
         else:
-            d_learner = _value_iteration_visitation(
+            d_learner = grid_visitation(
                 costmaps.detach().cpu(), grid, x0, goal, self.config.vi_iterations
             )
             ess = math.nan
@@ -448,24 +449,6 @@ def _draw_owner(owners: np.ndarray, rng: np.random.Generator) -> int:
     """One member among a sample's owners (bool [E]), uniformly."""
     candidates = np.flatnonzero(owners)
     return int(candidates[rng.integers(0, len(candidates))])
-
-
-def _value_iteration_visitation(
-    costmaps: torch.Tensor, grid: GridSpec, x0: torch.Tensor, goal: torch.Tensor, iterations: int
-) -> torch.Tensor:
-    """The baseline's learner visitation [B, nx, ny]: MaxEnt policy to the goal cell, from x0."""
-    cells = grid.world_to_cell(torch.cat([x0[:, :2], goal[:, :2]]))
-    nx, ny = grid.shape
-    cells[..., 0].clamp_(0, nx - 1)
-    cells[..., 1].clamp_(0, ny - 1)
-    B = x0.shape[0]
-    visits = []
-    for b in range(B):
-        start = (int(cells[b, 0]), int(cells[b, 1]))
-        target = (int(cells[B + b, 0]), int(cells[B + b, 1]))
-        log_policy = soft_value_iteration(costmaps[b].double(), target, iterations)
-        visits.append(expected_visitation(log_policy, start, target, steps=iterations))
-    return torch.stack(visits)
 
 
 def local_problems(
