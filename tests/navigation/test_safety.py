@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from riskmap.eval.course import FENCE, HIDDEN_ROCK, NONE, ROCK, TRUNK, HazardMap
+from riskmap.eval.course import FENCE, HIDDEN_ROCK, NONE, ROCK, TRUNK, HazardMap, RouteMap
 from riskmap.eval.navigation import (
     SafetyConfig,
     SafetyDriver,
@@ -13,6 +13,7 @@ from riskmap.eval.navigation import (
     passed_waypoint,
     within_reach,
 )
+from riskmap.eval.safety import route_distance, route_graph
 from riskmap.grid import GridSpec
 
 GRID = GridSpec(origin=(-50.0, -50.0), resolution=0.25, shape=(400, 400))
@@ -157,7 +158,84 @@ def test_a_vehicle_making_no_progress_is_stuck() -> None:
     circle = np.column_stack([-5.0 + 5.0 * np.cos(angle), 5.0 * np.sin(angle)])
     fired = _drive(driver, circle, lookahead=0)
     assert fired and fired[0].cause == "stuck"
-    assert fired[0].time_s == pytest.approx(10.0, abs=0.2)
+    # Never 1 m closer than the start's 30 m. At 10 s (one loop: 9.95 s) the vehicle is back at
+    # its closest point, 6.8 m closer than 3 s before (closing in, not yet stuck); it is stuck
+    # from the first look after that at which it is not 1 m closer than 3 s before, which by
+    # the loop's symmetry about 9.95 s comes before 9.95 + 3 / 2 = 11.45 s.
+    assert 10.0 < fired[0].time_s < 11.45
+
+
+def test_a_vehicle_driving_away_is_stuck_after_stuck_s() -> None:
+    hazards = HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), 0.5)
+    driver = SafetyDriver(hazards, np.array([[30.0, 0.0]]), np.zeros(2), SafetyConfig(stuck_s=10.0))
+    fired = _drive(driver, _line((0.0, 0.0), (-40.0, 0.0)), lookahead=0)  # 3 m/s away
+    assert [i.cause for i in fired][:1] == ["stuck"]
+    assert fired[0].time_s == pytest.approx(10.05, abs=0.1)  # the first look past 10 s
+
+
+def test_a_vehicle_looping_back_to_the_waypoint_is_not_stuck() -> None:
+    # The demo's course 1: past the waypoint 6-7 m off (its best), a loop away, then straight
+    # back at it. At 3 m/s: best near 8.5 s, 10 s later the vehicle is 2.6 s into the way
+    # back, 20 m out and 7 m closer than 3 s before: a human lets it come in.
+    hazards = HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), 0.5)
+    path = np.vstack(
+        [
+            _line((0.0, 0.0), (25.0, 5.0)),
+            _line((25.0, 5.0), (10.0, 20.0)),
+            _line((10.0, 20.0), (30.0, 0.0)),
+        ]
+    )
+    config = SafetyConfig(stuck_s=10.0)
+    driver = SafetyDriver(hazards, np.array([[30.0, 0.0]]), np.zeros(2), config)
+    assert _drive(driver, path, lookahead=0) == []
+    assert driver.done and driver.reached[0][2]  # reached autonomously
+    # Without the closing-in wait (a window no drive fills) the old rule took over on the way.
+    driver = SafetyDriver(
+        hazards, np.array([[30.0, 0.0]]), np.zeros(2), SafetyConfig(stuck_s=10.0, closing_s=1e6)
+    )
+    fired = _drive(driver, path, lookahead=0)
+    assert fired[0].cause == "stuck" and 15.6 < fired[0].time_s < 19.0  # on the way back
+
+
+def _walled_routes(wall_top_m: float) -> RouteMap:
+    """A 1 m route grid over [-50, 50]^2 with a lethal wall along x in [10, 11) from the grid's
+    edge y = -50 up to wall_top_m."""
+    grid = GridSpec(origin=(-50.0, -50.0), resolution=1.0, shape=(100, 100))
+    lethal = np.zeros(grid.shape, dtype=bool)
+    lethal[60, : 50 + int(wall_top_m)] = True
+    return RouteMap(grid, np.zeros(grid.shape, np.float32), lethal, lethal.copy())
+
+
+def test_route_distance_goes_round_a_wall() -> None:
+    routes = _walled_routes(40.0)
+    graph = route_graph(routes.lethal, 1.0)
+    field = route_distance(graph, routes.grid, np.array([20.5, 0.5]))  # the cell (70, 50)
+    assert field[70, 50] == 0.0 and field[75, 50] == pytest.approx(5.0)
+    assert np.isinf(field[60, 50])  # on the wall
+    # From cell (58, 50), west of the wall (cells x = 60, y = 0..89), round its end cell
+    # (60, 90) on the 8-neighbourhood: 2 diagonal + 38 straight steps up, 10 diagonal + 30 down.
+    assert field[58, 50] == pytest.approx(38.0 + 2 * np.sqrt(2) + 30.0 + 10 * np.sqrt(2))
+
+
+def test_a_vehicle_going_round_a_wall_makes_progress_along_the_way() -> None:
+    # Waypoint behind a wall 40 m long; the vehicle goes up its side (3 m/s) and round: the
+    # crow-flies distance grows for 14 s (stuck at 10 s), the way round shrinks all along.
+    hazards = HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), 0.5)
+    path = np.vstack(
+        [
+            _line((0.0, 0.0), (8.5, 0.5)),
+            _line((8.5, 0.5), (8.5, 42.0)),
+            _line((8.5, 42.0), (12.5, 42.0)),
+            _line((12.5, 42.0), (20.5, 0.5)),
+        ]
+    )
+    waypoint = np.array([[20.5, 0.5]])
+    config = SafetyConfig(stuck_s=10.0)
+    straight = SafetyDriver(hazards, waypoint, np.zeros(2), config)
+    assert [i.cause for i in _drive(straight, path, lookahead=0)][:1] == ["stuck"]
+    around = SafetyDriver(hazards, waypoint, np.zeros(2), config, routes=_walled_routes(40.0))
+    assert _drive(around, path, lookahead=0) == []
+    assert around.done and around.reached[0][2]
 
 
 def test_resume_within_reach_counts_the_waypoint_as_not_autonomous() -> None:

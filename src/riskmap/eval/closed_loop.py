@@ -194,7 +194,9 @@ class _Loop:
         self.stage = {k: 0.0 for k in stages}
         v0 = config.mppi.model.v_min
         self.state = np.array([*course.start, course.start_yaw, v0, 0.0], dtype=np.float64)
-        self.driver = SafetyDriver(hazards, course.waypoints, course.start, config.safety)
+        self.driver = SafetyDriver(
+            hazards, course.waypoints, course.start, config.safety, routes=routes
+        )
         self.costmap: np.ndarray | None = None  # [1, nx, ny]
         self.grid: Any = None
         self.solution: Any = None

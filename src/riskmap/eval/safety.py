@@ -18,20 +18,46 @@ What it stands for, and so what it may know:
   ``missed_waypoint`` (the vehicle crosses the line through the waypoint square to the
   approach, forward, at a point within ``pass_zone_m`` of the waypoint, without having come
   within ``reach_m``: it drove by the flag; a crossing farther out is a detour on the way to the
-  waypoint, which ``stuck`` bounds), ``stuck`` (no
-  ``progress_m`` closer to the waypoint for ``stuck_s``, so a circling vehicle cannot run out the
-  clock). One trouble spot counts once: an obstacle or hidden rock within ``same_spot_m`` of an
-  earlier counted one of the same cause is handled but not counted.
+  waypoint, which ``stuck`` bounds), ``stuck`` (no ``progress_m`` closer to the waypoint than
+  its best for ``stuck_s``, so a circling vehicle cannot run out the clock, unless it is closing
+  in right now: ``progress_m`` closer than ``closing_s`` ago). One trouble spot counts once: an
+  obstacle or hidden rock within ``same_spot_m`` of an earlier counted one of the same cause is
+  handled but not counted.
+- **Distance to the waypoint, as the driver judges it**: along the way there (``route_distance``:
+  the shortest 8-connected path on the site's route grid that keeps off lethal cells), not as
+  the crow flies, when the driver is given the site's ``RouteMap``: a human who knows the site
+  sees a vehicle going round a wall toward the flag as making progress. The reach (``reach_m``)
+  stays the straight distance.
+
+Why the stuck rule waits for a vehicle closing in: the vehicle cannot reverse (v >= 1.5 m/s) and
+turns no tighter than 5.2 m, so after a waypoint at a hairpin, or one it passed 6 m off, it loops
+back. On the demo's course 1 the old rule took over 15 m from waypoint 3 with the vehicle driving
+straight at it at 3.4 m/s and its plan ending 1.7 m from it (30 s after its best, 6.4 m, before
+the loop): no human takes the controls from a vehicle seconds from the flag and heading for it.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
+from scipy.sparse import csgraph
 
-from riskmap.eval.course import FENCE, HAZARD_NAMES, HIDDEN_ROCK, ROCK, SLOPE, TRUNK, HazardMap
+from riskmap.eval.course import (
+    FENCE,
+    HAZARD_NAMES,
+    HIDDEN_ROCK,
+    ROCK,
+    SLOPE,
+    TRUNK,
+    HazardMap,
+    RouteMap,
+)
+from riskmap.grid import GridSpec
+from riskmap.mppi.routes import grid_edges
 
 CAUSES: tuple[str, ...] = ("obstacle", "hidden_rock", "missed_waypoint", "stuck")
 """Why the safety driver intervened, each counted on its own."""
@@ -66,9 +92,12 @@ class SafetyConfig:
     """Time without getting ``progress_m`` closer to the waypoint before "stuck" [s]."""
     progress_m: float = 1.0
     """Progress toward the waypoint that resets the stuck clock [m]."""
+    closing_s: float = 3.0
+    """A vehicle whose distance to the waypoint fell by ``progress_m`` over the last this many
+    seconds [s] is closing in and not stuck (at the planner's 1.5 m/s floor, 4.5 m of driving)."""
 
     def __post_init__(self) -> None:
-        for f in ("reach_m", "pass_zone_m", "skip_m", "stuck_s", "progress_m"):
+        for f in ("reach_m", "pass_zone_m", "skip_m", "stuck_s", "progress_m", "closing_s"):
             value = getattr(self, f)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"SafetyConfig.{f} must be a finite number > 0, got {value}")
@@ -157,11 +186,37 @@ def passed_waypoint(
     return float(np.linalg.norm(crossing - waypoint)) <= pass_zone_m
 
 
+def route_graph(lethal: np.ndarray, resolution: float) -> sparse.csr_matrix:
+    """The 8-connected graph [nx ny, nx ny] of a route grid's cells (node ix * ny + iy), each
+    edge its length [m] (``resolution`` [m/cell], or sqrt(2) times it diagonally), with no edge
+    into a cell of lethal (bool [nx, ny])."""
+    nx, ny = lethal.shape
+    rows, cols, length = grid_edges(np.ones((nx, ny)), resolution)
+    free = ~np.asarray(lethal, dtype=bool).ravel()
+    keep = free[rows] & free[cols]
+    return sparse.coo_matrix(
+        (length[keep], (rows[keep], cols[keep])), shape=(nx * ny, nx * ny)
+    ).tocsr()
+
+
+def route_distance(graph: sparse.csr_matrix, grid: GridSpec, goal: np.ndarray) -> np.ndarray:
+    """float64 [nx, ny]: each cell's distance [m] to goal [2] [m] along ``graph`` (``route_graph``
+    on ``grid``), from the cell holding the goal; inf where no path keeps off lethal cells (and
+    on lethal cells), the straight distance to the cell's centre when the goal is off the grid."""
+    ij = grid.world_to_cell(np.asarray(goal, np.float64))
+    if not bool(grid.cell_in_bounds(ij)):
+        return np.linalg.norm(grid.cell_centers() - np.asarray(goal, np.float64), axis=-1)
+    source = int(ij[0]) * grid.shape[1] + int(ij[1])
+    distance = csgraph.dijkstra(graph, directed=False, indices=source)
+    return np.asarray(distance, np.float64).reshape(grid.shape)
+
+
 class SafetyDriver:
     """Watches the vehicle along a course; says when it reaches a waypoint or must take over.
 
     Holds only what persists between observations: the current waypoint, where its leg began,
-    the closest approach so far, the stuck clock, and the interventions made.
+    the closest approach so far, the recent distances (``closing_s``), the stuck clock, the
+    interventions made, and with ``routes`` the distance field of the current waypoint.
     """
 
     def __init__(
@@ -171,7 +226,10 @@ class SafetyDriver:
         start_xy: np.ndarray,
         config: SafetyConfig,
         start_time_s: float = 0.0,
+        routes: RouteMap | None = None,
     ) -> None:
+        """routes: the site's ``RouteMap``; progress is then judged along the way to the
+        waypoint (``route_distance`` on its lethal cells), else as the crow flies."""
         waypoints = np.asarray(waypoints, dtype=np.float64)
         if waypoints.ndim != 2 or waypoints.shape[1] != 2 or len(waypoints) < 1:
             raise ValueError(f"waypoints must have shape [W >= 1, 2], got {list(waypoints.shape)}")
@@ -186,6 +244,10 @@ class SafetyDriver:
         self._last_xy = np.zeros(2)
         self._progress_time = 0.0
         self._closest = 0.0
+        self._recent: deque[tuple[float, float]] = deque()  # (time [s], distance [m])
+        self._routes = routes
+        self._graph = None if routes is None else route_graph(routes.lethal, routes.grid.resolution)
+        self._field: tuple[int, np.ndarray] | None = None  # (waypoint, route_distance)
         self._start_leg(np.asarray(start_xy, np.float64), start_time_s)
 
     @property
@@ -221,8 +283,10 @@ class SafetyDriver:
             self._advance(time_s, autonomously=True)
             self._start_leg(xy, time_s)
             return None
-        if distance < self._closest - c.progress_m:
-            self._closest, self._progress_time = distance, time_s
+        way = self._way_to_goal(xy)
+        if way < self._closest - c.progress_m:
+            self._closest, self._progress_time = way, time_s
+        closing = self._closing(time_s, way)
         if int(self.hazards.danger_at(xy)) == HIDDEN_ROCK:
             return self._record("hidden_rock", xy, time_s, xy, HAZARD_NAMES[HIDDEN_ROCK])
         ahead = xy[None] if predicted is None else within_reach(xy, predicted, c.reaction_m)
@@ -234,7 +298,7 @@ class SafetyDriver:
             intervention = self._record("missed_waypoint", goal, time_s, xy)
             self._advance(time_s, autonomously=False)
             return intervention
-        if time_s - self._progress_time > c.stuck_s:
+        if time_s - self._progress_time > c.stuck_s and not closing:
             return self._record("stuck", xy, time_s, xy)
         return None
 
@@ -257,9 +321,40 @@ class SafetyDriver:
         self._leg_start = xy.copy()
         self._last_xy = xy.copy()
         self._progress_time = time_s
-        self._closest = (
-            float(np.linalg.norm(xy - self.waypoints[self.target])) if not self.done else 0.0
-        )
+        self._recent.clear()
+        self._closest = self._way_to_goal(xy) if not self.done else 0.0
+
+    def _way_to_goal(self, xy: np.ndarray) -> float:
+        """Distance [m] from xy [2] to the current waypoint as the driver judges it (module
+        docstring): along the way there with ``routes`` (from a lethal cell, via its nearest
+        neighbour off it); else, and where no way keeps off lethal cells, the straight one."""
+        goal = self.waypoints[self.target]
+        straight = float(np.linalg.norm(xy - goal))
+        if self._routes is None or self._graph is None:
+            return straight
+        if self._field is None or self._field[0] != self.target:
+            self._field = (self.target, route_distance(self._graph, self._routes.grid, goal))
+        grid, field = self._routes.grid, self._field[1]
+        i, j = (int(v) for v in grid.world_to_cell(xy))
+        nx, ny = grid.shape
+        if not (0 <= i < nx and 0 <= j < ny):
+            return straight
+        if np.isfinite(field[i, j]):
+            return float(field[i, j])
+        around = field[max(i - 1, 0) : i + 2, max(j - 1, 0) : j + 2]  # a cell by a wall
+        finite = around[np.isfinite(around)]
+        return float(finite.min()) + math.sqrt(2.0) * grid.resolution if len(finite) else straight
+
+    def _closing(self, time_s: float, way: float) -> bool:
+        """Whether the vehicle is closing in: ``way`` [m] at least ``progress_m`` below its
+        distance ``closing_s`` ago (the oldest kept observation at most that old); records
+        (time_s, way)."""
+        c = self.config
+        self._recent.append((time_s, way))
+        while len(self._recent) > 1 and self._recent[1][0] <= time_s - c.closing_s + 1e-9:
+            self._recent.popleft()
+        then, before = self._recent[0]
+        return time_s - then >= c.closing_s - 1e-9 and way <= before - c.progress_m
 
     def _record(
         self, cause: str, spot: np.ndarray, time_s: float, xy: np.ndarray, hazard: str = "none"
