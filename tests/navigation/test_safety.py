@@ -252,6 +252,9 @@ def test_bad_configs_and_waypoints_are_refused() -> None:
         SafetyConfig(reach_m=0.0)
     with pytest.raises(ValueError, match="pass_zone_m"):
         SafetyConfig(pass_zone_m=2.0)
+    for bad in (0.0, -3.0, float("nan")):
+        with pytest.raises(ValueError, match=r"closing_s must be a finite number > 0"):
+            SafetyConfig(closing_s=bad)
     hazards = HazardMap.from_kinds(GRID, np.zeros(GRID.shape, np.int8), 0.5)
     with pytest.raises(ValueError, match="waypoints"):
         SafetyDriver(hazards, np.zeros((0, 2)), np.zeros(2), SafetyConfig())
