@@ -76,6 +76,7 @@ def add_train_command(commands: Any) -> None:
 
 def train_parser() -> Any:
     """The jsonargparse parser of ``riskmap train``."""
+    from riskmap.data.cache import DEFAULT_CACHE_MB
     from riskmap.irl.run import TrainRunConfig
     from riskmap.irl.trainer import TrainConfig
 
@@ -93,6 +94,9 @@ def train_parser() -> Any:
     parser.add_argument("--threads", type=int | None, default=None, help=docs["threads"])
     parser.add_argument(
         "--loader_workers", "--loader-workers", type=int, default=0, help=docs["loader_workers"]
+    )
+    parser.add_argument(
+        "--cache_mb", "--cache-mb", type=int, default=DEFAULT_CACHE_MB, help=docs["cache_mb"]
     )
     add_dataclass(parser, TrainConfig, nested_key=None)
     return parser
@@ -126,6 +130,7 @@ def parse_train(argv: Sequence[str]) -> tuple[Any, Path, bool]:
         device=values.device,
         threads=values.threads,
         loader_workers=values.loader_workers,
+        cache_mb=values.cache_mb,
     )
     return config, Path(values.out), bool(values.resume)
 
@@ -172,6 +177,7 @@ def _train(args: argparse.Namespace) -> int:
         device=config.device,
         threads=config.threads,
         loader_workers=config.loader_workers,
+        cache_mb=config.cache_mb,
     )
     if not result.entries and result.rank == 0:
         print(

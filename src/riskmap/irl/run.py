@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
 from riskmap.costmaps.run_folder import RunFolder
+from riskmap.data.cache import DEFAULT_CACHE_MB, CachedSamples
 from riskmap.data.shards import shard_roots
 from riskmap.io import write_text_atomic
 from riskmap.irl.run_log import append_jsonl, reconcile_log
@@ -78,10 +79,16 @@ class TrainRunConfig:
     loader_workers: int = 0
     """DataLoader worker processes loading the training samples while a step trains (0: load
     in the training process)."""
+    cache_mb: int = DEFAULT_CACHE_MB
+    """Training samples kept in memory once loaded, up to this many MiB of maps
+    (``riskmap.data.cache.CachedSamples``: later epochs read them without decoding their files
+    again; the same values). 0: none. Only with ``loader_workers`` 0 (workers restart each
+    epoch)."""
 
     def to_yaml_dict(self) -> dict[str, Any]:
         """config.yaml's mapping: data, val_data, then every TrainConfig field at top level
-        (the machine's settings, device, threads and loader_workers, are not recorded)."""
+        (the machine's settings, device, threads, loader_workers and cache_mb, are not
+        recorded)."""
         return {
             "data": None if self.data is None else _folder_text(self.data),
             "val_data": None if self.val_data is None else str(self.val_data),
@@ -162,6 +169,7 @@ def train_run(
     device: str = "cpu",
     threads: int | None = None,
     loader_workers: int = 0,
+    cache_mb: int = DEFAULT_CACHE_MB,
 ) -> TrainRunResult:
     """Train ``config`` on the split folder ``data`` into the run folder ``out``.
 
@@ -174,7 +182,7 @@ def train_run(
     Under torchrun (WORLD_SIZE > 1) the run is data-parallel (``riskmap.irl.distributed``):
     every rank trains its share of each batch, rank 0 alone writes the folder; the checkpoint
     is the same whatever the number of processes, so a run resumes with any. device, threads,
-    loader_workers: ``TrainRunConfig``'s fields of those names.
+    loader_workers, cache_mb: ``TrainRunConfig``'s fields of those names.
     """
     from riskmap.device import resolve_device
     from riskmap.irl.distributed import DataParallel, check_world_size, world_size_of_environment
@@ -183,12 +191,24 @@ def train_run(
         raise ValueError(f"--threads must be an integer >= 1 (or unset), got {threads!r}")
     if not (isinstance(loader_workers, int) and loader_workers >= 0):
         raise ValueError(f"--loader-workers must be an integer >= 0, got {loader_workers!r}")
+    if isinstance(cache_mb, bool) or not (isinstance(cache_mb, int) and cache_mb >= 0):
+        raise ValueError(f"--cache-mb must be an integer >= 0 (MiB), got {cache_mb!r}")
     where = resolve_device(device)
     check_world_size(world_size_of_environment(), config.batch_size, config.batch_size)
     parallel = DataParallel.from_environment(where)
     try:
         return _train_run(
-            config, data, out, resume, val_data, progress, where, parallel, threads, loader_workers
+            config,
+            data,
+            out,
+            resume,
+            val_data,
+            progress,
+            where,
+            parallel,
+            threads,
+            loader_workers,
+            cache_mb,
         )
     finally:
         if parallel is not None:
@@ -206,6 +226,7 @@ def _train_run(
     parallel: Any,
     threads: int | None,
     loader_workers: int,
+    cache_mb: int,
 ) -> TrainRunResult:
     """``train_run`` once the device and the process group are settled."""
     import numpy as np
@@ -261,10 +282,11 @@ def _train_run(
             return TrainRunResult(run, config, done, (), tuple(notes), rank)  # rewrites nothing
     trainer = Trainer(config, dataset.manifest.feature_names, device, parallel)
     trainer.loader_workers = loader_workers
+    samples = CachedSamples(dataset, cache_mb * 2**20) if loader_workers == 0 else dataset
     if saved is not None:
         trainer.load_state_dict(saved, source=str(run.checkpoint))
     if not writer:
-        return _train_epochs(trainer, dataset, config, run, rank)
+        return _train_epochs(trainer, samples, config, run, rank)
     run.root.mkdir(parents=True, exist_ok=True)
     resolved = TrainRunConfig(data, None if val_data is None else Path(val_data), config)
     write_run_config(run, resolved)
@@ -295,7 +317,7 @@ def _train_run(
         for _ in range(trainer.epoch, config.epochs):
             events.epoch_started(trainer.epoch + 1, len(dataset))
             done_steps[0] = 0
-            steps = trainer.train_epoch(dataset, on_step=on_step)
+            steps = trainer.train_epoch(samples, on_step=on_step)
             distances = trainer.validation_distances(validation)
             entry = {
                 "epoch": trainer.epoch,
