@@ -35,6 +35,11 @@ def test_bench_train_writes_every_entry_and_target(tmp_path: Path) -> None:
     assert all(stages[k]["cpu"] > 0 for k in ("mppi", "visitation", "forward", "backward"))
     assert profile["route_guide"] and results["train_step_resnet"]["route_guide"]
     assert profile["novelty_cold_ms_per_sample"]["cpu"] > 0
+    guide = profile["within_mppi_ms_per_sample"]["route_guide"]
+    assert 0 < guide["cpu"] < stages["mppi"]["cpu"]
+    loading = report["loading"]
+    assert loading["samples"] == 12 and loading["features"] == [12, 160, 160]
+    assert loading["file"]["cpu_median_ms"] > 0 and loading["cached"]["repeats"] == 1
     assert profile["kind"] == "resnet_sigmoid" and profile["batch"] == 12
     rows = report["growth"]["over_samples"]
     assert [r["samples"] for r in rows] == [12, 24, 48]

@@ -187,6 +187,46 @@ def test_the_corridor_price_stays_near_the_chord() -> None:
     assert corridor_price(per_metre, GRID, a, b, limit=50.0) == math.inf
 
 
+def _corridor_price_over_every_cell(
+    per_metre: np.ndarray, grid: GridSpec, a: np.ndarray, b: np.ndarray
+) -> float:
+    """``corridor_price`` as it was written first: every cell's distance from the chord."""
+    from riskmap.mppi.guide import _BLOCKED, BEND_CORRIDOR_M
+    from riskmap.mppi.routes import grid_route
+
+    nx, ny = grid.shape
+    centres = grid.cell_to_world(np.indices((nx, ny)).reshape(2, -1).T)
+    chord = b - a
+    t = np.clip((centres - a) @ chord / max(float(chord @ chord), 1e-12), 0.0, 1.0)
+    off = np.linalg.norm(centres - (a + t[:, None] * chord), axis=1).reshape(nx, ny)
+    ends = grid.world_to_cell(np.stack([a, b]))
+    inside = off <= BEND_CORRIDOR_M
+    inside[ends[:, 0], ends[:, 1]] = True
+    priced = np.where(inside, per_metre, _BLOCKED)
+    source, target = int(ends[1, 0]) * ny + int(ends[1, 1]), int(ends[0, 0]) * ny + int(ends[0, 1])
+    return grid_route(priced, grid.resolution, source, target)[0]
+
+
+def test_the_corridor_windowed_prices_what_the_whole_grid_priced() -> None:
+    """The corridor's distances are computed in a window around the chord only: on 160 x 160
+    cells at 0.5 m off the origin, over a smooth price field, 60 seeded chords (every fourth
+    axis-aligned, some at the grid's edge, some a single cell) price bitwise as over every
+    cell."""
+    grid = GridSpec.centered(center=(3.7, -1.2), size_m=(80.0, 80.0), resolution=0.5)
+    rng = np.random.default_rng(3)
+    low, high = np.array(grid.origin), np.array(grid.origin) + 80.0 - 1e-6
+    for trial in range(60):
+        per_metre = 0.5 + np.abs(np.cumsum(rng.normal(size=grid.shape), axis=0)) / 10.0
+        a = rng.uniform(low, high)
+        b = np.clip(a + rng.uniform(-40.0, 40.0, size=2), low, high)
+        if trial % 4 == 0:
+            b[1] = a[1]  # along x: cell centres at 0.25 m + k 0.5 m from the chord
+        if trial % 15 == 1:
+            b = a.copy()
+        expected = _corridor_price_over_every_cell(per_metre, grid, a, b)
+        assert corridor_price(per_metre, grid, a, b) == expected, trial
+
+
 def test_the_cheaper_start_is_picked_per_problem() -> None:
     """Two problems, two starts: each problem gets the start whose rollout costs less."""
     config = MPPIConfig.irl().with_(horizon=10)

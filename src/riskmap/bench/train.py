@@ -18,6 +18,11 @@ step, 2 threads:
   the backward, the optimizer step and the rest (the real ``Trainer.train_step``, its callees
   timed in place), with the novelty prior fitted to the samples as training fits it and the
   irl preset's route guide on (``route_guide``);
+- ``loading``: reading a training sample from its split folder (the synthetic samples written
+  as ``riskmap simulate`` writes them: float16 features, zlib level 1), ms per sample: a
+  ``DrivingDataset`` read (decode + standardize, what every epoch paid before) and a read from
+  ``riskmap.data.cache.CachedSamples`` once loaded (what ``riskmap train`` pays after its first
+  pass); the step ``profile`` runs on samples in memory, so an epoch costs the step plus this;
 - ``growth``: one ``Trainer.train_epoch`` over N = 12, 24, 48 samples (``GROWTH_SAMPLES``),
   ms per epoch and per sample (linear: the per-sample time stays flat); ``--skip-growth`` skips
   it.
@@ -55,6 +60,10 @@ STAGES = ("mppi", "visitation", "novelty", "forward", "backward", "optimizer")
 """The stages of a training step the profile times (the rest is ``other``); ``novelty`` is the
 novelty cache's lookup (``NoveltyCache``: warm after the warm-up step, as in every epoch after
 the first; ``novelty_cold_ms_per_sample`` is a map's first scoring)."""
+WITHIN_MPPI = ("route_guide",)
+"""Parts of the ``mppi`` stage timed as well (``within_mppi_ms_per_sample``): the route guide's
+host-side work (``guide.route_starts``: its Dijkstra searches, the bend test's corridor, the
+pursuit drive and the tracking map); the rest of the stage is the compiled solve."""
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -76,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
     repeats = max(int(args.repeats), 1)
     samples = synthetic_samples(BATCH)
     profile = _profile("resnet_sigmoid", samples, repeats)
+    loading = _loading(samples, repeats)
     growth = None if args.skip_growth else _growth(max(repeats // 2, 1))
     results: dict[str, Any] = {}
     kinds: tuple[Kind, ...] = ("linear", "resnet")
@@ -92,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
         "benchmark": "train",
         "results": results,
         "profile": profile,
+        "loading": loading,
         "targets": {
             "resnet_sigmoid_ms_per_sample": {
                 "target": TARGET_PROFILE_MS_PER_SAMPLE,
@@ -129,6 +140,11 @@ def run(args: argparse.Namespace) -> int:
     print(
         "profile (resnet_sigmoid, ms per sample, wall / cpu): "
         + ", ".join(f"{k} {v['wall']:.2f} / {v['cpu']:.2f}" for k, v in stages.items())
+    )
+    print(
+        "loading a sample (cpu ms): from its file "
+        f"{loading['file']['cpu_median_ms_per_sample']:.2f}, cached "
+        f"{loading['cached']['cpu_median_ms_per_sample']:.4f}"
     )
     if growth is not None:
         cells = ", ".join(
@@ -210,7 +226,7 @@ def _profile(kind: Kind, samples: list[DrivingItem], repeats: int) -> dict[str, 
     trainer.fit_novelty(samples)
     members = np.arange(len(samples)) % trainer.config.model.members
     cold = _novelty_cold_ms(trainer, samples[0])
-    spent: dict[str, list[float]] = {name: [0.0, 0.0] for name in STAGES}
+    spent: dict[str, list[float]] = {name: [0.0, 0.0] for name in STAGES + WITHIN_MPPI}
     step_seed = iter(range(1, 10_000))
     with _timed_stages(trainer, spent):
         trainer.train_step(samples, members, mppi_seed=0)  # warm-up
@@ -220,7 +236,8 @@ def _profile(kind: Kind, samples: list[DrivingItem], repeats: int) -> dict[str, 
             lambda: trainer.train_step(samples, members, mppi_seed=next(step_seed)), repeats, 0
         )
     n = len(samples) * repeats
-    stages = {name: {"wall": w * 1e3 / n, "cpu": c * 1e3 / n} for name, (w, c) in spent.items()}
+    per_sample = {name: {"wall": w * 1e3 / n, "cpu": c * 1e3 / n} for name, (w, c) in spent.items()}
+    stages = {name: per_sample[name] for name in STAGES}
     stages["other"] = {
         "wall": sum(wall) / n - sum(v["wall"] for v in stages.values()),
         "cpu": sum(cpu) / n - sum(v["cpu"] for v in stages.values()),
@@ -233,11 +250,59 @@ def _profile(kind: Kind, samples: list[DrivingItem], repeats: int) -> dict[str, 
             "members": trainer.config.model.members,
             "cpu_median_ms_per_problem": entry["cpu_median_ms"] / len(samples),
             "stages_ms_per_sample": stages,
+            "within_mppi_ms_per_sample": {name: per_sample[name] for name in WITHIN_MPPI},
             "route_guide": trainer.solver.config.route_guide,
             "novelty_cold_ms_per_sample": cold,
         }
     )
     return entry
+
+
+def _loading(samples: list[DrivingItem], repeats: int) -> dict[str, Any]:
+    """ms per sample of reading ``samples`` back from a split folder they are written to, from
+    the files and from a ``CachedSamples`` over them (module docstring)."""
+    import tempfile
+
+    import numpy as np
+
+    from riskmap.data.cache import CachedSamples
+    from riskmap.data.dataset import DrivingDataset
+    from riskmap.data.sample import Sample
+    from riskmap.data.writer import DatasetWriter
+    from riskmap.mapping.features import FEATURE_NAMES
+
+    with tempfile.TemporaryDirectory(prefix="riskmap-bench-train-") as root:
+        writer = DatasetWriter(
+            root, "train", {"preset": "bench"}, dt_s=0.1, horizon_steps=len(samples[0].expert)
+        )
+        for i, item in enumerate(samples):
+            pose = np.array([*np.asarray(item.expert)[0, :2], 0.0, 0.0])  # x, y, z [m], yaw
+            writer.write(
+                Sample(
+                    f"s{i:04d}",
+                    np.asarray(item.features),
+                    FEATURE_NAMES,
+                    item.grid,
+                    np.asarray(item.expert),
+                    pose,
+                    "bench",
+                    float(i),
+                )
+            )
+        writer.finalize()
+        dataset = DrivingDataset(root)
+        cached = CachedSamples(dataset, 2**40)
+
+        def read(source: Any) -> Callable[[], None]:
+            return lambda: [source[i] for i in range(len(source))]
+
+        entries = {}
+        for name, source in (("file", dataset), ("cached", cached)):
+            wall, cpu = _time_wall_and_cpu(read(source), repeats, warmup=1)
+            entry = _summary(wall, len(samples), cpu)
+            entry["cpu_median_ms_per_sample"] = entry["cpu_median_ms"] / len(samples)
+            entries[name] = entry
+    return entries | {"samples": len(samples), "features": [12, *samples[0].grid.shape]}
 
 
 def _novelty_cold_ms(trainer: Any, sample: DrivingItem) -> dict[str, float]:
@@ -259,6 +324,7 @@ def _timed_stages(trainer: Any, spent: dict[str, list[float]]) -> Iterator[None]
     import torch
 
     import riskmap.irl.trainer as trainer_module
+    import riskmap.mppi.solver as solver_module
 
     def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
         def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -278,6 +344,7 @@ def _timed_stages(trainer: Any, spent: dict[str, list[float]]) -> Iterator[None]
         trainer.net.member,
         trainer.optimizer.step,
         trainer.novelty_cache.scores,
+        solver_module.route_starts,
     )
     trainer_module.state_visitation = timed("visitation", saved[0])
     torch.Tensor.backward = timed("backward", saved[1])  # type: ignore[method-assign]
@@ -285,11 +352,13 @@ def _timed_stages(trainer: Any, spent: dict[str, list[float]]) -> Iterator[None]
     trainer.net.member = timed("forward", saved[3])
     trainer.optimizer.step = timed("optimizer", saved[4])
     trainer.novelty_cache.scores = timed("novelty", saved[5])
+    solver_module.route_starts = timed("route_guide", saved[6])
     try:
         yield
     finally:
         trainer_module.state_visitation = saved[0]
         torch.Tensor.backward = saved[1]  # type: ignore[method-assign]
+        solver_module.route_starts = saved[6]
         del trainer.solver.solve, trainer.net.member, trainer.optimizer.step
         del trainer.novelty_cache.scores
 
