@@ -294,7 +294,11 @@ def _loading(samples: list[DrivingItem], repeats: int) -> dict[str, Any]:
         cached = CachedSamples(dataset, 2**40)
 
         def read(source: Any) -> Callable[[], None]:
-            return lambda: [source[i] for i in range(len(source))]
+            def every() -> None:
+                for i in range(len(source)):
+                    source[i]
+
+            return every
 
         entries = {}
         for name, source in (("file", dataset), ("cached", cached)):

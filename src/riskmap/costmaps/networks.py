@@ -54,6 +54,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from riskmap.costmaps.dropout import dropout
 from riskmap.costmaps.novelty import NOVELTY_OPTIONS, NoveltyPrior, check_novelty_options
 from riskmap.costmaps.unknown_prior import check_unknown_cost, with_unknown_cost
 
@@ -360,7 +361,7 @@ class ResNetEnsemble(_Ensemble):
     def logits(self, features: torch.Tensor) -> torch.Tensor:
         h = torch.tanh(self.stem(features))  # [B, E*H, nx, ny], member e in channels e*H ...
         r = torch.tanh(self.norm1(self.conv1(h)))
-        r = F.dropout(r, self.dropout, self.training)
+        r = dropout(r, self.dropout, self.training)
         h = torch.tanh(h + self.norm2(self.conv2(r)))
         return self.head(h)  # [B, E, nx, ny]
 
@@ -368,7 +369,7 @@ class ResNetEnsemble(_Ensemble):
         rows = slice(e * self.hidden, (e + 1) * self.hidden)
         h = torch.tanh(_conv_rows(self.stem, features, rows))
         r = torch.tanh(_norm_rows(self.norm1, _conv_rows(self.conv1, h, rows), rows, self.training))
-        r = F.dropout(r, self.dropout, self.training)
+        r = dropout(r, self.dropout, self.training)
         h = torch.tanh(
             h + _norm_rows(self.norm2, _conv_rows(self.conv2, r, rows), rows, self.training)
         )
@@ -416,7 +417,7 @@ class SharedResNetEnsemble(_Ensemble):
     def _trunk(self, h: torch.Tensor) -> torch.Tensor:
         """Stem activations [N, H, nx, ny] -> pre-activation costs [N, nx, ny]."""
         r = torch.tanh(self.norm1(self.conv1(h)))
-        r = F.dropout(r, self.dropout, self.training)
+        r = dropout(r, self.dropout, self.training)
         h = torch.tanh(h + self.norm2(self.conv2(r)))
         return self.head(h)[:, 0]
 
