@@ -173,11 +173,11 @@ import sys
 from pathlib import Path
 
 from riskmap.cli import main
-from riskmap.experiments.pipeline import PipelinePlan, pipeline_steps
+from riskmap.experiments.pipeline import ModelTraining, PipelinePlan, pipeline_steps
 
 plan = PipelinePlan(
-    data_preset="tiny", val_driving_s=8.0, models=("linear",), train_seeds=(0,), epochs=1,
-    ensemble=2,
+    data_preset="tiny", val_driving_s=8.0, models=("linear",), train_seeds=(0,),
+    training={"linear": ModelTraining(epochs=1, ensemble=2)},
     vi_model="linear", vi_epochs=1, nav_preset="tiny", nav_model="linear", course_seeds=(1,),
 )
 for step in pipeline_steps(plan, Path(sys.argv[1])):

@@ -14,7 +14,7 @@ What lies above this stage (the dataset summary and the report draw figures) com
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
@@ -41,6 +41,25 @@ the oracle, and the supervised ceiling (fit on the training split's truth)."""
 
 
 @dataclass(frozen=True)
+class ModelTraining:
+    """How a plan trains one approximator by IRL (``riskmap train`` flags)."""
+
+    epochs: int
+    """IRL epochs per run (``--epochs``)."""
+    ensemble: int
+    """Ensemble members E (``--ensemble``)."""
+    learning_rate: float = 1e-3
+    """Adam's step size (``--lr``; ``TrainConfig``'s default 1e-3)."""
+
+
+DEFAULT_TRAINING = ModelTraining(epochs=5, ensemble=16)
+"""The demo's training of a resnet kind: E 16 (the CVaR fusion of Table III), 5 epochs."""
+CONFIGURATION_C = ModelTraining(epochs=24, ensemble=4, learning_rate=1e-2)
+"""The linear model's training where it beats the zero costmap held out (README, Table I:
+"configuration C"): E 4 (each member takes a quarter of the steps), lr 1e-2, 24 epochs."""
+
+
+@dataclass(frozen=True)
 class PipelinePlan:
     """The size of every stage of one experiment."""
 
@@ -52,10 +71,9 @@ class PipelinePlan:
     """Approximators trained by IRL (Table I rows)."""
     train_seeds: tuple[int, ...]
     """Training seeds per approximator (Table I's spread)."""
-    epochs: int
-    """IRL epochs per run."""
-    ensemble: int
-    """Ensemble members E."""
+    training: Mapping[str, ModelTraining]
+    """How each approximator of ``models`` and ``vi_model`` is trained (the value-iteration
+    run takes its ensemble and learning rate, with ``vi_epochs``)."""
     vi_model: str
     """Approximator of the value-iteration baseline run (Table II)."""
     vi_epochs: int
@@ -69,7 +87,27 @@ class PipelinePlan:
     Table III compares methods course by course."""
     nav_nus: tuple[float, ...] = NAV_NUS
     """Risk levels the learned costmap drives each course at."""
+    sighted_expert: bool = False
+    """Simulate every split with the sighted expert (``simulate --expert.sighted true``,
+    ``ExpertConfig.sighted``): it decides on what the sample's map holds, so the windows say
+    what the features show (README, "The simulated world and its expert")."""
+    cost_per_metre: bool = False
+    """Table I's solves (every evaluate step: learned runs and ``BASELINES`` alike) pay the
+    costmap per metre (``evaluate --mppi.cost_per_metre true``), as the expert prices its
+    route; training and the drives keep their planners."""
 
+    def __post_init__(self) -> None:
+        missing = [m for m in (*self.models, self.vi_model) if m not in self.training]
+        if missing:
+            raise ValueError(
+                f"training must name every model and vi_model, missing {missing}; "
+                f"given {sorted(self.training)}"
+            )
+
+
+PAPER_RESNET_ROWS: tuple[str, ...] = ("linear_sigmoid", "resnet", "resnet_sigmoid")
+"""The paper plan's approximators trained like the demo's resnet (E 16, lr 1e-3), 10 epochs:
+configuration C was measured on ``linear`` only."""
 
 PLANS: dict[str, PipelinePlan] = {
     "tiny": PipelinePlan(
@@ -77,40 +115,49 @@ PLANS: dict[str, PipelinePlan] = {
         val_driving_s=8.0,
         models=("resnet_sigmoid", "linear"),
         train_seeds=(0,),
-        epochs=2,
-        ensemble=4,
+        training={
+            "resnet_sigmoid": ModelTraining(epochs=2, ensemble=4),
+            "linear": ModelTraining(epochs=2, ensemble=4, learning_rate=1e-2),
+        },
         vi_model="resnet_sigmoid",
         vi_epochs=1,
         nav_preset="tiny",
         nav_model="resnet_sigmoid",
         course_seeds=(1,),
+        sighted_expert=True,
+        cost_per_metre=True,
     ),
     "demo": PipelinePlan(
         data_preset="demo",
         val_driving_s=20.0,
         models=("resnet_sigmoid", "linear"),
         train_seeds=(0,),
-        epochs=5,
-        ensemble=16,
+        training={"resnet_sigmoid": DEFAULT_TRAINING, "linear": CONFIGURATION_C},
         vi_model="resnet_sigmoid",
         vi_epochs=1,
         nav_preset="demo",
         nav_model="resnet_sigmoid",
         course_seeds=(1, 3, 5, 7),
+        sighted_expert=True,
+        cost_per_metre=True,
     ),
     "paper": PipelinePlan(
         data_preset="paper",
         val_driving_s=120.0,
         models=("linear", "linear_sigmoid", "resnet", "resnet_sigmoid"),
         train_seeds=(0, 1, 2),
-        epochs=10,
-        ensemble=16,
+        training={
+            "linear": CONFIGURATION_C,
+            **{m: ModelTraining(epochs=10, ensemble=16) for m in PAPER_RESNET_ROWS},
+        },
         vi_model="resnet_sigmoid",
         vi_epochs=1,
         nav_preset="default",
         nav_model="resnet_sigmoid",
         course_seeds=(1, 3, 5, 7, 9, 11, 13, 15, 17, 19),
         nav_nus=PAPER_NAV_NUS,
+        sighted_expert=True,
+        cost_per_metre=True,
     ),
 }
 """``riskmap demo --preset tiny|demo`` and ``riskmap reproduce --preset paper``."""
@@ -160,43 +207,49 @@ def plan_steps(
     commands where it is not cpu)."""
     from riskmap.costmaps.networks import CostmapNetConfig
     from riskmap.experiments.evaluation import EvaluateRequest, evaluate_method
-    from riskmap.experiments.generate import simulate_split
+    from riskmap.experiments.generate import SimulationConfig, simulate_split
     from riskmap.experiments.tables import write_nav_table, write_tables
     from riskmap.irl.run import train_run
     from riskmap.irl.trainer import TrainConfig
+    from riskmap.mppi import MPPIConfig
 
     at = ExperimentLayout(out)
     data = plan.data_preset
     fan = fanout or FanoutConfig()
     flags = fanout_flags(fan)
+    sim = SimulationConfig.from_preset(data)
+    sim = replace(sim, expert=replace(sim.expert, sighted=plan.sighted_expert))
+    flags_sim = ("--preset", data, *(("--expert.sighted", "true") if plan.sighted_expert else ()))
+
+    def simulate(split_out: Path, split: str, seed: int, driving_s: float | None) -> Step:
+        argv = ["simulate", "--out", str(split_out), *flags_sim]
+        argv += ["--split", split] if split != "train" else []
+        argv += ["--seed", str(seed)] if seed != 0 else []
+        argv += ["--driving-s", f"{driving_s:g}"] if driving_s is not None else []
+        return Step(
+            (*argv, *flags),
+            lambda: simulate_split(split_out, data, split, seed, driving_s, config=sim, fanout=fan),
+        )
+
     steps = [
-        Step(
-            ("simulate", "--out", str(at.train), "--preset", data, *flags),
-            lambda: simulate_split(at.train, data, "train", fanout=fan),
-        ),
-        Step(
-            ("simulate", "--out", str(at.test), "--preset", data, "--split", "test", *flags),
-            lambda: simulate_split(at.test, data, "test", fanout=fan),
-        ),
-        Step(
-            (
-                *("simulate", "--out", str(at.val), "--preset", data, "--split", "test"),
-                *("--seed", str(VAL_SEED), "--driving-s", f"{plan.val_driving_s:g}", *flags),
-            ),
-            lambda: simulate_split(at.val, data, "test", VAL_SEED, plan.val_driving_s, fanout=fan),
-        ),
+        simulate(at.train, "train", 0, None),
+        simulate(at.test, "test", 0, None),
+        simulate(at.val, "test", VAL_SEED, plan.val_driving_s),
         Step(("dataset", "stats", str(at.train)), lambda: edge.dataset_stats(at.train)),
     ]
-    size = ("--ensemble", str(plan.ensemble), "--val-data", str(at.val), "--resume")
     on = [] if device == "cpu" else ["--device", device]
 
     def train(model: str, seed: int, epochs: int, algo: str, run: Path) -> Step:
+        how = plan.training[model]
         argv = ["train", "--data", str(at.train), "--model", model]
         argv += ["--algo", "vi"] if algo == "vi" else ["--seed", str(seed)]
-        argv += ["--epochs", str(epochs), *size, "--out", str(run), *on]
+        argv += ["--epochs", str(epochs), "--ensemble", str(how.ensemble)]
+        argv += ["--lr", f"{how.learning_rate:g}"] if how.learning_rate != 1e-3 else []
+        argv += ["--val-data", str(at.val), "--resume", "--out", str(run), *on]
         config = TrainConfig(
-            model=CostmapNetConfig(kind=model, members=plan.ensemble),  # type: ignore[arg-type]
+            model=CostmapNetConfig(kind=model, members=how.ensemble),  # type: ignore[arg-type]
             epochs=epochs,
+            learning_rate=how.learning_rate,
             seed=seed,
             algo=algo,  # type: ignore[arg-type]
         )
@@ -215,12 +268,16 @@ def plan_steps(
 
     learned = [(m, s, at.run(m, s).root) for m in plan.models for s in plan.train_seeds]
     vi_run = at.vi_run(plan.vi_model).root
-    steps += [train(m, s, plan.epochs, "mppi", run) for m, s, run in learned]
+    steps += [train(m, s, plan.training[m].epochs, "mppi", run) for m, s, run in learned]
     steps.append(train(plan.vi_model, 0, plan.vi_epochs, "vi", vi_run))
+    solve = MPPIConfig.irl().with_(cost_per_metre=plan.cost_per_metre)
+    per_metre = ("--mppi.cost_per_metre", "true") if plan.cost_per_metre else ()
 
     def evaluate(argv: list[str], request: EvaluateRequest) -> Step:
-        spread = replace(request, workers=fan.workers, ray_address=fan.ray_address, device=device)
-        return Step((*argv, *flags, *on), lambda: evaluate_method(spread))
+        spread = replace(
+            request, mppi=solve, workers=fan.workers, ray_address=fan.ray_address, device=device
+        )
+        return Step((*argv, *per_metre, *flags, *on), lambda: evaluate_method(spread))
 
     for _, _, run in learned:
         argv = ["evaluate", "--run", str(run), "--data", str(at.test)]
