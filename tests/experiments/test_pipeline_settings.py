@@ -133,3 +133,13 @@ def test_a_plan_must_say_how_every_model_is_trained() -> None:
             nav_model="resnet_sigmoid",
             course_seeds=(1,),
         )
+
+
+@pytest.mark.parametrize(
+    ("epochs", "ensemble", "learning_rate"), [(0, 4, 1e-2), (24, 0, 1e-2), (24, 4, 0.0)]
+)
+def test_a_model_training_out_of_range_is_refused(
+    epochs: int, ensemble: int, learning_rate: float
+) -> None:
+    with pytest.raises(ValueError, match="epochs >= 1, ensemble >= 1 and learning_rate > 0"):
+        ModelTraining(epochs=epochs, ensemble=ensemble, learning_rate=learning_rate)

@@ -51,6 +51,13 @@ class ModelTraining:
     learning_rate: float = 1e-3
     """Adam's step size (``--lr``; ``TrainConfig``'s default 1e-3)."""
 
+    def __post_init__(self) -> None:
+        if not (self.epochs >= 1 and self.ensemble >= 1 and self.learning_rate > 0):
+            raise ValueError(
+                f"ModelTraining needs epochs >= 1, ensemble >= 1 and learning_rate > 0, got "
+                f"{self.epochs}, {self.ensemble}, {self.learning_rate}"
+            )
+
 
 DEFAULT_TRAINING = ModelTraining(epochs=5, ensemble=16)
 """The demo's training of a resnet kind: E 16 (the CVaR fusion of Table III), 5 epochs."""
