@@ -103,7 +103,7 @@ def test_the_demo_and_paper_plans_use_the_setting_where_irl_beats_zero(
         if argv[0] == "train" and args[0].algo == "mppi":
             config = args[0]
             trained[config.model.kind] = (config.model.members, config.learning_rate, config.epochs)
-    assert trained["linear"] == (4, 1e-2, 24)  # configuration C
+    assert trained["linear"] == ((4, 1e-2, 24) if name == "demo" else (4, 1e-2, 10))  # C
     assert trained["resnet_sigmoid"] == ((16, 1e-3, 5) if name == "demo" else (16, 1e-3, 10))
 
 

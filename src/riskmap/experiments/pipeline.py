@@ -64,6 +64,10 @@ DEFAULT_TRAINING = ModelTraining(epochs=5, ensemble=16)
 CONFIGURATION_C = ModelTraining(epochs=24, ensemble=4, learning_rate=1e-2)
 """The linear model's training where it beats the zero costmap held out (README, Table I:
 "configuration C"): E 4 (each member takes a quarter of the steps), lr 1e-2, 24 epochs."""
+PAPER_LINEAR = ModelTraining(epochs=10, ensemble=4, learning_rate=1e-2)
+"""Configuration C's members and step size at the paper plan's 10 epochs: its hour of data
+(about 2 500 windows) gives each member about 9x the steps C was measured with at 24 epochs
+(119 windows), and 24 epochs would take about 45 min a seed here (not measured held out)."""
 
 
 @dataclass(frozen=True)
@@ -154,7 +158,7 @@ PLANS: dict[str, PipelinePlan] = {
         models=("linear", "linear_sigmoid", "resnet", "resnet_sigmoid"),
         train_seeds=(0, 1, 2),
         training={
-            "linear": CONFIGURATION_C,
+            "linear": PAPER_LINEAR,
             **{m: ModelTraining(epochs=10, ensemble=16) for m in PAPER_RESNET_ROWS},
         },
         vi_model="resnet_sigmoid",
