@@ -163,3 +163,19 @@ def test_stats_without_headroom_skips_the_solves(tiny, tmp_path: Path) -> None:
     args = ["dataset", "stats", str(tiny.test), "--out", str(tmp_path / "d.png")]
     assert main([*args, "--no-headroom", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["informativeness"]["headroom"] is None
+
+
+def test_stats_per_metre_plans_the_headroom_as_a_per_metre_table(tiny, tmp_path: Path) -> None:
+    from riskmap.mppi import MPPIConfig
+
+    out = tmp_path / "stats.json"
+    args = ["dataset", "stats", str(tiny.test), "--out", str(tmp_path / "d.png")]
+    assert main([*args, "--cost_per_metre", "true", "--json", str(out)]) == 0
+    head = json.loads(out.read_text())["informativeness"]["headroom"]
+    assert head["cost_per_metre"] is True
+    data = DrivingDataset(tiny.test, normalize=False, with_truth=True)
+    per_metre = MPPIConfig.irl().with_(cost_per_metre=True)
+    zero = evaluate(ZeroCostmapper(), data, mppi_config=per_metre).mean
+    per_step = evaluate(ZeroCostmapper(), data).mean
+    assert zero != pytest.approx(per_step)  # the two planners differ on this split ...
+    assert head["zero_mhd_m"]["mean"] == pytest.approx(zero)  # ... and stats used per metre

@@ -38,7 +38,7 @@ class _Edge:
     def announce(self, step: Step, kept: bool) -> None:
         self.announced.append((step.argv[0], kept))
 
-    def dataset_stats(self, split: Path) -> None:
+    def dataset_stats(self, split: Path, cost_per_metre: bool = False) -> None:
         pass
 
     def report(self, root: Path) -> Path:

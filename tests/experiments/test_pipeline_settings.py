@@ -31,8 +31,11 @@ class _Quiet:
     def announce(self, step: Step, kept: bool) -> None:
         pass
 
-    def dataset_stats(self, split: Path) -> None:
-        pass
+    def __init__(self) -> None:
+        self.stats: list[tuple[Path, bool]] = []
+
+    def dataset_stats(self, split: Path, cost_per_metre: bool = False) -> None:
+        self.stats.append((split, cost_per_metre))
 
     def report(self, root: Path) -> Path:
         return root
@@ -143,3 +146,16 @@ def test_a_model_training_out_of_range_is_refused(
 ) -> None:
     with pytest.raises(ValueError, match="epochs >= 1, ensemble >= 1 and learning_rate > 0"):
         ModelTraining(epochs=epochs, ensemble=ensemble, learning_rate=learning_rate)
+
+
+@pytest.mark.parametrize("name", sorted(PLANS))
+def test_the_stats_step_plans_its_headroom_like_table_one(name: str, tmp_path: Path) -> None:
+    from riskmap.cli.commands import parse_stats
+
+    edge = _Quiet()
+    plan = PLANS[name]
+    (step,) = [s for s in plan_steps(plan, tmp_path, edge) if s.argv[:2] == ("dataset", "stats")]
+    step.call()
+    shown = parse_stats(step.argv[2:])
+    assert edge.stats == [(shown.dir, shown.cost_per_metre)]
+    assert shown.cost_per_metre == plan.cost_per_metre

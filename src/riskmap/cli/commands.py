@@ -32,6 +32,9 @@ class DatasetStatsRequest:
     """Skip the headroom (MHD of the zero costmap and of the oracle: two MPPI evaluations)."""
     json: Path | None = None
     """Also write the counts and measures as JSON here (None: print only)."""
+    cost_per_metre: bool = False
+    """The headroom's solves pay the costmap per metre, like ``riskmap evaluate
+    --mppi.cost_per_metre true`` (the pipeline's Table I)."""
 
 
 @dataclass(frozen=True)
@@ -169,8 +172,8 @@ def run_demo(request: DemoRequest | ReproduceRequest) -> int:
             line = f"\n$ riskmap {' '.join(step.argv)}"
             print(line + (f"\n(kept: {step.done} exists)" if kept else ""), flush=True)
 
-        def dataset_stats(self, split: Path) -> None:
-            dataset_stats_of(DatasetStatsRequest(dir=split))
+        def dataset_stats(self, split: Path, cost_per_metre: bool = False) -> None:
+            dataset_stats_of(DatasetStatsRequest(dir=split, cost_per_metre=cost_per_metre))
 
         def report(self, root: Path) -> Path:
             from riskmap.report.html import write_report
@@ -216,6 +219,7 @@ def parse_stats(argv: Sequence[str]) -> DatasetStatsRequest:
         out=values.out,
         no_headroom=bool(values.no_headroom),
         json=values.json,
+        cost_per_metre=bool(values.cost_per_metre),
     )
 
 
@@ -233,7 +237,9 @@ def dataset_stats_of(args: DatasetStatsRequest) -> int:
     check_split(args.dir)  # a damaged split gets a list of its problems, not a summary
     stats = dataset_stats(args.dir)
     print(format_stats(stats))
-    measures = informativeness(args.dir, with_headroom=not args.no_headroom)
+    measures = informativeness(
+        args.dir, with_headroom=not args.no_headroom, cost_per_metre=args.cost_per_metre
+    )
     print(format_informativeness(measures))
     out = args.out if args.out is not None else Path(args.dir) / "difficulty.png"
     plot_difficulty(dataset_difficulty(args.dir), out)

@@ -31,6 +31,7 @@ name, whatever its number of windows.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -247,8 +248,14 @@ def headroom(mhd_zero: np.ndarray, mhd_oracle: np.ndarray, sources: Any = None) 
     return out
 
 
-def informativeness(root: str | Path, with_headroom: bool = True, seed: int = 0) -> dict[str, Any]:
+def informativeness(
+    root: str | Path, with_headroom: bool = True, seed: int = 0, cost_per_metre: bool = False
+) -> dict[str, Any]:
     """The three measures of split folder ``root`` (module docstring), JSON-friendly.
+
+    ``cost_per_metre``: the headroom's solves pay the costmap per metre
+    (``MPPIConfig.cost_per_metre``, as ``riskmap evaluate --mppi.cost_per_metre true``), so the
+    headroom is the one of a Table I planned so; the headroom's ``cost_per_metre`` says which.
 
     Keys: ``windows`` (``summarize_windows``) and, if ``with_headroom`` and the split has truth,
     ``headroom`` (``headroom`` of ``riskmap.eval.offline.evaluate`` with ``ZeroCostmapper`` and
@@ -261,6 +268,7 @@ def informativeness(root: str | Path, with_headroom: bool = True, seed: int = 0)
     from riskmap.data.format import truth_path
     from riskmap.eval.observable import UNKNOWN_COST, ObservableOracleCostmapper
     from riskmap.eval.offline import evaluate
+    from riskmap.mppi import MPPIConfig
 
     probe = DrivingDataset(root, normalize=False)
     has_truth = len(probe) > 0 and all(
@@ -277,15 +285,17 @@ def informativeness(root: str | Path, with_headroom: bool = True, seed: int = 0)
         "headroom": None,
     }
     if with_headroom and has_truth:
-        zero = evaluate(ZeroCostmapper(), dataset, seed=seed)
-        oracle = evaluate(OracleCostmapper(), dataset, seed=seed)
+        solve = replace(MPPIConfig.irl(), cost_per_metre=cost_per_metre)
+        zero = evaluate(ZeroCostmapper(), dataset, mppi_config=solve, seed=seed)
+        oracle = evaluate(OracleCostmapper(), dataset, mppi_config=solve, seed=seed)
         sources = measures["source"]
         mhd_zero = np.array([r["mhd_m"] for r in zero.per_sample])
         mhd_oracle = np.array([r["mhd_m"] for r in oracle.per_sample])
         out["headroom"] = headroom(mhd_zero, mhd_oracle, sources)
         out["headroom"]["ms_per_sample"] = zero.settings["ms_per_sample"]
+        out["headroom"]["cost_per_metre"] = cost_per_metre
         if unknown_index is not None:
-            seen = evaluate(ObservableOracleCostmapper(), dataset, seed=seed)
+            seen = evaluate(ObservableOracleCostmapper(), dataset, mppi_config=solve, seed=seed)
             mhd_seen = np.array([r["mhd_m"] for r in seen.per_sample])
             out["observable_headroom"] = headroom(mhd_zero, mhd_seen, sources)
             out["observable_headroom"]["unknown_cost"] = UNKNOWN_COST
@@ -346,7 +356,7 @@ def format_informativeness(measures: dict[str, Any]) -> str:
             f"headroom        MHD zero {z['mean']:.3f} m [{z['ci95'][0]:.3f}, {z['ci95'][1]:.3f}], "
             f"oracle {o['mean']:.3f} m [{o['ci95'][0]:.3f}, {o['ci95'][1]:.3f}]; zero / oracle "
             f"{h['ratio']:.2f} [{h['ratio_ci95'][0]:.2f}, {h['ratio_ci95'][1]:.2f}] (n = {h['n']}, "
-            "MPPI irl preset)"
+            f"MPPI irl preset{', per metre' if h.get('cost_per_metre') else ''})"
         )
         if "sources" in h:
             lines.append(_by_source_line("by run", h))

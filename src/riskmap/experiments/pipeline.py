@@ -198,8 +198,9 @@ class PipelineEdge(Protocol):
     def announce(self, step: Step, kept: bool) -> None:
         """Step ``step`` begins (``kept``: it is skipped, its result exists)."""
 
-    def dataset_stats(self, split: Path) -> None:
-        """Summarize a training split (``riskmap dataset stats``)."""
+    def dataset_stats(self, split: Path, cost_per_metre: bool = False) -> None:
+        """Summarize a training split (``riskmap dataset stats``; ``cost_per_metre``: its
+        headroom planned per metre, as the plan's Table I)."""
 
     def report(self, root: Path) -> Path:
         """Write the HTML report of the experiment folder; returns its path."""
@@ -228,6 +229,7 @@ def plan_steps(
     data = plan.data_preset
     fan = fanout or FanoutConfig()
     flags = fanout_flags(fan)
+    stats_flags = ("--cost_per_metre", "true") if plan.cost_per_metre else ()
     sim = SimulationConfig.from_preset(data)
     sim = replace(sim, expert=replace(sim.expert, sighted=plan.sighted_expert))
     flags_sim = ("--preset", data, *(("--expert.sighted", "true") if plan.sighted_expert else ()))
@@ -246,7 +248,10 @@ def plan_steps(
         simulate(at.train, "train", 0, None),
         simulate(at.test, "test", 0, None),
         simulate(at.val, "test", VAL_SEED, plan.val_driving_s),
-        Step(("dataset", "stats", str(at.train)), lambda: edge.dataset_stats(at.train)),
+        Step(
+            ("dataset", "stats", str(at.train), *stats_flags),
+            lambda: edge.dataset_stats(at.train, plan.cost_per_metre),
+        ),
     ]
     on = [] if device == "cpu" else ["--device", device]
 
@@ -382,7 +387,7 @@ class _Quiet:
     def announce(self, step: Step, kept: bool) -> None:
         pass
 
-    def dataset_stats(self, split: Path) -> None:
+    def dataset_stats(self, split: Path, cost_per_metre: bool = False) -> None:
         pass
 
     def report(self, root: Path) -> Path:
