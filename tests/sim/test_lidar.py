@@ -261,3 +261,16 @@ def test_the_vlp32c_table_sees_the_far_ground_in_more_rings() -> None:
 def test_a_bad_beam_table_names_the_field(table: tuple) -> None:
     with pytest.raises(ValueError, match="beam_elevations_deg must be None or 32"):
         LidarConfig(beam_elevations_deg=table)
+
+
+@pytest.mark.parametrize("crop", [None, (-10.0, 30.0, -20.0, 20.0)])
+def test_scan_points_are_the_scans_points_bit_for_bit(tiny_world: World, crop) -> None:
+    lidar = Lidar(LidarConfig.tiny())
+    for k, pose in enumerate(drive_poses(tiny_world, 3)):
+        box = None
+        if crop is not None:  # a box around the sensor
+            box = (pose[0] + crop[0], pose[0] + crop[1], pose[1] + crop[2], pose[1] + crop[3])
+        points = lidar.scan_points(tiny_world, pose, index=k, crop=box)
+        assert np.array_equal(points, lidar.scan(tiny_world, pose, index=k, crop=box).points)
+    with pytest.raises(ValueError, match="index"):
+        lidar.scan_points(tiny_world, pose, index=-1)

@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from riskmap.costmaps.select import can_select, tail_sorted
+
 
 def tail_weights(num_members: int, nu: float) -> np.ndarray:
     """Weights [E] of the ascending-sorted members whose dot product is CVaR_nu (sum to 1)."""
@@ -68,11 +70,17 @@ def _tail_sorted(costmaps: torch.Tensor, weights: np.ndarray) -> torch.Tensor:
     atoms), not a sort of all E: the zero-weight ranks add exact zeros to the same product
     either way, so CVaR is the sorted tensor's bit for bit (tested), in a third of the time at
     E = 16, nu = 0.9 (k = 2). With a gradient it is the full sort: among tied members topk
-    and sort may pick different ones, and so pass the gradient to different members."""
+    and sort may pick different ones, and so pass the gradient to different members. On the
+    CPU without a gradient the selection is compiled (``select.tail_sorted``: the same values in
+    the same layout, about 0.3 instead of 4 ms on a 16-member 160 x 160 map)."""
     E = int(costmaps.shape[0])
     nonzero = np.flatnonzero(weights)
     k = len(nonzero)
-    if k == E or (costmaps.requires_grad and torch.is_grad_enabled()):
+    if costmaps.requires_grad and torch.is_grad_enabled():
+        return torch.sort(costmaps, dim=0).values
+    if can_select(costmaps):  # compiled, the same values (``riskmap.costmaps.select``)
+        return tail_sorted(costmaps, k, largest=bool(nonzero[0] > 0))
+    if k == E:
         return torch.sort(costmaps, dim=0).values
     ordered = torch.zeros_like(costmaps)  # the layout torch.sort gives its values
     if nonzero[0] > 0:  # the upper tail: ranks E - k ... E - 1

@@ -19,7 +19,8 @@ the function computed:
   and only the centre kept: a tile's [E*H, nx, ny] activations (3.3 MB at 80 x 80) stay in a
   core's cache, a whole 160 x 160 map's (13 MB) do not. The novelty prior (its own
   window of cells, not the network's) is added once over the whole map, not per tile, and the
-  median anchor is taken over the whole map after the tiles are put together.
+  median anchor is taken over the whole map after the tiles are put together (its medians by a
+  compiled selection, ``riskmap.costmaps.select``: the values ``Tensor.median`` returns).
 
 The other layouts and the linear kinds (already cheap) run the network itself.
 """
@@ -31,6 +32,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from riskmap.costmaps.networks import CostmapEnsemble, ResNetEnsemble
+from riskmap.costmaps.select import can_select, lower_medians
 from riskmap.costmaps.unknown_prior import with_unknown_cost
 
 
@@ -132,7 +134,7 @@ class InferenceEnsemble:
         B, _, nx, ny = x.shape
         tile, halo = self.tile_cells, int(net.receptive_radius)
         if nx <= tile and ny <= tile:
-            return net.anchored(self._with_novelty(self._raw(x), x))
+            return self._anchored(self._with_novelty(self._raw(x), x))
         raw = torch.empty(
             (B, net.num_members, nx, ny), dtype=x.dtype, memory_format=torch.channels_last
         )
@@ -143,7 +145,14 @@ class InferenceEnsemble:
                 part = x[:, :, a0 : min(i1 + halo, nx), b0 : min(j1 + halo, ny)]
                 done = self._raw(part.contiguous(memory_format=torch.channels_last))
                 raw[:, :, i0:i1, j0:j1] = done[:, :, i0 - a0 : i1 - a0, j0 - b0 : j1 - b0]
-        return net.anchored(self._with_novelty(raw, x))
+        return self._anchored(self._with_novelty(raw, x))
+
+    def _anchored(self, members: torch.Tensor) -> torch.Tensor:
+        """``net.anchored(members)`` [B, E, nx, ny]: the median anchor's medians by the compiled
+        selection (``select.lower_medians``, the same values), the other anchors the network's."""
+        if self.net.anchor != "median" or not can_select(members):
+            return self.net.anchored(members)
+        return members - lower_medians(members).to(members.dtype)[:, :, None, None]
 
     def _raw(self, x: torch.Tensor) -> torch.Tensor:
         """Channels-last features [B, C, nx, ny] -> unanchored member costmaps [B, E, nx, ny]

@@ -294,9 +294,9 @@ class _Loop:
         pose = (self.state[0], self.state[1], None, self.state[2])
         index = self.seed * SCAN_INDEX_STRIDE + self.scan_count
         self.scan_count += 1
-        scan = self.lidar.scan(self.world, pose, index=index)
+        points = self.lidar.scan_points(self.world, pose, index=index)  # scan(...).points
         self.stage["lidar"] += time.perf_counter() - t0
-        return scan.points
+        return points
 
     def _refill(self, slot: int) -> None:
         """Fill every buffer slot with a scan at the current pose (start, after a teleport)."""

@@ -178,6 +178,34 @@ class Lidar:
         scan's (solids' do not). Raises ValueError for a pose outside the world or
         a crop box that is not 4 ordered finite values around the sensor.
         """
+        origin, resolved, dirs, key, cast = self._cast(world, pose, index, crop)
+        ray, points, ring, kind, shade = scan_bounds.gather_returns(origin, dirs, *cast)
+        veg = np.flatnonzero(kind == raycast.VEGETATION)
+        shade[veg] = 0.5 + 0.5 * _leaf_draws(key, ray)[veg]
+        return Scan(
+            points=points,
+            intensity=(REFLECTIVITY[kind] * shade).astype(np.float32),
+            ring=ring,
+            ray=ray,
+            surface=kind,
+            origin=origin,
+            pose=(resolved[0], resolved[1], float(resolved[2]), resolved[3]),
+            index=int(index),
+        )
+
+    def scan_points(self, world: World, pose: Any, index: int = 0, crop: Any = None) -> np.ndarray:
+        """``scan(world, pose, index, crop).points`` (float64 [N, 3] world-frame returns [m]),
+        the same bits, without the rest of the scan: no intensities (their vegetation draws
+        were about a tenth of a closed-loop scan's time), rings or surfaces. What a mapper
+        reads; the same checks and errors as ``scan``."""
+        origin, _, dirs, _, cast = self._cast(world, pose, index, crop)
+        return scan_bounds.gather_returns(origin, dirs, *cast)[1]
+
+    def _cast(
+        self, world: World, pose: Any, index: int, crop: Any
+    ) -> tuple[np.ndarray, tuple[float, ...], np.ndarray, int, tuple[Any, ...]]:
+        """Cast one scan: (sensor origin [3], resolved pose, ray directions [R, 3], the scan's
+        key, the rest of ``gather_returns``'s arguments)."""
         if isinstance(index, bool) or not isinstance(index, int | np.integer) or index < 0:
             raise ValueError(f"index must be an integer >= 0, got {index!r}")
         origin, resolved = self.sensor_origin(world, pose)
@@ -206,22 +234,8 @@ class Lidar:
             np.uint64(key), rng_range, surface, cos, sky, box,
             CROP_MARGIN_M + 10.0 * cfg.range_noise_m,
         )  # fmt: skip
-        ray, points, ring, kind, shade = scan_bounds.gather_returns(
-            origin, dirs, cfg.n_beams, rng_range, surface, cos, cfg.min_range_m, cfg.max_range_m,
-            box,
-        )  # fmt: skip
-        veg = np.flatnonzero(kind == raycast.VEGETATION)
-        shade[veg] = 0.5 + 0.5 * _leaf_draws(key, ray)[veg]
-        return Scan(
-            points=points,
-            intensity=(REFLECTIVITY[kind] * shade).astype(np.float32),
-            ring=ring,
-            ray=ray,
-            surface=kind,
-            origin=origin,
-            pose=(resolved[0], resolved[1], float(resolved[2]), resolved[3]),
-            index=int(index),
-        )
+        rest = (cfg.n_beams, rng_range, surface, cos, cfg.min_range_m, cfg.max_range_m, box)
+        return origin, resolved, dirs, key, rest
 
 
 def scan_key(seed: int, index: int) -> int:
