@@ -61,3 +61,18 @@ def test_the_trajectory_digest_sees_one_bit_of_one_state() -> None:
     assert trajectory_digest(base) != trajectory_digest(
         _Result(base.times, moved, base.segments, [])
     )
+
+
+def test_bench_drive_takes_the_map_refresh_rate(tmp_path: Path) -> None:
+    out = tmp_path / "drive.json"
+    flags = ["--preset", "tiny", "--course-seed", "1", "--map-refresh-hz", "1", "--out", str(out)]
+    assert main(["bench", "drive", *flags]) == 0
+    report = json.loads(out.read_text())
+    assert report["map_refresh_hz"] == 1.0  # the preset's 2 Hz otherwise
+    default = tmp_path / "default.json"
+    assert main(["bench", "drive", "--preset", "tiny", "--out", str(default)]) == 0
+    assert json.loads(default.read_text())["map_refresh_hz"] == 2.0
+    assert (
+        report["drives"][0]["trajectory_sha256"]
+        != json.loads(default.read_text())["drives"][0]["trajectory_sha256"]
+    )  # another rate, another drive

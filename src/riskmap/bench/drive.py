@@ -1,7 +1,7 @@
 """`riskmap bench drive`: closed-loop drives, their real-time factor and where the time goes.
 
 ``riskmap bench drive [--method oracle] [--run RUN] [--preset demo] [--course-seed 1]
-[--repeats 1] [--out benchmarks/drive.json]``: ``navigate`` on the preset's course in the
+[--repeats 1] [--map-refresh-hz HZ] [--out benchmarks/drive.json]``: ``navigate`` on the preset's course in the
 course seed's world, at 1 thread (``--threads``), as ``riskmap navigate`` drives it. Per drive:
 the process CPU time of the loop (setup excluded), the simulated autonomous time and their
 ratio, the real-time factor per process (issue 18's target: >= 15x); the wall time beside it;
@@ -40,6 +40,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nu", type=float, default=0.9, help="CVaR level of a learned method")
     parser.add_argument("--repeats", type=int, default=1, help="timed drives")
     parser.add_argument("--threads", type=int, default=1, help="numba and torch threads")
+    parser.add_argument(
+        "--map-refresh-hz",
+        type=float,
+        default=None,
+        help="map and costmap refreshes per second (default: the preset's, 2; another rate is "
+        "another drive, for measuring what a lower rate saves)",
+    )
 
 
 @contextmanager
@@ -89,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
             f"--repeats and --threads must be >= 1, got {args.repeats} and {args.threads}"
         )
     config = replace(NavigationConfig.from_preset(args.preset), threads=args.threads)
+    if args.map_refresh_hz is not None:
+        config = replace(config, map_refresh_hz=args.map_refresh_hz)
     context = registry.MethodContext(
         feature_names=tuple(FEATURE_NAMES),
         features_from="the navigation mapper",
@@ -143,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "lidar": {"azimuth_steps": config.lidar.azimuth_steps, "beams": config.lidar.n_beams},
         "map_cells": list(config.map.shape),
+        "map_refresh_hz": config.map_refresh_hz,
         "drives": drives,
         "real_time_factor_cpu": {
             "median": float(np.median(factors)),
