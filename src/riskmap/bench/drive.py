@@ -2,8 +2,9 @@
 
 ``riskmap bench drive [--method oracle] [--run RUN] [--preset demo] [--course-seed 1]
 [--repeats 1] [--map-refresh-hz HZ] [--out benchmarks/drive.json]``: ``navigate`` on the
-preset's course in the course seed's world, at 1 thread (``--threads``), as ``riskmap navigate`` drives it. Per drive:
-the process CPU time of the loop (setup excluded), the simulated autonomous time and their
+preset's course in the course seed's world, at 1 thread (``--threads``), as ``riskmap
+navigate`` drives it (``--map-refresh-hz``: another refresh rate, another drive). Per drive: the
+process CPU time of the loop (setup excluded), the simulated autonomous time and their
 ratio, the real-time factor per process (issue 18's target: >= 15x); the wall time beside it;
 the loop's own stage timers (lidar, mapping, costmap, goal, mppi, vehicle, teleop) read with the
 process CPU clock, so they add up to the CPU time on a shared machine where wall times do not;
