@@ -72,7 +72,7 @@ def _tail_sorted(costmaps: torch.Tensor, weights: np.ndarray) -> torch.Tensor:
     E = 16, nu = 0.9 (k = 2). With a gradient it is the full sort: among tied members topk
     and sort may pick different ones, and so pass the gradient to different members. On the
     CPU without a gradient the selection is compiled (``select.tail_sorted``: the same values in
-    the same layout, about 0.3 instead of 4 ms on a 16-member 160 x 160 map)."""
+    the same layout, about 1.2 instead of 2.6-4.3 ms on a 16-member 160 x 160 map)."""
     E = int(costmaps.shape[0])
     nonzero = np.flatnonzero(weights)
     k = len(nonzero)

@@ -2,12 +2,11 @@
 
 A closed-loop refresh takes, for every cell, the members' tail (``riskmap.costmaps.cvar``: the
 k largest or smallest of E = 16 costs) and, for every member, its median over the map (the
-``median`` anchor). ``torch.topk`` over the member axis and ``Tensor.median`` did that in about
-4 and 5 ms per 160 x 160 map at one thread (most of it per-call overhead of a selection over
-only 16 values, or a general sort). Both are selections, so the values they return are
-elements of the input, and any exact selection returns the same values bit for bit: these
-kernels return those same values (tested against torch on drive-like maps) in a fraction of the
-time. The one thing a selection leaves open is which of two equal elements it returns; equal
+``median`` anchor). ``torch.topk`` over the member axis and ``Tensor.median`` took 2.6-4.3 and
+4.9 ms per 160 x 160 map at one thread (a drive's recorded maps). Both are selections, so the
+values they return are elements of the input, and any exact selection returns the same values
+bit for bit: these kernels return those same values (tested against torch, ties included) in
+1.2 ms (the tail at nu 0.9, k 2; a full sort at nu 0 about 3 ms) and 2.9 ms. The one thing a selection leaves open is which of two equal elements it returns; equal
 floats differ in their bits only as -0.0 and +0.0, so only a tie between those could give a
 zero of the other sign.
 """
