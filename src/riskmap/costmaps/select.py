@@ -6,9 +6,9 @@ k largest or smallest of E = 16 costs) and, for every member, its median over th
 4.9 ms per 160 x 160 map at one thread (a drive's recorded maps). Both are selections, so the
 values they return are elements of the input, and any exact selection returns the same values
 bit for bit: these kernels return those same values (tested against torch, ties included) in
-1.2 ms (the tail at nu 0.9, k 2; a full sort at nu 0 about 3 ms) and 2.9 ms. The one thing a selection leaves open is which of two equal elements it returns; equal
-floats differ in their bits only as -0.0 and +0.0, so only a tie between those could give a
-zero of the other sign.
+1.2 ms (the tail at nu 0.9, k 2; a full sort at nu 0 about 3 ms) and 2.9 ms. The one thing a
+selection leaves open is which of two equal elements it returns; equal floats differ in their
+bits only as -0.0 and +0.0, so only a tie between those could give a zero of the other sign.
 """
 
 from __future__ import annotations
