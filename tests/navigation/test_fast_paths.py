@@ -42,7 +42,21 @@ def _drive(tiny: TinyCourse, nu: float) -> NavigationResult:
 def test_the_fast_paths_drive_the_old_drive(
     tiny_course: TinyCourse, nu: float, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    fast = _drive(tiny_course, nu)
+    calls = {"tail": 0, "median": 0, "points": 0}
+
+    def counted(name: str, function):  # the fast paths run in the fast drive
+        def wrapper(*args, **kwargs):
+            calls[name] += 1
+            return function(*args, **kwargs)
+
+        return wrapper
+
+    with monkeypatch.context() as m:
+        m.setattr(cvar_module, "tail_sorted", counted("tail", cvar_module.tail_sorted))
+        m.setattr(inference, "lower_medians", counted("median", inference.lower_medians))
+        m.setattr(Lidar, "scan_points", counted("points", Lidar.scan_points))
+        fast = _drive(tiny_course, nu)
+    assert min(calls.values()) > 10
     with monkeypatch.context() as m:  # the paths before: torch's selections, the full scan
         m.setattr(cvar_module, "can_select", lambda tensor: False)
         m.setattr(inference, "can_select", lambda tensor: False)
