@@ -31,7 +31,6 @@ name, whatever its number of windows.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -285,7 +284,7 @@ def informativeness(
         "headroom": None,
     }
     if with_headroom and has_truth:
-        solve = replace(MPPIConfig.irl(), cost_per_metre=cost_per_metre)
+        solve = MPPIConfig.irl().with_(cost_per_metre=cost_per_metre)
         zero = evaluate(ZeroCostmapper(), dataset, mppi_config=solve, seed=seed)
         oracle = evaluate(OracleCostmapper(), dataset, mppi_config=solve, seed=seed)
         sources = measures["source"]

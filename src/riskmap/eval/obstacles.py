@@ -53,7 +53,7 @@ def hazard_patches(hazards: HazardMap, points: np.ndarray) -> list[HazardPatch |
     sizes = np.bincount(labels.ravel())  # [components + 1] cells
     ii, jj = np.nonzero(lethal)
     grid = hazards.grid
-    centres = np.asarray(grid.origin, np.float64) + (np.stack([ii, jj], 1) + 0.5) * grid.resolution
+    centres = grid.cell_to_world(np.stack([ii, jj], 1))  # [L, 2] m
     out: list[HazardPatch | None] = []
     for p in points:
         d = np.linalg.norm(centres - p, axis=1)  # [L] m

@@ -260,7 +260,8 @@ def plan_steps(
         argv = ["train", "--data", str(at.train), "--model", model]
         argv += ["--algo", "vi"] if algo == "vi" else ["--seed", str(seed)]
         argv += ["--epochs", str(epochs), "--ensemble", str(how.ensemble)]
-        argv += ["--lr", f"{how.learning_rate:g}"] if how.learning_rate != 1e-3 else []
+        default_lr = how.learning_rate == TrainConfig.learning_rate
+        argv += [] if default_lr else ["--lr", f"{how.learning_rate:g}"]
         argv += ["--val-data", str(at.val), "--resume", "--out", str(run), *on]
         config = TrainConfig(
             model=CostmapNetConfig(kind=model, members=how.ensemble),  # type: ignore[arg-type]
