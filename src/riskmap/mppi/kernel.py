@@ -29,8 +29,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from riskmap.mppi.intrinsics import GATHER_WIDTH, gather_rows
 from riskmap.mppi.kernel_weights import _temperature, _weighted_mean, _weights
-from riskmap.mppi.model import P_DMAX, P_VMAX, P_VMIN, rk2_step
+from riskmap.mppi.model import P_DMAX, P_VMAX, P_VMIN, rk2_finish, rk2_midpoint
 from riskmap.mppi.noise import ALPHA, DRIVE, INIT, KEEP
 from riskmap.mppi.random import normal_pair, sample_key
 
@@ -40,7 +41,9 @@ LANES = 64
 _S_X, _S_Y, _S_YAW, _S_C, _S_S, _S_V, _S_D, _S_DZV, _S_DZD, _S_EV, _S_ED, _S_COST = range(12)
 _S_VT, _S_DT = 12, 13  # the sampled controls (v_target, delta_target) of the step
 _S_CELL = 14  # the cost of the step's cell
-_NUM_SCRATCH = 15
+_S_NV, _S_ND = 15, 16  # the step's normal draws
+_S_CM, _S_SM, _S_VM, _S_DM = 17, 18, 19, 20  # the RK2 midpoint (cos yaw, sin yaw, v, delta)
+_NUM_SCRATCH = 21
 
 
 @numba.njit(inline="always")
@@ -72,6 +75,9 @@ def _step_lanes(b, t, width, grid, p, noise, constants, u_nom, scratch, keys, ce
 
     Writes the sampled controls and the new state into scratch and the flat costmap index
     (ix * ny + iy, or nx * ny, the padding cell, off the map) of the new position into cells.
+    Four lane loops, each through scratch: the draws; the noise, controls and RK2 midpoint; the
+    RK2 step; the cell. One loop doing all four is a dependency chain of some 250 cycles per
+    8 lanes, longer than the out-of-order window overlaps (1.2x slower); the same bits.
     """
     L = LANES
     zero = scratch.dtype.type(0.0)
@@ -86,10 +92,13 @@ def _step_lanes(b, t, width, grid, p, noise, constants, u_nom, scratch, keys, ce
     drive_v, drive_d = noise[DRIVE, 0], noise[DRIVE, 1]
     keep_v, keep_d = noise[KEEP, 0], noise[KEEP, 1]
     for lane in range(width):
-        # Noise: dz <- alpha dz + drive n;  eps <- clip(keep * eps + dz, limits - nominal).
         n_v, n_d = normal_pair(keys[row, lane], 1 + t, constants)
-        dzv = alpha_v * scratch[row, _S_DZV * L + lane] + drive_v * n_v
-        dzd = alpha_d * scratch[row, _S_DZD * L + lane] + drive_d * n_d
+        scratch[row, _S_NV * L + lane] = n_v
+        scratch[row, _S_ND * L + lane] = n_d
+    for lane in range(width):
+        # Noise: dz <- alpha dz + drive n;  eps <- clip(keep * eps + dz, limits - nominal).
+        dzv = alpha_v * scratch[row, _S_DZV * L + lane] + drive_v * scratch[row, _S_NV * L + lane]
+        dzd = alpha_d * scratch[row, _S_DZD * L + lane] + drive_d * scratch[row, _S_ND * L + lane]
         ev = min(max(keep_v * scratch[row, _S_EV * L + lane] + dzv, lo_v), hi_v)
         ed = min(max(keep_d * scratch[row, _S_ED * L + lane] + dzd, lo_d), hi_d)
         scratch[row, _S_DZV * L + lane] = dzv
@@ -100,7 +109,27 @@ def _step_lanes(b, t, width, grid, p, noise, constants, u_nom, scratch, keys, ce
         delta_target = nominal_d + ed
         scratch[row, _S_VT * L + lane] = v_target
         scratch[row, _S_DT * L + lane] = delta_target
-        x, y, yaw, c, s, v, d = rk2_step(
+        cos_mid, sin_mid, v_mid, delta_mid = rk2_midpoint(
+            scratch[row, _S_C * L + lane],
+            scratch[row, _S_S * L + lane],
+            scratch[row, _S_V * L + lane],
+            scratch[row, _S_D * L + lane],
+            v_target,
+            delta_target,
+            p,
+        )
+        scratch[row, _S_CM * L + lane] = cos_mid
+        scratch[row, _S_SM * L + lane] = sin_mid
+        scratch[row, _S_VM * L + lane] = v_mid
+        scratch[row, _S_DM * L + lane] = delta_mid
+    for lane in range(width):
+        mid = (
+            scratch[row, _S_CM * L + lane],
+            scratch[row, _S_SM * L + lane],
+            scratch[row, _S_VM * L + lane],
+            scratch[row, _S_DM * L + lane],
+        )
+        x, y, yaw, c, s, v, d = rk2_finish(
             scratch[row, _S_X * L + lane],
             scratch[row, _S_Y * L + lane],
             scratch[row, _S_YAW * L + lane],
@@ -108,8 +137,9 @@ def _step_lanes(b, t, width, grid, p, noise, constants, u_nom, scratch, keys, ce
             scratch[row, _S_S * L + lane],
             scratch[row, _S_V * L + lane],
             scratch[row, _S_D * L + lane],
-            v_target,
-            delta_target,
+            mid,
+            scratch[row, _S_VT * L + lane],
+            scratch[row, _S_DT * L + lane],
             p,
         )
         scratch[row, _S_X * L + lane] = x
@@ -119,9 +149,10 @@ def _step_lanes(b, t, width, grid, p, noise, constants, u_nom, scratch, keys, ce
         scratch[row, _S_S * L + lane] = s
         scratch[row, _S_V * L + lane] = v
         scratch[row, _S_D * L + lane] = d
+    for lane in range(width):
         # Nearest cell, floor convention of GridSpec.world_to_cell (clamp, then truncate).
-        fx = (x - ox) / res
-        fy = (y - oy) / res
+        fx = (scratch[row, _S_X * L + lane] - ox) / res
+        fy = (scratch[row, _S_Y * L + lane] - oy) / res
         inside = (fx >= zero) & (fx < nx) & (fy >= zero) & (fy < ny)
         ix = np.int32(min(max(fx, zero), nx - one))
         iy = np.int32(min(max(fy, zero), ny - one))
@@ -143,12 +174,14 @@ def _store_lanes(offset, width, scratch, row, out, b, t, j, k0):
 def _add_cell_costs(b, width, costmap, cells, objective, scratch, row):
     """Add C (a + b v) + c v (cell cost C, speed v, ``MPPIConfig.objective``) to lane costs.
 
-    Two loops: the indirect loads alone (a scalar loop: LLVM cannot prove the gathered addresses
-    miss scratch), then the arithmetic as a SIMD loop (the same operations, so the same bits).
+    Two loops: the indirect loads alone (vector gathers, ``intrinsics.gather_rows``; LLVM will
+    not vectorize them, and a scalar loop's stores read back as vectors stall on store
+    forwarding), then the arithmetic as a SIMD loop (the same operations, so the same bits).
     """
     L = LANES
     a, per_v, c = objective[1], objective[2], objective[3]
-    for lane in range(width):
+    gather_rows(costmap, b, cells, row, scratch, _S_CELL * L, width)
+    for lane in range(width - width % GATHER_WIDTH, width):  # the rest, scalar
         scratch[row, _S_CELL * L + lane] = costmap[b, np.uint32(cells[row, lane])]
     for lane in range(width):
         v = scratch[row, _S_V * L + lane]

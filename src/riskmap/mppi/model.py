@@ -109,19 +109,23 @@ def _rates(v, delta, v_target, delta_target, p):
 
 
 @numba.njit(inline="always")
-def rk2_step(x, y, yaw, cos_yaw, sin_yaw, v, delta, v_target, delta_target, p):
-    """One midpoint step of dt = p[P_DT]; returns (x, y, yaw, cos_yaw, sin_yaw, v, delta).
-
-    Each a b + c is one fused multiply-add (``intrinsics.fma``: one rounding, one instruction):
-    the torch ``step`` rounds twice, so the two agree to float rounding, not bit for bit.
-    """
+def rk2_midpoint(cos_yaw, sin_yaw, v, delta, v_target, delta_target, p):
+    """The first half of ``rk2_step``: (cos_mid, sin_mid, v_mid, delta_mid) at t + dt / 2."""
     half = p[P_HALF_DT]
     w1, dv1, dd1 = _rates(v, delta, v_target, delta_target, p)
     s_half, c_half = _sincos_small(w1 * half, p)
     cos_mid = fma(cos_yaw, c_half, -(sin_yaw * s_half))
     sin_mid = fma(sin_yaw, c_half, cos_yaw * s_half)
-    v_mid = fma(half, dv1, v)
-    w2, dv2, dd2 = _rates(v_mid, fma(half, dd1, delta), v_target, delta_target, p)
+    return cos_mid, sin_mid, fma(half, dv1, v), fma(half, dd1, delta)
+
+
+@numba.njit(inline="always")
+def rk2_finish(x, y, yaw, cos_yaw, sin_yaw, v, delta, mid, v_target, delta_target, p):
+    """The second half of ``rk2_step`` from mid = ``rk2_midpoint(...)``; returns (x, y, yaw,
+    cos_yaw, sin_yaw, v, delta) at t + dt. The fused kernel runs the halves as separate lane
+    loops (shorter dependency chains per loop); the composition is ``rk2_step``, bit for bit."""
+    cos_mid, sin_mid, v_mid, delta_mid = mid
+    w2, dv2, dd2 = _rates(v_mid, delta_mid, v_target, delta_target, p)
     h = p[P_DT]
     s_step, c_step = _sincos_small(w2 * h, p)
     hv = h * v_mid
@@ -134,6 +138,17 @@ def rk2_step(x, y, yaw, cos_yaw, sin_yaw, v, delta, v_target, delta_target, p):
         fma(h, dv2, v),
         fma(h, dd2, delta),
     )
+
+
+@numba.njit(inline="always")
+def rk2_step(x, y, yaw, cos_yaw, sin_yaw, v, delta, v_target, delta_target, p):
+    """One midpoint step of dt = p[P_DT]; returns (x, y, yaw, cos_yaw, sin_yaw, v, delta).
+
+    Each a b + c is one fused multiply-add (``intrinsics.fma``: one rounding, one instruction):
+    the torch ``step`` rounds twice, so the two agree to float rounding, not bit for bit.
+    """
+    mid = rk2_midpoint(cos_yaw, sin_yaw, v, delta, v_target, delta_target, p)
+    return rk2_finish(x, y, yaw, cos_yaw, sin_yaw, v, delta, mid, v_target, delta_target, p)
 
 
 @numba.njit(cache=True, error_model="numpy")
