@@ -60,8 +60,9 @@ def _float32_from_bits(typingctx: Any, u: Any) -> Any:
     return types.float32(u), codegen
 
 
-GATHER_WIDTH = 8
-"""Elements per vector gather of ``gather_rows`` (the caller loads the count % 8 rest itself)."""
+GATHER_WIDTH = 16
+"""Elements per vector gather of ``gather_rows`` (the caller loads the count % 16 rest itself; a
+whole 512-bit vector per store, so a 16-lane load of the result forwards from one store)."""
 
 
 def _gather_rows(
@@ -148,8 +149,26 @@ def _gather_rows(
     return types.void(table, b, index, row, out, offset, count), codegen
 
 
+PREFER_WIDE_ATTRIBUTE = '"prefer-vector-width"="512"'
+"""The LLVM function attribute ``prefer_wide_vectors`` sets (x86's per-function override of the
+``prefer-256-bit`` tuning)."""
+
+
+def _prefer_wide_vectors(typingctx: Any) -> Any:
+    """Mark the enclosing LLVM function with ``PREFER_WIDE_ATTRIBUTE``; no code of its own."""
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        # llvmlite's attribute set admits only the attributes it knows; a string attribute is
+        # written into the function's definition as given.
+        set.add(builder.function.attributes, PREFER_WIDE_ATTRIBUTE)
+        return context.get_dummy_value()
+
+    return types.void(), codegen
+
+
 # The intrinsics, typed for their callers (numba passes typingctx itself).
 fma = cast(Callable[[Any, Any, Any], Any], intrinsic(_fma))
 float32_bits = cast(Callable[[Any], Any], intrinsic(_float32_bits))
 float32_from_bits = cast(Callable[[Any], Any], intrinsic(_float32_from_bits))
 gather_rows = cast(Callable[..., None], intrinsic(_gather_rows))
+prefer_wide_vectors = cast(Callable[[], None], intrinsic(_prefer_wide_vectors))

@@ -1,9 +1,12 @@
 """The fused CPU MPPI kernel (numba): noise, rollout, cost, temperature and update in one call.
 
 Layout: the samples of one problem are processed ``LANES`` at a time, the lane innermost. Each
-step runs a SIMD lane loop (draws, noise recursion, bicycle step, each lane's costmap cell), one
-copy loop per stored variable, a scalar loop gathering the cell costs (indirect loads keep a
-loop scalar: it only loads and stores) and a SIMD loop adding them into the lanes' costs.
+step runs four SIMD lane loops (the draws; noise recursion, controls and the RK2 midpoint; the
+RK2 step; each lane's costmap cell: split so each loop's dependency chain fits the CPU's
+out-of-order window), one copy loop per stored variable, a loop of vector gathers loading the
+cell costs (``intrinsics.gather_rows``) and a SIMD loop adding them into the lanes' costs. The
+rollout is compiled for the CPU's widest vectors (``intrinsics.prefer_wide_vectors``: 16
+float32 lanes on AVX-512), the rest of the process at LLVM's default.
 Per-lane state lives in per-task rows of scratch arrays allocated once per solve: as indexed
 (never sliced) arguments of the parallel loop they are known not to alias, so LLVM
 vectorizes without runtime checks; sample indices k0 + lane are unsigned (numba wraps negative
@@ -29,7 +32,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from riskmap.mppi.intrinsics import GATHER_WIDTH, gather_rows
+from riskmap.mppi.intrinsics import GATHER_WIDTH, gather_rows, prefer_wide_vectors
 from riskmap.mppi.kernel_weights import _temperature, _weighted_mean, _weights
 from riskmap.mppi.model import P_DMAX, P_VMAX, P_VMIN, rk2_finish, rk2_midpoint
 from riskmap.mppi.noise import ALPHA, DRIVE, INIT, KEEP
@@ -231,7 +234,12 @@ def _rollout_chunk(
     row,
     first,
 ):
-    """Sample, roll out and score samples k0 .. k0 + width of problem b (scratch row ``row``)."""
+    """Sample, roll out and score samples k0 .. k0 + width of problem b (scratch row ``row``).
+
+    Marks the function it is inlined into for the CPU's widest vectors (``prefer_wide_vectors``:
+    512-bit on AVX-512 cores, 1.2x; the per-lane arithmetic is the same, so the same bits).
+    """
+    prefer_wide_vectors()
     K = costs.shape[1]
     _init_lanes(b, k0, width, x0, noise, key, constants, scratch, keys, row, K, first)
     for t in range(u_nom.shape[1]):
