@@ -21,8 +21,9 @@ Growth (``growth``): the irl solve at B = 1 over K (512 ... 4096 at T 75) and ov
 at K 2048), each with its time per sample-step-iteration [ns] and the ratio of the largest to
 the smallest size's time over their size ratio (1 = linear), so a regression in scaling shows.
 The machine block records the CPU, its widest vectors, the vector width numba compiled for
-(``--wide-vectors`` turns on 512-bit vectors, ``riskmap.simd``) and the load average around
-the run (the machine is shared: the figures are only as quiet as it was).
+(``--wide-vectors`` turns on 512-bit vectors for the whole process, ``riskmap.simd``), the
+width of the MPPI rollout (``kernel_vector_bits``: the CPU's widest, in every run) and the load
+average around the run (the machine is shared: the figures are only as quiet as it was).
 """
 
 from __future__ import annotations
@@ -38,7 +39,9 @@ from riskmap.bench import threading_layer
 from riskmap.io import write_json_atomic
 
 TARGET_IRL_MS = 5.0
-"""Target [ms] per irl solve at B = 1, and per problem at B = 16."""
+"""Target [ms] per irl solve at B = 1 (issue 18; aim 3 ms)."""
+TARGET_IRL_B16_MS = 4.0
+"""Target [ms] per problem of the irl solve at B = 16 (issue 18)."""
 TARGET_MPC_MS = 1.0
 """Target [ms] per mpc solve."""
 TARGET_SPEEDUP = 30.0
@@ -362,11 +365,13 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
             "target": TARGET_IRL_MS,
             "got": irl["median_ms"],
             "met": irl["median_ms"] <= TARGET_IRL_MS,
+            "cpu_got": irl["cpu_median_ms"],
         },
         "irl_b16_ms_per_problem": {
-            "target": TARGET_IRL_MS,
+            "target": TARGET_IRL_B16_MS,
             "got": irl16["median_ms_per_problem"],
-            "met": irl16["median_ms_per_problem"] <= TARGET_IRL_MS,
+            "met": irl16["median_ms_per_problem"] <= TARGET_IRL_B16_MS,
+            "cpu_got": irl16["cpu_median_ms"] / irl16["B"],
         },
         "mpc_b1_ms": {
             "target": TARGET_MPC_MS,
@@ -404,6 +409,7 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
             "cpu_name": str(llvm.get_host_cpu_name()),
             "host_vector_bits": host_vector_bits(),
             "vector_bits": compiled_vector_bits(),
+            "kernel_vector_bits": kernel_vector_bits(),
             "cpu_count": os.cpu_count(),
             "threads": threads,
             "numba_threading_layer": threading_layer(),
@@ -413,6 +419,15 @@ def _report(results: dict[str, Any], threads: int) -> dict[str, Any]:
         },
         "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
+
+
+def kernel_vector_bits() -> int:
+    """The vector width [bits] of the MPPI rollout: the CPU's widest, since the kernel marks its
+    rollout ``prefer_wide_vectors`` (``riskmap.mppi.intrinsics``) whatever width the rest of the
+    process's numba code uses (``vector_bits``)."""
+    from riskmap.simd import host_vector_bits
+
+    return host_vector_bits()
 
 
 def _print_table(report: dict[str, Any]) -> None:
@@ -437,5 +452,5 @@ def _print_table(report: dict[str, Any]) -> None:
     machine = report["machine"]
     print(
         f"threads: {machine['threads']}, vectors: {machine['vector_bits']} of "
-        f"{machine['host_vector_bits']} bits"
+        f"{machine['host_vector_bits']} bits (the MPPI rollout: {machine['kernel_vector_bits']})"
     )

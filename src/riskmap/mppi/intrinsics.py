@@ -117,13 +117,6 @@ def _gather_rows(
             f"llvm.masked.gather.v{width}{element.intrinsic_name}.v{width}p0",
         )
         size = context.get_abi_sizeof(element)
-        lanes = ir.Constant(ir.VectorType(ir.IntType(32), width), [0] * width)
-        start = builder.insert_element(
-            ir.Constant(wide_t, ir.Undefined),
-            builder.ptrtoint(base, i64),
-            ir.Constant(ir.IntType(32), 0),
-        )
-        start = builder.shuffle_vector(start, ir.Constant(wide_t, ir.Undefined), lanes)  # splat
         vectors = builder.sdiv(count64, ir.Constant(i64, width))
         with cgutils.for_range(builder, vectors) as loop:
             i = builder.mul(loop.index, ir.Constant(i64, width))
@@ -131,8 +124,13 @@ def _gather_rows(
                 builder.gep(first_index, [i]), ir.VectorType(ir.IntType(32), width).as_pointer()
             )
             cells = builder.sext(builder.load(where, align=4), wide_t)
-            addresses = builder.add(start, builder.mul(cells, ir.Constant(wide_t, [size] * width)))
-            pointers = builder.inttoptr(addresses, ir.VectorType(element.as_pointer(), width))
+            # base + cells as one vector GEP (which llvmlite's builder cannot type), so LLVM sees
+            # 32-bit indices on one base and emits vgatherdps (16 lanes in one zmm register).
+            pointers = ir.instructions.GEPInstr(
+                builder.block, base, [cells], inbounds=True, name="cells", source_etype=element
+            )
+            pointers.type = ir.VectorType(element.as_pointer(), width)
+            builder._insert(pointers)
             values = builder.call(
                 gather,
                 [

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from riskmap.mppi.intrinsics import prefer_wide_vectors
+
 EXP_UNDERFLOW = 80.0
 """Weights exp(-x) with x beyond this are flushed to 0 (float32 denormals slowed the update 23x)."""
 BISECTION_STEPS = 30
@@ -47,6 +49,7 @@ def _exp_neg(x):
 @numba.njit(fastmath=True)
 def _ess_at(costs_b, c_min, inv_lambda):
     """Effective sample size (sum w)^2 / sum w^2 of the weights exp(-(c - c_min) / lambda)."""
+    prefer_wide_vectors()
     total = 0.0
     total_sq = 0.0
     for k in range(costs_b.shape[0]):
@@ -94,6 +97,7 @@ def _weights(costs_b, lam, out):
 
 @numba.njit(fastmath=True)
 def _weighted_mean(weights_b, samples_row):
+    prefer_wide_vectors()
     acc = 0.0
     for k in range(weights_b.shape[0]):
         acc += weights_b[k] * samples_row[k]
