@@ -16,7 +16,8 @@ the limit relaxes back. A rollout returns the T states after x0.
 
 Two implementations, tested against each other and against hand-integrated motion:
 - ``step`` / ``rollout`` in torch (any device), the reference and the torch backend's model;
-- ``rk2_step`` for the fused numba kernel. It carries (cos yaw, sin yaw) and advances them by
+- ``rk2_step`` for the fused numba kernel (which runs its halves ``rk2_midpoint`` and
+  ``rk2_finish`` as separate lane loops). It carries (cos yaw, sin yaw) and advances them by
   exact rotation with polynomial sin/cos of the small per-step yaw increment (and tan(delta) as a
   Pade approximant), so the hot loop calls no transcendental function and vectorizes; its
   products and sums are fused multiply-adds (one rounding each, 14% off the irl solve). Both are
