@@ -44,6 +44,7 @@ from riskmap.grid import GridSpec, warn_if_float32_far
 from riskmap.mppi import kernel
 from riskmap.mppi.config import STEER_STATE_LIMIT_RAD, MPPIConfig
 from riskmap.mppi.cost import default_out_of_map_cost, floored
+from riskmap.mppi.finite import all_finite
 from riskmap.mppi.guide import cheaper_start, route_starts
 from riskmap.mppi.model import CONTROL_DIM, DELTA, STATE_DIM, V, kernel_params, rollout_kernel
 from riskmap.mppi.noise import noise_coefficients
@@ -406,8 +407,8 @@ def _validated(
             f"the grid), got {tuple(costmap_t.shape)}"
         )
     for name, tensor in (("x0", x0_t), ("goal", goal_t), ("costmap", costmap_t)):
-        bad = ~torch.isfinite(tensor)
-        if bool(bad.any()):
+        if not all_finite(tensor):
+            bad = ~torch.isfinite(tensor)
             where = tuple(int(i) for i in torch.nonzero(bad)[0])
             raise ValueError(
                 f"{name} must be finite; it holds {int(bad.sum())} NaN/inf value(s), the first "
@@ -460,8 +461,7 @@ def _check_cost_range(costmap: torch.Tensor, horizon: int, dtype: torch.dtype) -
 def _check_finite_solution(solution: MPPISolution) -> None:
     """ValueError if the solve produced NaN or inf despite finite input (never a silent NaN)."""
     for name in ("trajectory", "best_trajectory", "best_cost", "weights", "ess"):
-        value = torch.as_tensor(getattr(solution, name))
-        if not bool(torch.isfinite(value).all()):
+        if not all_finite(getattr(solution, name)):
             raise ValueError(
                 f"MPPI produced a non-finite {name} from finite input: the states or costs "
                 f"overflowed the solver's precision; check x0's speed and the costmap's scale"
