@@ -16,7 +16,8 @@ the limit relaxes back. A rollout returns the T states after x0.
 
 Two implementations, tested against each other and against hand-integrated motion:
 - ``step`` / ``rollout`` in torch (any device), the reference and the torch backend's model;
-- ``rk2_step`` for the fused numba kernel. It carries (cos yaw, sin yaw) and advances them by
+- ``rk2_step`` for the fused numba kernel (which runs its halves ``rk2_midpoint`` and
+  ``rk2_finish`` as separate lane loops). It carries (cos yaw, sin yaw) and advances them by
   exact rotation with polynomial sin/cos of the small per-step yaw increment (and tan(delta) as a
   Pade approximant), so the hot loop calls no transcendental function and vectorizes; its
   products and sums are fused multiply-adds (one rounding each, 14% off the irl solve). Both are
@@ -109,19 +110,23 @@ def _rates(v, delta, v_target, delta_target, p):
 
 
 @numba.njit(inline="always")
-def rk2_step(x, y, yaw, cos_yaw, sin_yaw, v, delta, v_target, delta_target, p):
-    """One midpoint step of dt = p[P_DT]; returns (x, y, yaw, cos_yaw, sin_yaw, v, delta).
-
-    Each a b + c is one fused multiply-add (``intrinsics.fma``: one rounding, one instruction):
-    the torch ``step`` rounds twice, so the two agree to float rounding, not bit for bit.
-    """
+def rk2_midpoint(cos_yaw, sin_yaw, v, delta, v_target, delta_target, p):
+    """The first half of ``rk2_step``: (cos_mid, sin_mid, v_mid, delta_mid) at t + dt / 2."""
     half = p[P_HALF_DT]
     w1, dv1, dd1 = _rates(v, delta, v_target, delta_target, p)
     s_half, c_half = _sincos_small(w1 * half, p)
     cos_mid = fma(cos_yaw, c_half, -(sin_yaw * s_half))
     sin_mid = fma(sin_yaw, c_half, cos_yaw * s_half)
-    v_mid = fma(half, dv1, v)
-    w2, dv2, dd2 = _rates(v_mid, fma(half, dd1, delta), v_target, delta_target, p)
+    return cos_mid, sin_mid, fma(half, dv1, v), fma(half, dd1, delta)
+
+
+@numba.njit(inline="always")
+def rk2_finish(x, y, yaw, cos_yaw, sin_yaw, v, delta, mid, v_target, delta_target, p):
+    """The second half of ``rk2_step`` from mid = ``rk2_midpoint(...)``; returns (x, y, yaw,
+    cos_yaw, sin_yaw, v, delta) at t + dt. The fused kernel runs the halves as separate lane
+    loops (shorter dependency chains per loop); the composition is ``rk2_step``, bit for bit."""
+    cos_mid, sin_mid, v_mid, delta_mid = mid
+    w2, dv2, dd2 = _rates(v_mid, delta_mid, v_target, delta_target, p)
     h = p[P_DT]
     s_step, c_step = _sincos_small(w2 * h, p)
     hv = h * v_mid
@@ -134,6 +139,17 @@ def rk2_step(x, y, yaw, cos_yaw, sin_yaw, v, delta, v_target, delta_target, p):
         fma(h, dv2, v),
         fma(h, dd2, delta),
     )
+
+
+@numba.njit(inline="always")
+def rk2_step(x, y, yaw, cos_yaw, sin_yaw, v, delta, v_target, delta_target, p):
+    """One midpoint step of dt = p[P_DT]; returns (x, y, yaw, cos_yaw, sin_yaw, v, delta).
+
+    Each a b + c is one fused multiply-add (``intrinsics.fma``: one rounding, one instruction):
+    the torch ``step`` rounds twice, so the two agree to float rounding, not bit for bit.
+    """
+    mid = rk2_midpoint(cos_yaw, sin_yaw, v, delta, v_target, delta_target, p)
+    return rk2_finish(x, y, yaw, cos_yaw, sin_yaw, v, delta, mid, v_target, delta_target, p)
 
 
 @numba.njit(cache=True, error_model="numpy")
