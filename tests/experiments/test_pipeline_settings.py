@@ -80,6 +80,7 @@ def test_each_shown_command_parses_to_what_its_call_runs(
             assert args[0] == run.train, argv  # the whole TrainConfig
             assert (args[1], args[2], kwargs["val_data"]) == (run.data, out, run.val_data)
             assert resume and kwargs["resume"]
+            assert kwargs["threads"] == run.threads == 1  # the weights depend on it
         else:
             assert args[0] == parse_evaluate(argv[1:]), argv  # the whole EvaluateRequest
 

@@ -110,6 +110,19 @@ def test_value_iteration_baseline_trains_the_same_networks() -> None:
     assert torch.all(weight[:, 0] < weight[:, 1]), "the trail must end up cheaper than the grass"
 
 
+def test_an_epoch_of_fewer_samples_trains_the_first_of_its_seeded_order() -> None:
+    data = _dataset()  # 4 samples, batches of 2
+    few = Trainer(_config(samples_per_epoch=2), NAMES)
+    metrics = few.train_epoch(data)
+    assert [m.samples for m in metrics] == [2]  # one batch, not two
+    full = Trainer(_config(), NAMES).train_epoch(data)
+    assert [m.samples for m in full] == [2, 2]
+    assert metrics[0].mismatch == full[0].mismatch  # the same samples, members and noise
+    assert few.epoch == 1
+    with pytest.raises(ValueError, match="samples_per_epoch must be >= 1, got 0"):
+        TrainConfig(samples_per_epoch=0)
+
+
 def test_unknown_algo_is_refused() -> None:
     with pytest.raises(ValueError, match="algo must be 'mppi' or 'vi'"):
         TrainConfig(algo="a-star")

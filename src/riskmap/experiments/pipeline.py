@@ -4,9 +4,11 @@ A ``PipelinePlan`` says how big each stage is; ``plan_steps(plan, out, edge)`` t
 ``Step``s, each a library call (``simulate_split``, ``train_run``, ``evaluate_method``,
 ``write_tables``, ``navigate_course``, ``write_nav_table``) with the `riskmap` command it equals
 (``Step.argv``, shown in the log; ``pipeline_steps`` lists them). ``run_pipeline`` runs them in
-order. Rerunning resumes: simulate and train continue where they stopped, a navigation result
-already written is kept (its JSON is written atomically, so one that exists is whole), and the
-cheap steps (evaluate, tables, report) are recomputed.
+order, the steps that do not depend on each other (trainings, evaluations, drives) at once on
+the workers (``riskmap.experiments.steps``). Rerunning resumes: simulate and train continue
+where they stopped, a navigation result already written is kept (its JSON is written
+atomically, so one that exists is whole), and the cheap steps (evaluate, tables, report) are
+recomputed.
 
 What lies above this stage (the dataset summary and the report draw figures) comes in through
 ``PipelineEdge``, which the CLI supplies. The folder it fills is ``ExperimentLayout``'s.
@@ -14,12 +16,13 @@ What lies above this stage (the dataset summary and the report draw figures) com
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol
 
 from riskmap.experiments.layout import ExperimentLayout, run_name
+from riskmap.experiments.steps import Step, run_steps
 from riskmap.parallel import Fanout, FanoutConfig
 
 NAV_NUS: tuple[float, ...] = (-0.9, 0.0, 0.9)
@@ -30,6 +33,13 @@ course)."""
 NAV_CONTROLS: tuple[str, ...] = ("zero", "occupancy", "occupancy_fixed", "oracle")
 """Methods every course is driven with beside the learned costmap: the all-zero costmap (the
 floor), both occupancy baselines, and the oracle (the ceiling)."""
+
+TRAIN_THREADS = 1
+"""torch and numba threads of every training step (``riskmap train --threads 1``), wherever it
+runs: a run's weights depend on its thread count (torch sums in another order; measured: the
+demo's resnet_sigmoid at 1 and 2 threads differs in its first epoch's mismatch, 0.763290 vs
+0.763255), so one fixed count keeps a plan's results the same with one worker or several and
+whatever runs beside it, and two trainings share two cores without oversubscribing them."""
 
 VAL_SEED = 1
 """Dataset seed of the validation split: a held-out ("test" kind, odd world seeds) split at
@@ -88,7 +98,8 @@ class PipelinePlan:
     vi_model: str
     """Approximator of the value-iteration baseline run (Table II)."""
     vi_epochs: int
-    """Epochs of the value-iteration baseline (it is slow; one epoch times it)."""
+    """Epochs of the value-iteration baseline (it is slow; it is only timed, for Table II,
+    which leaves out the first epoch, the one that compiles, where there are more)."""
     nav_preset: str
     """``riskmap navigate --preset``."""
     nav_model: str
@@ -96,6 +107,10 @@ class PipelinePlan:
     course_seeds: tuple[int, ...]
     """Held-out worlds (odd seeds) with one course each; every method drives every one, so
     Table III compares methods course by course."""
+    vi_samples: int | None = None
+    """Samples each value-iteration epoch trains on (``train --samples_per_epoch``; None: the
+    whole split): Table II reports its time per sample, which a few dozen measure (about 0.4 s
+    each here, one thread)."""
     nav_nus: tuple[float, ...] = NAV_NUS
     """Risk levels the learned costmap drives each course at."""
     sighted_expert: bool = False
@@ -115,6 +130,11 @@ class PipelinePlan:
                 f"given {sorted(self.training)}"
             )
 
+
+VI_SAMPLES = 24
+"""Samples per epoch of the demo's and the paper plan's value-iteration run: two batches, timed
+in its second epoch (the first compiles); before, one epoch over the whole split (182 samples,
+66 s of the demo's 20 min 39 s, compiling included)."""
 
 PAPER_RESNET_ROWS: tuple[str, ...] = ("linear_sigmoid", "resnet", "resnet_sigmoid")
 """The paper plan's approximators trained like the demo's resnet (E 16, lr 1e-3), 10 epochs:
@@ -145,7 +165,8 @@ PLANS: dict[str, PipelinePlan] = {
         train_seeds=(0,),
         training={"resnet_sigmoid": DEFAULT_TRAINING, "linear": CONFIGURATION_C},
         vi_model="resnet_sigmoid",
-        vi_epochs=1,
+        vi_epochs=2,
+        vi_samples=VI_SAMPLES,
         nav_preset="demo",
         nav_model="resnet_sigmoid",
         course_seeds=(1, 3, 5, 7),
@@ -162,7 +183,8 @@ PLANS: dict[str, PipelinePlan] = {
             **{m: ModelTraining(epochs=10, ensemble=16) for m in PAPER_RESNET_ROWS},
         },
         vi_model="resnet_sigmoid",
-        vi_epochs=1,
+        vi_epochs=2,
+        vi_samples=VI_SAMPLES,
         nav_preset="default",
         nav_model="resnet_sigmoid",
         course_seeds=(1, 3, 5, 7, 9, 11, 13, 15, 17, 19),
@@ -172,21 +194,6 @@ PLANS: dict[str, PipelinePlan] = {
     ),
 }
 """``riskmap demo --preset tiny|demo`` and ``riskmap reproduce --preset paper``."""
-
-
-@dataclass(frozen=True)
-class Step:
-    """One stage of the experiment."""
-
-    argv: tuple[str, ...]
-    """The `riskmap` command it equals (without ``riskmap``)."""
-    call: Callable[[], Any]
-    """The library call that does it."""
-    done: Path | None = None
-    """A file whose existence means the step is done and is kept (navigation results)."""
-    independent: bool = False
-    """The step shares nothing with its independent neighbours (a closed-loop drive writing its
-    own result file), so a run of such steps may go to the workers at once."""
 
 
 class PipelineEdge(Protocol):
@@ -214,9 +221,15 @@ def plan_steps(
     device: str = "cpu",
 ) -> list[Step]:
     """Every step of the experiment, in order; ``fanout`` (``--workers``, ``--ray-address``)
-    spreads simulate's runs and evaluate's batches (the drives: ``run_pipeline``); training,
-    evaluation and driving on ``device`` (``--device``: cpu, cuda or cuda:N; shown in the
-    commands where it is not cpu)."""
+    spreads simulate's runs; training, evaluation and driving on ``device`` (``--device``: cpu,
+    cuda or cuda:N; shown in the commands where it is not cpu).
+
+    After simulate and the dataset summary comes one stretch of independent steps
+    (``run_pipeline`` sends it to the workers): the trainings (each at ``TRAIN_THREADS``), the
+    evaluations (the learned ones wait for their run: ``Step.needs``), the drives course by
+    course (the learned ones wait for the nav run; the controls need none, and fill the
+    workers meanwhile); then the tables and the report. On a GPU (``device`` not cpu) training and
+    evaluation stay in this process, one after the other (a worker is given no GPU)."""
     from riskmap.costmaps.networks import CostmapNetConfig
     from riskmap.experiments.evaluation import EvaluateRequest, evaluate_method
     from riskmap.experiments.generate import SimulationConfig, simulate_split
@@ -254,21 +267,28 @@ def plan_steps(
         ),
     ]
     on = [] if device == "cpu" else ["--device", device]
+    apart = device == "cpu"  # training and evaluation may go to the workers
+    # a worker has no terminal to draw progress on (and the CLI's edge is not sent there)
+    progress = None if fan.uses_ray and apart else edge.train_progress
 
     def train(model: str, seed: int, epochs: int, algo: str, run: Path) -> Step:
         how = plan.training[model]
         argv = ["train", "--data", str(at.train), "--model", model]
         argv += ["--algo", "vi"] if algo == "vi" else ["--seed", str(seed)]
         argv += ["--epochs", str(epochs), "--ensemble", str(how.ensemble)]
+        per_epoch = plan.vi_samples if algo == "vi" else None
+        argv += [] if per_epoch is None else ["--samples_per_epoch", str(per_epoch)]
         default_lr = how.learning_rate == TrainConfig.learning_rate
         argv += [] if default_lr else ["--lr", f"{how.learning_rate:g}"]
-        argv += ["--val-data", str(at.val), "--resume", "--out", str(run), *on]
+        argv += ["--val-data", str(at.val), "--resume", "--out", str(run)]
+        argv += ["--threads", str(TRAIN_THREADS), *on]
         config = TrainConfig(
             model=CostmapNetConfig(kind=model, members=how.ensemble),  # type: ignore[arg-type]
             epochs=epochs,
             learning_rate=how.learning_rate,
             seed=seed,
             algo=algo,  # type: ignore[arg-type]
+            samples_per_epoch=per_epoch,
         )
         return Step(
             tuple(argv),
@@ -278,27 +298,34 @@ def plan_steps(
                 run,
                 resume=True,
                 val_data=at.val,
-                progress=edge.train_progress,
+                progress=progress,
                 device=device,
+                threads=TRAIN_THREADS,
             ),
+            independent=apart,
+            makes=run,
         )
 
     learned = [(m, s, at.run(m, s).root) for m in plan.models for s in plan.train_seeds]
     vi_run = at.vi_run(plan.vi_model).root
-    steps += [train(m, s, plan.training[m].epochs, "mppi", run) for m, s, run in learned]
-    steps.append(train(plan.vi_model, 0, plan.vi_epochs, "vi", vi_run))
+    stretch = [train(m, s, plan.training[m].epochs, "mppi", run) for m, s, run in learned]
+    stretch.append(train(plan.vi_model, 0, plan.vi_epochs, "vi", vi_run))
     solve = MPPIConfig.irl().with_(cost_per_metre=plan.cost_per_metre)
     per_metre = ("--mppi.cost_per_metre", "true") if plan.cost_per_metre else ()
+    # one worker each (they run beside the other steps); on a GPU, in this process with --workers
+    eval_fan = FanoutConfig() if apart else fan
 
-    def evaluate(argv: list[str], request: EvaluateRequest) -> Step:
+    def evaluate(argv: list[str], request: EvaluateRequest, needs: tuple[Path, ...]) -> Step:
         spread = replace(
-            request, mppi=solve, workers=fan.workers, ray_address=fan.ray_address, device=device
+            request,
+            mppi=solve,
+            workers=eval_fan.workers,
+            ray_address=eval_fan.ray_address,
+            device=device,
         )
-        return Step((*argv, *per_metre, *flags, *on), lambda: evaluate_method(spread))
+        shown = (*argv, *per_metre, *fanout_flags(eval_fan), *on)
+        return Step(shown, lambda: evaluate_method(spread), independent=apart, needs=needs)
 
-    for _, _, run in learned:
-        argv = ["evaluate", "--run", str(run), "--data", str(at.test)]
-        steps.append(evaluate(argv, EvaluateRequest(data=at.test, run=run)))
     for method in BASELINES:
         fit = ["--train", str(at.train)] if method in ("occupancy", "supervised") else []
         argv = ["evaluate", "--method", method, "--data", str(at.test), *fit]
@@ -308,7 +335,11 @@ def plan_steps(
             out=at.baselines,
             train=at.train if fit else None,
         )
-        steps.append(evaluate([*argv, "--out", str(at.baselines)], request))
+        stretch.append(evaluate([*argv, "--out", str(at.baselines)], request, ()))
+    for _, _, run in learned:
+        argv = ["evaluate", "--run", str(run), "--data", str(at.test)]
+        stretch.append(evaluate(argv, EvaluateRequest(data=at.test, run=run), (run,)))
+    steps += stretch + _navigation_steps(plan, at, device)
     table_inputs = [*(run for _, _, run in learned), vi_run, at.baselines]
     steps.append(
         Step(
@@ -316,7 +347,6 @@ def plan_steps(
             lambda: write_tables(table_inputs, 0.0, at.tables),
         )
     )
-    steps += _navigation_steps(plan, at, device)
     steps.append(
         Step(
             ("nav-table", str(at.navigation), "--out", str(at.tables)),
@@ -330,7 +360,8 @@ def plan_steps(
 def _navigation_steps(plan: PipelinePlan, at: ExperimentLayout, device: str) -> list[Step]:
     """One drive per method per course, all on the same course seed and MPPI seed: the zero
     costmap, occupancy (threshold fit on train), occupancy at the authors' fixed 0.5 m, the
-    learned run at each of ``plan.nav_nus``, and the oracle."""
+    learned run at each of ``plan.nav_nus`` (each needs the trained run), and the oracle. Course
+    by course, so a worker's drives of one course share its scene (``course_scene``'s cache)."""
     from riskmap.eval.navigation import result_filename
     from riskmap.experiments.navigation import NavigateRequest, navigate_course
 
@@ -342,7 +373,9 @@ def _navigation_steps(plan: PipelinePlan, at: ExperimentLayout, device: str) -> 
         done = at.navigation / result_filename(method, request.nu, request.course_seed)
         request = _with(request, device=device)
         on = [] if device == "cpu" else ["--device", device]
-        return Step((*argv, *on), lambda: navigate_course(request), done, independent=True)
+        needs = (nav_run,) if request.run is not None else ()
+        call = lambda: navigate_course(request)  # noqa: E731
+        return Step((*argv, *on), call, done, independent=True, needs=needs)
 
     for course in plan.course_seeds:
         common = ["--preset", plan.nav_preset, "--course-seed", str(course), "--seed", "0"]
@@ -430,43 +463,25 @@ def run_pipeline(
     fanout: FanoutConfig | None = None,
     device: str = "cpu",
 ) -> Path:
-    """Run ``plan_steps`` in order (a failing step raises: ValueError names what to change);
-    returns the report's path. ``fanout``: one Ray runtime for the whole pipeline (started
-    before any step, so a refused address writes nothing); simulate and evaluate spread their
-    runs and batches over it, and each stretch of independent steps (the drives) goes to the
-    workers at once, announced and finished in order. ``device`` is checked before any step."""
+    """Run ``plan_steps`` by ``riskmap.experiments.steps.run_steps`` (a failing step raises:
+    ValueError names what to change); returns the report's path. ``fanout``: one Ray runtime
+    for the whole pipeline (started before any step, so a refused address writes nothing);
+    simulate spreads its runs over it, and the stretch of independent steps (trainings,
+    evaluations, drives) goes to the workers at once, announced and finished in order.
+    ``device`` is checked before any step."""
     from riskmap.device import resolve_device
 
     resolve_device(device)
     fan = fanout or FanoutConfig()
     with Fanout(fan) as pool:
-        steps = plan_steps(plan, out, edge, fan, device)
-        index = 0
-        while index < len(steps):
-            stretch = [steps[index]]
-            while stretch[-1].independent and index + len(stretch) < len(steps):
-                if not steps[index + len(stretch)].independent:
-                    break
-                stretch.append(steps[index + len(stretch)])
-            index += len(stretch)
-            todo = [s for s in stretch if not (s.done is not None and s.done.exists())]
-            tasks = {id(s): pool.submit(_call, s.call) for s in todo} if len(todo) > 1 else {}
-            for step in stretch:
-                edge.announce(step, step not in todo)
-                if id(step) in tasks:
-                    pool.result(tasks[id(step)])
-                elif step in todo:
-                    step.call()
+        run_steps(plan_steps(plan, out, edge, fan, device), pool, edge)
     return ExperimentLayout(out).report_page
-
-
-def _call(call: Callable[[], Any]) -> None:
-    """Run a step's call (in a worker); its result stays there."""
-    call()
 
 
 __all__ = [
     "PLANS",
+    "TRAIN_THREADS",
+    "VI_SAMPLES",
     "PipelineEdge",
     "PipelinePlan",
     "Step",

@@ -293,7 +293,8 @@ def _train_run(
     for text in reconcile_log(run.log, trainer.epoch, saved):  # later entries replay
         note(text)
     scalars = open_writer(run.tensorboard, trainer.epoch + 1, note)
-    steps_per_epoch = math.ceil(len(dataset) / config.batch_size)
+    per_epoch = config.samples_per_epoch or len(dataset)
+    steps_per_epoch = math.ceil(min(len(dataset), per_epoch) / config.batch_size)
     step_scalars = (
         None
         if scalars is None
@@ -315,15 +316,16 @@ def _train_run(
     entries = []
     try:
         for _ in range(trainer.epoch, config.epochs):
-            events.epoch_started(trainer.epoch + 1, len(dataset))
+            events.epoch_started(trainer.epoch + 1, min(len(dataset), per_epoch))
             done_steps[0] = 0
             steps = trainer.train_epoch(samples, on_step=on_step)
             distances = trainer.validation_distances(validation)
+            trained = sum(m.samples for m in steps)  # samples_per_epoch, or all of them
             entry = {
                 "epoch": trainer.epoch,
-                "mismatch": sum(m.mismatch * m.samples for m in steps) / len(dataset),
+                "mismatch": sum(m.mismatch * m.samples for m in steps) / trained,
                 "ess": _mean_or_none([m.ess for m in steps], [m.samples for m in steps]),
-                "ms_per_sample": 1e3 * sum(m.seconds for m in steps) / len(dataset),
+                "ms_per_sample": 1e3 * sum(m.seconds for m in steps) / trained,
                 "validation_mhd_m": float(np.mean(distances)),
                 "validation_on": validation_on,
             }

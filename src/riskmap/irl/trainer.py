@@ -93,12 +93,15 @@ class TrainConfig:
     baseline on the 8-connected grid (``value_iteration.py``) that the paper replaces."""
     vi_iterations: int = 200
     """Soft value-iteration sweeps and forward-pass steps of the "vi" baseline."""
+    samples_per_epoch: int | None = None
+    """Samples each epoch trains on: the first of its seeded order (None: every sample). The
+    pipeline's value-iteration run uses it; Table II reports only its time per sample."""
 
     def __post_init__(self) -> None:
         if self.algo not in ("mppi", "vi"):
             raise ValueError(f"algo must be 'mppi' or 'vi', got {self.algo!r}")
-        for name in ("epochs", "batch_size", "vi_iterations"):
-            if getattr(self, name) < 1:
+        for name in ("epochs", "batch_size", "vi_iterations", "samples_per_epoch"):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
@@ -201,7 +204,7 @@ class Trainer:
         batch in a data-parallel run: every rank draws the same order and members)."""
         rng = np.random.default_rng([self.config.seed, self.epoch])
         torch.manual_seed(self.config.seed * 100_003 + self.epoch)
-        order = rng.permutation(len(samples))
+        order = rng.permutation(len(samples))[: self.config.samples_per_epoch]
         size = self.config.batch_size
         mask = self.bootstrap_mask(len(samples))
         self.fit_novelty(samples)
