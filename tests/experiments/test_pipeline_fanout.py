@@ -23,7 +23,7 @@ from riskmap.experiments.pipeline import (
     plan_steps,
     run_pipeline,
 )
-from riskmap.experiments.steps import stretches
+from riskmap.experiments.steps import printed, stretches
 from riskmap.parallel import FanoutConfig
 
 
@@ -38,10 +38,12 @@ def test_simulate_carries_the_workers_and_the_rest_goes_to_them_as_one_stretch(
         assert not step.independent
     (stretch,) = [s for s in stretches(steps) if len(s) > 1]
     kinds = [s.argv[0] for s in stretch]
-    assert set(kinds) == {"train", "evaluate", "navigate"}
+    assert set(kinds) == {"train", "dataset", "evaluate", "navigate"}
     assert {s.argv[0] for s in steps if s not in stretch} == {
-        "simulate", "dataset", "table", "nav-table", "report",
+        "simulate", "table", "nav-table", "report",
     }  # fmt: skip
+    (stats,) = [s for s in stretch if s.argv[0] == "dataset"]
+    assert stats.shows and not stats.needs  # its summary comes back as text
     made: set[Path] = set()
     for step in stretch:
         assert set(step.needs) <= made, step.argv  # what it waits for comes earlier
@@ -90,6 +92,7 @@ class _Edge:
 
     def __init__(self) -> None:
         self.announced: list[tuple[str, bool]] = []
+        self.shown: list[str] = []
 
     def announce(self, step: Step, kept: bool) -> None:
         self.announced.append((step.argv[0], kept))
@@ -99,6 +102,9 @@ class _Edge:
 
     def report(self, root: Path) -> Path:
         return root
+
+    def show(self, text: str) -> None:
+        self.shown.append(text)
 
 
 def test_independent_steps_run_as_one_stretch_in_order(
@@ -128,3 +134,20 @@ def test_independent_steps_run_as_one_stretch_in_order(
         ("simulate", False), ("drive1", False), ("drive2", True), ("drive3", False),
         ("report", False),
     ]  # fmt: skip
+
+
+def test_a_step_that_shows_hands_what_it_printed_to_the_edge(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def plan(*_: Any) -> list[Step]:
+        return [
+            Step(("train",), lambda: print("not shown"), independent=True),
+            Step(("stats",), lambda: printed(print, "summary"), independent=True, shows=True),
+            Step(("report",), lambda: None),
+        ]
+
+    monkeypatch.setattr(pipeline, "plan_steps", plan)
+    edge = _Edge()
+    run_pipeline(PLANS["tiny"], tmp_path, edge, FanoutConfig())
+    assert edge.shown == ["summary\n"]  # once, in order, from the step's own capture
+    assert capsys.readouterr().out == "not shown\n"

@@ -180,6 +180,9 @@ def run_demo(request: DemoRequest | ReproduceRequest) -> int:
 
             return Path(write_report(root))
 
+        def show(self, text: str) -> None:
+            print(text, end="", flush=True)
+
     from riskmap.parallel import FanoutConfig
 
     fanout = FanoutConfig(request.workers, request.ray_address)

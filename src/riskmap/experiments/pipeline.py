@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from riskmap.experiments.layout import ExperimentLayout, run_name
-from riskmap.experiments.steps import Step, run_steps
+from riskmap.experiments.nav_steps import navigation_steps
+from riskmap.experiments.steps import Step, printed, run_steps
 from riskmap.parallel import Fanout, FanoutConfig
 
 NAV_NUS: tuple[float, ...] = (-0.9, 0.0, 0.9)
@@ -212,6 +213,9 @@ class PipelineEdge(Protocol):
     def report(self, root: Path) -> Path:
         """Write the HTML report of the experiment folder; returns its path."""
 
+    def show(self, text: str) -> None:
+        """Show what a step printed where it ran (the dataset summary, perhaps in a worker)."""
+
 
 def plan_steps(
     plan: PipelinePlan,
@@ -224,12 +228,13 @@ def plan_steps(
     spreads simulate's runs; training, evaluation and driving on ``device`` (``--device``: cpu,
     cuda or cuda:N; shown in the commands where it is not cpu).
 
-    After simulate and the dataset summary comes one stretch of independent steps
-    (``run_pipeline`` sends it to the workers): the trainings (each at ``TRAIN_THREADS``), the
-    evaluations (the learned ones wait for their run: ``Step.needs``), the drives course by
-    course (the learned ones wait for the nav run; the controls need none, and fill the
-    workers meanwhile); then the tables and the report. On a GPU (``device`` not cpu) training and
-    evaluation stay in this process, one after the other (a worker is given no GPU)."""
+    After simulate comes one stretch of independent steps (``run_pipeline`` sends it to the
+    workers): the trainings (each at ``TRAIN_THREADS``), the dataset summary (its printed text
+    shown by ``edge.show``), the evaluations (the learned ones wait for their run:
+    ``Step.needs``), the drives course by course (the learned ones wait for the nav run; the
+    controls need none, and fill the workers meanwhile); then the tables and the report. On a
+    GPU (``device`` not cpu) training and evaluation stay in this process, one after the other
+    (a worker is given no GPU)."""
     from riskmap.costmaps.networks import CostmapNetConfig
     from riskmap.experiments.evaluation import EvaluateRequest, evaluate_method
     from riskmap.experiments.generate import SimulationConfig, simulate_split
@@ -261,10 +266,6 @@ def plan_steps(
         simulate(at.train, "train", 0, None),
         simulate(at.test, "test", 0, None),
         simulate(at.val, "test", VAL_SEED, plan.val_driving_s),
-        Step(
-            ("dataset", "stats", str(at.train), *stats_flags),
-            lambda: edge.dataset_stats(at.train, plan.cost_per_metre),
-        ),
     ]
     on = [] if device == "cpu" else ["--device", device]
     apart = device == "cpu"  # training and evaluation may go to the workers
@@ -310,6 +311,14 @@ def plan_steps(
     vi_run = at.vi_run(plan.vi_model).root
     stretch = [train(m, s, plan.training[m].epochs, "mppi", run) for m, s, run in learned]
     stretch.append(train(plan.vi_model, 0, plan.vi_epochs, "vi", vi_run))
+    stretch.append(  # it reads the training split only; its summary comes back as text
+        Step(
+            ("dataset", "stats", str(at.train), *stats_flags),
+            lambda: printed(edge.dataset_stats, at.train, plan.cost_per_metre),
+            independent=True,
+            shows=True,
+        )
+    )
     solve = MPPIConfig.irl().with_(cost_per_metre=plan.cost_per_metre)
     per_metre = ("--mppi.cost_per_metre", "true") if plan.cost_per_metre else ()
     # one worker each (they run beside the other steps); on a GPU, in this process with --workers
@@ -339,7 +348,10 @@ def plan_steps(
     for _, _, run in learned:
         argv = ["evaluate", "--run", str(run), "--data", str(at.test)]
         stretch.append(evaluate(argv, EvaluateRequest(data=at.test, run=run), (run,)))
-    steps += stretch + _navigation_steps(plan, at, device)
+    nav_run = at.run(plan.nav_model, 0).root
+    steps += stretch + navigation_steps(
+        at, nav_run, plan.course_seeds, plan.nav_nus, plan.nav_preset, device
+    )
     table_inputs = [*(run for _, _, run in learned), vi_run, at.baselines]
     steps.append(
         Step(
@@ -357,62 +369,6 @@ def plan_steps(
     return steps
 
 
-def _navigation_steps(plan: PipelinePlan, at: ExperimentLayout, device: str) -> list[Step]:
-    """One drive per method per course, all on the same course seed and MPPI seed: the zero
-    costmap, occupancy (threshold fit on train), occupancy at the authors' fixed 0.5 m, the
-    learned run at each of ``plan.nav_nus`` (each needs the trained run), and the oracle. Course
-    by course, so a worker's drives of one course share its scene (``course_scene``'s cache)."""
-    from riskmap.eval.navigation import result_filename
-    from riskmap.experiments.navigation import NavigateRequest, navigate_course
-
-    nav_run = at.run(plan.nav_model, 0).root
-    steps = []
-
-    def drive(argv: list[str], request: NavigateRequest) -> Step:
-        method = request.method or "learned"
-        done = at.navigation / result_filename(method, request.nu, request.course_seed)
-        request = _with(request, device=device)
-        on = [] if device == "cpu" else ["--device", device]
-        needs = (nav_run,) if request.run is not None else ()
-        call = lambda: navigate_course(request)  # noqa: E731
-        return Step((*argv, *on), call, done, independent=True, needs=needs)
-
-    for course in plan.course_seeds:
-        common = ["--preset", plan.nav_preset, "--course-seed", str(course), "--seed", "0"]
-        common += ["--no-figure", "--out", str(at.navigation)]
-        base = NavigateRequest(
-            preset=plan.nav_preset, course_seed=course, seed=0, out=at.navigation
-        )
-        steps.append(drive(["navigate", "--method", "zero", *common], _with(base, method="zero")))
-        steps.append(
-            drive(
-                ["navigate", "--method", "occupancy", "--train", str(at.train), *common],
-                _with(base, method="occupancy", train=at.train),
-            )
-        )
-        steps.append(
-            drive(
-                ["navigate", "--method", "occupancy_fixed", *common],
-                _with(base, method="occupancy_fixed"),
-            )
-        )
-        for nu in plan.nav_nus:
-            steps.append(
-                drive(
-                    ["navigate", "--run", str(nav_run), "--nu", f"{nu:g}", *common],
-                    _with(base, run=nav_run, nu=nu),
-                )
-            )
-        steps.append(
-            drive(["navigate", "--method", "oracle", *common], _with(base, method="oracle"))
-        )
-    return steps
-
-
-def _with(request: Any, **changes: Any) -> Any:
-    return replace(request, **changes)
-
-
 class _Quiet:
     """A ``PipelineEdge`` for listing steps (nothing above the pipeline is called)."""
 
@@ -426,6 +382,9 @@ class _Quiet:
 
     def report(self, root: Path) -> Path:
         return ExperimentLayout(root).report_page
+
+    def show(self, text: str) -> None:
+        pass
 
 
 def pipeline_steps(

@@ -9,13 +9,15 @@ a drive, run at once. A step of a stretch that reads what an earlier step of the
 makes (``needs`` naming that step's ``makes``: a learned drive reads its trained run) is handed
 that step's task, and starts only once it is done; a step whose output already exists
 (``done``) is skipped and is no dependency. Steps are announced and their results taken in list
-order, so the log reads as a sequential run's, and the files are the same: each step is a pure
-function of its inputs (its thread count included), whichever worker runs it and whatever runs
-beside it.
+order, so the log reads as a sequential run's (a ``shows`` step's printed text comes back and
+is shown then), and the files are the same: each step is a pure function of its inputs (its
+thread count included), whichever worker runs it and whatever runs beside it.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,13 +45,27 @@ class Step:
     needs: tuple[Path, ...] = ()
     """What it reads that earlier steps make (their ``makes``): in a stretch it starts only
     once those steps are done (outside a stretch every earlier step is done first anyway)."""
+    shows: bool = False
+    """Its call returns the text it printed (``printed``: captured where it ran, perhaps a
+    worker), handed to the edge's ``show`` once it is done, in list order."""
 
 
 class Announcer(Protocol):
-    """Who is told, in list order, that a step begins."""
+    """Who is told, in list order, that a step begins, and what a ``shows`` step printed."""
 
     def announce(self, step: Step, kept: bool) -> None:
         """Step ``step`` begins (``kept``: it is skipped, its result exists)."""
+
+    def show(self, text: str) -> None:
+        """Show the text a ``shows`` step printed."""
+
+
+def printed(call: Callable[..., Any], *args: Any) -> str:
+    """What ``call(*args)`` printed on stdout (captured, not shown; its result is dropped)."""
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        call(*args)
+    return buffer.getvalue()
 
 
 def stretches(steps: Sequence[Step]) -> list[list[Step]]:
@@ -74,21 +90,24 @@ def run_steps(steps: Sequence[Step], pool: Fanout, edge: Announcer) -> None:
             made: dict[Path, Task] = {}
             for step in todo:
                 after = [made[p] for p in step.needs if p in made]
-                tasks[id(step)] = pool.submit(_call_after, step.call, *after)
+                tasks[id(step)] = pool.submit(_call_after, step.call, step.shows, *after)
                 if step.makes is not None:
                     made[step.makes] = tasks[id(step)]
         for step in stretch:
             edge.announce(step, step not in todo)
             if id(step) in tasks:
-                pool.result(tasks[id(step)])
+                result = pool.result(tasks[id(step)])
             elif step in todo:
-                step.call()
+                result = step.call()
+            if step.shows and step in todo:
+                edge.show(str(result))
 
 
-def _call_after(call: Callable[[], Any], *_done: Any) -> None:
-    """Run a step's call (in a worker, once the tasks passed as ``_done`` have finished); its
-    result stays there."""
-    call()
+def _call_after(call: Callable[[], Any], shows: bool, *_done: Any) -> Any:
+    """Run a step's call (in a worker, once the tasks passed as ``_done`` have finished); only
+    a ``shows`` step's result, its text, comes back (the others' stay in the worker)."""
+    result = call()
+    return result if shows else None
 
 
-__all__ = ["Announcer", "Step", "run_steps", "stretches"]
+__all__ = ["Announcer", "Step", "printed", "run_steps", "stretches"]
