@@ -25,7 +25,9 @@ from tests.fault.test_sigkill import assert_same_files, assert_same_weights
 
 TWO = FanoutConfig(workers=2)
 
-CLOCK_KEYS = ("seconds", "ms_per_sample", "torch_threads", "wall_s", "real_time_factor")
+CLOCK_KEYS = (
+    "seconds", "ms_per_sample", "seconds_per_sample", "std_s", "torch_threads", "real_time_factor",
+)  # fmt: skip
 """Keys that measure the machine, not the result (``stage_wall_s`` too: any key with "wall")."""
 
 
