@@ -35,9 +35,10 @@ def test_oracle_run_writes_metrics_trajectory_and_figure(tmp_path: Path) -> None
 
 def test_learned_run_writes_into_the_run_folder(run_dir: Path) -> None:
     argv = ["navigate", "--run", str(run_dir), "--nu", "0.9", "--preset", "tiny", "--no-figure"]
-    assert _main(argv) == 0
+    assert _main([*argv, "--costmap_scale", "2.5"]) == 0
     data = json.loads((run_dir / "nav_learned_nu0.9_course1.json").read_text())
     assert data["nu"] == 0.9 and data["settings"]["model"] == "linear"
+    assert data["settings"]["config"]["costmap_scale"] == 2.5  # the drive's scale is recorded
 
 
 def test_occupancy_records_its_threshold_source(tmp_path: Path, capsys) -> None:

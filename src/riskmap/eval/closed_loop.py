@@ -19,7 +19,8 @@ course's waypoints. Every method runs the same stack; only the costmap differs:
 - **Costmap** -> **planner's footprint** -> **MPPI**: the planner scores a trajectory by the cost
   under its reference point, but the vehicle is 1.2 m wide, so it plans on the costmap's maximum
   over a disc of ``plan_footprint_m`` (its half width plus the map cell's quantization) around
-  each cell (``footprint_costmap``; the same for every method). MPPI runs the mpc preset (K 512,
+  each cell (``footprint_costmap``; the same for every method), a trained method's costmap first
+  multiplied by ``costmap_scale`` (``riskmap.eval.nav_scale``). MPPI runs the mpc preset (K 512,
   T 60, dt 0.15 s, 1.5-3.5 m/s), warm-started, goal = the next waypoint (moved beyond it when
   nearer than the plan's shortest reach, ``planner_goal``), solved every 0.15 s on the latest
   costmap; its first control is held for 0.15 s (three sim steps), so the warm start's one-step
@@ -80,6 +81,7 @@ from riskmap.eval.nav_config import (
     Progress,
 )
 from riskmap.eval.nav_results import NavigationResult
+from riskmap.eval.nav_scale import scaled_costmap_factor
 from riskmap.eval.oracle_walls import OracleWalls
 from riskmap.eval.safety import Intervention, SafetyDriver
 from riskmap.grid import GridSpec
@@ -183,6 +185,7 @@ class _Loop:
         self.mppi = MPPI.on_device(config.mppi, device, seed=self.seed)
         self.params = kernel_params(config.mppi.model, config.sim_dt, np.float64)
         self.needs_truth = costmapper.needs_truth
+        self.scale = np.float32(scaled_costmap_factor(costmapper.method, config.costmap_scale))
         reach = 0.5 * max(config.map.size_m) + config.map.resolution  # [m] past the world
         self.walls = OracleWalls(world, hazards, config.oracle_lethal_cost, reach)
         self.exposure_map = exposure
@@ -329,6 +332,8 @@ class _Loop:
         costmap_np = np.asarray(costmap.detach().cpu().numpy(), dtype=np.float32)
         if not np.all(np.isfinite(costmap_np)):
             raise ValueError(f"the {self.costmapper.name} costmap holds non-finite values")
+        if self.scale != 1:  # a trained method's costmap against the goal term (costmap_scale)
+            costmap_np = costmap_np * self.scale
         self.costmap = footprint_costmap(costmap_np, features.grid, c.plan_footprint_m)
         self.grid = features.grid
         self.gated = self.path = None

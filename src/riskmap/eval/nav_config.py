@@ -53,6 +53,18 @@ class NavigationConfig:
     planner (goal weight 10 per m), so on it the oracle cut through slope and trunk cells (most
     of its interventions, README: Table III); the ceiling knows what is lethal and treats it as a
     wall."""
+    costmap_scale: float = 1.0
+    """Factor the planner's costmap of a trained method (``Method.needs_run``: ``learned``) is
+    multiplied by before the footprint, the gate, the cost-to-go goal and MPPI. A learned
+    costmap's unit is whatever IRL's objective gave it (trained at goal weight 20, driven at
+    10), and on the demo its obstacles cost about 1% of the goal term per step more than the
+    ground around them (README, Table III); this sets its contrast against the goal term. The
+    other methods are not scaled: their costs have fixed units and their own knobs (the zero
+    costmap is 0 at any scale; occupancy's obstacles cost ``OccupancyConfig.obstacle_cost``;
+    the oracle is the true cost with walls at ``oracle_lethal_cost``), and scaling the ceiling
+    or a baseline would change what the learned row is compared with. 1 leaves every drive as
+    it was, bit for bit. ``riskmap.eval.nav_scale.spread_scale`` gives a scale from a
+    training split instead of a hand-tuned number."""
     pass_through_goal: bool = True
     """Give the planner a goal beyond a near waypoint (``planner_goal``): its horizon at its
     lowest speed covers v_min T dt (13.5 m with the mpc preset), so a waypoint nearer than that
@@ -111,6 +123,11 @@ class NavigationConfig:
         if not (math.isfinite(self.oracle_lethal_cost) and self.oracle_lethal_cost > 0):
             raise ValueError(
                 f"oracle_lethal_cost must be a finite number > 0, got {self.oracle_lethal_cost}"
+            )
+        if not (math.isfinite(self.costmap_scale) and self.costmap_scale > 0):
+            raise ValueError(
+                f"NavigationConfig.costmap_scale must be a finite number > 0, got "
+                f"{self.costmap_scale}"
             )
         if not (math.isfinite(self.plan_footprint_m) and self.plan_footprint_m >= 0):
             raise ValueError(

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from riskmap.costmaps import registry
+from riskmap.eval.nav_scale import is_scaled
 from riskmap.eval.safety import CAUSES
 from riskmap.eval.statistics import mean_ci, paired_bootstrap
 
@@ -72,6 +73,7 @@ def course_key(result: dict[str, Any]) -> int:
 
 def check_comparable(results: Sequence[dict[str, Any]]) -> None:
     """ValueError unless the drives can share one table (see the module docstring)."""
+    learned_costmap_scale(results)
     seen: dict[tuple[str, float | None, int], int] = {}
     waypoints: dict[int, tuple[Any, int]] = {}
     settings: tuple[str, int] | None = None
@@ -92,7 +94,7 @@ def check_comparable(results: Sequence[dict[str, Any]]) -> None:
         config = r.get("settings", {}).get("config")
         if config is None:
             continue
-        compared = {p: v for p, v in config.items() if p not in SETTINGS_IGNORED}
+        compared = comparable_settings(config)
         mine = json.dumps(compared, sort_keys=True)
         if settings is None:
             settings = (mine, k)
@@ -105,6 +107,35 @@ def check_comparable(results: Sequence[dict[str, Any]]) -> None:
                 f"results {settings[1]} and {k} ran with different {', '.join(differ)} settings: "
                 "a table compares drives of one setup only (keep them in separate folders)"
             )
+
+
+def comparable_settings(config: dict[str, Any]) -> dict[str, Any]:
+    """A drive's resolved config as ``check_comparable`` compares every drive's: without
+    ``SETTINGS_IGNORED`` and without ``costmap_scale``, which only a trained method's costmap
+    feels (``riskmap.eval.nav_scale``) and which is compared among those drives only."""
+    return {p: v for p, v in config.items() if p not in (*SETTINGS_IGNORED, "costmap_scale")}
+
+
+def learned_costmap_scale(results: Sequence[dict[str, Any]]) -> float | None:
+    """The ``costmap_scale`` every drive whose costmap it scales ran at (``is_scaled``; a drive
+    of older code, without the field, ran at 1); None when no drive is of such a method.
+    ValueError when two differ: the zero costmap, occupancy and the oracle share a table with a
+    learned row at any scale, two learned rows at different scales do not."""
+    first: tuple[float, int] | None = None
+    for k, r in enumerate(results):
+        if not is_scaled(str(r["method"])):
+            continue
+        config = r.get("settings", {}).get("config") or {}
+        scale = float(config.get("costmap_scale", 1.0))
+        if first is None:
+            first = (scale, k)
+        elif first[0] != scale:
+            raise ValueError(
+                f"results {first[1]} and {k} ran with costmap_scale {first[0]:g} and {scale:g}: "
+                "a table compares learned drives of one scale only (keep them in separate "
+                "folders)"
+            )
+    return None if first is None else first[0]
 
 
 PER_KM: dict[str, str] = {
@@ -223,9 +254,11 @@ __all__ = [
     "SUMMARY_METRICS",
     "baselines",
     "check_comparable",
+    "comparable_settings",
     "course_key",
     "drive_groups",
     "group_key",
+    "learned_costmap_scale",
     "method_order",
     "metric",
     "nu_free",

@@ -18,7 +18,8 @@
 
 Drives are compared only when they are comparable (``check_comparable``): one drive per (method,
 nu, course), every drive of a world on the same waypoints, and every drive with the same course,
-sensor, planner and safety-driver settings. Anything else is refused, naming what differs.
+sensor, planner and safety-driver settings, and every learned drive at one ``costmap_scale``
+(which the other methods' costmaps ignore). Anything else is refused, naming what differs.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from riskmap.eval.nav_summary import (
     course_key,
     drive_groups,
     group_key,
+    learned_costmap_scale,
     method_order,
     metric,
     nu_free,
@@ -164,6 +166,7 @@ def nav_table(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "rows": summarize(results),
         "paired": paired_comparisons(results),
         "findings": navigation_findings(results),
+        "costmap_scale": learned_costmap_scale(results),
     }
 
 
@@ -327,7 +330,8 @@ def render_markdown(table: dict[str, Any]) -> str:
         "|" + "---|" * len(TABLE_III_HEADER),
         *("| " + " | ".join(cells) + " |" for cells in table_three(table["rows"])),
         "",
-        "Mean [95% CI] over courses; distance and exposure exclude tele-operated moves.",
+        "Mean [95% CI] over courses; distance and exposure exclude tele-operated moves."
+        + _scale_note(table.get("costmap_scale")),
         "",
         "| " + " | ".join(PAIRED_HEADER) + " |",
         "|" + "---|" * len(PAIRED_HEADER),
@@ -346,6 +350,13 @@ def render_markdown(table: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _scale_note(scale: float | None) -> str:
+    """The sentence naming the learned rows' ``costmap_scale`` (none at 1 or without them)."""
+    if scale is None or scale == 1.0:
+        return ""
+    return f" The learned rows' costmaps are scaled by {scale:g} (costmap_scale)."
+
+
 __all__ = [
     "ORACLE_TARGET",
     "PAIRED_HEADER",
@@ -361,6 +372,7 @@ __all__ = [
     "drive_groups",
     "findings_text",
     "group_key",
+    "learned_costmap_scale",
     "method_label",
     "method_order",
     "metric",

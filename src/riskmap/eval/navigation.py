@@ -9,6 +9,8 @@ The pieces, one concept per module (this one re-exports their public names):
   driver), its presets and ``from_json``.
 - ``riskmap.eval.closed_loop``: ``navigate``, the lidar -> mapper -> costmap -> MPPI -> vehicle
   loop.
+- ``riskmap.eval.nav_scale``: which drives ``costmap_scale`` scales (``is_scaled``: trained
+  methods) and a scale from a training split (``spread_scale``).
 - ``riskmap.eval.nav_results``: ``NavigationResult``, its JSON and file name.
 - ``riskmap.eval.nav_table``: Table III over courses, with paired statistics and the claims.
 """
