@@ -30,7 +30,7 @@ from riskmap.parallel import FanoutConfig
 def test_simulate_carries_the_workers_and_the_rest_goes_to_them_as_one_stretch(
     tmp_path: Path,
 ) -> None:
-    steps = plan_steps(PLANS["tiny"], tmp_path, _Edge(), FanoutConfig(workers=2))
+    steps = plan_steps(PLANS["tiny"], tmp_path, RecordingEdge(), FanoutConfig(workers=2))
     simulate = [s for s in steps if s.argv[0] == "simulate"]
     assert len(simulate) == 3
     for step in simulate:
@@ -66,7 +66,7 @@ def test_simulate_carries_the_workers_and_the_rest_goes_to_them_as_one_stretch(
 
 
 def test_on_a_gpu_training_and_evaluation_stay_in_this_process(tmp_path: Path) -> None:
-    steps = plan_steps(PLANS["tiny"], tmp_path, _Edge(), FanoutConfig(workers=2), "cuda")
+    steps = plan_steps(PLANS["tiny"], tmp_path, RecordingEdge(), FanoutConfig(workers=2), "cuda")
     for step in steps:
         if step.argv[0] in ("train", "evaluate"):
             assert not step.independent, step.argv
@@ -87,7 +87,9 @@ def test_value_iteration_is_timed_on_a_few_samples_after_its_compiling_epoch(
     assert all(parse_train(s[1:])[0].train.samples_per_epoch is None for s in learned)
 
 
-class _Edge:
+class RecordingEdge:
+    """A pipeline edge that records what it is told (also used by tests/parallel)."""
+
     train_progress = None
 
     def __init__(self) -> None:
@@ -127,7 +129,7 @@ def test_independent_steps_run_as_one_stretch_in_order(
         ]
 
     monkeypatch.setattr(pipeline, "plan_steps", plan)
-    edge = _Edge()
+    edge = RecordingEdge()
     run_pipeline(PLANS["tiny"], tmp_path, edge, FanoutConfig())
     assert calls == ["simulate", "drive1", "drive3", "report"]  # the kept drive is not rerun
     assert edge.announced == [
@@ -147,7 +149,7 @@ def test_a_step_that_shows_hands_what_it_printed_to_the_edge(
         ]
 
     monkeypatch.setattr(pipeline, "plan_steps", plan)
-    edge = _Edge()
+    edge = RecordingEdge()
     run_pipeline(PLANS["tiny"], tmp_path, edge, FanoutConfig())
     assert edge.shown == ["summary\n"]  # once, in order, from the step's own capture
     assert capsys.readouterr().out == "not shown\n"

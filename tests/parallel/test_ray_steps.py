@@ -21,6 +21,7 @@ import riskmap
 from riskmap.experiments.pipeline import ModelTraining, PipelinePlan, run_pipeline
 from riskmap.experiments.steps import Step, printed, run_steps
 from riskmap.parallel import Fanout, FanoutConfig
+from tests.experiments.test_pipeline_fanout import RecordingEdge
 from tests.fault.test_sigkill import assert_same_files, assert_same_weights
 
 TWO = FanoutConfig(workers=2)
@@ -29,26 +30,6 @@ CLOCK_KEYS = (
     "seconds", "ms_per_sample", "seconds_per_sample", "std_s", "torch_threads", "real_time_factor",
 )  # fmt: skip
 """Keys that measure the machine, not the result (``stage_wall_s`` too: any key with "wall")."""
-
-
-class _Silent:
-    train_progress = None
-
-    def __init__(self) -> None:
-        self.announced: list[str] = []
-        self.shown: list[str] = []
-
-    def announce(self, step: Step, kept: bool) -> None:
-        self.announced.append(step.argv[0])
-
-    def dataset_stats(self, split: Path, cost_per_metre: bool = False) -> None:
-        pass
-
-    def report(self, root: Path) -> Path:
-        return root
-
-    def show(self, text: str) -> None:
-        self.shown.append(text)
 
 
 def _write_after(path: Path, text: str, delay_s: float) -> None:
@@ -71,11 +52,11 @@ def test_a_step_of_a_stretch_starts_only_once_what_it_needs_is_made(
         Step(("other",), lambda: _write_after(other, "x", 0.0), independent=True),
         Step(("say",), lambda: printed(print, "in a worker"), independent=True, shows=True),
     ]
-    edge = _Silent()
+    edge = RecordingEdge()
     with Fanout(TWO) as pool:
         run_steps(steps, pool, edge)
     assert copy.read_text() == "run seen" and other.read_text() == "x"
-    assert edge.announced == ["make", "read", "other", "say"]
+    assert [name for name, _ in edge.announced] == ["make", "read", "other", "say"]
     assert edge.shown == ["in a worker\n"]  # printed there, shown here
 
 
@@ -122,9 +103,9 @@ def test_a_reduced_plan_on_two_workers_gives_what_one_process_gives(
     ray_runtime: Any, tmp_path: Path
 ) -> None:
     one, two = tmp_path / "one", tmp_path / "two"
-    run_pipeline(REDUCED, one, _Silent())
+    run_pipeline(REDUCED, one, RecordingEdge())
     shutil.copytree(one / "data", two / "data")  # simulate is tested apart; here it resumes
-    run_pipeline(REDUCED, two, _Silent(), TWO)
+    run_pipeline(REDUCED, two, RecordingEdge(), TWO)
     for split in ("train", "test", "val"):
         assert_same_files(one / "data" / split, two / "data" / split)
     for run in ("linear", "linear_vi"):
