@@ -3,8 +3,8 @@ PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# `make demo` fans simulate, evaluate and the drives out over one Ray worker per core (results are
-# identical to one worker's); `make demo WORKERS=1` runs it in this process, without Ray.
+# `make demo` fans simulate, then the trainings, evaluations and drives, out over one Ray worker per
+# core (results are identical to one worker's); `make demo WORKERS=1` runs it in this process, without Ray.
 WORKERS ?= $(shell nproc 2>/dev/null || echo 1)
 
 .PHONY: demo test lint bench clean clean-cache
