@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import pytest
+
 from riskmap.bench.mppi import paper_irl_config
 from riskmap.mppi import MPPIConfig
 
@@ -38,3 +40,27 @@ def test_the_report_holds_issue_18s_targets_with_cpu_times() -> None:
     assert (b1["target"], b1["got"], b1["met"], b1["cpu_got"]) == (5.0, 4.8, True, 9.0)
     assert (b16["target"], b16["got"], b16["met"], b16["cpu_got"]) == (4.0, 4.5, False, 9.0)
     assert report["machine"]["kernel_vector_bits"] == kernel_vector_bits() == host_vector_bits()
+
+
+def test_the_solver_rows_warm_up_for_a_number_of_calls_and_a_time_both(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """At least ``calls`` calls and at least ``seconds`` of wall time (a fake clock: 1 s a
+    call), each call's time returned in ms."""
+    import riskmap.bench.mppi as bench
+
+    clock = {"t": 0.0}
+    calls: list[int] = []
+
+    def tick() -> float:
+        return clock["t"]
+
+    def fn() -> None:
+        calls.append(1)
+        clock["t"] += 1.0
+
+    monkeypatch.setattr(bench.time, "perf_counter", tick)
+    assert bench._warm_up(fn, calls=3, seconds=0.0) == [1000.0, 1000.0, 1000.0]
+    calls.clear()
+    assert len(bench._warm_up(fn, calls=2, seconds=4.5)) == 5  # 5 s > 4.5 s after 5 calls
+    assert len(calls) == 5

@@ -158,8 +158,10 @@ def _bench_riskmap(preset: str, backend: str, B: int, repeats: int) -> dict[str,
         state["solution"] = solver.solve(**problem, warm_start=warm)
         return state["solution"]
 
-    times, cpu = _time_wall_and_cpu(solve, repeats, warmup=3)
+    warm_ms = _warm_up(solve, SOLVER_WARMUP_CALLS, SOLVER_WARMUP_S)
+    times, cpu = _time_wall_and_cpu(solve, repeats, warmup=0)
     entry = _summary(times, B, cpu)
+    entry["warmup_ms"] = warm_ms
     entry.update(_quality(state["solution"], problem["goal"]))
     entry.update(
         {
@@ -299,6 +301,27 @@ def _rollout_list(x0: Any, controls: Any, config: Any, step: Callable[..., Any])
         state = step(state, u, config.dt, config.model)
         states.append(state)
     return states
+
+
+SOLVER_WARMUP_CALLS = 3
+"""Solves before the timed ones, at least (the first compiles)."""
+SOLVER_WARMUP_S = 4.0
+"""Wall time [s] the solver rows warm up for, at least: the first solves at B = 16 run 3-10x
+slower than the steady state (measured on this project's 2-core machine, 2 threads, nothing
+else running: 22-52 ms per problem for about 3 s, then 4.6-5.1 ms; cause not found), and three
+calls did not cover that. The warm-up calls' times go into the JSON (``warmup_ms``)."""
+
+
+def _warm_up(fn: Callable[[], Any], calls: int, seconds: float) -> list[float]:
+    """Call fn at least ``calls`` times and for at least ``seconds`` [s] of wall time; returns
+    each call's wall time [ms], so the transient the timed calls leave out is on record."""
+    times: list[float] = []
+    start = time.perf_counter()
+    while len(times) < calls or time.perf_counter() - start < seconds:
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return times
 
 
 def _time(fn: Callable[[], Any], repeats: int, warmup: int) -> list[float]:
