@@ -293,8 +293,8 @@ def _train_run(
     for text in reconcile_log(run.log, trainer.epoch, saved):  # later entries replay
         note(text)
     scalars = open_writer(run.tensorboard, trainer.epoch + 1, note)
-    per_epoch = config.samples_per_epoch or len(dataset)
-    steps_per_epoch = math.ceil(min(len(dataset), per_epoch) / config.batch_size)
+    epoch_samples = min(len(dataset), config.samples_per_epoch or len(dataset))
+    steps_per_epoch = math.ceil(epoch_samples / config.batch_size)
     step_scalars = (
         None
         if scalars is None
@@ -316,7 +316,7 @@ def _train_run(
     entries = []
     try:
         for _ in range(trainer.epoch, config.epochs):
-            events.epoch_started(trainer.epoch + 1, min(len(dataset), per_epoch))
+            events.epoch_started(trainer.epoch + 1, epoch_samples)
             done_steps[0] = 0
             steps = trainer.train_epoch(samples, on_step=on_step)
             distances = trainer.validation_distances(validation)
